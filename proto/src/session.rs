@@ -1,0 +1,130 @@
+//! Opening a zenoh session: a JSON5 config file, then command-line overrides.
+
+use std::path::PathBuf;
+
+/// Zenoh connection arguments shared by every rpf binary.
+#[derive(Debug, Clone, Default, clap::Args)]
+pub struct ZenohArgs {
+    /// Zenoh JSON5 config file (default: client of the local router, multicast scouting off).
+    #[arg(long = "zenoh-config", value_name = "FILE", env = "RPF_ZENOH_CONFIG")]
+    pub config: Option<PathBuf>,
+    /// Zenoh mode: client, peer or router.
+    #[arg(long, value_name = "MODE")]
+    pub mode: Option<String>,
+    /// Endpoint(s) to connect to, e.g. tcp/127.0.0.1:7447.
+    #[arg(long, value_name = "ENDPOINT")]
+    pub connect: Vec<String>,
+    /// Endpoint(s) to listen on.
+    #[arg(long, value_name = "ENDPOINT")]
+    pub listen: Vec<String>,
+}
+
+#[derive(Debug, thiserror::Error)]
+pub enum SessionError {
+    #[error("zenoh config {path}: {reason}")]
+    ConfigFile { path: String, reason: String },
+    #[error("zenoh config key {key}: {reason}")]
+    ConfigKey { key: String, reason: String },
+    #[error("cannot open zenoh session ({mode}, connect {connect:?}, listen {listen:?}): {reason}")]
+    Open { mode: String, connect: Vec<String>, listen: Vec<String>, reason: String },
+}
+
+/// The built-in default: a client of the router on this host, no multicast.
+pub const DEFAULT_CLIENT_CONFIG: &str = r#"{
+  mode: "client",
+  connect: { endpoints: ["tcp/127.0.0.1:7447"], timeout_ms: -1, exit_on_failure: false },
+  scouting: { multicast: { enabled: false }, gossip: { enabled: false } },
+}"#;
+
+fn set(config: &mut zenoh::Config, key: &str, value: String) -> Result<(), SessionError> {
+    config
+        .insert_json5(key, &value)
+        .map_err(|e| SessionError::ConfigKey { key: key.to_string(), reason: e.to_string() })
+}
+
+fn json_list(items: &[String]) -> String {
+    serde_json::to_string(items).expect("strings serialize")
+}
+
+impl ZenohArgs {
+    /// Client of `endpoint`, nothing else set.
+    pub fn client_of(endpoint: &str) -> ZenohArgs {
+        ZenohArgs { mode: Some("client".into()), connect: vec![endpoint.to_string()], ..Default::default() }
+    }
+
+    /// The zenoh config these arguments describe.
+    pub fn to_config(&self) -> Result<zenoh::Config, SessionError> {
+        let mut config = match &self.config {
+            Some(path) => zenoh::Config::from_file(path).map_err(|e| SessionError::ConfigFile {
+                path: path.display().to_string(),
+                reason: e.to_string(),
+            })?,
+            None => zenoh::Config::from_json5(DEFAULT_CLIENT_CONFIG).expect("built-in config parses"),
+        };
+        if let Some(mode) = &self.mode {
+            set(&mut config, "mode", format!("{mode:?}"))?;
+        }
+        if !self.connect.is_empty() {
+            set(&mut config, "connect/endpoints", json_list(&self.connect))?;
+        }
+        if !self.listen.is_empty() {
+            set(&mut config, "listen/endpoints", json_list(&self.listen))?;
+        }
+        Ok(config)
+    }
+
+    /// Opens the session, saying what it tried when it fails.
+    pub async fn open(&self) -> Result<zenoh::Session, SessionError> {
+        let config = self.to_config()?;
+        let mode = config.get_json("mode").unwrap_or_default();
+        let connect = config.get_json("connect/endpoints").unwrap_or_default();
+        let listen = config.get_json("listen/endpoints").unwrap_or_default();
+        tracing::debug!(%mode, %connect, %listen, "opening zenoh session");
+        zenoh::open(config).await.map_err(|e| SessionError::Open {
+            mode,
+            connect: vec![connect],
+            listen: vec![listen],
+            reason: e.to_string(),
+        })
+    }
+}
+
+/// A router config: listen on `listen`, optionally link to other routers, no multicast.
+pub fn router_config(listen: &[String], connect: &[String]) -> Result<zenoh::Config, SessionError> {
+    let mut config = zenoh::Config::from_json5(
+        r#"{ mode: "router", scouting: { multicast: { enabled: false }, gossip: { enabled: false } } }"#,
+    )
+    .expect("built-in config parses");
+    set(&mut config, "listen/endpoints", json_list(listen))?;
+    if !connect.is_empty() {
+        set(&mut config, "connect/endpoints", json_list(connect))?;
+    }
+    Ok(config)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn overrides_apply_on_top_of_the_default() {
+        let args = ZenohArgs {
+            mode: Some("peer".into()),
+            connect: vec!["tcp/127.0.0.1:9000".into()],
+            listen: vec!["tcp/127.0.0.1:9001".into()],
+            ..Default::default()
+        };
+        let c = args.to_config().unwrap();
+        assert_eq!(c.get_json("mode").unwrap(), "\"peer\"");
+        assert!(c.get_json("connect/endpoints").unwrap().contains("127.0.0.1:9000"));
+        assert!(c.get_json("listen/endpoints").unwrap().contains("127.0.0.1:9001"));
+        assert_eq!(c.get_json("scouting/multicast/enabled").unwrap(), "false");
+    }
+
+    #[test]
+    fn a_missing_config_file_is_named() {
+        let args = ZenohArgs { config: Some("/nonexistent/z.json5".into()), ..Default::default() };
+        let err = args.to_config().unwrap_err().to_string();
+        assert!(err.contains("/nonexistent/z.json5"), "{err}");
+    }
+}

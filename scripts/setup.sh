@@ -1,0 +1,64 @@
+#!/usr/bin/env bash
+# Idempotent set-up of everything rpf needs on a fresh Debian machine:
+#   - ffmpeg (camera service decodes video and V4L2 through it),
+#   - a Python venv with the pinned torch and onnxruntime wheels, cached under
+#     ~/.cache/rpf keyed on scripts/requirements.txt and the Python version,
+#   - the .rpf/ links that .cargo/config.toml resolves libtorch and ONNX Runtime through,
+#   - target/ as a link to a cargo target dir cached under ~/.cache/rpf, keyed on
+#     the toolchain and the venv (cargo's own fingerprints handle everything else).
+# Safe to run any number of times; a second run does nothing but check.
+set -euo pipefail
+
+root=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
+cache=${RPF_CACHE:-$HOME/.cache/rpf}
+python=${RPF_PYTHON:-python3}
+mkdir -p "$cache" "$root/.rpf"
+
+say() { printf '[setup] %s\n' "$*" >&2; }
+
+# --- ffmpeg -------------------------------------------------------------------
+if ! command -v ffmpeg >/dev/null 2>&1 || ! command -v ffprobe >/dev/null 2>&1; then
+    say "installing ffmpeg from Debian"
+    sudo=""
+    [ "$(id -u)" -eq 0 ] || sudo="sudo"
+    $sudo apt-get update -qq
+    DEBIAN_FRONTEND=noninteractive $sudo apt-get install -y -qq --no-install-recommends ffmpeg >/dev/null
+fi
+
+# --- Python venv ----------------------------------------------------------------
+pyver=$("$python" -c 'import sys; print("%d.%d" % sys.version_info[:2])')
+key=$( (cat "$root/scripts/requirements.txt"; echo "py$pyver") | sha256sum | cut -c1-12)
+venv="$cache/venv-py$pyver-$key"
+if [ ! -f "$venv/.complete" ]; then
+    say "creating Python venv $venv (torch, onnxruntime; a few GB, once)"
+    rm -rf "$venv"
+    "$python" -m venv "$venv"
+    "$venv/bin/pip" install -q --disable-pip-version-check -r "$root/scripts/requirements.txt"
+    touch "$venv/.complete"
+fi
+ln -sfn "$venv" "$root/.rpf/venv"
+
+torch_dir=$("$venv/bin/python" - <<'PY'
+import os, sys, torch
+if torch.__version__.split("+")[0] != "2.15.0":
+    sys.exit(f"tch 0.27 needs torch 2.15.0, the venv has {torch.__version__}")
+if not torch._C._GLIBCXX_USE_CXX11_ABI:
+    sys.exit("this torch wheel does not use the C++11 ABI that .cargo/config.toml declares")
+print(os.path.dirname(torch.__file__))
+PY
+)
+ort_dir=$("$venv/bin/python" -c 'import os, onnxruntime; print(os.path.join(os.path.dirname(onnxruntime.__file__), "capi"))')
+[ -f "$ort_dir/libonnxruntime.so.1.31.1" ] || { say "no libonnxruntime.so.1.31.1 in $ort_dir"; exit 1; }
+ln -sfn "$torch_dir" "$root/.rpf/torch"
+ln -sfn "$ort_dir" "$root/.rpf/onnxruntime"
+
+# --- cargo target dir, cached outside the clone ------------------------------------
+tkey=$( (rustc --version; echo "$key") | sha256sum | cut -c1-12)
+target="$cache/target-$tkey"
+mkdir -p "$target"
+if [ -L "$root/target" ] || [ ! -e "$root/target" ]; then
+    ln -sfn "$target" "$root/target"
+else
+    say "keeping the existing target/ directory (not a link to $target)"
+fi
+say "ready: venv $venv, target $(readlink -f "$root/target")"

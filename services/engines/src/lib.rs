@@ -1,0 +1,24 @@
+//! The two inference engines rpf uses, initialised in one place.
+//!
+//! - ONNX Runtime (via `ort`, loaded at run time) runs the fixed models:
+//!   detector, keypoints, fixed ReID embedders.
+//! - libtorch (via `tch`) runs and trains the feature extractor that learns online.
+//!
+//! Both libraries come from the pinned Python wheels that `scripts/setup.sh`
+//! installs; their paths are baked in at build time so no variable is needed.
+
+pub mod onnx;
+pub mod torch;
+
+pub use onnx::{init_onnx_runtime, OnnxRuntimeInfo};
+pub use torch::{select_device, TorchInfo};
+
+#[derive(Debug, thiserror::Error)]
+pub enum EngineError {
+    #[error("ONNX Runtime library {path} could not be loaded: {reason}")]
+    OnnxRuntimeLoad { path: String, reason: String },
+    #[error("model {path}: {reason}")]
+    Model { path: String, reason: String },
+    #[error("libtorch: {0}")]
+    Torch(String),
+}

@@ -1,0 +1,57 @@
+//! ONNX Runtime: one process-wide environment loaded from the onnxruntime wheel.
+
+use std::path::{Path, PathBuf};
+use std::sync::OnceLock;
+
+use crate::EngineError;
+
+/// Path of `libonnxruntime.so` resolved when rpf was built (from `.rpf/onnxruntime`).
+pub const BUILT_IN_DYLIB: &str = env!("RPF_ORT_DYLIB");
+
+/// Where the ONNX Runtime library was loaded from.
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct OnnxRuntimeInfo {
+    pub dylib: PathBuf,
+}
+
+static ENVIRONMENT: OnceLock<Result<ort::environment::Environment, String>> = OnceLock::new();
+
+/// The library to load: `ORT_DYLIB_PATH` when a user points elsewhere, else the built-in one.
+pub fn dylib_path() -> PathBuf {
+    std::env::var_os("ORT_DYLIB_PATH")
+        .map(PathBuf::from)
+        .unwrap_or_else(|| PathBuf::from(BUILT_IN_DYLIB))
+}
+
+/// The process-wide environment, created on first use.
+pub fn environment() -> Result<&'static ort::environment::Environment, EngineError> {
+    let path = dylib_path();
+    let env = ENVIRONMENT.get_or_init(|| {
+        if !path.exists() {
+            return Err(format!("file does not exist (run scripts/setup.sh, or set ORT_DYLIB_PATH)"));
+        }
+        let env = ort::init_from(&path).map_err(|e| e.to_string())?.with_name("rpf").build().map_err(|e| e.to_string())?;
+        tracing::info!(dylib = %path.display(), "ONNX Runtime loaded");
+        Ok(env)
+    });
+    env.as_ref()
+        .map_err(|reason| EngineError::OnnxRuntimeLoad { path: path.display().to_string(), reason: reason.clone() })
+}
+
+/// Loads ONNX Runtime (once per process) and says from where.
+pub fn init_onnx_runtime() -> Result<OnnxRuntimeInfo, EngineError> {
+    environment()?;
+    Ok(OnnxRuntimeInfo { dylib: dylib_path() })
+}
+
+/// Opens a model with `intra_threads` threads, naming the file in every error.
+pub fn load_session(path: &Path, intra_threads: usize) -> Result<ort::session::Session, EngineError> {
+    let env = environment()?;
+    let err = |reason: String| EngineError::Model { path: path.display().to_string(), reason };
+    if !path.exists() {
+        return Err(err("file not found".into()));
+    }
+    let builder = ort::session::Session::builder(env).map_err(|e| err(e.to_string()))?;
+    let mut builder = builder.with_intra_threads(intra_threads).map_err(|e| err(e.to_string()))?;
+    builder.commit_from_file(path).map_err(|e| err(format!("not a loadable ONNX model: {e}")))
+}

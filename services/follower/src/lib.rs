@@ -1,0 +1,41 @@
+//! The follower service: target image position and size → velocity commands (issue #8).
+//!
+//! This crate holds the `[follower]` config now; the controller lands with issue #8.
+
+use serde::{Deserialize, Serialize};
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct FollowerConfig {
+    /// rad/s per unit of horizontal offset (offset in [-1, 1] of half the image width).
+    pub angular_gain: f32,
+    /// m/s per unit of relative box-height error against the height at lock-on.
+    pub linear_gain: f32,
+    /// Offsets below this (same unit) give no turn.
+    pub angular_dead_band: f32,
+    /// Relative height errors below this give no forward motion.
+    pub linear_dead_band: f32,
+    pub max_linear: f32,
+    pub max_angular: f32,
+    /// m/s² and rad/s² limits on command changes.
+    pub max_linear_accel: f32,
+    pub max_angular_accel: f32,
+    /// Stop when the newest target state is older than this.
+    pub target_timeout_ms: u64,
+}
+
+impl Default for FollowerConfig {
+    fn default() -> Self {
+        FollowerConfig {
+            angular_gain: 1.0,
+            linear_gain: 1.0,
+            angular_dead_band: 0.05,
+            linear_dead_band: 0.05,
+            max_linear: 0.8,
+            max_angular: 1.0,
+            max_linear_accel: 0.5,
+            max_angular_accel: 2.0,
+            target_timeout_ms: 500,
+        }
+    }
+}

@@ -1,0 +1,51 @@
+//! The reid service: part features, ridge part classifiers and the target
+//! lifecycle (issue #5).
+//!
+//! This crate holds the `[reid]` config now; the logic lands with issue #5.
+
+use serde::{Deserialize, Serialize};
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct ReidConfig {
+    /// `osnet_x0_25` or `resnet18`.
+    pub backbone: String,
+    /// Pretrained weights (safetensors, torchreid tensor names).
+    pub weights: String,
+    /// Patch size fed to the extractor (H × W).
+    pub patch_height: u32,
+    pub patch_width: u32,
+    /// Ridge regression regulariser λ.
+    pub ridge_lambda: f64,
+    /// A part's classifier is fit only with at least this many positive samples.
+    pub min_positive_samples: usize,
+    /// Short-term memory |S| the classifiers are fit on (class-balanced).
+    pub short_term_size: usize,
+    /// δ_sw: at or below this confidence while tracking, an id switch is suspected.
+    pub delta_sw: f32,
+    /// δ_reid: confidence a track must exceed to be re-identified as the target.
+    pub delta_reid: f32,
+    /// ζ_reid: consecutive frames above δ_reid before a track becomes the target.
+    pub zeta_reid: u32,
+    /// Frames of initial training after the target is chosen.
+    pub initial_training_frames: u32,
+}
+
+impl Default for ReidConfig {
+    /// The paper's defaults.
+    fn default() -> Self {
+        ReidConfig {
+            backbone: "osnet_x0_25".into(),
+            weights: "../shared/models/osnet_x0_25_market1501.safetensors".into(),
+            patch_height: 256,
+            patch_width: 128,
+            ridge_lambda: 1.0,
+            min_positive_samples: 5,
+            short_term_size: 64,
+            delta_sw: 0.35,
+            delta_reid: 0.7,
+            zeta_reid: 5,
+            initial_training_frames: 10,
+        }
+    }
+}

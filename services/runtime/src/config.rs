@@ -1,0 +1,71 @@
+//! The service config file: TOML, one section per service (`[camera]`, `[reid]`, …).
+//! A missing section or key takes the paper's default; an unknown key is an
+//! error that names the file and the key, so a typo never silently falls back.
+
+use std::path::Path;
+
+use serde::de::DeserializeOwned;
+
+#[derive(Debug, thiserror::Error)]
+pub enum ConfigError {
+    #[error("config {path}: {reason}")]
+    Read { path: String, reason: String },
+    #[error("config {path}, section [{section}]: {reason}")]
+    Section { path: String, section: String, reason: String },
+}
+
+/// Loads `[section]` of `path` into `T`; `T::default()` when there is no file.
+pub fn load_section<T: DeserializeOwned + Default>(path: Option<&Path>, section: &str) -> Result<T, ConfigError> {
+    let Some(path) = path else {
+        return Ok(T::default());
+    };
+    let text = std::fs::read_to_string(path)
+        .map_err(|e| ConfigError::Read { path: path.display().to_string(), reason: e.to_string() })?;
+    parse_section(&text, &path.display().to_string(), section)
+}
+
+/// As [`load_section`], from text; `origin` names it in errors.
+pub fn parse_section<T: DeserializeOwned + Default>(text: &str, origin: &str, section: &str) -> Result<T, ConfigError> {
+    let table: toml::Table =
+        toml::from_str(text).map_err(|e| ConfigError::Read { path: origin.to_string(), reason: e.to_string() })?;
+    match table.get(section) {
+        None => Ok(T::default()),
+        Some(value) => value.clone().try_into().map_err(|e: toml::de::Error| ConfigError::Section {
+            path: origin.to_string(),
+            section: section.to_string(),
+            reason: e.message().to_string(),
+        }),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[derive(Debug, Default, PartialEq, serde::Deserialize)]
+    #[serde(default, deny_unknown_fields)]
+    struct Demo {
+        rate: f32,
+        name: String,
+    }
+
+    #[test]
+    fn missing_section_gives_defaults_and_keys_override() {
+        let d: Demo = parse_section("[other]\nx = 1\n", "t.toml", "demo").unwrap();
+        assert_eq!(d, Demo::default());
+        let d: Demo = parse_section("[demo]\nrate = 2.5\n", "t.toml", "demo").unwrap();
+        assert_eq!(d.rate, 2.5);
+    }
+
+    #[test]
+    fn unknown_key_names_file_section_and_key() {
+        let err = parse_section::<Demo>("[demo]\nrat = 2.5\n", "t.toml", "demo").unwrap_err().to_string();
+        assert!(err.contains("t.toml") && err.contains("[demo]") && err.contains("rat"), "{err}");
+    }
+
+    #[test]
+    fn missing_file_is_named() {
+        let err = load_section::<Demo>(Some(Path::new("/no/such.toml")), "demo").unwrap_err().to_string();
+        assert!(err.contains("/no/such.toml"), "{err}");
+    }
+}

@@ -1,0 +1,137 @@
+//! What every rpf service binary shares, so that a service's `main.rs` stays
+//! a few lines over its library:
+//!
+//! - [`ServiceArgs`]: the common command line (robot name, service config, zenoh);
+//! - [`config`]: loading one service's section of the service config file;
+//! - [`Service`]: tracing, the zenoh session, the liveliness token
+//!   `rpf/<robot>/alive/<service>/<instance>`, the stats queryable
+//!   `rpf/<robot>/<service>/stats`, and graceful shutdown on SIGINT/SIGTERM.
+
+pub mod config;
+pub mod shutdown;
+
+use std::path::PathBuf;
+use std::sync::Arc;
+
+use rpf_proto::session::{SessionError, ZenohArgs};
+use rpf_proto::stats::StatsRegistry;
+use rpf_proto::{KeyError, Keys};
+use zenoh::Wait;
+
+pub use config::{load_section, ConfigError};
+pub use shutdown::Shutdown;
+
+/// Exit code of a service binary whose logic does not exist yet (EX_UNAVAILABLE).
+/// `rpf launch` reports such a service as missing instead of restarting it.
+pub const EXIT_NOT_IMPLEMENTED: u8 = 69;
+
+/// Command-line arguments every service takes.
+#[derive(Debug, Clone, clap::Args)]
+pub struct ServiceArgs {
+    /// Robot name: the `<robot>` chunk of every key, so robots on one network stay apart.
+    #[arg(long, env = "RPF_ROBOT", default_value = "robot")]
+    pub robot: String,
+    /// Service config file (TOML, one section per service); paper defaults when absent.
+    #[arg(long, value_name = "FILE", env = "RPF_CONFIG")]
+    pub config: Option<PathBuf>,
+    /// Log filter, e.g. `info` or `rpf_camera=debug` (RUST_LOG overrides).
+    #[arg(long, default_value = "info")]
+    pub log: String,
+    #[command(flatten)]
+    pub zenoh: ZenohArgs,
+}
+
+#[derive(Debug, thiserror::Error)]
+pub enum RuntimeError {
+    #[error(transparent)]
+    Key(#[from] KeyError),
+    #[error(transparent)]
+    Session(#[from] SessionError),
+    #[error("{what} on {key}: {reason}")]
+    Declare { what: &'static str, key: String, reason: String },
+}
+
+/// Installs the tracing subscriber (stderr; `RUST_LOG` overrides `default_filter`).
+pub fn init_tracing(default_filter: &str) {
+    let filter = tracing_subscriber::EnvFilter::try_from_default_env()
+        .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new(default_filter));
+    let _ = tracing_subscriber::fmt().with_env_filter(filter).with_writer(std::io::stderr).try_init();
+}
+
+/// Prints why a service binary cannot run yet and returns the matching exit code.
+pub fn not_implemented(service: &str, issue: u32) -> std::process::ExitCode {
+    eprintln!("rpf-{service}: not implemented yet (tracked in issue #{issue}); exiting without publishing anything");
+    std::process::ExitCode::from(EXIT_NOT_IMPLEMENTED)
+}
+
+/// A running service: its session, identity, stats and shutdown signal.
+pub struct Service {
+    pub name: String,
+    pub keys: Keys,
+    pub instance: u64,
+    pub session: zenoh::Session,
+    pub stats: Arc<StatsRegistry>,
+    pub shutdown: Shutdown,
+    _liveliness: zenoh::liveliness::LivelinessToken,
+    _stats_queryable: zenoh::query::Queryable<()>,
+}
+
+impl Service {
+    /// Opens the session and announces the service (liveliness + stats).
+    pub async fn start(name: &str, args: &ServiceArgs) -> Result<Service, RuntimeError> {
+        rpf_proto::keys::check_service_name(name)?;
+        let keys = Keys::new(&args.robot)?;
+        let instance = rpf_proto::new_instance_id();
+        let span = tracing::info_span!("service", service = name, instance = %format!("{instance:016x}"));
+        let _enter = span.enter();
+        let session = args.zenoh.open().await?;
+        let stats = StatsRegistry::new(name, instance);
+
+        let live_key = keys.liveliness(name, instance);
+        let liveliness = session.liveliness().declare_token(live_key.clone()).await.map_err(|e| {
+            RuntimeError::Declare { what: "liveliness token", key: live_key.clone(), reason: e.to_string() }
+        })?;
+
+        let stats_key = keys.stats(name);
+        let for_queries = stats.clone();
+        let reply_key = stats_key.clone();
+        let stats_queryable = session
+            .declare_queryable(stats_key.clone())
+            .callback(move |query| {
+                let status = for_queries.snapshot();
+                match rpf_proto::encode(&status, status.instance, 0, rpf_proto::now_ns()) {
+                    Ok(bytes) => {
+                        if let Err(e) = query.reply(reply_key.clone(), bytes).wait() {
+                            tracing::warn!(key = %reply_key, error = %e, "stats reply failed");
+                        }
+                    }
+                    Err(e) => tracing::error!(error = %e, "stats encode failed"),
+                }
+            })
+            .await
+            .map_err(|e| RuntimeError::Declare { what: "stats queryable", key: stats_key.clone(), reason: e.to_string() })?;
+
+        tracing::info!(robot = %args.robot, liveliness = %live_key, "service started");
+        Ok(Service {
+            name: name.to_string(),
+            keys,
+            instance,
+            session,
+            stats,
+            shutdown: Shutdown::install(),
+            _liveliness: liveliness,
+            _stats_queryable: stats_queryable,
+        })
+    }
+
+    /// Withdraws the liveliness token and closes the session.
+    pub async fn close(self) {
+        let Service { name, session, _liveliness, _stats_queryable, .. } = self;
+        drop(_stats_queryable);
+        let _ = _liveliness.undeclare().await;
+        if let Err(e) = session.close().await {
+            tracing::warn!(error = %e, "closing the zenoh session");
+        }
+        tracing::info!(service = %name, "service stopped");
+    }
+}

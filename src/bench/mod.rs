@@ -1,0 +1,33 @@
+//! `rpf bench …`: benchmarks that print a table, and with `--json` one JSON
+//! object as their last line. Figures are medians over repeats.
+
+mod transport;
+
+use std::process::ExitCode;
+
+#[derive(Debug, clap::Subcommand)]
+pub enum BenchCommand {
+    /// 768×576 frames through zenoh on loopback (router + publisher + subscriber), raw and JPEG.
+    Transport(transport::TransportArgs),
+}
+
+pub async fn run(which: BenchCommand) -> anyhow::Result<ExitCode> {
+    match which {
+        BenchCommand::Transport(a) => transport::run(a).await,
+    }
+}
+
+/// A loopback TCP endpoint nobody listens on right now.
+pub fn free_tcp_endpoint() -> anyhow::Result<String> {
+    let l = std::net::TcpListener::bind("127.0.0.1:0")?;
+    Ok(format!("tcp/127.0.0.1:{}", l.local_addr()?.port()))
+}
+
+pub fn median(mut v: Vec<f64>) -> f64 {
+    if v.is_empty() {
+        return 0.0;
+    }
+    v.sort_by(|a, b| a.total_cmp(b));
+    let n = v.len();
+    if n % 2 == 1 { v[n / 2] } else { (v[n / 2 - 1] + v[n / 2]) / 2.0 }
+}

@@ -1,0 +1,62 @@
+//! `rpf`: the command-line tool of the rpf person-following stack.
+
+mod bench;
+mod demo;
+mod doctor;
+mod launch;
+mod monitor;
+mod router;
+
+use std::process::ExitCode;
+
+use clap::{Parser, Subcommand};
+
+#[derive(Parser)]
+#[command(name = "rpf", version, about = "rpf: robot person following with online continual-learning ReID")]
+struct Cli {
+    /// Log filter (RUST_LOG overrides).
+    #[arg(long, global = true, default_value = "info")]
+    log: String,
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Run a zenoh router (one per host; services connect to it).
+    Router(router::RouterArgs),
+    /// Start a router and a set of services as child processes; restart crashed ones.
+    Launch(launch::LaunchArgs),
+    /// The whole pipeline on the demo video, with a live monitor.
+    Demo(demo::DemoArgs),
+    /// Live services, per-topic rate, bandwidth, latency and decode errors; or echo a topic.
+    Monitor(monitor::MonitorArgs),
+    /// Benchmarks that print tables (and one JSON object with --json).
+    Bench {
+        #[command(subcommand)]
+        which: bench::BenchCommand,
+    },
+    /// Check that ONNX Runtime, libtorch, ffmpeg and the models are usable.
+    Doctor(doctor::DoctorArgs),
+}
+
+#[tokio::main(flavor = "multi_thread", worker_threads = 2)]
+async fn main() -> ExitCode {
+    let cli = Cli::parse();
+    rpf_runtime::init_tracing(&cli.log);
+    let result = match cli.command {
+        Command::Router(a) => router::run(a).await,
+        Command::Launch(a) => launch::run_cli(a, &cli.log).await,
+        Command::Demo(a) => demo::run(a, &cli.log).await,
+        Command::Monitor(a) => monitor::run(a).await,
+        Command::Bench { which } => bench::run(which).await,
+        Command::Doctor(a) => doctor::run(a),
+    };
+    match result {
+        Ok(code) => code,
+        Err(e) => {
+            eprintln!("rpf: {e:#}");
+            ExitCode::FAILURE
+        }
+    }
+}
