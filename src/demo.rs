@@ -26,6 +26,9 @@ pub struct DemoArgs {
     /// Loop the video until Ctrl-C.
     #[arg(long = "loop")]
     pub loop_playback: bool,
+    /// Stop the camera after this many frames.
+    #[arg(long)]
+    pub max_frames: Option<u64>,
     /// Seconds between monitor tables.
     #[arg(long, default_value_t = 2.0)]
     pub interval: f64,
@@ -39,6 +42,9 @@ pub async fn run(args: DemoArgs, log: &str) -> anyhow::Result<ExitCode> {
     let mut camera = format!("camera=--source {} --pace realtime", shlex::try_quote(&args.video.display().to_string())?);
     if args.loop_playback {
         camera += " --loop";
+    }
+    if let Some(n) = args.max_frames {
+        camera += &format!(" --max-frames {n}");
     }
     let launch_args = LaunchArgs {
         services: rpf_proto::topics::SERVICES.map(String::from).to_vec(),

@@ -50,6 +50,7 @@ struct TopicState {
     bytes: u64,
     decode_errors: u64,
     kind: Option<&'static str>,
+    first_seen: Option<Instant>,
     /// (arrival, bytes, latency ms) over the trailing window.
     recent: VecDeque<(Instant, usize, f64)>,
 }
@@ -123,6 +124,7 @@ impl Monitor {
                         t.messages += 1;
                         t.bytes += bytes.len() as u64;
                         t.kind = Some(h.kind.name());
+                        t.first_seen.get_or_insert_with(Instant::now);
                         let latency_ms = (rpf_proto::now_ns().saturating_sub(h.capture_ns)) as f64 / 1e6;
                         let now = Instant::now();
                         t.recent.push_back((now, bytes.len(), latency_ms));
@@ -170,7 +172,8 @@ impl Monitor {
             .iter()
             .map(|(key, t)| {
                 let recent: Vec<_> = t.recent.iter().filter(|(at, _, _)| now.duration_since(*at) <= WINDOW).collect();
-                let span = WINDOW.as_secs_f64();
+                // Over the trailing window, or since the first message when that is more recent.
+                let span = t.first_seen.map_or(WINDOW, |f| now.duration_since(f).min(WINDOW)).as_secs_f64().max(0.1);
                 let lat: Vec<f64> = recent.iter().map(|(_, _, l)| *l).collect();
                 TopicSnapshot {
                     key: key.clone(),

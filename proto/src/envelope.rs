@@ -253,9 +253,9 @@ mod tests {
             source_index: 7,
             source: "test".into(),
             width: 4,
-            height: 2,
+            height: 4,
             encoding: PixelEncoding::Rgb8,
-            data: (0..24).collect(),
+            data: (0..48).collect(),
         }
     }
 
@@ -322,7 +322,7 @@ mod tests {
         let bytes = encode(&sample_frame(), 1, 2, 3).unwrap();
         let (_, v) = decode_to_json(&bytes).unwrap();
         assert_eq!(v["width"], 4);
-        assert_eq!(v["data"], serde_json::Value::String("<24 bytes>".into()));
+        assert_eq!(v["data"], serde_json::Value::String("<48 bytes>".into()));
     }
 
     proptest! {

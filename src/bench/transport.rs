@@ -58,8 +58,14 @@ struct Link {
     _router: zenoh::Session,
     publisher_session: zenoh::Session,
     subscriber_session: zenoh::Session,
-    keys: Keys,
     stats: std::sync::Arc<StatsRegistry>,
+}
+
+/// Fresh keys per run, so a run's publisher never matches the previous run's
+/// subscriber while that one is still being undeclared.
+fn run_keys() -> anyhow::Result<Keys> {
+    static RUN: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(0);
+    Ok(Keys::new(&format!("bench{}", RUN.fetch_add(1, std::sync::atomic::Ordering::Relaxed)))?)
 }
 
 async fn link() -> anyhow::Result<Link> {
@@ -70,15 +76,15 @@ async fn link() -> anyhow::Result<Link> {
         _router: router,
         publisher_session: client.open().await?,
         subscriber_session: client.open().await?,
-        keys: Keys::new("bench")?,
         stats: StatsRegistry::new("bench", 1),
     })
 }
 
 /// Frames/s with the publisher blocking on a subscriber that takes everything.
 async fn throughput(link: &Link, frames: &[Frame], n: usize) -> anyhow::Result<f64> {
-    let sub = Subscriber::declare(&link.subscriber_session, &link.keys, FRAMES, Delivery::All(16), &link.stats).await?;
-    let publ = Publisher::declare_with_qos(&link.publisher_session, &link.keys, FRAMES, Qos::Reliable, &link.stats).await?;
+    let keys = run_keys()?;
+    let sub = Subscriber::declare(&link.subscriber_session, &keys, FRAMES, Delivery::All(16), &link.stats).await?;
+    let publ = Publisher::declare_with_qos(&link.publisher_session, &keys, FRAMES, Qos::Reliable, &link.stats).await?;
     anyhow::ensure!(publ.wait_for_subscribers(Duration::from_secs(5)).await?, "subscriber never matched");
     let receiver = tokio::spawn(async move {
         let mut got = 0usize;
@@ -103,8 +109,9 @@ async fn throughput(link: &Link, frames: &[Frame], n: usize) -> anyhow::Result<f
 
 /// Capture → decoded latencies (ms) of paced frames.
 async fn latency(link: &Link, frames: &[Frame], n: usize, rate: f64) -> anyhow::Result<Vec<f64>> {
-    let sub = Subscriber::declare(&link.subscriber_session, &link.keys, FRAMES, Delivery::All(16), &link.stats).await?;
-    let publ = Publisher::declare(&link.publisher_session, &link.keys, FRAMES, &link.stats).await?;
+    let keys = run_keys()?;
+    let sub = Subscriber::declare(&link.subscriber_session, &keys, FRAMES, Delivery::All(16), &link.stats).await?;
+    let publ = Publisher::declare(&link.publisher_session, &keys, FRAMES, &link.stats).await?;
     anyhow::ensure!(publ.wait_for_subscribers(Duration::from_secs(5)).await?, "subscriber never matched");
     let receiver = tokio::spawn(async move {
         let mut lat = Vec::new();

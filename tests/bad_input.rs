@@ -1,0 +1,51 @@
+//! Bad input fails early with a message that names what is wrong.
+
+mod common;
+
+use std::process::Command;
+use std::time::{Duration, Instant};
+
+use common::*;
+
+fn run_camera(args: &[&str]) -> (bool, String, Duration) {
+    let t0 = Instant::now();
+    let out = Command::new(bin("rpf-camera")).args(["--connect", &free_endpoint()]).args(args).output().unwrap();
+    (out.status.success(), String::from_utf8_lossy(&out.stderr).into_owned(), t0.elapsed())
+}
+
+#[test]
+fn an_unreadable_source_fails_at_start_naming_it() {
+    let not_video = format!("{}/configs/rpf.toml", env!("CARGO_MANIFEST_DIR"));
+    let empty_dir = std::env::temp_dir().join(format!("rpf-empty-{}", std::process::id()));
+    std::fs::create_dir_all(&empty_dir).unwrap();
+    for (source, why) in [
+        ("/no/such/video.mp4", "No such file"),
+        (not_video.as_str(), "not a readable video"),
+        ("/dev/video97", "camera device not available"),
+        (empty_dir.to_str().unwrap(), "no .jpg"),
+    ] {
+        let (ok, stderr, took) = run_camera(&["--source", source]);
+        assert!(!ok, "{source} should fail");
+        assert!(stderr.contains(source) && stderr.contains(why), "{source}: {stderr}");
+        assert!(took < Duration::from_secs(10), "{source} took {took:?} to fail");
+    }
+}
+
+#[test]
+fn a_config_typo_names_file_section_and_key() {
+    let path = std::env::temp_dir().join(format!("rpf-typo-{}.toml", std::process::id()));
+    std::fs::write(&path, "[camera]\nsorce = \"x.mp4\"\n").unwrap();
+    let (ok, stderr, _) = run_camera(&["--config", path.to_str().unwrap()]);
+    assert!(!ok);
+    assert!(stderr.contains(path.to_str().unwrap()) && stderr.contains("[camera]") && stderr.contains("sorce"), "{stderr}");
+}
+
+#[test]
+fn services_not_built_yet_say_so_and_exit_69() {
+    for s in ["perception", "tracker", "reid", "trainer", "follower"] {
+        let out = Command::new(bin(&format!("rpf-{s}"))).output().unwrap();
+        assert_eq!(out.status.code(), Some(69), "rpf-{s}");
+        assert!(String::from_utf8_lossy(&out.stderr).contains("not implemented yet"), "rpf-{s}");
+        assert!(out.stdout.is_empty(), "rpf-{s} must publish or print nothing");
+    }
+}

@@ -1,0 +1,94 @@
+//! Helpers for the multi-process tests: binaries, shared data, routers on free
+//! loopback ports, children that are killed when a test ends.
+#![allow(dead_code)]
+
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+use std::sync::atomic::{AtomicU32, Ordering};
+use std::time::{Duration, Instant};
+
+/// A built binary of the workspace (they all land next to `rpf`).
+pub fn bin(name: &str) -> PathBuf {
+    let p = Path::new(env!("CARGO_BIN_EXE_rpf")).with_file_name(name);
+    assert!(p.is_file(), "{} not built: run `cargo build --release --workspace --bins` first (scripts/test.sh does)", p.display());
+    p
+}
+
+/// `../shared` beside the repo (or `RPF_SHARED`); the tests need its real data.
+pub fn shared() -> PathBuf {
+    let p = std::env::var_os("RPF_SHARED")
+        .map(PathBuf::from)
+        .unwrap_or_else(|| Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared"));
+    assert!(p.join("data").is_dir(), "shared data not found at {}: put ../shared beside the repo or set RPF_SHARED", p.display());
+    p
+}
+
+pub fn free_endpoint() -> String {
+    let l = std::net::TcpListener::bind("127.0.0.1:0").unwrap();
+    format!("tcp/127.0.0.1:{}", l.local_addr().unwrap().port())
+}
+
+/// A robot name no other test uses, so tests never see each other's traffic.
+pub fn robot(tag: &str) -> String {
+    static N: AtomicU32 = AtomicU32::new(0);
+    format!("{tag}-{}-{}", std::process::id(), N.fetch_add(1, Ordering::Relaxed))
+}
+
+/// A child process killed (SIGKILL) when dropped.
+pub struct Guard(pub Child);
+
+impl Guard {
+    pub fn spawn(cmd: &mut Command) -> Guard {
+        Guard(cmd.spawn().unwrap_or_else(|e| panic!("spawning {cmd:?}: {e}")))
+    }
+    pub fn pid(&self) -> u32 {
+        self.0.id()
+    }
+    /// Waits for exit up to `timeout`.
+    pub fn wait_timeout(&mut self, timeout: Duration) -> Option<std::process::ExitStatus> {
+        let deadline = Instant::now() + timeout;
+        while Instant::now() < deadline {
+            if let Some(s) = self.0.try_wait().unwrap() {
+                return Some(s);
+            }
+            std::thread::sleep(Duration::from_millis(20));
+        }
+        None
+    }
+}
+
+impl Drop for Guard {
+    fn drop(&mut self) {
+        let _ = self.0.kill();
+        let _ = self.0.wait();
+    }
+}
+
+pub fn wait_for_tcp(endpoint: &str, timeout: Duration) {
+    let addr = endpoint.trim_start_matches("tcp/");
+    let deadline = Instant::now() + timeout;
+    while std::net::TcpStream::connect(addr).is_err() {
+        assert!(Instant::now() < deadline, "nothing listens on {endpoint}");
+        std::thread::sleep(Duration::from_millis(20));
+    }
+}
+
+/// `rpf router` on a free loopback port.
+pub fn router() -> (Guard, String) {
+    let ep = free_endpoint();
+    let g = Guard::spawn(Command::new(bin("rpf")).args(["--log", "warn", "router", "--listen", &ep]).stdout(Stdio::null()));
+    wait_for_tcp(&ep, Duration::from_secs(10));
+    (g, ep)
+}
+
+/// A zenoh client session of the router at `ep`.
+pub async fn client(ep: &str) -> zenoh::Session {
+    rpf_proto::session::ZenohArgs::client_of(ep).open().await.expect("client session")
+}
+
+/// The camera binary with the usual test arguments.
+pub fn camera(ep: &str, robot: &str, extra: &[&str]) -> Command {
+    let mut c = Command::new(bin("rpf-camera"));
+    c.args(["--robot", robot, "--mode", "client", "--connect", ep, "--log", "warn"]).args(extra);
+    c
+}

@@ -1,0 +1,108 @@
+//! `rpf launch` and `rpf demo` as a user runs them: a killed service comes
+//! back as a new instance, the monitor sees it, Ctrl-C stops everything.
+
+mod common;
+
+use std::process::{Command, Stdio};
+use std::time::Duration;
+
+use common::*;
+
+/// One `rpf monitor --json` snapshot of `robot` taken over `secs` seconds.
+fn monitor(ep: &str, robot: &str, secs: f64) -> serde_json::Value {
+    let out = Command::new(bin("rpf"))
+        .args(["--log", "warn", "monitor", "--robot", robot, "--mode", "client", "--connect", ep, "--json"])
+        .args(["--duration", &secs.to_string(), "--interval", &secs.to_string()])
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "monitor failed: {}", String::from_utf8_lossy(&out.stderr));
+    let text = String::from_utf8(out.stdout).unwrap();
+    serde_json::from_str(text.lines().last().expect("a snapshot line")).unwrap()
+}
+
+/// (instance, pid) of the live camera, and the frame rate the monitor saw.
+fn live_camera(snap: &serde_json::Value) -> (String, u64, f64) {
+    let cams: Vec<_> = snap["services"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .filter(|s| s["service"] == "camera" && s["alive"] == true)
+        .collect();
+    assert_eq!(cams.len(), 1, "one live camera expected: {snap}");
+    let pid = cams[0]["stats"]["pid"].as_u64().expect("the camera answered its stats query");
+    let rate = snap["topics"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|t| t["key"].as_str().unwrap().ends_with("/camera/frames"))
+        .map_or(0.0, |t| t["rate_hz"].as_f64().unwrap());
+    (cams[0]["instance"].as_str().unwrap().to_string(), pid, rate)
+}
+
+fn alive(pid: u64) -> bool {
+    nix::sys::signal::kill(nix::unistd::Pid::from_raw(pid as i32), None).is_ok()
+}
+
+#[test]
+fn a_killed_camera_is_restarted_as_a_new_instance() {
+    let ep = free_endpoint();
+    let robot = robot("launch");
+    let pets = shared().join("data/pets09_s2l1");
+    let camera_args = format!("camera=--source {} --loop --fps 20", pets.display());
+    let mut launch = Guard::spawn(
+        Command::new(bin("rpf"))
+            .args(["--log", "warn", "launch", "--services", "camera", "--robot", &robot, "--router", &ep])
+            .args(["--args", &camera_args])
+            .stdout(Stdio::null()),
+    );
+    wait_for_tcp(&ep, Duration::from_secs(15));
+
+    let (first, pid1, rate1) = live_camera(&monitor(&ep, &robot, 2.0));
+    assert!(rate1 > 5.0, "frames flow before the kill ({rate1} Hz)");
+    let t0 = std::time::Instant::now();
+    nix::sys::signal::kill(nix::unistd::Pid::from_raw(pid1 as i32), nix::sys::signal::Signal::SIGKILL).unwrap();
+
+    // Poll until a new instance is alive and publishing.
+    let (second, pid2, rate2) = loop {
+        assert!(t0.elapsed() < Duration::from_secs(20), "the camera did not come back");
+        let snap = monitor(&ep, &robot, 1.0);
+        let live: Vec<_> = snap["services"].as_array().unwrap().iter().filter(|s| s["service"] == "camera" && s["alive"] == true).collect();
+        if live.len() == 1 && live[0]["instance"] != first.as_str() {
+            let c = live_camera(&snap);
+            if c.2 > 0.0 {
+                break c;
+            }
+        }
+    };
+    println!("camera {first} (pid {pid1}) killed; {second} (pid {pid2}) publishing at {rate2:.1} Hz after {:.2}s", t0.elapsed().as_secs_f64());
+    assert_ne!(first, second);
+    assert_ne!(pid1, pid2);
+
+    // Ctrl-C: launch stops its children and exits cleanly.
+    nix::sys::signal::kill(nix::unistd::Pid::from_raw(launch.pid() as i32), nix::sys::signal::Signal::SIGINT).unwrap();
+    let status = launch.wait_timeout(Duration::from_secs(15)).expect("launch exits after SIGINT");
+    assert!(status.success(), "launch exited with {status}");
+    std::thread::sleep(Duration::from_millis(200));
+    assert!(!alive(pid2), "the camera was left running");
+    assert!(std::net::TcpStream::connect(ep.trim_start_matches("tcp/")).is_err(), "the router was left running");
+}
+
+#[test]
+fn the_demo_runs_what_exists_and_names_what_is_missing() {
+    let ep = free_endpoint();
+    let video = shared().join("data/demo/zed_following.mp4");
+    let out = Command::new(bin("rpf"))
+        .args(["--log", "warn", "demo", "--video", video.to_str().unwrap(), "--router", &ep, "--robot", &robot("demo")])
+        .args(["--max-frames", "30", "--interval", "1"])
+        .output()
+        .unwrap();
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "demo failed:\n{stdout}\n{stderr}");
+    assert!(stdout.contains("demo: 30 frames of"), "{stdout}");
+    let missing = stdout.lines().find(|l| l.contains("not implemented yet")).expect("the demo names missing services");
+    for s in ["perception", "tracker", "reid", "trainer", "follower"] {
+        assert!(missing.contains(s), "{missing}");
+    }
+    assert!(!missing.contains("camera"), "{missing}");
+}
