@@ -181,7 +181,7 @@ impl Monitor {
                     messages: t.messages,
                     decode_errors: t.decode_errors,
                     rate_hz: recent.len() as f64 / span,
-                    bandwidth_bytes_per_s: recent.iter().map(|(_, b, _)| *b as f64).sum::<f64>() / span,
+                    bandwidth_bytes_per_s: 0.0 + recent.iter().map(|(_, b, _)| *b as f64).sum::<f64>() / span,
                     latency_ms_p50: percentile(lat.clone(), 50.0),
                     latency_ms_p99: percentile(lat, 99.0),
                 }

@@ -7,8 +7,8 @@ use anyhow::Context;
 
 #[derive(Debug, clap::Args)]
 pub struct RouterArgs {
-    /// Endpoint(s) to listen on.
-    #[arg(long, default_value = "tcp/127.0.0.1:7447")]
+    /// Endpoint(s) to listen on [default without --zenoh-config: tcp/127.0.0.1:7447].
+    #[arg(long)]
     pub listen: Vec<String>,
     /// Other routers to link to (e.g. the base station's).
     #[arg(long)]
@@ -28,6 +28,9 @@ pub async fn run(args: RouterArgs) -> anyhow::Result<ExitCode> {
                 listen: args.listen.clone(),
             };
             z.to_config()?
+        }
+        None if args.listen.is_empty() => {
+            rpf_proto::session::router_config(&["tcp/127.0.0.1:7447".to_string()], &args.connect)?
         }
         None => rpf_proto::session::router_config(&args.listen, &args.connect)?,
     };

@@ -70,7 +70,7 @@ fn run_keys() -> anyhow::Result<Keys> {
 
 async fn link() -> anyhow::Result<Link> {
     let endpoint = free_tcp_endpoint()?;
-    let router = zenoh::open(rpf_proto::session::router_config(&[endpoint.clone()], &[])?).await.map_err(|e| anyhow::anyhow!("{e}"))?;
+    let router = zenoh::open(rpf_proto::session::router_config(std::slice::from_ref(&endpoint), &[])?).await.map_err(|e| anyhow::anyhow!("{e}"))?;
     let client = rpf_proto::session::ZenohArgs::client_of(&endpoint);
     Ok(Link {
         _router: router,

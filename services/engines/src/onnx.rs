@@ -28,7 +28,7 @@ pub fn environment() -> Result<&'static ort::environment::Environment, EngineErr
     let path = dylib_path();
     let env = ENVIRONMENT.get_or_init(|| {
         if !path.exists() {
-            return Err(format!("file does not exist (run scripts/setup.sh, or set ORT_DYLIB_PATH)"));
+            return Err("file does not exist (run scripts/setup.sh, or set ORT_DYLIB_PATH)".to_string());
         }
         let env = ort::init_from(&path).map_err(|e| e.to_string())?.with_name("rpf").build().map_err(|e| e.to_string())?;
         tracing::info!(dylib = %path.display(), "ONNX Runtime loaded");
