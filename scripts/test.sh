@@ -6,5 +6,6 @@ root=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
 cd "$root"
 scripts/setup.sh
 # Multi-process tests spawn the service binaries, so they are built first.
-cargo build --release --workspace --bins
+# --all-targets builds the bins with the same feature set as the tests, so nothing builds twice.
+cargo build --release --workspace --all-targets
 cargo test --release --workspace "$@"

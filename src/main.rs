@@ -3,9 +3,11 @@
 mod bench;
 mod demo;
 mod doctor;
+mod eval;
 mod launch;
 mod monitor;
 mod router;
+mod track;
 
 use std::process::ExitCode;
 
@@ -36,6 +38,13 @@ enum Command {
         #[command(subcommand)]
         which: bench::BenchCommand,
     },
+    /// Run a tracker over a MOTChallenge detection file (offline; for evaluation and parity checks).
+    Track(track::TrackArgs),
+    /// Evaluations: `rpf eval mot` scores tracker output against ground truth.
+    Eval {
+        #[command(subcommand)]
+        which: eval::EvalCommand,
+    },
     /// Check that ONNX Runtime, libtorch, ffmpeg and the models are usable.
     Doctor(doctor::DoctorArgs),
 }
@@ -51,6 +60,8 @@ async fn main() -> ExitCode {
         Command::Monitor(a) => monitor::run(a).await,
         Command::Bench { which } => bench::run(which).await,
         Command::Doctor(a) => doctor::run(a),
+        Command::Track(a) => track::run(a),
+        Command::Eval { which } => eval::run(which),
     };
     match result {
         Ok(code) => code,

@@ -1,6 +1,7 @@
 //! `rpf bench …`: benchmarks that print a table, and with `--json` one JSON
 //! object as their last line. Figures are medians over repeats.
 
+mod tracker;
 mod transport;
 
 use std::process::ExitCode;
@@ -9,11 +10,14 @@ use std::process::ExitCode;
 pub enum BenchCommand {
     /// 768×576 frames through zenoh on loopback (router + publisher + subscriber), raw and JPEG.
     Transport(transport::TransportArgs),
+    /// µs per frame of ByteTrack, SORT and OC-SORT over a MOT detection file.
+    Tracker(tracker::TrackerBenchArgs),
 }
 
 pub async fn run(which: BenchCommand) -> anyhow::Result<ExitCode> {
     match which {
         BenchCommand::Transport(a) => transport::run(a).await,
+        BenchCommand::Tracker(a) => tracker::run(a),
     }
 }
 

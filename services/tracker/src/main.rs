@@ -1,9 +1,10 @@
 use std::process::ExitCode;
 
 use clap::Parser;
-use rpf_runtime::ServiceArgs;
+use rpf_runtime::{Service, ServiceArgs};
+use rpf_tracker::TrackerConfig;
 
-/// rpf tracker service.
+/// rpf tracker: ByteTrack / SORT / OC-SORT over the perception service's detections.
 #[derive(Parser)]
 #[command(name = "rpf-tracker", version)]
 struct Args {
@@ -11,12 +12,24 @@ struct Args {
     service: ServiceArgs,
 }
 
-fn main() -> ExitCode {
+#[tokio::main(flavor = "multi_thread", worker_threads = 2)]
+async fn main() -> ExitCode {
     let args = Args::parse();
-    // The config is still checked, so a broken file is reported now, not later.
-    if let Err(e) = rpf_runtime::load_section::<rpf_tracker::TrackerConfig>(args.service.config.as_deref(), "tracker") {
-        eprintln!("rpf-tracker: {e}");
-        return ExitCode::FAILURE;
+    rpf_runtime::init_tracing(&args.service.log);
+    match run(args).await {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("rpf-tracker: {e:#}");
+            ExitCode::FAILURE
+        }
     }
-    rpf_runtime::not_implemented("tracker", 4)
+}
+
+async fn run(args: Args) -> anyhow::Result<()> {
+    let config: TrackerConfig = rpf_runtime::load_section(args.service.config.as_deref(), "tracker")?;
+    rpf_tracker::MultiTracker::from_config(&config)?;
+    let service = Service::start("tracker", &args.service).await?;
+    let result = rpf_tracker::service::run(&service, &config).await;
+    service.close().await;
+    Ok(result?)
 }

@@ -1,0 +1,82 @@
+//! The tracker as a service: `Detections` in, `Tracks` out, one for one, with
+//! the frame's capture time carried through.
+
+use std::collections::HashMap;
+use std::time::Instant;
+
+use rpf_proto::pubsub::{Delivery, PubSubError, Publisher, Subscriber};
+use rpf_proto::topics::{DETECTIONS, TRACKS};
+use rpf_proto::{BBox, Detections, Track, Tracks};
+use rpf_runtime::Service;
+
+use crate::{Detection, MultiTracker, TrackedObject, TrackerConfig, TrackerError};
+
+/// Turns one frame's detections into tracker input.
+pub fn tracker_input(d: &Detections) -> Vec<Detection> {
+    d.persons
+        .iter()
+        .enumerate()
+        .map(|(i, p)| Detection {
+            tlwh: [p.bbox.x as f64, p.bbox.y as f64, p.bbox.w as f64, p.bbox.h as f64],
+            score: p.score as f64,
+            index: i,
+        })
+        .collect()
+}
+
+/// Frame-to-frame state of the service around the tracker.
+pub struct TrackerNode {
+    tracker: MultiTracker,
+    first_seen: HashMap<u64, u64>,
+}
+
+impl TrackerNode {
+    pub fn new(config: &TrackerConfig) -> Result<Self, TrackerError> {
+        Ok(TrackerNode { tracker: MultiTracker::from_config(config)?, first_seen: HashMap::new() })
+    }
+
+    /// Tracks of one frame, each with the detection (keypoints, parts, orientation) it matched.
+    pub fn process(&mut self, d: &Detections) -> Tracks {
+        let out: Vec<TrackedObject> = self.tracker.update(&tracker_input(d));
+        let tracks = out
+            .iter()
+            .map(|t| {
+                let first = *self.first_seen.entry(t.id).or_insert(d.frame_seq);
+                Track {
+                    id: t.id,
+                    bbox: BBox { x: t.tlwh[0] as f32, y: t.tlwh[1] as f32, w: t.tlwh[2] as f32, h: t.tlwh[3] as f32 },
+                    age: (d.frame_seq - first) as u32,
+                    detection: t.detection.and_then(|i| d.persons.get(i).cloned()).unwrap_or_default(),
+                }
+            })
+            .collect();
+        Tracks { frame_seq: d.frame_seq, image_width: d.image_width, image_height: d.image_height, tracks }
+    }
+}
+
+#[derive(Debug, thiserror::Error)]
+pub enum ServiceError {
+    #[error(transparent)]
+    Tracker(#[from] TrackerError),
+    #[error(transparent)]
+    PubSub(#[from] PubSubError),
+}
+
+/// Publishes `Tracks` for every `Detections` until shutdown.
+pub async fn run(service: &Service, config: &TrackerConfig) -> Result<(), ServiceError> {
+    let mut node = TrackerNode::new(config)?;
+    let sub = Subscriber::declare(&service.session, &service.keys, DETECTIONS, Delivery::All(32), &service.stats).await?;
+    let publ = Publisher::declare(&service.session, &service.keys, TRACKS, &service.stats).await?;
+    let mut shutdown = service.shutdown.clone();
+    tracing::info!(algorithm = %config.algorithm, preset = %config.preset, "tracker running");
+    loop {
+        let received = tokio::select! {
+            _ = shutdown.wait() => return Ok(()),
+            r = sub.recv() => r?,
+        };
+        let started = Instant::now();
+        let tracks = node.process(&received.msg);
+        publ.put_with_seq(&tracks, received.msg.frame_seq, received.header.capture_ns).await?;
+        service.stats.record_processing(started.elapsed());
+    }
+}
