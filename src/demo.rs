@@ -58,7 +58,8 @@ pub async fn run(args: DemoArgs, log: &str) -> anyhow::Result<ExitCode> {
     let (tx, rx) = mpsc::unbounded_channel();
     let printer = launch::print_events(rx);
     let stop = launch::stop_on_signal();
-    let pipeline = tokio::spawn(launch::run_plan(children, Some(args.router.clone()), stop, tx));
+    // The demo ends when the camera has played the video.
+    let pipeline = tokio::spawn(launch::run_plan(children, Some(args.router.clone()), stop, tx, Some("camera".into())));
 
     launch::wait_for_tcp(&args.router, Duration::from_secs(15)).await?;
     let session = rpf_proto::session::ZenohArgs::client_of(&args.router).open().await?;

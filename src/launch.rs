@@ -238,14 +238,23 @@ impl Report {
     }
 }
 
-/// Runs the plan until every service is done, or `stop` is set; then stops the router.
+/// Runs the plan until every service is done, `stop` is set, or the service
+/// named `lead` finishes (the demo ends with its camera); then stops the router.
 pub async fn run_plan(
     children: Vec<ChildSpec>,
     router_endpoint: Option<String>,
-    stop: watch::Receiver<bool>,
+    mut stop: watch::Receiver<bool>,
     events: mpsc::UnboundedSender<Event>,
+    lead: Option<String>,
 ) -> anyhow::Result<Report> {
     let (router_stop_tx, router_stop) = watch::channel(false);
+    let (all_stop_tx, all_stop) = watch::channel(false);
+    let all_stop_tx = std::sync::Arc::new(all_stop_tx);
+    let forward = all_stop_tx.clone();
+    tokio::spawn(async move {
+        stopped(&mut stop).await;
+        let _ = forward.send(true);
+    });
     let mut router = None;
     let mut services = Vec::new();
     for spec in children {
@@ -255,7 +264,19 @@ pub async fn run_plan(
             wait_for_tcp(&endpoint, Duration::from_secs(15)).await.context("the router did not come up")?;
         } else {
             let name = spec.name.clone();
-            services.push((name, tokio::spawn(supervise(spec, stop.clone(), events.clone()))));
+            let is_lead = lead.as_deref() == Some(name.as_str());
+            let stop_all = all_stop_tx.clone();
+            let run = supervise(spec, all_stop.clone(), events.clone());
+            services.push((
+                name,
+                tokio::spawn(async move {
+                    let outcome = run.await;
+                    if is_lead && outcome == Outcome::Finished {
+                        let _ = stop_all.send(true);
+                    }
+                    outcome
+                }),
+            ));
         }
     }
     let mut report = Report::default();
@@ -314,7 +335,7 @@ pub async fn run_cli(args: LaunchArgs, log: &str) -> anyhow::Result<ExitCode> {
     let (tx, rx) = mpsc::unbounded_channel();
     let printer = print_events(rx);
     let endpoint = (!args.no_router).then(|| args.router.clone());
-    let report = run_plan(children, endpoint, stop_on_signal(), tx).await?;
+    let report = run_plan(children, endpoint, stop_on_signal(), tx, None).await?;
     let _ = printer.await;
     let missing = report.missing();
     if !missing.is_empty() {
