@@ -2,6 +2,7 @@
 
 mod bench;
 mod demo;
+mod detect;
 mod doctor;
 mod eval;
 mod launch;
@@ -38,6 +39,8 @@ enum Command {
         #[command(subcommand)]
         which: bench::BenchCommand,
     },
+    /// Run the person detector over a video, MOT folder or image folder; write MOT detection lines.
+    Detect(detect::DetectArgs),
     /// Run a tracker over a MOTChallenge detection file (offline; for evaluation and parity checks).
     Track(track::TrackArgs),
     /// Evaluations: `rpf eval mot` scores tracker output against ground truth.
@@ -61,6 +64,7 @@ async fn main() -> ExitCode {
         Command::Bench { which } => bench::run(which).await,
         Command::Doctor(a) => doctor::run(a),
         Command::Track(a) => track::run(a),
+        Command::Detect(a) => detect::run(a),
         Command::Eval { which } => eval::run(which),
     };
     match result {

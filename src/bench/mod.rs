@@ -1,6 +1,7 @@
 //! `rpf bench …`: benchmarks that print a table, and with `--json` one JSON
 //! object as their last line. Figures are medians over repeats.
 
+mod perception;
 mod tracker;
 mod transport;
 
@@ -10,6 +11,8 @@ use std::process::ExitCode;
 pub enum BenchCommand {
     /// 768×576 frames through zenoh on loopback (router + publisher + subscriber), raw and JPEG.
     Transport(transport::TransportArgs),
+    /// ms per frame of person detection and per person of keypoints, at 640×360 and 768×576.
+    Perception(perception::PerceptionBenchArgs),
     /// µs per frame of ByteTrack, SORT and OC-SORT over a MOT detection file.
     Tracker(tracker::TrackerBenchArgs),
 }
@@ -18,6 +21,7 @@ pub async fn run(which: BenchCommand) -> anyhow::Result<ExitCode> {
     match which {
         BenchCommand::Transport(a) => transport::run(a).await,
         BenchCommand::Tracker(a) => tracker::run(a),
+        BenchCommand::Perception(a) => perception::run(a),
     }
 }
 

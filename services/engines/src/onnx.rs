@@ -45,6 +45,9 @@ pub fn init_onnx_runtime() -> Result<OnnxRuntimeInfo, EngineError> {
 }
 
 /// Opens a model with `intra_threads` threads, naming the file in every error.
+/// Intra-op threads do not spin between runs: rpf alternates several sessions
+/// in one process (detector, keypoints, ReID), and on a small robot computer a
+/// spinning pool of one session steals the cores the next session needs.
 pub fn load_session(path: &Path, intra_threads: usize) -> Result<ort::session::Session, EngineError> {
     let env = environment()?;
     let err = |reason: String| EngineError::Model { path: path.display().to_string(), reason };
@@ -52,6 +55,7 @@ pub fn load_session(path: &Path, intra_threads: usize) -> Result<ort::session::S
         return Err(err("file not found".into()));
     }
     let builder = ort::session::Session::builder(env).map_err(|e| err(e.to_string()))?;
-    let mut builder = builder.with_intra_threads(intra_threads).map_err(|e| err(e.to_string()))?;
+    let builder = builder.with_intra_threads(intra_threads).map_err(|e| err(e.to_string()))?;
+    let mut builder = builder.with_intra_op_spinning(false).map_err(|e| err(e.to_string()))?;
     builder.commit_from_file(path).map_err(|e| err(format!("not a loadable ONNX model: {e}")))
 }

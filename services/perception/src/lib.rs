@@ -1,10 +1,29 @@
-//! The perception service: YOLOX person detection and BlazePose keypoints →
-//! part visibility, part extents and orientation (issue #3).
+//! The perception service: everything the tracker and the ReID model need to
+//! know about each person in a frame.
 //!
-//! This crate holds the `[perception]` config now; the detector and keypoint
-//! logic lands with issue #3.
+//! - [`detector`]: YOLOX person detection (any YOLOX-format ONNX);
+//! - [`keypoints`]: BlazePose landmarks per person box;
+//! - [`parts`]: landmarks → part visibility, part extents and orientation;
+//! - [`image`]: frame decoding and OpenCV-compatible resampling;
+//! - [`service`]: `Frame` in, `Detections` out, over zenoh.
+
+pub mod detector;
+pub mod image;
+pub mod keypoints;
+pub mod parts;
+pub mod service;
+
+use std::path::Path;
 
 use serde::{Deserialize, Serialize};
+
+use rpf_engines::EngineError;
+use rpf_proto::{BBox, Detections, Keypoint, KeypointStatus, PersonDetection};
+
+pub use detector::{PersonBox, YoloxDetector};
+pub use image::RgbImage;
+pub use keypoints::{BlazePose, Landmark};
+pub use parts::{PartRules, PartsEstimate};
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
@@ -13,14 +32,20 @@ pub struct PerceptionConfig {
     pub detector_model: String,
     /// BlazePose landmark model.
     pub keypoint_model: String,
-    /// Boxes below this score are discarded (ByteTrack's second association uses those above).
+    /// Boxes below this score are discarded (down to 0.1 they feed ByteTrack's second association).
     pub score_floor: f32,
+    /// Boxes below this score are flagged `low_score`.
+    pub high_score: f32,
     /// NMS IoU among person boxes.
     pub nms_iou: f32,
     /// Keypoints are computed only for boxes at or above this score.
     pub keypoint_min_score: f32,
     /// Boxes shorter than this (pixels) get no keypoints.
     pub keypoint_min_height: f32,
+    /// Square keypoint crop = this × the box's longer side.
+    pub keypoint_margin: f32,
+    /// A landmark counts when its visibility is at least this.
+    pub min_visibility: f32,
     /// ONNX Runtime intra-op threads.
     pub intra_threads: usize,
 }
@@ -31,10 +56,75 @@ impl Default for PerceptionConfig {
             detector_model: "../shared/models/yolox_nano_416x416.onnx".into(),
             keypoint_model: "../shared/models/blazepose_landmark_lite.onnx".into(),
             score_floor: 0.1,
+            high_score: 0.5,
             nms_iou: 0.45,
             keypoint_min_score: 0.5,
             keypoint_min_height: 48.0,
+            keypoint_margin: 1.25,
+            min_visibility: 0.5,
             intra_threads: 2,
         }
     }
+}
+
+/// Detector, keypoints and part rules, loaded once.
+pub struct Perception {
+    pub detector: YoloxDetector,
+    pub keypoints: BlazePose,
+    pub rules: PartRules,
+    pub config: PerceptionConfig,
+}
+
+impl Perception {
+    pub fn load(config: &PerceptionConfig) -> Result<Perception, EngineError> {
+        let detector = YoloxDetector::load(
+            Path::new(&config.detector_model),
+            config.intra_threads,
+            config.score_floor,
+            config.nms_iou,
+        )?;
+        let mut keypoints = BlazePose::load(Path::new(&config.keypoint_model), config.intra_threads)?;
+        keypoints.margin = config.keypoint_margin;
+        let rules = PartRules { min_visibility: config.min_visibility, ..PartRules::default() };
+        Ok(Perception { detector, keypoints, rules, config: config.clone() })
+    }
+
+    /// Keypoints, parts and orientation of one person box.
+    pub fn describe(&mut self, img: &RgbImage, b: &PersonBox) -> Result<PersonDetection, EngineError> {
+        let mut p = PersonDetection {
+            bbox: BBox { x: b.x1, y: b.y1, w: b.x2 - b.x1, h: b.y2 - b.y1 },
+            score: b.score,
+            low_score: b.score < self.config.high_score,
+            ..Default::default()
+        };
+        p.parts.extents = parts_default_extents();
+        if b.score < self.config.keypoint_min_score {
+            p.keypoint_status = KeypointStatus::NotRequested;
+            return Ok(p);
+        }
+        if b.y2 - b.y1 < self.config.keypoint_min_height {
+            p.keypoint_status = KeypointStatus::TooSmall;
+            return Ok(p);
+        }
+        let (lm, _present) = self.keypoints.landmarks(img, b)?;
+        let est = self.rules.estimate(&lm, b, img);
+        p.keypoint_status = KeypointStatus::Computed;
+        p.keypoints = lm.iter().map(|l| Keypoint { x: l.x, y: l.y, confidence: l.visibility }).collect();
+        p.parts = est.parts;
+        p.orientation = est.orientation;
+        p.orientation_confidence = est.orientation_confidence;
+        Ok(p)
+    }
+
+    /// Everything about one frame.
+    pub fn process(&mut self, img: &RgbImage, frame_seq: u64) -> Result<Detections, EngineError> {
+        let boxes = self.detector.detect(img)?;
+        let persons = boxes.iter().map(|b| self.describe(img, b)).collect::<Result<Vec<_>, _>>()?;
+        Ok(Detections { frame_seq, image_width: img.width, image_height: img.height, persons })
+    }
+}
+
+/// Body-proportion extents for persons without keypoints.
+pub fn parts_default_extents() -> [rpf_proto::PartExtent; 4] {
+    [(0.0, 0.18), (0.18, 0.55), (0.5, 0.9), (0.85, 1.0)].map(|(top, bottom)| rpf_proto::PartExtent { top, bottom })
 }

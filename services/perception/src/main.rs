@@ -1,9 +1,10 @@
 use std::process::ExitCode;
 
 use clap::Parser;
-use rpf_runtime::ServiceArgs;
+use rpf_perception::{Perception, PerceptionConfig};
+use rpf_runtime::{Service, ServiceArgs};
 
-/// rpf perception service.
+/// rpf perception: YOLOX persons + BlazePose keypoints → parts and orientation.
 #[derive(Parser)]
 #[command(name = "rpf-perception", version)]
 struct Args {
@@ -11,12 +12,25 @@ struct Args {
     service: ServiceArgs,
 }
 
-fn main() -> ExitCode {
+#[tokio::main(flavor = "multi_thread", worker_threads = 2)]
+async fn main() -> ExitCode {
     let args = Args::parse();
-    // The config is still checked, so a broken file is reported now, not later.
-    if let Err(e) = rpf_runtime::load_section::<rpf_perception::PerceptionConfig>(args.service.config.as_deref(), "perception") {
-        eprintln!("rpf-perception: {e}");
-        return ExitCode::FAILURE;
+    rpf_runtime::init_tracing(&args.service.log);
+    match run(args).await {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("rpf-perception: {e:#}");
+            ExitCode::FAILURE
+        }
     }
-    rpf_runtime::not_implemented("perception", 3)
+}
+
+async fn run(args: Args) -> anyhow::Result<()> {
+    let config: PerceptionConfig = rpf_runtime::load_section(args.service.config.as_deref(), "perception")?;
+    // Models load before the service announces itself: a bad model fails at start.
+    let mut perception = Perception::load(&config)?;
+    let service = Service::start("perception", &args.service).await?;
+    let result = rpf_perception::service::run(&service, &mut perception).await;
+    service.close().await;
+    Ok(result?)
 }

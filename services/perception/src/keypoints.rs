@@ -1,0 +1,90 @@
+//! BlazePose landmarks (MediaPipe "lite" landmark model) on ONNX Runtime.
+//!
+//! The person box is padded to a square with a margin, sampled to 256×256 RGB
+//! in [0, 1], and the 33 body landmarks come back in crop pixels, mapped here to
+//! image pixels; visibility and presence are logits (sigmoid applied here).
+
+use std::path::Path;
+
+use rpf_engines::EngineError;
+
+use crate::detector::PersonBox;
+use crate::image::{sample_square, RgbImage};
+
+pub const LANDMARKS: usize = 33;
+const SIZE: usize = 256;
+
+/// One landmark in image pixels.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct Landmark {
+    pub x: f32,
+    pub y: f32,
+    /// Probability that the point is visible (not occluded, in frame).
+    pub visibility: f32,
+    /// Probability that the point is present in the crop.
+    pub presence: f32,
+}
+
+pub struct BlazePose {
+    session: ort::session::Session,
+    input_name: String,
+    /// Square side = margin × the box's longer side.
+    pub margin: f32,
+}
+
+fn sigmoid(x: f32) -> f32 {
+    1.0 / (1.0 + (-x).exp())
+}
+
+impl BlazePose {
+    pub fn load(path: &Path, intra_threads: usize) -> Result<Self, EngineError> {
+        let session = rpf_engines::onnx::load_session(path, intra_threads)?;
+        let input = session.inputs().first().ok_or_else(|| EngineError::Model {
+            path: path.display().to_string(),
+            reason: "the model has no input".into(),
+        })?;
+        let shape: Vec<i64> = input.dtype().tensor_shape().map(|s| s.to_vec()).unwrap_or_default();
+        if shape.len() != 4 || shape[1] != SIZE as i64 || shape[2] != SIZE as i64 || shape[3] != 3 {
+            return Err(EngineError::Model {
+                path: path.display().to_string(),
+                reason: format!("input {:?} has shape {shape:?}; the BlazePose landmark model takes [1, 256, 256, 3] (NHWC)", input.name()),
+            });
+        }
+        Ok(BlazePose { input_name: input.name().to_string(), session, margin: 1.25 })
+    }
+
+    /// The square crop `(x0, y0, side)` around a box.
+    pub fn crop_square(&self, b: &PersonBox) -> (f32, f32, f32) {
+        let (cx, cy) = ((b.x1 + b.x2) / 2.0, (b.y1 + b.y2) / 2.0);
+        let side = (b.x2 - b.x1).max(b.y2 - b.y1) * self.margin;
+        (cx - side / 2.0, cy - side / 2.0, side)
+    }
+
+    /// The 33 body landmarks of the person in `b`, and the pose-present probability.
+    pub fn landmarks(&mut self, img: &RgbImage, b: &PersonBox) -> Result<(Vec<Landmark>, f32), EngineError> {
+        let (x0, y0, side) = self.crop_square(b);
+        let mut input = vec![0.0f32; SIZE * SIZE * 3];
+        sample_square(img, x0 as f64, y0 as f64, side as f64, SIZE, |x, y, rgb| {
+            let i = (y * SIZE + x) * 3;
+            input[i] = rgb[0] / 255.0;
+            input[i + 1] = rgb[1] / 255.0;
+            input[i + 2] = rgb[2] / 255.0;
+        });
+        let err = |e: ort::Error| EngineError::Model { path: "blazepose".into(), reason: e.to_string() };
+        let tensor = ort::value::Tensor::from_array(([1usize, SIZE, SIZE, 3], input)).map_err(err)?;
+        let outputs = self.session.run(ort::inputs![self.input_name.as_str() => tensor]).map_err(err)?;
+        let (_, lm) = outputs[0].try_extract_tensor::<f32>().map_err(err)?;
+        let present = outputs.len().gt(&1).then(|| outputs[1].try_extract_tensor::<f32>().map(|(_, p)| p[0])).transpose().map_err(err)?;
+        if lm.len() < LANDMARKS * 5 {
+            return Err(EngineError::Model { path: "blazepose".into(), reason: format!("{} landmark values, expected ≥ {}", lm.len(), LANDMARKS * 5) });
+        }
+        let scale = side / SIZE as f32;
+        let points = (0..LANDMARKS)
+            .map(|k| {
+                let v = &lm[k * 5..k * 5 + 5];
+                Landmark { x: x0 + v[0] * scale, y: y0 + v[1] * scale, visibility: sigmoid(v[3]), presence: sigmoid(v[4]) }
+            })
+            .collect();
+        Ok((points, present.unwrap_or(1.0)))
+    }
+}

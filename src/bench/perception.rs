@@ -1,0 +1,90 @@
+//! Perception speed on real frames: the demo video (640×360) and PETS09 (768×576).
+
+use std::process::ExitCode;
+use std::time::Instant;
+
+use rpf_camera::CameraConfig;
+use rpf_perception::{Perception, PerceptionConfig};
+use rpf_proto::stats::percentile;
+
+#[derive(Debug, Clone, clap::Args)]
+pub struct PerceptionBenchArgs {
+    #[arg(long, default_value = "../shared/data/demo/zed_following.mp4")]
+    pub video: String,
+    #[arg(long, default_value = "../shared/data/pets09_s2l1")]
+    pub mot: String,
+    /// Frames per source.
+    #[arg(long, default_value_t = 60)]
+    pub frames: usize,
+    /// ONNX Runtime intra-op threads.
+    #[arg(long, default_value_t = 2)]
+    pub threads: usize,
+    #[arg(long)]
+    pub json: bool,
+}
+
+struct Row {
+    source: String,
+    size: (u32, u32),
+    detect: Vec<f64>,
+    keypoints: Vec<f64>,
+}
+
+fn measure(p: &mut Perception, source: &str, frames: usize) -> anyhow::Result<Row> {
+    let mut src = rpf_camera::open_configured_source(&CameraConfig { source: source.into(), ..CameraConfig::default() })?;
+    let size = (src.info().width, src.info().height);
+    let (mut detect, mut keypoints) = (Vec::new(), Vec::new());
+    // One warm-up frame, then the measured ones.
+    for i in 0..=frames {
+        let Some(px) = src.next_frame()? else { break };
+        let img = crate::detect::to_rgb(px)?;
+        let t = Instant::now();
+        let boxes = p.detector.detect(&img)?;
+        let d = t.elapsed().as_secs_f64() * 1e3;
+        let mut per_person = Vec::new();
+        for b in boxes.iter().filter(|b| b.score >= p.config.keypoint_min_score && b.y2 - b.y1 >= p.config.keypoint_min_height) {
+            let t = Instant::now();
+            p.keypoints.landmarks(&img, b)?;
+            per_person.push(t.elapsed().as_secs_f64() * 1e3);
+        }
+        if i > 0 {
+            detect.push(d);
+            keypoints.extend(per_person);
+        }
+    }
+    Ok(Row { source: source.into(), size, detect, keypoints })
+}
+
+pub fn run(args: PerceptionBenchArgs) -> anyhow::Result<ExitCode> {
+    let mut p = Perception::load(&PerceptionConfig { intra_threads: args.threads, ..PerceptionConfig::default() })?;
+    let rows = [measure(&mut p, &args.video, args.frames)?, measure(&mut p, &args.mot, args.frames)?];
+    println!("perception, {} intra-op threads, {} frames per source", args.threads, args.frames);
+    println!("{:<44} {:>9} {:>11} {:>11} {:>9} {:>13} {:>13}", "SOURCE", "SIZE", "DET p50 ms", "DET p99 ms", "PERSONS", "KP p50 ms/p", "KP p99 ms/p");
+    for r in &rows {
+        println!(
+            "{:<44} {:>9} {:>11.1} {:>11.1} {:>9} {:>13.1} {:>13.1}",
+            r.source,
+            format!("{}x{}", r.size.0, r.size.1),
+            percentile(r.detect.clone(), 50.0),
+            percentile(r.detect.clone(), 99.0),
+            r.keypoints.len(),
+            percentile(r.keypoints.clone(), 50.0),
+            percentile(r.keypoints.clone(), 99.0)
+        );
+    }
+    if args.json {
+        let all_kp: Vec<f64> = rows.iter().flat_map(|r| r.keypoints.clone()).collect();
+        let all_det: Vec<f64> = rows.iter().flat_map(|r| r.detect.clone()).collect();
+        let v = serde_json::json!({
+            "detect_ms_p50": percentile(all_det.clone(), 50.0),
+            "detect_ms_p99": percentile(all_det, 99.0),
+            "keypoints_ms_per_person_p50": percentile(all_kp.clone(), 50.0),
+            "keypoints_ms_per_person_p99": percentile(all_kp, 99.0),
+            "detect_ms_p50_640x360": percentile(rows[0].detect.clone(), 50.0),
+            "detect_ms_p50_768x576": percentile(rows[1].detect.clone(), 50.0),
+            "threads": args.threads,
+        });
+        println!("{v}");
+    }
+    Ok(ExitCode::SUCCESS)
+}
