@@ -8,4 +8,4 @@ scripts/setup.sh
 # Multi-process tests spawn the service binaries, so they are built first.
 # --all-targets builds the bins with the same feature set as the tests, so nothing builds twice.
 cargo build --release --workspace --all-targets
-cargo test --release --workspace "$@"
+cargo test --release --workspace --no-fail-fast "$@"
