@@ -1,7 +1,17 @@
-//! The reid service: part features, ridge part classifiers and the target
-//! lifecycle (issue #5).
+//! The reid service ("RPF-ReID"): which track, if any, is the target, every frame.
 //!
-//! This crate holds the `[reid]` config now; the logic lands with issue #5.
+//! - [`model`]: the feature extractor (OSNet x0_25, ResNet18), shared with the trainer;
+//! - [`part_features`]: part features from the feature map;
+//! - [`ridge`]: the per-part ridge classifier;
+//! - [`lifecycle`]: Algorithm 1's state machine.
+//!
+//! The service loop, the short-term memory and the trainer link land with the
+//! rest of issue #5.
+
+pub mod lifecycle;
+pub mod model;
+pub mod part_features;
+pub mod ridge;
 
 use serde::{Deserialize, Serialize};
 

@@ -1,0 +1,73 @@
+//! ResNet18 with torchvision's tensor names (`conv1`, `bn1`, `layer1.0.conv1`, …),
+//! cut after `layer4`: a [B, 512, 8, 4] feature map at 256×128 input.
+
+use tch::nn::{self, Module, ModuleT};
+use tch::Tensor;
+
+fn conv(p: nn::Path, cin: i64, cout: i64, k: i64, stride: i64, padding: i64) -> nn::Conv2D {
+    nn::conv2d(p, cin, cout, k, nn::ConvConfig { stride, padding, bias: false, ..Default::default() })
+}
+
+#[derive(Debug)]
+struct BasicBlock {
+    conv1: nn::Conv2D,
+    bn1: nn::BatchNorm,
+    conv2: nn::Conv2D,
+    bn2: nn::BatchNorm,
+    downsample: Option<(nn::Conv2D, nn::BatchNorm)>,
+}
+
+impl BasicBlock {
+    fn new(p: &nn::Path, cin: i64, cout: i64, stride: i64) -> Self {
+        BasicBlock {
+            conv1: conv(p / "conv1", cin, cout, 3, stride, 1),
+            bn1: nn::batch_norm2d(p / "bn1", cout, Default::default()),
+            conv2: conv(p / "conv2", cout, cout, 3, 1, 1),
+            bn2: nn::batch_norm2d(p / "bn2", cout, Default::default()),
+            downsample: (stride != 1 || cin != cout).then(|| {
+                let d = p / "downsample";
+                (conv(&d / 0, cin, cout, 1, stride, 0), nn::batch_norm2d(&d / 1, cout, Default::default()))
+            }),
+        }
+    }
+
+    fn forward_t(&self, x: &Tensor, train: bool) -> Tensor {
+        let y = self.bn1.forward_t(&self.conv1.forward(x), train).relu();
+        let y = self.bn2.forward_t(&self.conv2.forward(&y), train);
+        let identity = match &self.downsample {
+            Some((c, b)) => b.forward_t(&c.forward(x), train),
+            None => x.shallow_clone(),
+        };
+        (y + identity).relu()
+    }
+}
+
+#[derive(Debug)]
+pub struct ResNet18 {
+    conv1: nn::Conv2D,
+    bn1: nn::BatchNorm,
+    layers: Vec<Vec<BasicBlock>>,
+}
+
+impl ResNet18 {
+    pub fn new(p: &nn::Path) -> Self {
+        let mut layers = Vec::new();
+        let mut cin = 64;
+        for (i, (cout, stride)) in [(64, 1), (128, 2), (256, 2), (512, 2)].into_iter().enumerate() {
+            let lp = p / format!("layer{}", i + 1);
+            layers.push(vec![BasicBlock::new(&(&lp / 0), cin, cout, stride), BasicBlock::new(&(&lp / 1), cout, cout, 1)]);
+            cin = cout;
+        }
+        ResNet18 { conv1: conv(p / "conv1", 3, 64, 7, 2, 3), bn1: nn::batch_norm2d(p / "bn1", 64, Default::default()), layers }
+    }
+
+    pub fn featuremap(&self, x: &Tensor, train: bool) -> Tensor {
+        let mut y = self.bn1.forward_t(&self.conv1.forward(x), train).relu().max_pool2d([3, 3], [2, 2], [1, 1], [1, 1], false);
+        for layer in &self.layers {
+            for b in layer {
+                y = b.forward_t(&y, train);
+            }
+        }
+        y
+    }
+}

@@ -1,0 +1,165 @@
+//! The per-part target classifier: ridge regression in closed form,
+//! `W = (XᵀX + λI)⁻¹ Xᵀ y` (target 1, others 0), solved in its dual form
+//! `W = Xᵀ (XXᵀ + λI)⁻¹ y` when there are fewer samples K than feature
+//! dimensions C (the usual case: |S| = 64 samples, C = 128 or 512), so the
+//! system is K×K instead of C×C. Both forms give the same W.
+
+/// Solves `A x = b` for symmetric positive-definite `A` (n×n, row-major), in place of `b`.
+fn cholesky_solve(a: &mut [f64], b: &mut [f64], n: usize) -> Result<(), RidgeError> {
+    for j in 0..n {
+        let mut d = a[j * n + j];
+        for k in 0..j {
+            d -= a[j * n + k] * a[j * n + k];
+        }
+        if d <= 0.0 || !d.is_finite() {
+            return Err(RidgeError::NotPositiveDefinite);
+        }
+        let d = d.sqrt();
+        a[j * n + j] = d;
+        for i in j + 1..n {
+            let mut s = a[i * n + j];
+            for k in 0..j {
+                s -= a[i * n + k] * a[j * n + k];
+            }
+            a[i * n + j] = s / d;
+        }
+    }
+    for i in 0..n {
+        let mut s = b[i];
+        for k in 0..i {
+            s -= a[i * n + k] * b[k];
+        }
+        b[i] = s / a[i * n + i];
+    }
+    for i in (0..n).rev() {
+        let mut s = b[i];
+        for k in i + 1..n {
+            s -= a[k * n + i] * b[k];
+        }
+        b[i] = s / a[i * n + i];
+    }
+    Ok(())
+}
+
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum RidgeError {
+    #[error("no samples")]
+    Empty,
+    #[error("sample {index} has {got} dimensions, expected {expected}")]
+    Dimension { index: usize, got: usize, expected: usize },
+    #[error("the regularised system is not positive definite (λ must be > 0)")]
+    NotPositiveDefinite,
+}
+
+/// A fitted ridge regressor (no intercept, as the paper's Eq. 3 uses it).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Ridge {
+    pub weights: Vec<f64>,
+}
+
+impl Ridge {
+    /// Fits `samples` (K rows of C features) to `targets` with regulariser `lambda`.
+    pub fn fit(samples: &[&[f32]], targets: &[f64], lambda: f64) -> Result<Ridge, RidgeError> {
+        let k = samples.len();
+        if k == 0 || k != targets.len() {
+            return Err(RidgeError::Empty);
+        }
+        let c = samples[0].len();
+        if let Some((index, s)) = samples.iter().enumerate().find(|(_, s)| s.len() != c) {
+            return Err(RidgeError::Dimension { index, got: s.len(), expected: c });
+        }
+        let x = |i: usize, j: usize| samples[i][j] as f64;
+        if k < c {
+            // Dual: α = (XXᵀ + λI)⁻¹ y, W = Xᵀα.
+            let mut g = vec![0.0; k * k];
+            for i in 0..k {
+                for j in 0..=i {
+                    let v: f64 = (0..c).map(|d| x(i, d) * x(j, d)).sum::<f64>() + if i == j { lambda } else { 0.0 };
+                    g[i * k + j] = v;
+                    g[j * k + i] = v;
+                }
+            }
+            let mut alpha = targets.to_vec();
+            cholesky_solve(&mut g, &mut alpha, k)?;
+            let weights = (0..c).map(|d| (0..k).map(|i| x(i, d) * alpha[i]).sum()).collect();
+            Ok(Ridge { weights })
+        } else {
+            // Primal: (XᵀX + λI) W = Xᵀy.
+            let mut a = vec![0.0; c * c];
+            for p in 0..c {
+                for q in 0..=p {
+                    let v: f64 = (0..k).map(|i| x(i, p) * x(i, q)).sum::<f64>() + if p == q { lambda } else { 0.0 };
+                    a[p * c + q] = v;
+                    a[q * c + p] = v;
+                }
+            }
+            let mut w: Vec<f64> = (0..c).map(|p| (0..k).map(|i| x(i, p) * targets[i]).sum()).collect();
+            cholesky_solve(&mut a, &mut w, c)?;
+            Ok(Ridge { weights: w })
+        }
+    }
+
+    pub fn predict(&self, feature: &[f32]) -> f64 {
+        self.weights.iter().zip(feature).map(|(w, f)| w * *f as f64).sum()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn lcg(seed: &mut u64) -> f32 {
+        *seed = seed.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+        ((*seed >> 33) as f32 / (1u64 << 31) as f32) - 0.5
+    }
+
+    /// Normal equations solved by Gaussian elimination with partial pivoting, in f64:
+    /// an independent reference for the closed form.
+    fn reference(samples: &[Vec<f32>], y: &[f64], lambda: f64) -> Vec<f64> {
+        let c = samples[0].len();
+        let mut a = vec![vec![0.0; c + 1]; c];
+        for p in 0..c {
+            for q in 0..c {
+                a[p][q] = samples.iter().map(|s| s[p] as f64 * s[q] as f64).sum::<f64>() + if p == q { lambda } else { 0.0 };
+            }
+            a[p][c] = samples.iter().zip(y).map(|(s, t)| s[p] as f64 * t).sum();
+        }
+        for col in 0..c {
+            let piv = (col..c).max_by(|i, j| a[*i][col].abs().total_cmp(&a[*j][col].abs())).unwrap();
+            a.swap(col, piv);
+            for r in 0..c {
+                if r != col {
+                    let f = a[r][col] / a[col][col];
+                    for k in col..=c {
+                        a[r][k] -= f * a[col][k];
+                    }
+                }
+            }
+        }
+        (0..c).map(|i| a[i][c] / a[i][i]).collect()
+    }
+
+    #[test]
+    fn closed_form_matches_the_normal_equations_in_both_forms() {
+        let mut seed = 7u64;
+        for (k, c) in [(12usize, 40usize), (40, 12)] {
+            let samples: Vec<Vec<f32>> = (0..k).map(|_| (0..c).map(|_| lcg(&mut seed)).collect()).collect();
+            let y: Vec<f64> = (0..k).map(|i| (i % 2) as f64).collect();
+            let refs: Vec<&[f32]> = samples.iter().map(|s| s.as_slice()).collect();
+            let got = Ridge::fit(&refs, &y, 1.0).unwrap();
+            let want = reference(&samples, &y, 1.0);
+            let err = got.weights.iter().zip(&want).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
+            assert!(err < 1e-6, "K={k} C={c}: max |ΔW| = {err:e}");
+        }
+    }
+
+    #[test]
+    fn bad_input_is_an_error() {
+        assert_eq!(Ridge::fit(&[], &[], 1.0), Err(RidgeError::Empty));
+        let a = [1.0f32, 2.0];
+        let b = [1.0f32];
+        assert_eq!(Ridge::fit(&[&a, &b], &[1.0, 0.0], 1.0), Err(RidgeError::Dimension { index: 1, got: 1, expected: 2 }));
+        let zero = [0.0f32, 0.0];
+        assert_eq!(Ridge::fit(&[&zero], &[1.0], 0.0).unwrap_err(), RidgeError::NotPositiveDefinite);
+    }
+}

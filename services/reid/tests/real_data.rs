@@ -1,0 +1,156 @@
+//! The native libtorch OSNet against the reference ONNX exports, and ReID
+//! quality on the real PETS09 ground-truth crops.
+
+use std::path::{Path, PathBuf};
+
+use rpf_reid::model::{preprocess, Architecture, Extractor};
+use tch::{Device, Kind, Tensor};
+
+fn shared() -> PathBuf {
+    let p = std::env::var_os("RPF_SHARED")
+        .map(PathBuf::from)
+        .unwrap_or_else(|| Path::new(env!("CARGO_MANIFEST_DIR")).join("../../../shared"));
+    assert!(p.join("models").is_dir(), "shared models not found at {}", p.display());
+    p
+}
+
+/// Every crop under `reid_crops`, as (identity, 128×256 RGB).
+fn crops() -> Vec<(u32, Vec<u8>)> {
+    let dir = shared().join("data/pets09_s2l1/reid_crops");
+    let mut ids: Vec<_> = std::fs::read_dir(&dir).unwrap().flatten().map(|e| e.path()).collect();
+    ids.sort();
+    let mut out = Vec::new();
+    for id_dir in ids {
+        let id: u32 = id_dir.file_name().unwrap().to_str().unwrap().parse().unwrap();
+        let mut files: Vec<_> = std::fs::read_dir(&id_dir).unwrap().flatten().map(|e| e.path()).collect();
+        files.sort();
+        for f in files {
+            let img = image::open(&f).unwrap().resize_exact(128, 256, image::imageops::FilterType::Triangle).into_rgb8();
+            out.push((id, img.into_raw()));
+        }
+    }
+    out
+}
+
+fn extractor() -> Extractor {
+    let mut e = Extractor::new(Architecture::OsNetX0_25, Device::Cpu);
+    e.load(&shared().join("models/osnet_x0_25_market1501.safetensors")).unwrap();
+    e
+}
+
+fn ort_run(model: &str, input: &[f32], batch: usize) -> Vec<f32> {
+    let mut s = rpf_engines::onnx::load_session(&shared().join("models").join(model), 2).unwrap();
+    let t = ort::value::Tensor::from_array(([batch, 3, 256, 128], input.to_vec())).unwrap();
+    let out = s.run(ort::inputs!["images" => t]).unwrap();
+    out[0].try_extract_tensor::<f32>().unwrap().1.to_vec()
+}
+
+#[test]
+fn native_osnet_matches_the_onnx_reference_exports() {
+    let all = crops();
+    let batch: Vec<&[u8]> = all.iter().step_by(all.len() / 12).take(12).map(|(_, p)| p.as_slice()).collect();
+    let n = batch.len();
+    let x = preprocess::batch(&batch, 128, 256, Device::Cpu);
+    let input: Vec<f32> = Vec::<f32>::try_from(x.flatten(0, -1)).unwrap();
+    let e = extractor();
+    let (fmap, global) = tch::no_grad(|| {
+        let f = e.featuremap(&x, false);
+        let g = e.global(&f, false);
+        (f, g)
+    });
+    assert_eq!(fmap.size(), [n as i64, 128, 16, 8]);
+    let max_diff = |ours: &Tensor, theirs: Vec<f32>| -> f64 {
+        let t = Tensor::from_slice(&theirs).view(ours.size().as_slice());
+        (ours - t).abs().max().double_value(&[])
+    };
+    let d_fmap = max_diff(&fmap, ort_run("osnet_x0_25_market1501_featuremap.onnx", &input, n));
+    let d_global = max_diff(&global, ort_run("osnet_x0_25_market1501.onnx", &input, n));
+    println!("batch {n}: max |Δ| feature map {d_fmap:.2e}, 512-d feature {d_global:.2e}");
+    assert!(d_fmap <= 1e-4 && d_global <= 1e-4, "feature map {d_fmap:e}, global {d_global:e}");
+}
+
+/// Rank-1 and mAP of cosine retrieval: each crop queries all others, crops of
+/// the same identity within 10 frames excluded (near-duplicates).
+fn retrieval(ids: &[u32], frames: &[u32], feats: &Tensor) -> (f64, f64, f64, f64) {
+    let f = feats / feats.norm_scalaropt_dim(2, [1i64].as_slice(), true).clamp_min(1e-12);
+    let sim = f.matmul(&f.transpose(0, 1));
+    let sim: Vec<Vec<f32>> = Vec::<Vec<f32>>::try_from(sim).unwrap();
+    let (mut r1, mut ap_sum, mut nq) = (0.0, 0.0, 0.0);
+    let (mut same, mut ns, mut diff, mut nd) = (0.0, 0.0, 0.0, 0.0);
+    for q in 0..ids.len() {
+        let mut cand: Vec<(f32, bool)> = (0..ids.len())
+            .filter(|&g| g != q && !(ids[g] == ids[q] && frames[g].abs_diff(frames[q]) <= 10))
+            .map(|g| (sim[q][g], ids[g] == ids[q]))
+            .collect();
+        for (s, m) in &cand {
+            if *m { same += *s as f64; ns += 1.0 } else { diff += *s as f64; nd += 1.0 }
+        }
+        if !cand.iter().any(|c| c.1) {
+            continue;
+        }
+        cand.sort_by(|a, b| b.0.total_cmp(&a.0));
+        nq += 1.0;
+        r1 += f64::from(u8::from(cand[0].1));
+        let (mut hits, mut ap) = (0.0, 0.0);
+        for (rank, c) in cand.iter().enumerate() {
+            if c.1 {
+                hits += 1.0;
+                ap += hits / (rank + 1) as f64;
+            }
+        }
+        ap_sum += ap / hits;
+    }
+    (r1 / nq, ap_sum / nq, same / ns, diff / nd)
+}
+
+#[test]
+fn retrieval_on_pets09_crops_beats_its_floors() {
+    let dir = shared().join("data/pets09_s2l1/reid_crops");
+    let all = crops();
+    let mut frames = Vec::new();
+    let mut ids_dir: Vec<_> = std::fs::read_dir(&dir).unwrap().flatten().map(|e| e.path()).collect();
+    ids_dir.sort();
+    for d in ids_dir {
+        let mut fs: Vec<_> = std::fs::read_dir(&d).unwrap().flatten().map(|e| e.path()).collect();
+        fs.sort();
+        frames.extend(fs.iter().map(|f| f.file_stem().unwrap().to_str().unwrap().parse::<u32>().unwrap()));
+    }
+    let ids: Vec<u32> = all.iter().map(|(i, _)| *i).collect();
+    assert_eq!(ids.len(), 821);
+    let e = extractor();
+    let mut fmaps = Vec::new();
+    for chunk in all.chunks(64) {
+        let patches: Vec<&[u8]> = chunk.iter().map(|(_, p)| p.as_slice()).collect();
+        let x = preprocess::batch(&patches, 128, 256, Device::Cpu);
+        fmaps.push(tch::no_grad(|| e.featuremap(&x, false)));
+    }
+    let fmap = Tensor::cat(&fmaps, 0);
+    let global = tch::no_grad(|| e.global(&fmap, false));
+    let pooled = fmap.mean_dim([2i64, 3].as_slice(), false, Kind::Float);
+    // Fixed thirds of the map as head-torso / legs / feet parts, concatenated.
+    let h = fmap.size()[2];
+    let parts: Vec<Tensor> = [(0, h / 3), (h / 3, 2 * h / 3), (2 * h / 3, h)]
+        .iter()
+        .map(|(a, b)| {
+            let p = fmap.narrow(2, *a, b - a).mean_dim([2i64, 3].as_slice(), false, Kind::Float);
+            &p / p.norm_scalaropt_dim(2, [1i64].as_slice(), true).clamp_min(1e-12)
+        })
+        .collect();
+    let parts = Tensor::cat(&parts, 1);
+    for (name, feats, floor_r1, floor_map) in [
+        ("512-d embedding", &global, FLOOR_GLOBAL.0, FLOOR_GLOBAL.1),
+        ("pooled feature map", &pooled, FLOOR_POOLED.0, FLOOR_POOLED.1),
+        ("3 parts concatenated", &parts, FLOOR_PARTS.0, FLOOR_PARTS.1),
+    ] {
+        let (r1, map, same, diff) = retrieval(&ids, &frames, feats);
+        println!("{name:<22} rank-1 {r1:.3} mAP {map:.3}  mean cosine same-id {same:.3} other-id {diff:.3}");
+        assert!(r1 >= floor_r1 && map >= floor_map, "{name}: rank-1 {r1:.3} (floor {floor_r1}), mAP {map:.3} (floor {floor_map})");
+        assert!(same > diff);
+    }
+}
+
+// First honest measurement less 0.03, as (rank-1, mAP): measured 0.648/0.543,
+// 0.630/0.537 and 0.658/0.543 (pretrained Market-1501 OSNet x0_25).
+const FLOOR_GLOBAL: (f64, f64) = (0.618, 0.513);
+const FLOOR_POOLED: (f64, f64) = (0.600, 0.507);
+const FLOOR_PARTS: (f64, f64) = (0.628, 0.513);
