@@ -42,7 +42,7 @@ fn a_config_typo_names_file_section_and_key() {
 
 #[test]
 fn services_not_built_yet_say_so_and_exit_69() {
-    for s in ["reid", "trainer", "follower"] {
+    for s in ["trainer", "follower"] {
         let out = Command::new(bin(&format!("rpf-{s}"))).output().unwrap();
         assert_eq!(out.status.code(), Some(69), "rpf-{s}");
         assert!(String::from_utf8_lossy(&out.stderr).contains("not implemented yet"), "rpf-{s}");

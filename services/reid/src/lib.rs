@@ -3,15 +3,21 @@
 //! - [`model`]: the feature extractor (OSNet x0_25, ResNet18), shared with the trainer;
 //! - [`part_features`]: part features from the feature map;
 //! - [`ridge`]: the per-part ridge classifier;
-//! - [`lifecycle`]: Algorithm 1's state machine.
-//!
-//! The service loop, the short-term memory and the trainer link land with the
-//! rest of issue #5.
+//! - [`lifecycle`]: Algorithm 1's state machine; [`target_selection`]: the initial target;
+//! - [`short_term_memory`]: the samples the classifiers are fit on; [`classifier`]: Eq. 3;
+//! - [`target_reid`]: one frame, all of the above; [`patch`]: person patches;
+//! - [`service`]: frames and tracks in, `TargetState` and samples out, weights applied.
 
+pub mod classifier;
 pub mod lifecycle;
 pub mod model;
 pub mod part_features;
+pub mod patch;
 pub mod ridge;
+pub mod service;
+pub mod short_term_memory;
+pub mod target_reid;
+pub mod target_selection;
 
 use serde::{Deserialize, Serialize};
 

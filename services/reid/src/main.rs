@@ -1,22 +1,61 @@
 use std::process::ExitCode;
 
 use clap::Parser;
-use rpf_runtime::ServiceArgs;
+use rpf_proto::BBox;
+use rpf_reid::target_selection::InitialTarget;
+use rpf_reid::{target_reid::TargetReid, ReidConfig};
+use rpf_runtime::{Service, ServiceArgs};
 
-/// rpf reid service.
+/// rpf reid: which track is the target, every frame (OCLReID's RPF-ReID).
 #[derive(Parser)]
 #[command(name = "rpf-reid", version)]
 struct Args {
     #[command(flatten)]
     service: ServiceArgs,
+    /// Follow this track id.
+    #[arg(long, conflicts_with = "target_box")]
+    target_id: Option<u64>,
+    /// Follow the track best overlapping this box at this frame: FRAME_SEQ,X,Y,W,H.
+    #[arg(long, value_name = "SEQ,X,Y,W,H")]
+    target_box: Option<String>,
+    /// Otherwise: the person nearest the image centre once tracked this many frames.
+    #[arg(long, default_value_t = 5)]
+    min_age: u32,
 }
 
-fn main() -> ExitCode {
-    let args = Args::parse();
-    // The config is still checked, so a broken file is reported now, not later.
-    if let Err(e) = rpf_runtime::load_section::<rpf_reid::ReidConfig>(args.service.config.as_deref(), "reid") {
-        eprintln!("rpf-reid: {e}");
-        return ExitCode::FAILURE;
+fn initial_target(a: &Args) -> anyhow::Result<InitialTarget> {
+    if let Some(id) = a.target_id {
+        return Ok(InitialTarget::TrackId(id));
     }
-    rpf_runtime::not_implemented("reid", 5)
+    if let Some(b) = &a.target_box {
+        let v: Vec<f64> = b.split(',').map(|x| x.trim().parse()).collect::<Result<_, _>>()
+            .map_err(|_| anyhow::anyhow!("--target-box {b:?}: expected SEQ,X,Y,W,H"))?;
+        anyhow::ensure!(v.len() == 5, "--target-box {b:?}: expected SEQ,X,Y,W,H");
+        return Ok(InitialTarget::BoxAt { frame_seq: v[0] as u64, bbox: BBox { x: v[1] as f32, y: v[2] as f32, w: v[3] as f32, h: v[4] as f32 } });
+    }
+    Ok(InitialTarget::NearestCentre { min_age: a.min_age })
+}
+
+#[tokio::main(flavor = "multi_thread", worker_threads = 2)]
+async fn main() -> ExitCode {
+    let args = Args::parse();
+    rpf_runtime::init_tracing(&args.service.log);
+    match run(args).await {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("rpf-reid: {e:#}");
+            ExitCode::FAILURE
+        }
+    }
+}
+
+async fn run(args: Args) -> anyhow::Result<()> {
+    let config: ReidConfig = rpf_runtime::load_section(args.service.config.as_deref(), "reid")?;
+    let device = rpf_engines::select_device();
+    let mut reid = TargetReid::new(&config, initial_target(&args)?, device)?;
+    tracing::info!(backbone = %config.backbone, weights = %config.weights, ?device, "extractor loaded");
+    let service = Service::start("reid", &args.service).await?;
+    let result = rpf_reid::service::run(&service, &mut reid).await;
+    service.close().await;
+    Ok(result?)
 }

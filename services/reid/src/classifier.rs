@@ -1,0 +1,98 @@
+//! The target classifier: one ridge regressor per part (Eq. 3), fit on the
+//! short-term memory (target 1, others 0) for parts with at least
+//! `min_positive_samples` positive samples. A track's confidence is the mean
+//! score of its visible, fitted parts; 0.5 when it has none.
+
+use rpf_proto::SampleLabel;
+
+use crate::part_features::{PartFeatures, PARTS};
+use crate::ridge::Ridge;
+use crate::short_term_memory::ShortTermMemory;
+
+#[derive(Debug, Clone, Default)]
+pub struct PartClassifiers {
+    parts: Vec<Option<Ridge>>,
+}
+
+impl PartClassifiers {
+    /// Fits every part that has enough positives in `memory`.
+    pub fn fit(memory: &ShortTermMemory, lambda: f64, min_positive_samples: usize) -> PartClassifiers {
+        let parts = (0..PARTS)
+            .map(|p| {
+                let samples: Vec<(&[f32], f64)> = memory
+                    .iter()
+                    .filter(|s| s.features.visible[p])
+                    .map(|s| (s.features.features[p].as_slice(), if s.label == SampleLabel::Target { 1.0 } else { 0.0 }))
+                    .collect();
+                let positives = samples.iter().filter(|(_, y)| *y == 1.0).count();
+                if positives < min_positive_samples {
+                    return None;
+                }
+                let x: Vec<&[f32]> = samples.iter().map(|(f, _)| *f).collect();
+                let y: Vec<f64> = samples.iter().map(|(_, y)| *y).collect();
+                Ridge::fit(&x, &y, lambda).ok()
+            })
+            .collect();
+        PartClassifiers { parts }
+    }
+
+    pub fn fitted(&self) -> usize {
+        self.parts.iter().flatten().count()
+    }
+
+    /// Eq. 3: mean over the visible, fitted parts; 0.5 when there are none.
+    pub fn confidence(&self, f: &PartFeatures) -> f32 {
+        let scores: Vec<f64> = self
+            .parts
+            .iter()
+            .enumerate()
+            .filter(|(p, _)| f.visible[*p])
+            .filter_map(|(p, r)| r.as_ref().map(|r| r.predict(&f.features[p])))
+            .collect();
+        if scores.is_empty() {
+            0.5
+        } else {
+            (scores.iter().sum::<f64>() / scores.len() as f64) as f32
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::short_term_memory::MemorySample;
+    use rpf_proto::{BodyParts, Orientation};
+
+    fn features(dir: f32, visible: [bool; PARTS]) -> PartFeatures {
+        let v = vec![dir, 1.0 - dir.abs(), 0.0];
+        PartFeatures { features: vec![v; PARTS], visible }
+    }
+
+    fn sample(label: SampleLabel, f: PartFeatures) -> MemorySample {
+        MemorySample { patch: vec![], parts: BodyParts::default(), orientation: Orientation::Front, label, features: f, version: 0 }
+    }
+
+    #[test]
+    fn parts_need_five_positives_and_unfitted_tracks_score_one_half() {
+        let mut only_whole = [false; PARTS];
+        only_whole[4] = true;
+        let mut m = ShortTermMemory::new(64);
+        for _ in 0..4 {
+            m.push(sample(SampleLabel::Target, features(1.0, only_whole)));
+            m.push(sample(SampleLabel::Other, features(-1.0, only_whole)));
+        }
+        let c = PartClassifiers::fit(&m, 1.0, 5);
+        assert_eq!(c.fitted(), 0);
+        assert_eq!(c.confidence(&features(1.0, only_whole)), 0.5);
+        m.push(sample(SampleLabel::Target, features(1.0, only_whole)));
+        let c = PartClassifiers::fit(&m, 1.0, 5);
+        assert_eq!(c.fitted(), 1);
+        let target = c.confidence(&features(1.0, only_whole));
+        let other = c.confidence(&features(-1.0, only_whole));
+        assert!(target > 0.5 && other < 0.5, "{target} {other}");
+        // A track whose visible parts are all unfitted still scores 0.5.
+        let mut head_only = [false; PARTS];
+        head_only[0] = true;
+        assert_eq!(c.confidence(&features(1.0, head_only)), 0.5);
+    }
+}

@@ -1,0 +1,253 @@
+//! One frame of RPF-ReID: patches of every track → one batch through the
+//! extractor → part features → part classifiers → lifecycle; on learning frames
+//! the short-term memory and the classifiers are updated and the labelled
+//! samples returned for the trainer. Weights from the trainer are applied
+//! between frames.
+
+use std::path::Path;
+
+use rpf_proto::{LifecycleState, ModelWeights, Patch, SampleLabel, TargetState, Track, TrackScore, TrainingSample, TrainingSamples};
+use tch::{Device, Kind, Tensor};
+
+use crate::classifier::PartClassifiers;
+use crate::lifecycle::{Lifecycle, LifecycleParams};
+use crate::model::{preprocess, Architecture, Extractor, ModelError};
+use crate::part_features::{part_features, PartFeatures};
+use crate::patch::{crop_resize, RgbView};
+use crate::short_term_memory::{MemorySample, ShortTermMemory};
+use crate::target_selection::InitialTarget;
+use crate::ReidConfig;
+
+#[derive(Debug, thiserror::Error)]
+pub enum ReidError {
+    #[error(transparent)]
+    Model(#[from] ModelError),
+    #[error("weights version {version} rejected: {reason}")]
+    Weights { version: u64, reason: String },
+}
+
+/// What one frame produced.
+#[derive(Debug, Clone)]
+pub struct FrameResult {
+    pub state: TargetState,
+    /// Labelled samples for the trainer (learning frames only).
+    pub samples: Option<TrainingSamples>,
+}
+
+pub struct TargetReid {
+    config: ReidConfig,
+    extractor: Extractor,
+    weights_version: u64,
+    memory: ShortTermMemory,
+    classifiers: PartClassifiers,
+    lifecycle: Lifecycle,
+    initial: InitialTarget,
+    next_sample_id: u64,
+    /// Memory samples whose features predate the weights in use are being recomputed.
+    refreshing: bool,
+}
+
+/// Stale memory samples recomputed per frame after a weight update, so the
+/// frame path never waits for the whole memory.
+const REFRESH_PER_FRAME: usize = 8;
+
+impl TargetReid {
+    pub fn new(config: &ReidConfig, initial: InitialTarget, device: Device) -> Result<TargetReid, ReidError> {
+        let mut extractor = Extractor::new(Architecture::parse(&config.backbone)?, device);
+        extractor.load(Path::new(&config.weights))?;
+        Ok(TargetReid {
+            config: config.clone(),
+            extractor,
+            weights_version: 0,
+            memory: ShortTermMemory::new(config.short_term_size),
+            classifiers: PartClassifiers::default(),
+            lifecycle: Lifecycle::new(LifecycleParams {
+                delta_sw: config.delta_sw,
+                delta_reid: config.delta_reid,
+                zeta_reid: config.zeta_reid,
+                initial_training_frames: config.initial_training_frames,
+            }),
+            initial,
+            next_sample_id: 0,
+            refreshing: false,
+        })
+    }
+
+    pub fn weights_version(&self) -> u64 {
+        self.weights_version
+    }
+
+    pub fn state(&self) -> LifecycleState {
+        self.lifecycle.state()
+    }
+
+    fn patch_size(&self) -> (usize, usize) {
+        (self.config.patch_width as usize, self.config.patch_height as usize)
+    }
+
+    /// Part features of patches, in one batch.
+    fn features(&self, patches: &[&[u8]], tracks: &[(rpf_proto::BodyParts, rpf_proto::Orientation)]) -> Vec<PartFeatures> {
+        if patches.is_empty() {
+            return vec![];
+        }
+        let (w, h) = self.patch_size();
+        let x = preprocess::batch(patches, w, h, self.extractor.vs.device());
+        let fmap = tch::no_grad(|| self.extractor.featuremap(&x, false));
+        let parts: Vec<_> = tracks.iter().map(|(p, _)| *p).collect();
+        let orientations: Vec<_> = tracks.iter().map(|(_, o)| *o).collect();
+        part_features(&fmap, &parts, &orientations)
+    }
+
+    /// One frame: the frame's pixels and its tracks.
+    pub fn process(&mut self, frame_seq: u64, image: RgbView<'_>, tracks: &[Track]) -> FrameResult {
+        let (w, h) = self.patch_size();
+        let patches: Vec<Vec<u8>> = tracks.iter().map(|t| crop_resize(image, &t.bbox, w, h)).collect();
+        let refs: Vec<&[u8]> = patches.iter().map(|p| p.as_slice()).collect();
+        let meta: Vec<_> = tracks.iter().map(|t| (t.detection.parts, t.detection.orientation)).collect();
+        let feats = self.features(&refs, &meta);
+        let scores: Vec<(u64, f32)> = tracks.iter().zip(&feats).map(|(t, f)| (t.id, self.classifiers.confidence(f))).collect();
+
+        if self.lifecycle.state() == LifecycleState::Initial {
+            if let Some(id) = self.initial.choose(frame_seq, tracks, (image.width, image.height)) {
+                self.lifecycle.choose_target(id);
+            }
+        }
+        let decision = self.lifecycle.step(&scores);
+        let mut samples = None;
+        if decision.learn {
+            let target = decision.target_id;
+            let mut out = Vec::new();
+            for ((t, f), patch) in tracks.iter().zip(feats.iter()).zip(patches) {
+                let label = if Some(t.id) == target { SampleLabel::Target } else { SampleLabel::Other };
+                self.memory.push(MemorySample {
+                    patch: patch.clone(),
+                    parts: t.detection.parts,
+                    orientation: t.detection.orientation,
+                    label,
+                    features: f.clone(),
+                    version: self.weights_version,
+                });
+                out.push(TrainingSample {
+                    sample_id: self.next_sample_id,
+                    frame_seq,
+                    track_id: t.id,
+                    label,
+                    orientation: t.detection.orientation,
+                    parts: t.detection.parts,
+                    patch: Patch { width: w as u32, height: h as u32, rgb: patch },
+                });
+                self.next_sample_id += 1;
+            }
+            if !self.refreshing {
+                self.refit();
+            }
+            samples = Some(TrainingSamples { frame_seq, samples: out });
+        }
+        if self.refreshing {
+            self.refresh_some();
+        }
+        let target = decision.target_id.and_then(|id| tracks.iter().find(|t| t.id == id));
+        let state = TargetState {
+            frame_seq,
+            state: decision.state,
+            target_id: target.map(|t| t.id),
+            bbox: target.map(|t| t.bbox),
+            confidence: target.and_then(|t| scores.iter().find(|(id, _)| *id == t.id)).map_or(0.0, |(_, s)| *s),
+            image_width: image.width,
+            image_height: image.height,
+            scores: scores.iter().map(|(id, s)| TrackScore { track_id: *id, score: *s }).collect(),
+            weights_version: self.weights_version,
+        };
+        FrameResult { state, samples }
+    }
+
+    fn refit(&mut self) {
+        self.classifiers = PartClassifiers::fit(&self.memory, self.config.ridge_lambda, self.config.min_positive_samples);
+    }
+
+    /// Applies trainer weights: checks version, checksum, architecture, names and
+    /// shapes and copies them in; the memory's features are then recomputed over
+    /// the next frames before the classifiers are refit. On any error nothing changes.
+    pub fn apply_weights(&mut self, w: &ModelWeights) -> Result<(), ReidError> {
+        let reject = |reason: String| ReidError::Weights { version: w.version, reason };
+        if w.version <= self.weights_version {
+            return Err(reject(format!("not newer than the version in use ({})", self.weights_version)));
+        }
+        if w.architecture != self.extractor.architecture.name() {
+            return Err(reject(format!("architecture {:?}, this model is {:?}", w.architecture, self.extractor.architecture.name())));
+        }
+        w.verify().map_err(reject)?;
+        let vars = self.extractor.vs.variables();
+        let mut updates = Vec::new();
+        for t in &w.tensors {
+            let Some(var) = vars.get(&t.name) else { return Err(reject(format!("unknown tensor {}", t.name))) };
+            if var.size() != t.shape {
+                return Err(reject(format!("tensor {} has shape {:?}, the model's is {:?}", t.name, t.shape, var.size())));
+            }
+            let values: Vec<f32> = t.data.chunks_exact(4).map(|b| f32::from_le_bytes([b[0], b[1], b[2], b[3]])).collect();
+            updates.push((var, Tensor::from_slice(&values).view(t.shape.as_slice()).to_kind(Kind::Float)));
+        }
+        tch::no_grad(|| {
+            for (var, value) in &updates {
+                let mut var = var.shallow_clone();
+                var.copy_(&value.to_device(var.device()));
+            }
+        });
+        self.weights_version = w.version;
+        // The classifiers keep their fit until every memory sample has features
+        // from these weights (recomputed a few per frame): never a stale refit.
+        self.refreshing = true;
+        Ok(())
+    }
+
+    /// Recomputes up to `REFRESH_PER_FRAME` stale memory samples; refits when none is left.
+    fn refresh_some(&mut self) {
+        let version = self.weights_version;
+        let stale: Vec<(Vec<u8>, rpf_proto::BodyParts, rpf_proto::Orientation)> = self
+            .memory
+            .stale_mut(version)
+            .take(REFRESH_PER_FRAME)
+            .map(|s| (s.patch.clone(), s.parts, s.orientation))
+            .collect();
+        if stale.is_empty() {
+            self.refreshing = false;
+            self.refit();
+            return;
+        }
+        let refs: Vec<&[u8]> = stale.iter().map(|(p, _, _)| p.as_slice()).collect();
+        let meta: Vec<_> = stale.iter().map(|(_, p, o)| (*p, *o)).collect();
+        let feats = self.features(&refs, &meta);
+        for (s, f) in self.memory.stale_mut(version).zip(feats) {
+            s.features = f;
+            s.version = version;
+        }
+    }
+
+    /// Whether memory features are still being recomputed after a weight update.
+    pub fn refreshing(&self) -> bool {
+        self.refreshing
+    }
+
+    /// The trainable tensors from `stage` on, as the trainer would publish them.
+    pub fn export_weights(&self, from_stage: &str, version: u64) -> ModelWeights {
+        let vars = self.extractor.vs.variables();
+        let tensors = self
+            .extractor
+            .variables_from(from_stage)
+            .into_iter()
+            .map(|name| {
+                let t = vars[&name].to_kind(Kind::Float).to_device(Device::Cpu).contiguous();
+                let values: Vec<f32> = Vec::<f32>::try_from(t.flatten(0, -1)).expect("f32");
+                rpf_proto::NamedTensor {
+                    name,
+                    shape: t.size(),
+                    dtype: rpf_proto::TensorDtype::F32,
+                    data: values.iter().flat_map(|v| v.to_le_bytes()).collect(),
+                }
+            })
+            .collect();
+        let mut w = ModelWeights { version, architecture: self.extractor.architecture.name().into(), tensors, checksum: 0 };
+        w.checksum = w.compute_checksum();
+        w
+    }
+}

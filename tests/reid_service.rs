@@ -1,0 +1,109 @@
+//! The reid service over zenoh on real PETS09 frames: a `TargetState` for every
+//! frame, samples for the trainer while learning, and trainer weights swapped
+//! in between frames — the version changes, bad updates are refused, and no
+//! frame waits for a swap longer than a frame time.
+
+mod common;
+
+use std::collections::BTreeMap;
+use std::process::Command;
+use std::time::{Duration, Instant};
+
+use common::*;
+use rpf_proto::pubsub::{Delivery, Publisher, Subscriber};
+use rpf_proto::stats::StatsRegistry;
+use rpf_proto::topics::{FRAMES, SAMPLES, TARGET, TRACKS, WEIGHTS};
+use rpf_proto::{BBox, BodyParts, Frame, Keys, PartExtent, PersonDetection, PixelEncoding, Qos, Track, Tracks};
+
+fn full_body() -> BodyParts {
+    BodyParts { visible: [true; 4], extents: [(0.0, 0.18), (0.18, 0.55), (0.5, 0.9), (0.85, 1.0)].map(|(top, bottom)| PartExtent { top, bottom }) }
+}
+
+#[tokio::test(flavor = "multi_thread")]
+async fn weights_swap_between_frames_and_bad_ones_are_refused() {
+    let data = shared().join("data/pets09_s2l1");
+    let mut gt: BTreeMap<u64, Vec<Track>> = BTreeMap::new();
+    for l in std::fs::read_to_string(data.join("gt/gt.txt")).unwrap().lines() {
+        let f: Vec<f32> = l.split(',').map(|x| x.parse().unwrap()).collect();
+        if f[6] == 1.0 {
+            let b = BBox { x: f[2], y: f[3], w: f[4], h: f[5] };
+            let det = PersonDetection { bbox: b, score: 1.0, parts: full_body(), ..Default::default() };
+            gt.entry(f[0] as u64 - 1).or_default().push(Track { id: f[1] as u64, bbox: b, age: 10, detection: det });
+        }
+    }
+    let (_router, ep) = router();
+    let robot = robot("reid");
+    let keys = Keys::new(&robot).unwrap();
+    let session = client(&ep).await;
+    let stats = StatsRegistry::new("test", 3);
+    let targets = Subscriber::declare(&session, &keys, TARGET, Delivery::All(256), &stats).await.unwrap();
+    let samples = Subscriber::declare(&session, &keys, SAMPLES, Delivery::All(256), &stats).await.unwrap();
+    let target_id = gt[&0][0].id.to_string();
+    let _reid = Guard::spawn(
+        Command::new(bin("rpf-reid"))
+            .args(["--robot", &robot, "--connect", &ep, "--log", "warn", "--target-id", &target_id])
+            .current_dir(env!("CARGO_MANIFEST_DIR")),
+    );
+    let frames = Publisher::declare_with_qos(&session, &keys, FRAMES, Qos::Reliable, &stats).await.unwrap();
+    let tracks = Publisher::declare_with_qos(&session, &keys, TRACKS, Qos::Reliable, &stats).await.unwrap();
+    let weights = Publisher::declare(&session, &keys, WEIGHTS, &stats).await.unwrap();
+    assert!(tracks.wait_for_subscribers(Duration::from_secs(60)).await.unwrap(), "reid never subscribed");
+    tokio::time::sleep(Duration::from_millis(500)).await;
+
+    // Updates from an in-process copy of the model: valid, corrupted, wrong shape.
+    let config = rpf_reid::ReidConfig { weights: shared().join("models/osnet_x0_25_market1501.safetensors").display().to_string(), ..Default::default() };
+    let model = rpf_reid::target_reid::TargetReid::new(&config, rpf_reid::target_selection::InitialTarget::TrackId(0), tch::Device::Cpu).unwrap();
+    let good = model.export_weights("conv5", 1);
+    let mut corrupt = model.export_weights("conv5", 2);
+    corrupt.tensors[0].data[0] ^= 0x40;
+    let mut wrong_shape = model.export_weights("conv5", 3);
+    let conv = wrong_shape.tensors.iter_mut().find(|t| t.shape.len() == 4).expect("a conv weight");
+    conv.shape = vec![conv.shape.iter().product::<i64>()];
+    wrong_shape.checksum = wrong_shape.compute_checksum();
+
+    let n = 60u64;
+    let mut sent_at = BTreeMap::new();
+    let mut latency = BTreeMap::new();
+    let mut versions = BTreeMap::new();
+    for seq in 0..n {
+        match seq {
+            20 => weights.put(&good, rpf_proto::now_ns()).await.unwrap(),
+            35 => weights.put(&corrupt, rpf_proto::now_ns()).await.unwrap(),
+            45 => weights.put(&wrong_shape, rpf_proto::now_ns()).await.unwrap(),
+            _ => 0,
+        };
+        let jpeg = std::fs::read(data.join(format!("img1/{:06}.jpg", seq + 1))).unwrap();
+        let frame = Frame { seq, source_index: seq, source: "pets".into(), width: 768, height: 576, encoding: PixelEncoding::Jpeg, data: jpeg };
+        frames.put_with_seq(&frame, seq, rpf_proto::now_ns()).await.unwrap();
+        let t = Tracks { frame_seq: seq, image_width: 768, image_height: 576, tracks: gt.get(&seq).cloned().unwrap_or_default() };
+        sent_at.insert(seq, Instant::now());
+        tracks.put_with_seq(&t, seq, rpf_proto::now_ns()).await.unwrap();
+        // Collect what has come back, at the pace of a 5 fps camera.
+        let until = Instant::now() + Duration::from_millis(200);
+        while let Some(r) = targets.recv_timeout(until.saturating_duration_since(Instant::now())).await.unwrap() {
+            latency.insert(r.msg.frame_seq, sent_at[&r.msg.frame_seq].elapsed());
+            versions.insert(r.msg.frame_seq, r.msg.weights_version);
+        }
+    }
+    while let Some(r) = targets.recv_timeout(Duration::from_secs(5)).await.unwrap() {
+        latency.insert(r.msg.frame_seq, sent_at[&r.msg.frame_seq].elapsed());
+        versions.insert(r.msg.frame_seq, r.msg.weights_version);
+        if r.msg.frame_seq == n - 1 {
+            break;
+        }
+    }
+    assert_eq!(versions.len() as u64, n, "a TargetState for every frame: got {:?}", versions.keys().collect::<Vec<_>>());
+    assert_eq!(versions[&0], 0);
+    assert_eq!(versions[&(n - 1)], 1, "the valid update is in use, the bad ones refused: {versions:?}");
+    let before = latency.range(..20).map(|(_, d)| *d).max().unwrap();
+    let after = latency.range(20..).map(|(_, d)| *d).max().unwrap();
+    println!("max TargetState latency before the swap {before:?}, after {after:?}");
+    assert!(after <= before + Duration::from_millis(200), "a swap delayed a frame by more than a frame time: {before:?} → {after:?}");
+    let mut learnt = 0;
+    while let Some(s) = samples.recv_timeout(Duration::from_millis(200)).await.unwrap() {
+        assert!(s.msg.samples.iter().any(|x| x.label == rpf_proto::SampleLabel::Target));
+        assert!(s.msg.samples.iter().all(|x| x.patch.rgb.len() == 256 * 128 * 3));
+        learnt += 1;
+    }
+    assert!(learnt >= 10, "samples for the trainer on learning frames: {learnt}");
+}
