@@ -2,6 +2,7 @@
 //! object as their last line. Figures are medians over repeats.
 
 mod perception;
+mod reid;
 mod tracker;
 mod transport;
 
@@ -13,6 +14,8 @@ pub enum BenchCommand {
     Transport(transport::TransportArgs),
     /// ms per frame of person detection and per person of keypoints, at 640×360 and 768×576.
     Perception(perception::PerceptionBenchArgs),
+    /// ms of OSNet feature maps for 1/4/8 patches (libtorch fp32 and bf16, ONNX Runtime, PyTorch peer), ridge µs.
+    Reid(reid::ReidBenchArgs),
     /// µs per frame of ByteTrack, SORT and OC-SORT over a MOT detection file.
     Tracker(tracker::TrackerBenchArgs),
 }
@@ -22,6 +25,7 @@ pub async fn run(which: BenchCommand) -> anyhow::Result<ExitCode> {
         BenchCommand::Transport(a) => transport::run(a).await,
         BenchCommand::Tracker(a) => tracker::run(a),
         BenchCommand::Perception(a) => perception::run(a),
+        BenchCommand::Reid(a) => reid::run(a),
     }
 }
 

@@ -1,0 +1,150 @@
+//! ReID speed: feature maps of 1, 4 and 8 patches through the native libtorch
+//! OSNet (fp32, and bf16), through ONNX Runtime (the same network's reference
+//! export), and through PyTorch eager with torchreid's own definition as the
+//! peer; plus the ridge classifier's fit and predict.
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, ExitCode};
+use std::time::Instant;
+
+use anyhow::Context;
+use rpf_reid::model::{Architecture, Extractor};
+use rpf_reid::ridge::Ridge;
+
+use super::median;
+
+#[derive(Debug, Clone, clap::Args)]
+pub struct ReidBenchArgs {
+    #[arg(long, default_value = "../shared/models")]
+    pub models: PathBuf,
+    /// Threads for libtorch, ONNX Runtime and the PyTorch peer alike.
+    #[arg(long, default_value_t = 2)]
+    pub threads: usize,
+    #[arg(long, default_value_t = 20)]
+    pub repeats: usize,
+    /// Skip the PyTorch peer (it downloads torchreid 0.2.5's sdist from PyPI once).
+    #[arg(long)]
+    pub no_peer: bool,
+    #[arg(long)]
+    pub json: bool,
+}
+
+const BATCHES: [i64; 3] = [1, 4, 8];
+
+fn time_ms(repeats: usize, mut f: impl FnMut()) -> f64 {
+    f();
+    median((0..repeats).map(|_| {
+        let t = Instant::now();
+        f();
+        t.elapsed().as_secs_f64() * 1e3
+    }).collect())
+}
+
+/// torchreid's osnet.py from its PyPI sdist, downloaded into the cache once.
+fn peer_osnet() -> anyhow::Result<PathBuf> {
+    let dir = std::env::var_os("HOME").map(PathBuf::from).context("HOME")?.join(".cache/rpf/peer");
+    let file = dir.join("torchreid-0.2.5/torchreid/reid/models/osnet.py");
+    if file.is_file() {
+        return Ok(file);
+    }
+    std::fs::create_dir_all(&dir)?;
+    let python = Path::new(".rpf/venv/bin/python");
+    let ok = Command::new(python)
+        .args(["-m", "pip", "download", "-q", "--no-deps", "torchreid==0.2.5", "-d"])
+        .arg(&dir)
+        .status()
+        .context("running pip from .rpf/venv (scripts/setup.sh makes it)")?
+        .success();
+    anyhow::ensure!(ok, "pip could not download torchreid==0.2.5");
+    let ok = Command::new("tar").arg("xzf").arg(dir.join("torchreid-0.2.5.tar.gz")).arg("-C").arg(&dir).status()?.success();
+    anyhow::ensure!(ok && file.is_file(), "unpacking torchreid-0.2.5.tar.gz did not give {}", file.display());
+    Ok(file)
+}
+
+fn peer(threads: usize, repeats: usize) -> anyhow::Result<serde_json::Value> {
+    let osnet = peer_osnet()?;
+    let out = Command::new(".rpf/venv/bin/python")
+        .arg("scripts/peer/torch_osnet.py")
+        .arg("--osnet")
+        .arg(&osnet)
+        .args(["--threads", &threads.to_string(), "--repeats", &repeats.to_string()])
+        .output()
+        .context("running the PyTorch peer")?;
+    anyhow::ensure!(out.status.success(), "PyTorch peer failed: {}", String::from_utf8_lossy(&out.stderr));
+    Ok(serde_json::from_slice(&out.stdout)?)
+}
+
+pub fn run(args: ReidBenchArgs) -> anyhow::Result<ExitCode> {
+    tch::set_num_threads(args.threads as i32);
+    let mut e = Extractor::new(Architecture::OsNetX0_25, tch::Device::Cpu);
+    e.load(&args.models.join("osnet_x0_25_market1501.safetensors"))?;
+    let mut ort = rpf_engines::onnx::load_session(&args.models.join("osnet_x0_25_market1501_featuremap.onnx"), args.threads)?;
+    let mut rows = Vec::new();
+    for b in BATCHES {
+        let x = tch::Tensor::randn([b, 3, 256, 128], (tch::Kind::Float, tch::Device::Cpu));
+        let fp32 = time_ms(args.repeats, || {
+            let _ = tch::no_grad(|| e.featuremap(&x, false));
+        });
+        let input: Vec<f32> = Vec::<f32>::try_from(x.flatten(0, -1))?;
+        let onnx = time_ms(args.repeats, || {
+            let t = ort::value::Tensor::from_array(([b as usize, 3, 256, 128], input.clone())).expect("tensor");
+            ort.run(ort::inputs!["images" => t]).expect("ort run");
+        });
+        rows.push((b, fp32, onnx));
+    }
+    // bf16: the same weights cast, for CPUs with bf16 matrix units.
+    let mut e16 = Extractor::new(Architecture::OsNetX0_25, tch::Device::Cpu);
+    e16.load(&args.models.join("osnet_x0_25_market1501.safetensors"))?;
+    e16.vs.bfloat16();
+    let bf16: Vec<f64> = BATCHES
+        .iter()
+        .map(|b| {
+            let x = tch::Tensor::randn([*b, 3, 256, 128], (tch::Kind::BFloat16, tch::Device::Cpu));
+            time_ms(args.repeats, || {
+                let _ = tch::no_grad(|| e16.featuremap(&x, false));
+            })
+        })
+        .collect();
+    // Ridge: |S| = 64 samples of 128-d part features.
+    let mut seed = 1u64;
+    let mut next = || {
+        seed = seed.wrapping_mul(6364136223846793005).wrapping_add(1);
+        (seed >> 40) as f32 / (1u64 << 24) as f32
+    };
+    let samples: Vec<Vec<f32>> = (0..64).map(|_| (0..128).map(|_| next()).collect()).collect();
+    let refs: Vec<&[f32]> = samples.iter().map(|s| s.as_slice()).collect();
+    let y: Vec<f64> = (0..64).map(|i| (i % 2) as f64).collect();
+    let fit_us = time_ms(args.repeats, || {
+        std::hint::black_box(Ridge::fit(&refs, &y, 1.0).expect("fit"));
+    }) * 1e3;
+    let r = Ridge::fit(&refs, &y, 1.0)?;
+    let predict_us = time_ms(args.repeats, || {
+        for s in &refs {
+            std::hint::black_box(r.predict(s));
+        }
+    }) * 1e3 / refs.len() as f64;
+    let peer = if args.no_peer { None } else { Some(peer(args.threads, args.repeats)) };
+
+    println!("OSNet x0_25 feature maps at 256×128, {} threads, median of {} runs (ms per batch)", args.threads, args.repeats);
+    println!("{:<6} {:>12} {:>12} {:>12} {:>14}", "BATCH", "tch fp32", "tch bf16", "onnxruntime", "PyTorch eager");
+    let peer_ms = |b: i64| peer.as_ref().and_then(|p| p.as_ref().ok()).and_then(|v| v[format!("b{b}")].as_f64());
+    for (i, (b, fp32, onnx)) in rows.iter().enumerate() {
+        let p = peer_ms(*b).map_or("-".to_string(), |v| format!("{v:.1}"));
+        println!("{b:<6} {fp32:>12.1} {:>12.1} {onnx:>12.1} {p:>14}", bf16[i]);
+    }
+    if let Some(Err(e)) = &peer {
+        println!("PyTorch peer not measured: {e:#}");
+    }
+    println!("ridge fit (64 × 128) {fit_us:.0} µs, predict {predict_us:.2} µs per sample");
+    if args.json {
+        let v = serde_json::json!({
+            "extract_ms_b1": rows[0].1, "extract_ms_b4": rows[1].1, "extract_ms_b8": rows[2].1,
+            "extract_bf16_ms_b1": bf16[0], "extract_bf16_ms_b4": bf16[1], "extract_bf16_ms_b8": bf16[2],
+            "onnxruntime_ms_b1": rows[0].2, "onnxruntime_ms_b4": rows[1].2, "onnxruntime_ms_b8": rows[2].2,
+            "peer_torch_ms_b1": peer_ms(1), "peer_torch_ms_b4": peer_ms(4), "peer_torch_ms_b8": peer_ms(8),
+            "ridge_fit_us": fit_us, "ridge_predict_us": predict_us, "threads": args.threads,
+        });
+        println!("{v}");
+    }
+    Ok(ExitCode::SUCCESS)
+}
