@@ -79,7 +79,7 @@ mod tests {
         let mut m = ShortTermMemory::new(64);
         for _ in 0..4 {
             m.push(sample(SampleLabel::Target, features(1.0, only_whole)));
-            m.push(sample(SampleLabel::Other, features(-1.0, only_whole)));
+            m.push(sample(SampleLabel::Other, features(0.0, only_whole)));
         }
         let c = PartClassifiers::fit(&m, 1.0, 5);
         assert_eq!(c.fitted(), 0);
@@ -88,7 +88,7 @@ mod tests {
         let c = PartClassifiers::fit(&m, 1.0, 5);
         assert_eq!(c.fitted(), 1);
         let target = c.confidence(&features(1.0, only_whole));
-        let other = c.confidence(&features(-1.0, only_whole));
+        let other = c.confidence(&features(0.0, only_whole));
         assert!(target > 0.5 && other < 0.5, "{target} {other}");
         // A track whose visible parts are all unfitted still scores 0.5.
         let mut head_only = [false; PARTS];

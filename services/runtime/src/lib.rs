@@ -124,8 +124,12 @@ impl Service {
         })
     }
 
-    /// Withdraws the liveliness token and closes the session.
+    /// Withdraws the liveliness token and closes the session. Zenoh sends queued
+    /// messages in the background, so the session lingers briefly first: a
+    /// service that finishes (a camera at the end of its file) must not take its
+    /// last messages down with it.
     pub async fn close(self) {
+        tokio::time::sleep(std::time::Duration::from_millis(250)).await;
         let Service { name, session, _liveliness, _stats_queryable, .. } = self;
         drop(_stats_queryable);
         let _ = _liveliness.undeclare().await;
