@@ -82,6 +82,8 @@ pub struct TrackerConfig {
     pub preset: String,
     /// Frame rate the lost-track buffer of the `reference` preset is scaled by.
     pub fps: f64,
+    /// Per-threshold overrides of the preset.
+    pub bytetrack: ByteTrackOverrides,
     pub sort: SortParams,
     pub ocsort: OcSortParams,
 }
@@ -92,18 +94,68 @@ impl Default for TrackerConfig {
             algorithm: "bytetrack".into(),
             preset: "oclreid".into(),
             fps: 10.0,
+            bytetrack: ByteTrackOverrides::default(),
             sort: SortParams::default(),
             ocsort: OcSortParams::default(),
         }
     }
 }
 
+/// `[tracker.bytetrack]`: any ByteTrack threshold, overriding the preset's.
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct ByteTrackOverrides {
+    pub track_thresh: Option<f64>,
+    pub low_thresh: Option<f64>,
+    pub new_track_thresh: Option<f64>,
+    pub match_thresh: Option<f64>,
+    pub second_match_thresh: Option<f64>,
+    pub unconfirmed_match_thresh: Option<f64>,
+    pub max_time_lost: Option<u32>,
+    pub fuse_score: Option<bool>,
+}
+
 impl TrackerConfig {
     pub fn bytetrack_params(&self) -> Result<ByteTrackParams, TrackerError> {
-        match self.preset.as_str() {
-            "oclreid" => Ok(ByteTrackParams::oclreid()),
-            "reference" => Ok(ByteTrackParams::reference(self.fps)),
-            other => Err(TrackerError::Config(format!("preset {other:?}: expected oclreid or reference"))),
+        let mut p = match self.preset.as_str() {
+            "oclreid" => ByteTrackParams::oclreid(),
+            "reference" => ByteTrackParams::reference(self.fps),
+            other => return Err(TrackerError::Config(format!("preset {other:?}: expected oclreid or reference"))),
+        };
+        let o = self.bytetrack;
+        p.track_thresh = o.track_thresh.unwrap_or(p.track_thresh);
+        p.low_thresh = o.low_thresh.unwrap_or(p.low_thresh);
+        p.new_track_thresh = o.new_track_thresh.unwrap_or(p.new_track_thresh);
+        p.match_thresh = o.match_thresh.unwrap_or(p.match_thresh);
+        p.second_match_thresh = o.second_match_thresh.unwrap_or(p.second_match_thresh);
+        p.unconfirmed_match_thresh = o.unconfirmed_match_thresh.unwrap_or(p.unconfirmed_match_thresh);
+        p.max_time_lost = o.max_time_lost.unwrap_or(p.max_time_lost);
+        p.fuse_score = o.fuse_score.unwrap_or(p.fuse_score);
+        if p.low_thresh >= p.track_thresh {
+            return Err(TrackerError::Config(format!(
+                "low_thresh {} must be below track_thresh {}",
+                p.low_thresh, p.track_thresh
+            )));
         }
+        Ok(p)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn overrides_replace_only_the_named_thresholds() {
+        let mut c = TrackerConfig { preset: "reference".into(), fps: 7.0, ..Default::default() };
+        assert_eq!(c.bytetrack_params().unwrap(), ByteTrackParams::reference(7.0));
+        c.bytetrack.match_thresh = Some(0.7);
+        c.bytetrack.max_time_lost = Some(3);
+        let p = c.bytetrack_params().unwrap();
+        assert_eq!((p.match_thresh, p.max_time_lost, p.track_thresh), (0.7, 3, 0.5));
+        c.bytetrack.low_thresh = Some(0.6);
+        assert!(c.bytetrack_params().is_err());
+        c.preset = "nope".into();
+        assert!(c.bytetrack_params().unwrap_err().to_string().contains("nope"));
     }
 }
