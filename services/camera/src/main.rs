@@ -18,14 +18,7 @@ struct Args {
 async fn main() -> ExitCode {
     let args = Args::parse();
     rpf_runtime::init_tracing(&args.service.log);
-    match run(args).await {
-        Ok(()) => ExitCode::SUCCESS,
-        Err(e) => {
-            tracing::error!("{e:#}");
-            eprintln!("rpf-camera: {e:#}");
-            ExitCode::FAILURE
-        }
-    }
+    rpf_runtime::exit_code("rpf-camera", run(args).await)
 }
 
 async fn run(args: Args) -> anyhow::Result<()> {

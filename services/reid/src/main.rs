@@ -40,13 +40,7 @@ fn initial_target(a: &Args) -> anyhow::Result<InitialTarget> {
 async fn main() -> ExitCode {
     let args = Args::parse();
     rpf_runtime::init_tracing(&args.service.log);
-    match run(args).await {
-        Ok(()) => ExitCode::SUCCESS,
-        Err(e) => {
-            eprintln!("rpf-reid: {e:#}");
-            ExitCode::FAILURE
-        }
-    }
+    rpf_runtime::exit_code("rpf-reid", run(args).await)
 }
 
 async fn run(args: Args) -> anyhow::Result<()> {

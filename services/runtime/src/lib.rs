@@ -58,6 +58,19 @@ pub fn init_tracing(default_filter: &str) {
     let _ = tracing_subscriber::fmt().with_env_filter(filter).with_writer(std::io::stderr).try_init();
 }
 
+/// The end of every service binary's `main`: an error is logged, printed with
+/// the binary's name, and turned into a failing exit code.
+pub fn exit_code(binary: &str, result: anyhow::Result<()>) -> std::process::ExitCode {
+    match result {
+        Ok(()) => std::process::ExitCode::SUCCESS,
+        Err(e) => {
+            tracing::error!("{e:#}");
+            eprintln!("{binary}: {e:#}");
+            std::process::ExitCode::FAILURE
+        }
+    }
+}
+
 /// Prints why a service binary cannot run yet and returns the matching exit code.
 pub fn not_implemented(service: &str, issue: u32) -> std::process::ExitCode {
     eprintln!("rpf-{service}: not implemented yet (tracked in issue #{issue}); exiting without publishing anything");

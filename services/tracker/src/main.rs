@@ -16,13 +16,7 @@ struct Args {
 async fn main() -> ExitCode {
     let args = Args::parse();
     rpf_runtime::init_tracing(&args.service.log);
-    match run(args).await {
-        Ok(()) => ExitCode::SUCCESS,
-        Err(e) => {
-            eprintln!("rpf-tracker: {e:#}");
-            ExitCode::FAILURE
-        }
-    }
+    rpf_runtime::exit_code("rpf-tracker", run(args).await)
 }
 
 async fn run(args: Args) -> anyhow::Result<()> {

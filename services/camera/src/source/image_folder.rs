@@ -7,8 +7,30 @@ use super::{FrameSource, Pixels, SourceError, SourceInfo};
 
 pub struct ImageFolderSource {
     info: SourceInfo,
+    files: FileList,
+}
+
+/// Image files played in order: what the image-folder and MOT sources share.
+pub(crate) struct FileList {
     files: Vec<PathBuf>,
     next: usize,
+}
+
+impl FileList {
+    pub(crate) fn new(files: Vec<PathBuf>) -> Self {
+        FileList { files, next: 0 }
+    }
+
+    pub(crate) fn next_frame(&mut self) -> Result<Option<Pixels>, SourceError> {
+        let Some(path) = self.files.get(self.next) else { return Ok(None) };
+        let pixels = read_image(path, self.next as u64)?;
+        self.next += 1;
+        Ok(Some(pixels))
+    }
+
+    pub(crate) fn rewind(&mut self) {
+        self.next = 0;
+    }
 }
 
 fn is_image(p: &Path) -> bool {
@@ -57,8 +79,7 @@ impl ImageFolderSource {
                 frames: Some(files.len() as u64),
                 live: false,
             },
-            files,
-            next: 0,
+            files: FileList::new(files),
         })
     }
 }
@@ -69,14 +90,11 @@ impl FrameSource for ImageFolderSource {
     }
 
     fn next_frame(&mut self) -> Result<Option<Pixels>, SourceError> {
-        let Some(path) = self.files.get(self.next) else { return Ok(None) };
-        let pixels = read_image(path, self.next as u64)?;
-        self.next += 1;
-        Ok(Some(pixels))
+        self.files.next_frame()
     }
 
     fn rewind(&mut self) -> Result<(), SourceError> {
-        self.next = 0;
+        self.files.rewind();
         Ok(())
     }
 }

@@ -2,12 +2,11 @@
 
 use std::path::{Path, PathBuf};
 
-use super::{image_folder::read_image, FrameSource, Pixels, SourceError, SourceInfo};
+use super::{image_folder::FileList, FrameSource, Pixels, SourceError, SourceInfo};
 
 pub struct MotSource {
     info: SourceInfo,
-    files: Vec<PathBuf>,
-    next: usize,
+    files: FileList,
 }
 
 /// The `[Sequence]` keys rpf uses from `seqinfo.ini`.
@@ -69,8 +68,7 @@ impl MotSource {
                 frames: Some(seq.seq_length),
                 live: false,
             },
-            files,
-            next: 0,
+            files: FileList::new(files),
         })
     }
 }
@@ -81,14 +79,11 @@ impl FrameSource for MotSource {
     }
 
     fn next_frame(&mut self) -> Result<Option<Pixels>, SourceError> {
-        let Some(path) = self.files.get(self.next) else { return Ok(None) };
-        let pixels = read_image(path, self.next as u64)?;
-        self.next += 1;
-        Ok(Some(pixels))
+        self.files.next_frame()
     }
 
     fn rewind(&mut self) -> Result<(), SourceError> {
-        self.next = 0;
+        self.files.rewind();
         Ok(())
     }
 }
