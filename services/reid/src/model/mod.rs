@@ -116,3 +116,37 @@ impl Extractor {
         names
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn both_backbones_give_the_documented_feature_maps() {
+        let x = Tensor::randn([2, 3, 256, 128], (tch::Kind::Float, Device::Cpu));
+        let osnet = Extractor::new(Architecture::OsNetX0_25, Device::Cpu);
+        let f = tch::no_grad(|| osnet.featuremap(&x, false));
+        assert_eq!(f.size(), [2, 128, 16, 8]);
+        assert_eq!(tch::no_grad(|| osnet.global(&f, false)).size(), [2, 512]);
+        let resnet = Extractor::new(Architecture::ResNet18, Device::Cpu);
+        let f = tch::no_grad(|| resnet.featuremap(&x, false));
+        assert_eq!(f.size(), [2, 512, 8, 4]);
+        assert_eq!(resnet.channels(), 512);
+        // torchvision names, so user weights load by name.
+        let names = resnet.vs.variables();
+        for n in ["conv1.weight", "bn1.running_var", "layer2.0.downsample.0.weight", "layer4.1.bn2.weight"] {
+            assert!(names.contains_key(n), "{n}");
+        }
+        assert!(resnet.variables_from("layer3").iter().all(|n| n.starts_with("layer3") || n.starts_with("layer4")));
+        assert!(osnet.variables_from("conv3").iter().any(|n| n == "conv3.0.conv1.conv.weight"));
+        assert!(!osnet.variables_from("conv3").iter().any(|n| n.starts_with("conv2")));
+    }
+
+    #[test]
+    fn missing_weights_name_the_file() {
+        let mut e = Extractor::new(Architecture::OsNetX0_25, Device::Cpu);
+        let err = e.load(Path::new("/no/osnet.safetensors")).unwrap_err().to_string();
+        assert!(err.contains("/no/osnet.safetensors") && err.contains("not found"), "{err}");
+        assert!(Architecture::parse("vgg").unwrap_err().to_string().contains("vgg"));
+    }
+}
