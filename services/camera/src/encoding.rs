@@ -28,6 +28,23 @@ pub fn decode_jpeg(bytes: &[u8]) -> Result<(u32, u32, Vec<u8>), String> {
     Ok((img.width(), img.height(), img.into_raw()))
 }
 
+/// Packed RGB of a frame, checked against the size its header states: the one
+/// decoder every consumer of frames uses.
+pub fn frame_rgb(frame: &Frame) -> Result<Vec<u8>, String> {
+    let want = frame.width as usize * frame.height as usize * 3;
+    match frame.encoding {
+        PixelEncoding::Rgb8 if frame.data.len() == want => Ok(frame.data.clone()),
+        PixelEncoding::Rgb8 => Err(format!("RGB frame {}×{} has {} bytes, expected {want}", frame.width, frame.height, frame.data.len())),
+        PixelEncoding::Jpeg => {
+            let (w, h, rgb) = decode_jpeg(&frame.data).map_err(|e| format!("JPEG frame does not decode: {e}"))?;
+            if (w, h) != (frame.width, frame.height) {
+                return Err(format!("JPEG frame is {w}×{h} but its header says {}×{}", frame.width, frame.height));
+            }
+            Ok(rgb)
+        }
+    }
+}
+
 pub fn to_message(frame: SourceFrame, seq: u64, source: &str, config: &CameraConfig) -> Result<Frame, CameraError> {
     let err = |reason: String| CameraError::Encode { source_name: source.to_string(), index: frame.index, reason };
     let (width, height, encoding, data) = match (frame.pixels.clone(), config.encoding) {

@@ -1,6 +1,6 @@
 //! Image helpers: packed RGB buffers, decoding frames, OpenCV-compatible bilinear sampling.
 
-use rpf_proto::{Frame, PixelEncoding};
+use rpf_proto::Frame;
 
 /// A packed 8-bit RGB image.
 #[derive(Debug, Clone, PartialEq)]
@@ -12,30 +12,7 @@ pub struct RgbImage {
 
 impl RgbImage {
     pub fn from_frame(frame: &Frame) -> Result<RgbImage, String> {
-        match frame.encoding {
-            PixelEncoding::Rgb8 => {
-                let want = frame.width as usize * frame.height as usize * 3;
-                if frame.data.len() != want {
-                    return Err(format!("RGB frame {}×{} has {} bytes, expected {want}", frame.width, frame.height, frame.data.len()));
-                }
-                Ok(RgbImage { width: frame.width, height: frame.height, data: frame.data.clone() })
-            }
-            PixelEncoding::Jpeg => {
-                let img = image::load_from_memory_with_format(&frame.data, image::ImageFormat::Jpeg)
-                    .map_err(|e| format!("JPEG frame does not decode: {e}"))?
-                    .into_rgb8();
-                if (img.width(), img.height()) != (frame.width, frame.height) {
-                    return Err(format!(
-                        "JPEG frame is {}×{} but its header says {}×{}",
-                        img.width(),
-                        img.height(),
-                        frame.width,
-                        frame.height
-                    ));
-                }
-                Ok(RgbImage { width: img.width(), height: img.height(), data: img.into_raw() })
-            }
-        }
+        Ok(RgbImage { width: frame.width, height: frame.height, data: rpf_camera::encoding::frame_rgb(frame)? })
     }
 
     pub fn open(path: &std::path::Path) -> Result<RgbImage, String> {

@@ -9,7 +9,7 @@ use std::time::Instant;
 
 use rpf_proto::pubsub::{Delivery, PubSubError, Publisher, Subscriber};
 use rpf_proto::topics::{FRAMES, SAMPLES, TARGET, TRACKS, WEIGHTS};
-use rpf_proto::{Frame, PixelEncoding};
+use rpf_proto::Frame;
 use rpf_runtime::Service;
 
 use crate::patch::RgbView;
@@ -22,20 +22,6 @@ const FRAME_BUFFER: usize = 32;
 pub enum ServiceError {
     #[error(transparent)]
     PubSub(#[from] PubSubError),
-}
-
-fn rgb_of(frame: &Frame) -> Result<Vec<u8>, String> {
-    match frame.encoding {
-        PixelEncoding::Rgb8 if frame.data.len() == frame.width as usize * frame.height as usize * 3 => Ok(frame.data.clone()),
-        PixelEncoding::Rgb8 => Err(format!("RGB frame of {} bytes for {}×{}", frame.data.len(), frame.width, frame.height)),
-        PixelEncoding::Jpeg => {
-            let img = image::load_from_memory_with_format(&frame.data, image::ImageFormat::Jpeg).map_err(|e| e.to_string())?.into_rgb8();
-            if (img.width(), img.height()) != (frame.width, frame.height) {
-                return Err(format!("JPEG is {}×{}, header says {}×{}", img.width(), img.height(), frame.width, frame.height));
-            }
-            Ok(img.into_raw())
-        }
-    }
 }
 
 pub async fn run(service: &Service, reid: &mut TargetReid) -> Result<(), ServiceError> {
@@ -88,7 +74,7 @@ pub async fn run(service: &Service, reid: &mut TargetReid) -> Result<(), Service
                     continue;
                 };
                 buffer.retain(|s, _| *s > seq);
-                let rgb = match rgb_of(&frame) {
+                let rgb = match rpf_camera::encoding::frame_rgb(&frame) {
                     Ok(rgb) => rgb,
                     Err(reason) => {
                         frames.counters().count_decode_error();

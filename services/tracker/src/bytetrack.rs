@@ -178,6 +178,16 @@ impl ByteTrack {
         tr.detection = Some(det.index);
     }
 
+    /// A matched track: a tracked one is updated (`activated`), a lost one re-activated (`refound`).
+    fn take_match(&mut self, t: usize, det: &Detection, activated: &mut Vec<usize>, refound: &mut Vec<usize>) {
+        if self.tracks[t].state == State::Tracked {
+            activated.push(t);
+        } else {
+            refound.push(t);
+        }
+        self.update_track(t, det);
+    }
+
     /// One frame. Returns the confirmed tracks updated in this frame.
     pub fn update(&mut self, detections: &[Detection]) -> Vec<TrackedObject> {
         self.frame_id += 1;
@@ -208,13 +218,7 @@ impl ByteTrack {
         let mut activated = Vec::new();
         let mut refound = Vec::new();
         for &(ti, di) in &first.matches {
-            let t = pool[ti];
-            if self.tracks[t].state == State::Tracked {
-                activated.push(t);
-            } else {
-                refound.push(t);
-            }
-            self.update_track(t, high[di]);
+            self.take_match(pool[ti], high[di], &mut activated, &mut refound);
         }
 
         // Step 3: second association, low-score detections, still-tracked leftovers.
@@ -224,13 +228,7 @@ impl ByteTrack {
         let cost = self.cost(&r_tracked, &second_boxes, None);
         let second_round = assign_with_limit(&cost, r_tracked.len(), second.len(), p.second_match_thresh);
         for &(ti, di) in &second_round.matches {
-            let t = r_tracked[ti];
-            if self.tracks[t].state == State::Tracked {
-                activated.push(t);
-            } else {
-                refound.push(t);
-            }
-            self.update_track(t, second[di]);
+            self.take_match(r_tracked[ti], second[di], &mut activated, &mut refound);
         }
         let mut newly_lost = Vec::new();
         for &ti in &second_round.unmatched_rows {
