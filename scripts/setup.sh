@@ -10,7 +10,7 @@
 set -euo pipefail
 
 root=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
-cache=${RPF_CACHE:-$HOME/.cache/rpf}
+cache=${RPF_CACHE:-${HOME:-/root}/.cache/rpf}
 python=${RPF_PYTHON:-python3}
 mkdir -p "$cache" "$root/.rpf"
 
