@@ -32,8 +32,9 @@ pub fn to_rgb(p: Pixels) -> anyhow::Result<RgbImage> {
     Ok(match p {
         Pixels::Rgb { width, height, data } => RgbImage { width, height, data },
         Pixels::Jpeg { data, .. } => {
-            let img = image::load_from_memory(&data).context("decoding a JPEG frame")?.into_rgb8();
-            RgbImage { width: img.width(), height: img.height(), data: img.into_raw() }
+            let (width, height, data) =
+                rpf_camera::encoding::decode_jpeg(&data).map_err(|e| anyhow::anyhow!("decoding a JPEG frame: {e}"))?;
+            RgbImage { width, height, data }
         }
     })
 }

@@ -97,7 +97,7 @@ impl Perception {
             low_score: b.score < self.config.high_score,
             ..Default::default()
         };
-        p.parts.extents = parts_default_extents();
+        p.parts.extents = parts::default_extents();
         if b.score < self.config.keypoint_min_score {
             p.keypoint_status = KeypointStatus::NotRequested;
             return Ok(p);
@@ -122,9 +122,4 @@ impl Perception {
         let persons = boxes.iter().map(|b| self.describe(img, b)).collect::<Result<Vec<_>, _>>()?;
         Ok(Detections { frame_seq, image_width: img.width, image_height: img.height, persons })
     }
-}
-
-/// Body-proportion extents for persons without keypoints.
-pub fn parts_default_extents() -> [rpf_proto::PartExtent; 4] {
-    [(0.0, 0.18), (0.18, 0.55), (0.5, 0.9), (0.85, 1.0)].map(|(top, bottom)| rpf_proto::PartExtent { top, bottom })
 }

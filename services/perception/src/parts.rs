@@ -27,7 +27,7 @@
 //!   body height) and ankles (~93 %) must lie within that share for the legs
 //!   and feet to count as visible.
 
-use rpf_proto::{BodyPart, BodyParts, Orientation, PartExtent};
+use rpf_proto::{BodyParts, Orientation, PartExtent};
 
 use crate::detector::PersonBox;
 use crate::image::RgbImage;
@@ -167,7 +167,7 @@ pub fn face_skin(lm: &[Landmark], b: &PersonBox, img: &RgbImage) -> f32 {
     if n == 0 { 0.0 } else { skin as f32 / n as f32 }
 }
 
-/// Index of a part in [`BodyParts`] arrays.
-pub fn part_index(p: BodyPart) -> usize {
-    BodyPart::ALL.iter().position(|q| *q == p).expect("all parts listed")
+/// Body-proportion extents, for persons without keypoints.
+pub fn default_extents() -> [PartExtent; 4] {
+    PROPORTIONS.map(|(top, bottom)| PartExtent { top, bottom })
 }

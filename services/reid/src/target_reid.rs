@@ -223,11 +223,6 @@ impl TargetReid {
         }
     }
 
-    /// Whether memory features are still being recomputed after a weight update.
-    pub fn refreshing(&self) -> bool {
-        self.refreshing
-    }
-
     /// The trainable tensors from `stage` on, as the trainer would publish them.
     pub fn export_weights(&self, from_stage: &str, version: u64) -> ModelWeights {
         let vars = self.extractor.vs.variables();

@@ -136,9 +136,7 @@ impl XyahKalman {
         }
         // K = P Hᵀ S⁻¹  ⇔  Kᵀ = S⁻¹ (P Hᵀ)ᵀ = S⁻¹ P[0..4, :].
         let mut pht_t = [[0.0; 8]; 4];
-        for i in 0..4 {
-            pht_t[i] = cov[i];
-        }
+        pht_t.copy_from_slice(&cov[..4]);
         let kt = cholesky_solve(&s, &pht_t);
         let k = transpose(&kt); // 8×4
         let innov = [z[0] - mean[0], z[1] - mean[1], z[2] - mean[2], z[3] - mean[3]];
