@@ -52,7 +52,8 @@ pub async fn run(args: DemoArgs, log: &str) -> anyhow::Result<ExitCode> {
         config: args.config.clone(),
         router: args.router.clone(),
         no_router: false,
-        extra: vec![camera],
+        // A demo is a new following session: the trainer starts from the pretrained weights.
+        extra: vec![camera, "trainer=--fresh".into()],
     };
     let children = launch::plan(&launch_args, log)?;
     let (tx, rx) = mpsc::unbounded_channel();

@@ -42,10 +42,36 @@ fn a_config_typo_names_file_section_and_key() {
 
 #[test]
 fn services_not_built_yet_say_so_and_exit_69() {
-    for s in ["trainer", "follower"] {
+    for s in ["follower"] {
         let out = Command::new(bin(&format!("rpf-{s}"))).output().unwrap();
         assert_eq!(out.status.code(), Some(69), "rpf-{s}");
         assert!(String::from_utf8_lossy(&out.stderr).contains("not implemented yet"), "rpf-{s}");
         assert!(out.stdout.is_empty(), "rpf-{s} must publish or print nothing");
     }
+}
+
+#[test]
+fn a_trainer_with_an_unknown_memory_strategy_or_stage_says_which() {
+    let path = std::env::temp_dir().join(format!("rpf-trainer-bad-{}.toml", std::process::id()));
+    std::fs::write(&path, "[trainer]\ntrainable_from = \"conv9\"\n").unwrap();
+    let state = std::env::temp_dir().join(format!("rpf-trainer-bad-state-{}", std::process::id()));
+    let run = |extra: &[&str]| {
+        Command::new(bin("rpf-trainer"))
+            .args(["--connect", &free_endpoint(), "--state-dir"])
+            .arg(&state)
+            .args(extra)
+            .current_dir(env!("CARGO_MANIFEST_DIR"))
+            .output()
+            .unwrap()
+    };
+    let out = run(&["--memory", "fifo"]);
+    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("\"fifo\"") && err.contains("reservoir"), "{err}");
+    let out = run(&["--config", path.to_str().unwrap()]);
+    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("conv9") && err.contains("conv3"), "{err}");
+    std::fs::remove_file(&path).ok();
+    std::fs::remove_dir_all(&state).ok();
 }

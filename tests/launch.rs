@@ -101,10 +101,10 @@ fn the_demo_runs_what_exists_and_names_what_is_missing() {
     assert!(out.status.success(), "demo failed:\n{stdout}\n{stderr}");
     assert!(stdout.contains("demo: 30 frames of"), "{stdout}");
     let missing = stdout.lines().find(|l| l.contains("not implemented yet")).expect("the demo names missing services");
-    for s in ["trainer", "follower"] {
+    for s in ["follower"] {
         assert!(missing.contains(s), "{missing}");
     }
-    for s in ["camera", "perception", "tracker", "reid"] {
+    for s in ["camera", "perception", "tracker", "reid", "trainer"] {
         assert!(!missing.contains(s), "{missing}");
     }
 }

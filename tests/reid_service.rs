@@ -13,24 +13,11 @@ use common::*;
 use rpf_proto::pubsub::{Delivery, Publisher, Subscriber};
 use rpf_proto::stats::StatsRegistry;
 use rpf_proto::topics::{FRAMES, SAMPLES, TARGET, TRACKS, WEIGHTS};
-use rpf_proto::{BBox, BodyParts, Frame, Keys, PartExtent, PersonDetection, PixelEncoding, Qos, Track, Tracks};
-
-fn full_body() -> BodyParts {
-    BodyParts { visible: [true; 4], extents: [(0.0, 0.18), (0.18, 0.55), (0.5, 0.9), (0.85, 1.0)].map(|(top, bottom)| PartExtent { top, bottom }) }
-}
+use rpf_proto::{Keys, Qos, Tracks};
 
 #[tokio::test(flavor = "multi_thread")]
 async fn weights_swap_between_frames_and_bad_ones_are_refused() {
-    let data = shared().join("data/pets09_s2l1");
-    let mut gt: BTreeMap<u64, Vec<Track>> = BTreeMap::new();
-    for l in std::fs::read_to_string(data.join("gt/gt.txt")).unwrap().lines() {
-        let f: Vec<f32> = l.split(',').map(|x| x.parse().unwrap()).collect();
-        if f[6] == 1.0 {
-            let b = BBox { x: f[2], y: f[3], w: f[4], h: f[5] };
-            let det = PersonDetection { bbox: b, score: 1.0, parts: full_body(), ..Default::default() };
-            gt.entry(f[0] as u64 - 1).or_default().push(Track { id: f[1] as u64, bbox: b, age: 10, detection: det });
-        }
-    }
+    let gt = pets_gt_tracks();
     let (_router, ep) = router();
     let robot = robot("reid");
     let keys = Keys::new(&robot).unwrap();
@@ -72,9 +59,7 @@ async fn weights_swap_between_frames_and_bad_ones_are_refused() {
             45 => weights.put(&wrong_shape, rpf_proto::now_ns()).await.unwrap(),
             _ => 0,
         };
-        let jpeg = std::fs::read(data.join(format!("img1/{:06}.jpg", seq + 1))).unwrap();
-        let frame = Frame { seq, source_index: seq, source: "pets".into(), width: 768, height: 576, encoding: PixelEncoding::Jpeg, data: jpeg };
-        frames.put_with_seq(&frame, seq, rpf_proto::now_ns()).await.unwrap();
+        frames.put_with_seq(&pets_frame(seq), seq, rpf_proto::now_ns()).await.unwrap();
         let t = Tracks { frame_seq: seq, image_width: 768, image_height: 576, tracks: gt.get(&seq).cloned().unwrap_or_default() };
         sent_at.insert(seq, Instant::now());
         tracks.put_with_seq(&t, seq, rpf_proto::now_ns()).await.unwrap();

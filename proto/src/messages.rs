@@ -322,6 +322,11 @@ pub struct TrainerStatus {
     pub keyframe_acceptance: f32,
     /// "cpu" or "cuda:0".
     pub device: String,
+    /// xxh3-64 of the long-term memory's sample ids (sorted), so a monitor or
+    /// a test can tell that a restarted trainer recovered the same memory.
+    pub long_term_digest: u64,
+    /// What the trainer resumed from at start, e.g. "checkpoint 3 + journal (41 records)".
+    pub resumed_from: String,
 }
 
 // ---------------------------------------------------------------------------

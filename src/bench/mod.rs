@@ -4,6 +4,7 @@
 mod perception;
 mod reid;
 mod tracker;
+mod trainer;
 mod transport;
 
 use std::process::ExitCode;
@@ -18,6 +19,8 @@ pub enum BenchCommand {
     Reid(reid::ReidBenchArgs),
     /// µs per frame of ByteTrack, SORT and OC-SORT over a MOT detection file.
     Tracker(tracker::TrackerBenchArgs),
+    /// Training steps/s at batch 64 (rpf and the PyTorch peer), memory-update µs per sample.
+    Trainer(trainer::TrainerBenchArgs),
 }
 
 pub async fn run(which: BenchCommand) -> anyhow::Result<ExitCode> {
@@ -26,6 +29,7 @@ pub async fn run(which: BenchCommand) -> anyhow::Result<ExitCode> {
         BenchCommand::Tracker(a) => tracker::run(a),
         BenchCommand::Perception(a) => perception::run(a),
         BenchCommand::Reid(a) => reid::run(a),
+        BenchCommand::Trainer(a) => trainer::run(a),
     }
 }
 

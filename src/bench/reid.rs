@@ -41,7 +41,7 @@ fn time_ms(repeats: usize, mut f: impl FnMut()) -> f64 {
 }
 
 /// torchreid's osnet.py from its PyPI sdist, downloaded into the cache once.
-fn peer_osnet() -> anyhow::Result<PathBuf> {
+pub(crate) fn peer_osnet() -> anyhow::Result<PathBuf> {
     let dir = std::env::var_os("HOME").map(PathBuf::from).context("HOME")?.join(".cache/rpf/peer");
     let file = dir.join("torchreid-0.2.5/torchreid/reid/models/osnet.py");
     if file.is_file() {

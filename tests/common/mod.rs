@@ -92,3 +92,31 @@ pub fn camera(ep: &str, robot: &str, extra: &[&str]) -> Command {
     c.args(["--robot", robot, "--mode", "client", "--connect", ep, "--log", "warn"]).args(extra);
     c
 }
+
+/// Every part visible at the default body proportions.
+pub fn full_body() -> rpf_proto::BodyParts {
+    rpf_proto::BodyParts {
+        visible: [true; 4],
+        extents: [(0.0, 0.18), (0.18, 0.55), (0.5, 0.9), (0.85, 1.0)].map(|(top, bottom)| rpf_proto::PartExtent { top, bottom }),
+    }
+}
+
+/// PETS09 S2L1 ground truth (flag 1) as tracks per 0-based frame, so reid can run without perception and tracker.
+pub fn pets_gt_tracks() -> std::collections::BTreeMap<u64, Vec<rpf_proto::Track>> {
+    let mut gt: std::collections::BTreeMap<u64, Vec<rpf_proto::Track>> = Default::default();
+    for l in std::fs::read_to_string(shared().join("data/pets09_s2l1/gt/gt.txt")).unwrap().lines() {
+        let f: Vec<f32> = l.split(',').map(|x| x.parse().unwrap()).collect();
+        if f[6] == 1.0 {
+            let b = rpf_proto::BBox { x: f[2], y: f[3], w: f[4], h: f[5] };
+            let det = rpf_proto::PersonDetection { bbox: b, score: 1.0, parts: full_body(), ..Default::default() };
+            gt.entry(f[0] as u64 - 1).or_default().push(rpf_proto::Track { id: f[1] as u64, bbox: b, age: 10, detection: det });
+        }
+    }
+    gt
+}
+
+/// PETS09 frame `seq` (0-based) as a JPEG `Frame`.
+pub fn pets_frame(seq: u64) -> rpf_proto::Frame {
+    let jpeg = std::fs::read(shared().join(format!("data/pets09_s2l1/img1/{:06}.jpg", seq + 1))).unwrap();
+    rpf_proto::Frame { seq, source_index: seq, source: "pets".into(), width: 768, height: 576, encoding: rpf_proto::PixelEncoding::Jpeg, data: jpeg }
+}

@@ -26,31 +26,56 @@ pub fn rows_of(top: f32, bottom: f32, h: i64) -> (i64, i64) {
     (t, b)
 }
 
+/// Row weights `[B, PARTS, H]` (each part's rows averaged, whole body over all
+/// rows) and visibility `[B, PARTS]` (1.0 / 0.0) of a batch, on `device`.
+pub fn part_masks(parts: &[BodyParts], orientations: &[Orientation], h: i64, device: tch::Device) -> (Tensor, Tensor) {
+    let b = parts.len();
+    let mut weights = vec![0.0f32; b * PARTS * h as usize];
+    let mut visible = vec![0.0f32; b * PARTS];
+    for (i, (p, o)) in parts.iter().zip(orientations).enumerate() {
+        let half = if *o == Orientation::Back { 5 } else { 0 };
+        let mut put = |slot: usize, (t, bt): (i64, i64)| {
+            let base = (i * PARTS + slot) * h as usize;
+            for r in t..bt {
+                weights[base + r as usize] = 1.0 / (bt - t) as f32;
+            }
+            visible[i * PARTS + slot] = 1.0;
+        };
+        for k in 0..4 {
+            if p.visible[k] {
+                put(half + k, rows_of(p.extents[k].top, p.extents[k].bottom, h));
+            }
+        }
+        put(half + WHOLE, (0, h));
+    }
+    let w = Tensor::from_slice(&weights).view([b as i64, PARTS as i64, h]).to_device(device);
+    let v = Tensor::from_slice(&visible).view([b as i64, PARTS as i64]).to_device(device);
+    (w, v)
+}
+
+/// Part features `[B, PARTS, C]` of a feature map `[B, C, H, W]`: masked average
+/// over the part's rows (all columns), L2-normalised, zero where not visible.
+/// Differentiable, so the trainer's losses use exactly what the classifier sees.
+pub fn pooled_parts(fmap: &Tensor, row_weights: &Tensor, visible: &Tensor) -> Tensor {
+    let rows = fmap.mean_dim([3i64].as_slice(), false, fmap.kind()).transpose(1, 2); // [B, H, C]
+    let pooled = row_weights.to_kind(fmap.kind()).bmm(&rows); // [B, PARTS, C]
+    let norm = pooled.norm_scalaropt_dim(2, [2i64].as_slice(), true).clamp_min(1e-12);
+    pooled / norm * visible.to_kind(fmap.kind()).unsqueeze(-1)
+}
+
 /// Part features of every person of a batch from its feature map `[B, C, H, W]`.
 pub fn part_features(fmap: &Tensor, parts: &[BodyParts], orientations: &[Orientation]) -> Vec<PartFeatures> {
-    let (b, c, h, _w) = fmap.size4().expect("a 4-d feature map");
+    let (b, _c, h, _w) = fmap.size4().expect("a 4-d feature map");
     assert_eq!(b as usize, parts.len());
     let fmap = fmap.to_kind(Kind::Float).to_device(tch::Device::Cpu);
-    (0..b)
-        .map(|i| {
-            let f = fmap.get(i); // [C, H, W]
-            let half = if orientations[i as usize] == Orientation::Back { 5 } else { 0 };
-            let mut out = PartFeatures { features: vec![vec![0.0; c as usize]; PARTS], visible: [false; PARTS] };
-            let p = &parts[i as usize];
-            let mut put = |slot: usize, t: Tensor| {
-                let v = &t / t.norm().clamp_min(1e-12);
-                out.features[slot] = Vec::<f32>::try_from(v).expect("f32 vector");
-                out.visible[slot] = true;
-            };
-            for k in 0..4 {
-                if p.visible[k] {
-                    let (t, bt) = rows_of(p.extents[k].top, p.extents[k].bottom, h);
-                    put(half + k, f.narrow(1, t, bt - t).mean_dim([1i64, 2].as_slice(), false, Kind::Float));
-                }
-            }
-            put(half + WHOLE, f.mean_dim([1i64, 2].as_slice(), false, Kind::Float));
-            out
-        })
+    let (weights, visible) = part_masks(parts, orientations, h, tch::Device::Cpu);
+    let pooled = pooled_parts(&fmap, &weights, &visible);
+    let pooled: Vec<Vec<Vec<f32>>> = Vec::<Vec<Vec<f32>>>::try_from(pooled).expect("f32 part features");
+    let visible: Vec<Vec<f32>> = Vec::<Vec<f32>>::try_from(visible).expect("visibility");
+    pooled
+        .into_iter()
+        .zip(visible)
+        .map(|(features, v)| PartFeatures { features, visible: std::array::from_fn(|k| v[k] > 0.5) })
         .collect()
 }
 

@@ -46,6 +46,10 @@ pub async fn run(service: &Service, reid: &mut TargetReid) -> Result<(), Service
             }
             w = weights.recv() => {
                 let w = w?;
+                if w.msg.version == reid.weights_version() {
+                    // The latched topic repeats the newest version to late joiners.
+                    continue;
+                }
                 match reid.apply_weights(&w.msg) {
                     Ok(()) => tracing::info!(version = w.msg.version, "applied trainer weights"),
                     Err(e) => {

@@ -7,7 +7,7 @@
 use std::path::Path;
 
 use rpf_proto::{LifecycleState, ModelWeights, Patch, SampleLabel, TargetState, Track, TrackScore, TrainingSample, TrainingSamples};
-use tch::{Device, Kind, Tensor};
+use tch::Device;
 
 use crate::classifier::PartClassifiers;
 use crate::lifecycle::{Lifecycle, LifecycleParams};
@@ -173,26 +173,7 @@ impl TargetReid {
         if w.version <= self.weights_version {
             return Err(reject(format!("not newer than the version in use ({})", self.weights_version)));
         }
-        if w.architecture != self.extractor.architecture.name() {
-            return Err(reject(format!("architecture {:?}, this model is {:?}", w.architecture, self.extractor.architecture.name())));
-        }
-        w.verify().map_err(reject)?;
-        let vars = self.extractor.vs.variables();
-        let mut updates = Vec::new();
-        for t in &w.tensors {
-            let Some(var) = vars.get(&t.name) else { return Err(reject(format!("unknown tensor {}", t.name))) };
-            if var.size() != t.shape {
-                return Err(reject(format!("tensor {} has shape {:?}, the model's is {:?}", t.name, t.shape, var.size())));
-            }
-            let values: Vec<f32> = t.data.chunks_exact(4).map(|b| f32::from_le_bytes([b[0], b[1], b[2], b[3]])).collect();
-            updates.push((var, Tensor::from_slice(&values).view(t.shape.as_slice()).to_kind(Kind::Float)));
-        }
-        tch::no_grad(|| {
-            for (var, value) in &updates {
-                let mut var = var.shallow_clone();
-                var.copy_(&value.to_device(var.device()));
-            }
-        });
+        crate::model::weights::apply(&mut self.extractor, w).map_err(reject)?;
         self.weights_version = w.version;
         // The classifiers keep their fit until every memory sample has features
         // from these weights (recomputed a few per frame): never a stale refit.
@@ -225,24 +206,6 @@ impl TargetReid {
 
     /// The trainable tensors from `stage` on, as the trainer would publish them.
     pub fn export_weights(&self, from_stage: &str, version: u64) -> ModelWeights {
-        let vars = self.extractor.vs.variables();
-        let tensors = self
-            .extractor
-            .variables_from(from_stage)
-            .into_iter()
-            .map(|name| {
-                let t = vars[&name].to_kind(Kind::Float).to_device(Device::Cpu).contiguous();
-                let values: Vec<f32> = Vec::<f32>::try_from(t.flatten(0, -1)).expect("f32");
-                rpf_proto::NamedTensor {
-                    name,
-                    shape: t.size(),
-                    dtype: rpf_proto::TensorDtype::F32,
-                    data: values.iter().flat_map(|v| v.to_le_bytes()).collect(),
-                }
-            })
-            .collect();
-        let mut w = ModelWeights { version, architecture: self.extractor.architecture.name().into(), tensors, checksum: 0 };
-        w.checksum = w.compute_checksum();
-        w
+        crate::model::weights::export(&self.extractor, from_stage, version)
     }
 }

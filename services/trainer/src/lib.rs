@@ -1,7 +1,25 @@
-//! The trainer service: memory manager, keyframe selection, consolidation and
-//! online fine-tuning of the extractor (issue #6).
+//! The trainer service: online continual learning of the extractor (DESIGN.md
+//! §1 step 7), in a process of its own so it can sit on a GPU host.
 //!
-//! This crate holds the `[trainer]` config now; the logic lands with issue #6.
+//! - [`sample`]: samples as the trainer keeps them; [`memory_manager`]: S, L and batches;
+//! - [`keyframe_selection`]: which targets enter L (Eq. 5);
+//! - [`consolidation`]: L's strategies — [`consolidation::reservoir`], [`consolidation::mir`],
+//!   [`consolidation::bioslam`], [`consolidation::latest`], none;
+//! - [`losses`]: Eq. 1–2; [`sgd`]: the optimiser; [`online_trainer`]: a training step;
+//! - [`checkpoint`] and [`journal`]: state on disk, resume after a crash;
+//! - [`worker`]: the training thread; [`service`]: zenoh in and out.
+
+pub mod checkpoint;
+pub mod consolidation;
+pub mod journal;
+pub mod keyframe_selection;
+pub mod losses;
+pub mod memory_manager;
+pub mod online_trainer;
+pub mod sample;
+pub mod service;
+pub mod sgd;
+pub mod worker;
 
 use serde::{Deserialize, Serialize};
 
@@ -20,11 +38,13 @@ pub struct TrainerConfig {
     pub memory: String,
     /// SGD learning rate.
     pub learning_rate: f64,
+    /// SGD momentum (0: plain SGD).
+    pub momentum: f64,
     /// Label smoothing of the 2-class cross-entropy heads.
     pub label_smoothing: f64,
     /// Margin of the batch-hard triplet loss.
     pub triplet_margin: f64,
-    /// First trainable stage of the backbone ("from conv3 on").
+    /// First trainable backbone stage ("conv3" for OSNet, "layer3" for ResNet18).
     pub trainable_from: String,
     /// Publish weights at most this often.
     pub publish_interval_ms: u64,
@@ -34,6 +54,14 @@ pub struct TrainerConfig {
     pub journal_flush_ms: u64,
     /// CPU threads when no GPU is present.
     pub cpu_threads: usize,
+    /// Scheduling niceness of the whole process (0–19). Training uses what the
+    /// frame path leaves: on a robot computer shared with perception and reid,
+    /// 10 keeps the trainer from delaying frames; 0 on a dedicated GPU host.
+    pub nice: i32,
+    /// Checkpoints and journals.
+    pub state_dir: String,
+    /// Seed of the heads' initialisation, batch drawing and reservoir sampling.
+    pub seed: u64,
 }
 
 impl Default for TrainerConfig {
@@ -46,6 +74,7 @@ impl Default for TrainerConfig {
             delta_l: 0.02,
             memory: "reservoir".into(),
             learning_rate: 0.01,
+            momentum: 0.0,
             label_smoothing: 0.1,
             triplet_margin: 1.0,
             trainable_from: "conv3".into(),
@@ -53,6 +82,9 @@ impl Default for TrainerConfig {
             checkpoint_interval_s: 30,
             journal_flush_ms: 1000,
             cpu_threads: 2,
+            nice: 10,
+            state_dir: ".rpf/state/trainer".into(),
+            seed: 0,
         }
     }
 }

@@ -1,22 +1,97 @@
+use std::path::PathBuf;
 use std::process::ExitCode;
+use std::time::Duration;
 
+use anyhow::Context;
 use clap::Parser;
-use rpf_runtime::ServiceArgs;
+use rpf_reid::ReidConfig;
+use rpf_runtime::{Service, ServiceArgs};
+use rpf_trainer::checkpoint::StateStore;
+use rpf_trainer::online_trainer::OnlineTrainer;
+use rpf_trainer::worker::{Worker, WorkerConfig};
+use rpf_trainer::TrainerConfig;
 
-/// rpf trainer service.
+/// rpf trainer service: online continual learning of the ReID extractor.
 #[derive(Parser)]
 #[command(name = "rpf-trainer", version)]
 struct Args {
     #[command(flatten)]
     service: ServiceArgs,
+    /// Checkpoints and journal (overrides `[trainer] state_dir`).
+    #[arg(long)]
+    state_dir: Option<PathBuf>,
+    /// Consolidation strategy (overrides `[trainer] memory`).
+    #[arg(long)]
+    memory: Option<String>,
+    /// Start from the pretrained weights: delete the checkpoints and journals in the
+    /// state directory first (a new following session, a new target).
+    #[arg(long, conflicts_with = "inspect")]
+    fresh: bool,
+    /// Resume from the state directory, print what was recovered as JSON, and exit.
+    #[arg(long)]
+    inspect: bool,
 }
 
 fn main() -> ExitCode {
+    rpf_runtime::init_tracing("info");
     let args = Args::parse();
-    // The config is still checked, so a broken file is reported now, not later.
-    if let Err(e) = rpf_runtime::load_section::<rpf_trainer::TrainerConfig>(args.service.config.as_deref(), "trainer") {
-        eprintln!("rpf-trainer: {e}");
-        return ExitCode::FAILURE;
+    rpf_runtime::exit_code("rpf-trainer", run(args))
+}
+
+fn run(args: Args) -> anyhow::Result<()> {
+    let cfg = args.service.config.as_deref();
+    let mut config: TrainerConfig = rpf_runtime::load_section(cfg, "trainer")?;
+    let model: ReidConfig = rpf_runtime::load_section(cfg, "reid")?;
+    if let Some(m) = args.memory {
+        config.memory = m;
     }
-    rpf_runtime::not_implemented("trainer", 6)
+    // Before any thread exists, so libtorch's worker threads inherit it.
+    if config.nice != 0 {
+        // SAFETY: setpriority on the calling thread with plain integer arguments.
+        let rc = unsafe { libc::setpriority(libc::PRIO_PROCESS, 0, config.nice) };
+        if rc != 0 {
+            tracing::warn!(nice = config.nice, error = %std::io::Error::last_os_error(), "could not lower the trainer's priority");
+        }
+    }
+    let state_dir = args.state_dir.unwrap_or_else(|| PathBuf::from(&config.state_dir));
+    let device = rpf_engines::torch::select_device();
+    if device == tch::Device::Cpu {
+        tch::set_num_threads(config.cpu_threads as i32);
+    }
+    let mut trainer = OnlineTrainer::new(&config, &model, device)?;
+    if args.fresh {
+        StateStore::discard(&state_dir)?;
+    }
+    let mut store = StateStore::open(&state_dir)?;
+    let resume = if args.inspect { store.recover(&mut trainer) } else { store.resume(&mut trainer) }
+        .with_context(|| format!("resuming from {}", state_dir.display()))?;
+    tracing::info!(device = ?device, threads = tch::get_num_threads(), memory = %config.memory, state = %state_dir.display(),
+        resumed = %resume.describe(), version = trainer.version(), "trainer ready");
+    if args.inspect {
+        let v = serde_json::json!({
+            "resumed_from": resume.describe(), "checkpoint": resume.checkpoint, "journal_records": resume.journal_records,
+            "weights_version": trainer.version(), "steps": trainer.steps(), "long_term_ids": trainer.memory.long.ids(),
+            "long_term_digest": trainer.memory.long.digest(),
+        });
+        println!("{v}");
+        return Ok(());
+    }
+    let worker_config = WorkerConfig {
+        publish_interval: Duration::from_millis(config.publish_interval_ms),
+        checkpoint_interval: Duration::from_secs(config.checkpoint_interval_s),
+        journal_flush: Duration::from_millis(config.journal_flush_ms),
+        status_interval: Duration::from_secs(1),
+        queue: 64,
+    };
+    let mut worker = Worker::spawn(trainer, store, resume, worker_config);
+    let rt = tokio::runtime::Builder::new_multi_thread().worker_threads(1).enable_all().build()?;
+    rt.block_on(async {
+        let service = Service::start("trainer", &args.service).await?;
+        let result = rpf_trainer::service::run(&service, &mut worker).await;
+        service.close().await;
+        result?;
+        anyhow::Ok(())
+    })?;
+    worker.stop().context("saving the trainer state")?;
+    Ok(())
 }

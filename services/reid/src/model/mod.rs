@@ -4,11 +4,13 @@
 //! - [`osnet`]: OSNet (x0_25 by default), tensor names as torchreid's `osnet.py`,
 //!   so `osnet_x0_25_market1501.safetensors` loads by name;
 //! - [`resnet`]: ResNet18, tensor names as torchvision's, for users who bring weights;
-//! - [`preprocess`]: RGB patches → normalised NCHW tensors (ImageNet mean/std).
+//! - [`preprocess`]: RGB patches → normalised NCHW tensors (ImageNet mean/std);
+//! - [`weights`]: tensors as `ModelWeights` on the wire, checked before they are applied.
 
 pub mod osnet;
 pub mod preprocess;
 pub mod resnet;
+pub mod weights;
 
 use std::path::Path;
 
@@ -78,6 +80,21 @@ impl Extractor {
         self.vs.load(path).map_err(|e| err(e.to_string()))
     }
 
+    /// Stores every 4-d variable (the conv weights) channels-last (NHWC). On
+    /// CPU oneDNN runs OSNet's 1×1 and depth-wise convs faster in that layout
+    /// (training step at batch 64: ≈1.3×, see `rpf bench trainer`); the values
+    /// and their names are unchanged, so loading, export and apply work as before.
+    pub fn use_channels_last(&mut self) {
+        tch::no_grad(|| {
+            for (_, mut v) in self.vs.variables() {
+                if v.dim() == 4 {
+                    let nhwc = channels_last(&v.detach());
+                    v.set_data(&nhwc);
+                }
+            }
+        });
+    }
+
     /// Channels of the feature map.
     pub fn channels(&self) -> i64 {
         match &self.net {
@@ -88,9 +105,28 @@ impl Extractor {
 
     /// Feature map `[B, C, H, W]` of normalised images `[B, 3, 256, 128]`.
     pub fn featuremap(&self, x: &Tensor, train: bool) -> Tensor {
+        self.forward_stages(x, 0, self.stages().len(), train)
+    }
+
+    /// The backbone's stages in forward order (OSNet: conv1…conv5; ResNet18: conv1, layer1…layer4).
+    pub fn stages(&self) -> &'static [&'static str] {
         match &self.net {
-            Net::OsNet(n) => n.featuremap(x, train),
-            Net::ResNet(n) => n.featuremap(x, train),
+            Net::OsNet(_) => &osnet::OsNet::STAGES,
+            Net::ResNet(_) => &resnet::ResNet18::STAGES,
+        }
+    }
+
+    /// Index of a stage by name, e.g. "conv3".
+    pub fn stage_index(&self, name: &str) -> Option<usize> {
+        self.stages().iter().position(|s| *s == name)
+    }
+
+    /// Runs stages `from..to`: the trainer computes the frozen stages once per
+    /// sample and only the trainable ones per step.
+    pub fn forward_stages(&self, x: &Tensor, from: usize, to: usize, train: bool) -> Tensor {
+        match &self.net {
+            Net::OsNet(n) => n.forward_stages(x, from, to, train),
+            Net::ResNet(n) => n.forward_stages(x, from, to, train),
         }
     }
 
@@ -102,19 +138,34 @@ impl Extractor {
         }
     }
 
-    /// Names of the variables from stage `from` on (e.g. "conv3" for OSNet, "layer3" for ResNet18).
+    /// Size of [`Extractor::global`]'s embedding.
+    pub fn global_dim(&self) -> i64 {
+        match &self.net {
+            Net::OsNet(_) => 512,
+            Net::ResNet(_) => 512,
+        }
+    }
+
+    /// Names of the variables from stage `from` on (e.g. "conv3" for OSNet, "layer3"
+    /// for ResNet18), including OSNet's embedding head `fc`; empty for an unknown stage.
     pub fn variables_from(&self, from: &str) -> Vec<String> {
-        let order: &[&str] = match self.architecture {
-            Architecture::OsNetX0_25 => &["conv1", "conv2", "conv3", "conv4", "conv5", "fc"],
-            Architecture::ResNet18 => &["conv1", "bn1", "layer1", "layer2", "layer3", "layer4"],
-        };
-        let Some(start) = order.iter().position(|s| *s == from) else { return vec![] };
-        let stages = &order[start..];
+        let Some(start) = self.stage_index(from) else { return vec![] };
+        let mut prefixes: Vec<&str> = self.stages()[start..].to_vec();
+        match self.architecture {
+            Architecture::OsNetX0_25 => prefixes.push("fc"),
+            Architecture::ResNet18 if start == 0 => prefixes.push("bn1"),
+            Architecture::ResNet18 => {}
+        }
         let mut names: Vec<String> =
-            self.vs.variables().into_keys().filter(|n| stages.iter().any(|s| n.split('.').next() == Some(s))).collect();
+            self.vs.variables().into_keys().filter(|n| n.split('.').next().is_some_and(|p| prefixes.contains(&p))).collect();
         names.sort();
         names
     }
+}
+
+/// The same `[N, C, H, W]` tensor with channels-last strides.
+pub fn channels_last(x: &Tensor) -> Tensor {
+    x.permute([0, 2, 3, 1]).contiguous().permute([0, 3, 1, 2])
 }
 
 #[cfg(test)]
@@ -140,6 +191,20 @@ mod tests {
         assert!(resnet.variables_from("layer3").iter().all(|n| n.starts_with("layer3") || n.starts_with("layer4")));
         assert!(osnet.variables_from("conv3").iter().any(|n| n == "conv3.0.conv1.conv.weight"));
         assert!(!osnet.variables_from("conv3").iter().any(|n| n.starts_with("conv2")));
+    }
+
+    #[test]
+    fn channels_last_changes_the_layout_not_the_result() {
+        tch::manual_seed(3);
+        let x = Tensor::randn([2, 3, 256, 128], (tch::Kind::Float, Device::Cpu));
+        let mut e = Extractor::new(Architecture::OsNetX0_25, Device::Cpu);
+        let before = tch::no_grad(|| e.featuremap(&x, false));
+        e.use_channels_last();
+        let w = &e.vs.variables()["conv1.conv.weight"];
+        assert!(!w.is_contiguous(), "stored NHWC");
+        let after = tch::no_grad(|| e.featuremap(&channels_last(&x), false));
+        let d = (before - after).abs().max().double_value(&[]);
+        assert!(d < 1e-4, "{d}");
     }
 
     #[test]

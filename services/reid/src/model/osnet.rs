@@ -185,12 +185,25 @@ impl OsNet {
         self.channels
     }
 
-    pub fn featuremap(&self, x: &Tensor, train: bool) -> Tensor {
-        let mut y = self.conv1.forward_t(x, train).max_pool2d([3, 3], [2, 2], [1, 1], [1, 1], false);
-        for s in &self.stages {
-            y = s.forward_t(&y, train);
+    /// Stages in forward order; the feature map is the output of the last.
+    pub const STAGES: [&'static str; 5] = ["conv1", "conv2", "conv3", "conv4", "conv5"];
+
+    /// Runs stages `from..to` (indices into [`OsNet::STAGES`]); `conv1` includes the max pooling.
+    pub fn forward_stages(&self, x: &Tensor, from: usize, to: usize, train: bool) -> Tensor {
+        let mut y = x.shallow_clone();
+        for i in from..to {
+            y = match i {
+                0 => self.conv1.forward_t(&y, train).max_pool2d([3, 3], [2, 2], [1, 1], [1, 1], false),
+                1..=3 => self.stages[i - 1].forward_t(&y, train),
+                4 => self.conv5.forward_t(&y, train),
+                _ => panic!("OSNet has {} stages", Self::STAGES.len()),
+            };
         }
-        self.conv5.forward_t(&y, train)
+        y
+    }
+
+    pub fn featuremap(&self, x: &Tensor, train: bool) -> Tensor {
+        self.forward_stages(x, 0, Self::STAGES.len(), train)
     }
 
     pub fn global(&self, fmap: &Tensor, train: bool) -> Tensor {

@@ -61,13 +61,23 @@ impl ResNet18 {
         ResNet18 { conv1: conv(p / "conv1", 3, 64, 7, 2, 3), bn1: nn::batch_norm2d(p / "bn1", 64, Default::default()), layers }
     }
 
-    pub fn featuremap(&self, x: &Tensor, train: bool) -> Tensor {
-        let mut y = self.bn1.forward_t(&self.conv1.forward(x), train).relu().max_pool2d([3, 3], [2, 2], [1, 1], [1, 1], false);
-        for layer in &self.layers {
-            for b in layer {
-                y = b.forward_t(&y, train);
-            }
+    /// Stages in forward order; `conv1` is the stem (conv1, bn1, ReLU, max pooling).
+    pub const STAGES: [&'static str; 5] = ["conv1", "layer1", "layer2", "layer3", "layer4"];
+
+    /// Runs stages `from..to` (indices into [`ResNet18::STAGES`]).
+    pub fn forward_stages(&self, x: &Tensor, from: usize, to: usize, train: bool) -> Tensor {
+        let mut y = x.shallow_clone();
+        for i in from..to {
+            y = match i {
+                0 => self.bn1.forward_t(&self.conv1.forward(&y), train).relu().max_pool2d([3, 3], [2, 2], [1, 1], [1, 1], false),
+                1..=4 => self.layers[i - 1].iter().fold(y, |y, b| b.forward_t(&y, train)),
+                _ => panic!("ResNet18 has {} stages", Self::STAGES.len()),
+            };
         }
         y
+    }
+
+    pub fn featuremap(&self, x: &Tensor, train: bool) -> Tensor {
+        self.forward_stages(x, 0, Self::STAGES.len(), train)
     }
 }

@@ -1,0 +1,148 @@
+//! The long-term-memory journal: every change of L (and every published weights
+//! version) since the last checkpoint, append-only. A record is
+//! `[u32 length][u64 xxh3 of the payload][payload: bincode]`, so a tail torn
+//! by a crash is recognised and ignored; everything before it is replayed.
+//! Flushed at least every `journal_flush_ms`, so a crash loses at most that.
+
+use std::fs::{File, OpenOptions};
+use std::io::{BufWriter, Read, Write};
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use serde::{Deserialize, Serialize};
+
+use crate::consolidation::MemoryOp;
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub enum JournalRecord {
+    Memory(MemoryOp),
+    /// A weights version went out after `steps` training steps; a restart
+    /// continues above both, even when it falls back to an older checkpoint.
+    Published { version: u64, steps: u64 },
+}
+
+#[derive(Debug, thiserror::Error)]
+pub enum JournalError {
+    #[error("journal {path}: {source}")]
+    Io { path: String, source: std::io::Error },
+    #[error("journal {path}: {reason}")]
+    Encode { path: String, reason: String },
+}
+
+const HEADER: usize = 12;
+
+pub struct JournalWriter {
+    path: PathBuf,
+    out: BufWriter<File>,
+    last_flush: Instant,
+    pub records: u64,
+}
+
+impl JournalWriter {
+    /// Creates (truncating) a new journal file.
+    pub fn create(path: &Path) -> Result<JournalWriter, JournalError> {
+        let io = |source| JournalError::Io { path: path.display().to_string(), source };
+        let f = OpenOptions::new().create(true).write(true).truncate(true).open(path).map_err(io)?;
+        Ok(JournalWriter { path: path.to_path_buf(), out: BufWriter::with_capacity(1 << 20, f), last_flush: Instant::now(), records: 0 })
+    }
+
+    pub fn path(&self) -> &Path {
+        &self.path
+    }
+
+    pub fn append(&mut self, record: &JournalRecord) -> Result<(), JournalError> {
+        let payload = bincode::serde::encode_to_vec(record, bincode::config::standard())
+            .map_err(|e| JournalError::Encode { path: self.path.display().to_string(), reason: e.to_string() })?;
+        let io = |source| JournalError::Io { path: self.path.display().to_string(), source };
+        self.out.write_all(&(payload.len() as u32).to_le_bytes()).map_err(io)?;
+        self.out.write_all(&xxhash_rust::xxh3::xxh3_64(&payload).to_le_bytes()).map_err(io)?;
+        self.out.write_all(&payload).map_err(io)?;
+        self.records += 1;
+        Ok(())
+    }
+
+    /// Hands buffered records to the OS (they survive the process being killed).
+    pub fn flush(&mut self) -> Result<(), JournalError> {
+        self.last_flush = Instant::now();
+        self.out.flush().map_err(|source| JournalError::Io { path: self.path.display().to_string(), source })
+    }
+
+    pub fn since_flush(&self) -> std::time::Duration {
+        self.last_flush.elapsed()
+    }
+}
+
+/// What reading a journal found.
+#[derive(Debug, Default)]
+pub struct JournalRead {
+    pub records: Vec<JournalRecord>,
+    /// Bytes after the last valid record (a torn tail), 0 when the file ends cleanly.
+    pub torn_bytes: usize,
+}
+
+/// Reads every valid record; stops at the first torn or corrupt one.
+pub fn read(path: &Path) -> Result<JournalRead, JournalError> {
+    let mut bytes = Vec::new();
+    File::open(path)
+        .and_then(|mut f| f.read_to_end(&mut bytes))
+        .map_err(|source| JournalError::Io { path: path.display().to_string(), source })?;
+    let mut out = JournalRead::default();
+    let mut at = 0;
+    while at < bytes.len() {
+        if bytes.len() - at < HEADER {
+            break;
+        }
+        let len = u32::from_le_bytes(bytes[at..at + 4].try_into().expect("4 bytes")) as usize;
+        let sum = u64::from_le_bytes(bytes[at + 4..at + 12].try_into().expect("8 bytes"));
+        let Some(payload) = bytes.get(at + HEADER..at + HEADER + len) else { break };
+        if xxhash_rust::xxh3::xxh3_64(payload) != sum {
+            break;
+        }
+        match bincode::serde::decode_from_slice::<JournalRecord, _>(payload, bincode::config::standard()) {
+            Ok((r, used)) if used == len => out.records.push(r),
+            _ => break,
+        }
+        at += HEADER + len;
+    }
+    out.torn_bytes = bytes.len() - at;
+    Ok(out)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::consolidation::test_support::sample;
+    use crate::sample::BufferKey;
+    use rpf_proto::{Orientation, SampleLabel};
+
+    #[test]
+    fn a_torn_tail_is_ignored_and_reported() {
+        let dir = std::env::temp_dir().join(format!("rpf-journal-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join("journal-0.log");
+        let mut w = JournalWriter::create(&path).unwrap();
+        for id in 0..5 {
+            let op = MemoryOp::Push { buffer: BufferKey::OtherFront, sample: sample(id, SampleLabel::Other, Orientation::Front) };
+            w.append(&JournalRecord::Memory(op)).unwrap();
+        }
+        w.append(&JournalRecord::Published { version: 3, steps: 9 }).unwrap();
+        w.flush().unwrap();
+        let whole = read(&path).unwrap();
+        assert_eq!((whole.records.len(), whole.torn_bytes), (6, 0));
+        let len = std::fs::metadata(&path).unwrap().len();
+        // Cut into the last record, then flip a byte inside the fourth.
+        let f = OpenOptions::new().write(true).open(&path).unwrap();
+        f.set_len(len - 3).unwrap();
+        let torn = read(&path).unwrap();
+        assert_eq!(torn.records.len(), 5);
+        assert!(torn.torn_bytes > 0);
+        let mut bytes = std::fs::read(&path).unwrap();
+        let fourth = (bytes.len() - torn.torn_bytes) * 3 / 5 + 20;
+        bytes[fourth] ^= 0xff;
+        std::fs::write(&path, &bytes).unwrap();
+        let corrupt = read(&path).unwrap();
+        assert!(corrupt.records.len() < 5 && corrupt.records.len() >= 2, "{}", corrupt.records.len());
+        assert_eq!(corrupt.records[..], whole.records[..corrupt.records.len()]);
+        std::fs::remove_dir_all(&dir).ok();
+    }
+}
