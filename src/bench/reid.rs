@@ -78,6 +78,10 @@ pub fn run(args: ReidBenchArgs) -> anyhow::Result<ExitCode> {
     tch::set_num_threads(args.threads as i32);
     let mut e = Extractor::new(Architecture::OsNetX0_25, tch::Device::Cpu);
     e.load(&args.models.join("osnet_x0_25_market1501.safetensors"))?;
+    // The frame path's layout: channels-last weights and input.
+    let mut e_nhwc = Extractor::new(Architecture::OsNetX0_25, tch::Device::Cpu);
+    e_nhwc.load(&args.models.join("osnet_x0_25_market1501.safetensors"))?;
+    e_nhwc.use_channels_last();
     let mut ort = rpf_engines::onnx::load_session(&args.models.join("osnet_x0_25_market1501_featuremap.onnx"), args.threads)?;
     let mut rows = Vec::new();
     for b in BATCHES {
@@ -85,12 +89,16 @@ pub fn run(args: ReidBenchArgs) -> anyhow::Result<ExitCode> {
         let fp32 = time_ms(args.repeats, || {
             let _ = tch::no_grad(|| e.featuremap(&x, false));
         });
+        let xl = rpf_reid::model::channels_last(&x);
+        let fp32_nhwc = time_ms(args.repeats, || {
+            let _ = tch::no_grad(|| e_nhwc.featuremap(&xl, false));
+        });
         let input: Vec<f32> = Vec::<f32>::try_from(x.flatten(0, -1))?;
         let onnx = time_ms(args.repeats, || {
             let t = ort::value::Tensor::from_array(([b as usize, 3, 256, 128], input.clone())).expect("tensor");
             ort.run(ort::inputs!["images" => t]).expect("ort run");
         });
-        rows.push((b, fp32, onnx));
+        rows.push((b, fp32, fp32_nhwc, onnx));
     }
     // bf16: the same weights cast, for CPUs with bf16 matrix units.
     let mut e16 = Extractor::new(Architecture::OsNetX0_25, tch::Device::Cpu);
@@ -126,21 +134,23 @@ pub fn run(args: ReidBenchArgs) -> anyhow::Result<ExitCode> {
     let peer = if args.no_peer { None } else { Some(peer(args.threads, args.repeats)) };
 
     println!("OSNet x0_25 feature maps at 256×128, {} threads, median of {} runs (ms per batch)", args.threads, args.repeats);
-    println!("{:<6} {:>12} {:>12} {:>12} {:>14}", "BATCH", "tch fp32", "tch bf16", "onnxruntime", "PyTorch eager");
+    println!("{:<6} {:>12} {:>16} {:>12} {:>12} {:>14}", "BATCH", "tch fp32", "tch fp32 NHWC", "tch bf16", "onnxruntime", "PyTorch eager");
     let peer_ms = |b: i64| peer.as_ref().and_then(|p| p.as_ref().ok()).and_then(|v| v[format!("b{b}")].as_f64());
-    for (i, (b, fp32, onnx)) in rows.iter().enumerate() {
+    for (i, (b, fp32, nhwc, onnx)) in rows.iter().enumerate() {
         let p = peer_ms(*b).map_or("-".to_string(), |v| format!("{v:.1}"));
-        println!("{b:<6} {fp32:>12.1} {:>12.1} {onnx:>12.1} {p:>14}", bf16[i]);
+        println!("{b:<6} {fp32:>12.1} {nhwc:>16.1} {:>12.1} {onnx:>12.1} {p:>14}", bf16[i]);
     }
+    println!("the reid frame path on CPU uses the NHWC column (channels-last weights and input)");
     if let Some(Err(e)) = &peer {
         println!("PyTorch peer not measured: {e:#}");
     }
     println!("ridge fit (64 × 128) {fit_us:.0} µs, predict {predict_us:.2} µs per sample");
     if args.json {
         let v = serde_json::json!({
-            "extract_ms_b1": rows[0].1, "extract_ms_b4": rows[1].1, "extract_ms_b8": rows[2].1,
+            "extract_ms_b1": rows[0].2, "extract_ms_b4": rows[1].2, "extract_ms_b8": rows[2].2,
+            "extract_nchw_ms_b1": rows[0].1, "extract_nchw_ms_b4": rows[1].1, "extract_nchw_ms_b8": rows[2].1,
             "extract_bf16_ms_b1": bf16[0], "extract_bf16_ms_b4": bf16[1], "extract_bf16_ms_b8": bf16[2],
-            "onnxruntime_ms_b1": rows[0].2, "onnxruntime_ms_b4": rows[1].2, "onnxruntime_ms_b8": rows[2].2,
+            "onnxruntime_ms_b1": rows[0].3, "onnxruntime_ms_b4": rows[1].3, "onnxruntime_ms_b8": rows[2].3,
             "peer_torch_ms_b1": peer_ms(1), "peer_torch_ms_b4": peer_ms(4), "peer_torch_ms_b8": peer_ms(8),
             "ridge_fit_us": fit_us, "ridge_predict_us": predict_us, "threads": args.threads,
         });

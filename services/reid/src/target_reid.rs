@@ -55,6 +55,9 @@ impl TargetReid {
     pub fn new(config: &ReidConfig, initial: InitialTarget, device: Device) -> Result<TargetReid, ReidError> {
         let mut extractor = Extractor::new(Architecture::parse(&config.backbone)?, device);
         extractor.load(Path::new(&config.weights))?;
+        if device == Device::Cpu {
+            extractor.use_channels_last();
+        }
         Ok(TargetReid {
             config: config.clone(),
             extractor,
@@ -91,7 +94,9 @@ impl TargetReid {
             return vec![];
         }
         let (w, h) = self.patch_size();
-        let x = preprocess::batch(patches, w, h, self.extractor.vs.device());
+        let device = self.extractor.vs.device();
+        let x = preprocess::batch(patches, w, h, device);
+        let x = if device == Device::Cpu { crate::model::channels_last(&x) } else { x };
         let fmap = tch::no_grad(|| self.extractor.featuremap(&x, false));
         let parts: Vec<_> = tracks.iter().map(|(p, _)| *p).collect();
         let orientations: Vec<_> = tracks.iter().map(|(_, o)| *o).collect();

@@ -122,3 +122,35 @@ fn keyframe_selection_rejects_a_repeat_and_accepts_a_new_appearance() {
     assert!(!t.memory.long.contains(repeat), "a repeated crop is not a keyframe");
     assert!(t.memory.long.contains(stranger), "a new appearance is a keyframe");
 }
+
+#[test]
+fn every_memory_strategy_trains_on_real_crops_within_its_memory_bounds() {
+    tch::set_num_threads(2);
+    let target = crops(1);
+    let others: Vec<Vec<u8>> = [2u32, 3, 4, 5, 11, 12].iter().flat_map(|id| crops(*id).into_iter().take(8)).collect();
+    for memory in ["reservoir", "mir", "bioslam", "latest", "none"] {
+        // |L| = 16: 4 per buffer, so every strategy has to consolidate.
+        let config = TrainerConfig { memory: memory.into(), batch_size: 16, short_term_size: 16, long_term_size: 16, ..Default::default() };
+        let mut t = OnlineTrainer::new(&config, &model_config(), Device::Cpu).unwrap();
+        let mut steps = 0;
+        for i in 0..24 {
+            t.add_sample(sample(target[i * 3].clone(), SampleLabel::Target));
+            t.add_sample(sample(others[i * 2].clone(), SampleLabel::Other));
+            if i % 3 == 2 {
+                let r = t.step().unwrap_or_else(|| panic!("{memory}: no batch"));
+                assert!(r.total.is_finite() && r.batch <= 16, "{memory}: {r:?}");
+                steps += 1;
+            }
+        }
+        for b in t.memory.long.buffers() {
+            assert!(b.len() <= b.capacity, "{memory}: {:?}", b.key);
+        }
+        let stored = t.memory.long.len();
+        println!("{memory:<9} {steps} steps, L holds {stored}, keyframe acceptance {:.2}", t.keyframes.acceptance_rate());
+        if memory == "none" {
+            assert_eq!(stored, 0);
+        } else {
+            assert!(t.memory.long.buffer(rpf_trainer::sample::BufferKey::OtherFront).is_full(), "{memory}: negatives fill L");
+        }
+    }
+}
