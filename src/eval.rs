@@ -10,6 +10,10 @@ pub enum EvalCommand {
     /// CLEAR-MOT and identity metrics of tracker results against MOTChallenge ground truth
     /// (IoU 0.5; gt rows with flag 0 ignored; py-motmetrics conventions, MOTP = mean 1 − IoU).
     Mot(MotArgs),
+    /// Follow one target through a recorded sequence (the whole pipeline in lock-step) and score it.
+    Follow(crate::follow::FollowArgs),
+    /// The PETS09 following benchmark: every identity with ≥ 100 frames is a task; a table per method.
+    Pets09(crate::follow::Pets09Args),
 }
 
 #[derive(Debug, Clone, clap::Args)]
@@ -27,6 +31,8 @@ pub struct MotArgs {
 
 pub fn run(which: EvalCommand) -> anyhow::Result<ExitCode> {
     match which {
+        EvalCommand::Follow(a) => crate::follow::run_follow(a),
+        EvalCommand::Pets09(a) => crate::follow::run_pets09(a),
         EvalCommand::Mot(a) => {
             let m = evaluate(&read_mot_file(&a.gt)?, &read_mot_file(&a.res)?, a.iou);
             if a.json {

@@ -5,6 +5,7 @@ mod demo;
 mod detect;
 mod doctor;
 mod eval;
+mod follow;
 mod launch;
 mod monitor;
 mod router;

@@ -52,6 +52,17 @@ impl BBox {
     pub fn center(&self) -> (f32, f32) {
         (self.x + self.w / 2.0, self.y + self.h / 2.0)
     }
+
+    /// Intersection over union (0 for disjoint or empty boxes).
+    pub fn iou(&self, o: &BBox) -> f32 {
+        let iw = (self.x + self.w).min(o.x + o.w) - self.x.max(o.x);
+        let ih = (self.y + self.h).min(o.y + o.h) - self.y.max(o.y);
+        if iw <= 0.0 || ih <= 0.0 {
+            return 0.0;
+        }
+        let i = iw * ih;
+        i / (self.w * self.h + o.w * o.h - i)
+    }
 }
 
 /// One body landmark in image pixels, with its confidence in [0, 1].

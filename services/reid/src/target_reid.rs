@@ -76,6 +76,11 @@ impl TargetReid {
         })
     }
 
+    /// Replaces the rule that picks the initial target (while none is chosen yet).
+    pub fn set_initial_target(&mut self, initial: InitialTarget) {
+        self.initial = initial;
+    }
+
     pub fn weights_version(&self) -> u64 {
         self.weights_version
     }

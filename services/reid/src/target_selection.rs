@@ -11,16 +11,6 @@ pub enum InitialTarget {
     NearestCentre { min_age: u32 },
 }
 
-fn iou(a: &BBox, b: &BBox) -> f32 {
-    let iw = (a.x + a.w).min(b.x + b.w) - a.x.max(b.x);
-    let ih = (a.y + a.h).min(b.y + b.h) - a.y.max(b.y);
-    if iw <= 0.0 || ih <= 0.0 {
-        return 0.0;
-    }
-    let i = iw * ih;
-    i / (a.w * a.h + b.w * b.h - i)
-}
-
 impl InitialTarget {
     /// The target's track id in this frame, if the rule picks one now.
     pub fn choose(&self, frame_seq: u64, tracks: &[Track], image: (u32, u32)) -> Option<u64> {
@@ -30,7 +20,7 @@ impl InitialTarget {
                 .then(|| {
                     tracks
                         .iter()
-                        .map(|t| (iou(&t.bbox, bbox), t.id))
+                        .map(|t| (t.bbox.iou(bbox), t.id))
                         .filter(|(v, _)| *v >= 0.5)
                         .max_by(|a, b| a.0.total_cmp(&b.0))
                         .map(|(_, id)| id)

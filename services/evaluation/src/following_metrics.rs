@@ -1,0 +1,139 @@
+//! How well one target was followed, frame by frame against its labels:
+//!
+//! - success rate (the paper's): the output box's centre within 50 px (inclusive)
+//!   of the ground-truth centre, over the frames where the target is present;
+//! - success at IoU ≥ 0.5, over the same frames;
+//! - wrong-target rate: frames with an output box that is not the target — the
+//!   target absent, or the output not a success — over all scored frames;
+//! - re-acquisition: after each absence, frames from the target's return to the
+//!   first success (`None`: never within the sequence);
+//! - id switches: how often the followed track id changes.
+
+use rpf_proto::BBox;
+use serde::{Deserialize, Serialize};
+
+pub const SUCCESS_CENTRE_PX: f32 = 50.0;
+
+/// One scored frame.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct FrameRecord {
+    /// 0-based frame index of the source.
+    pub frame: u64,
+    pub gt: Option<BBox>,
+    pub output: Option<BBox>,
+    pub output_track: Option<u64>,
+    /// Lifecycle state ("tracking", …; "locked" for `--reid none`).
+    pub state: String,
+    pub confidence: f32,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Reacquisition {
+    /// First frame the target is back after an absence.
+    pub returned_at: u64,
+    /// Frames until the output is a success again.
+    pub frames: Option<u64>,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct FollowMetrics {
+    pub frames: usize,
+    pub target_frames: usize,
+    pub success_rate: f64,
+    pub success_iou50: f64,
+    pub wrong_target_rate: f64,
+    pub wrong_target_frames: usize,
+    pub reacquisitions: Vec<Reacquisition>,
+    pub id_switches: usize,
+}
+
+pub fn centre_distance(a: &BBox, b: &BBox) -> f32 {
+    let (ax, ay) = a.center();
+    let (bx, by) = b.center();
+    ((ax - bx).powi(2) + (ay - by).powi(2)).sqrt()
+}
+
+pub fn is_success(output: Option<&BBox>, gt: Option<&BBox>) -> bool {
+    matches!((output, gt), (Some(o), Some(g)) if centre_distance(o, g) <= SUCCESS_CENTRE_PX)
+}
+
+pub fn score(records: &[FrameRecord]) -> FollowMetrics {
+    let target_frames = records.iter().filter(|r| r.gt.is_some()).count();
+    let success = records.iter().filter(|r| is_success(r.output.as_ref(), r.gt.as_ref())).count();
+    let iou50 = records.iter().filter(|r| matches!((&r.output, &r.gt), (Some(o), Some(g)) if o.iou(g) >= 0.5)).count();
+    let wrong = records.iter().filter(|r| r.output.is_some() && !is_success(r.output.as_ref(), r.gt.as_ref())).count();
+    let mut reacquisitions = Vec::new();
+    let mut was_absent = false;
+    for (i, r) in records.iter().enumerate() {
+        if r.gt.is_none() {
+            was_absent = true;
+        } else if was_absent {
+            was_absent = false;
+            let frames = records[i..]
+                .iter()
+                .position(|x| is_success(x.output.as_ref(), x.gt.as_ref()))
+                .map(|n| n as u64);
+            reacquisitions.push(Reacquisition { returned_at: r.frame, frames });
+        }
+    }
+    let ids: Vec<u64> = records.iter().filter_map(|r| r.output_track).collect();
+    let id_switches = ids.windows(2).filter(|w| w[0] != w[1]).count();
+    let rate = |n: usize, d: usize| if d == 0 { 0.0 } else { n as f64 / d as f64 };
+    FollowMetrics {
+        frames: records.len(),
+        target_frames,
+        success_rate: rate(success, target_frames),
+        success_iou50: rate(iou50, target_frames),
+        wrong_target_rate: rate(wrong, records.len()),
+        wrong_target_frames: wrong,
+        reacquisitions,
+        id_switches,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn b(x: f32, y: f32) -> BBox {
+        BBox { x, y, w: 40.0, h: 100.0 }
+    }
+
+    fn rec(frame: u64, gt: Option<BBox>, output: Option<BBox>, track: Option<u64>) -> FrameRecord {
+        FrameRecord { frame, gt, output, output_track: track, state: "tracking".into(), confidence: 0.0 }
+    }
+
+    #[test]
+    fn exactly_fifty_pixels_away_is_a_success_and_just_over_is_not() {
+        assert!(is_success(Some(&b(50.0, 0.0)), Some(&b(0.0, 0.0))));
+        assert!(is_success(Some(&b(30.0, 40.0)), Some(&b(0.0, 0.0))), "3-4-5: 50 px diagonally");
+        assert!(!is_success(Some(&b(50.01, 0.0)), Some(&b(0.0, 0.0))));
+        assert!(!is_success(None, Some(&b(0.0, 0.0))));
+        assert!(!is_success(Some(&b(0.0, 0.0)), None));
+    }
+
+    #[test]
+    fn absence_wrong_target_and_reacquisition_by_hand() {
+        let g = b(100.0, 100.0);
+        let other = b(400.0, 100.0);
+        let records = vec![
+            rec(0, Some(g), Some(g), Some(1)),          // success
+            rec(1, Some(g), Some(b(110.0, 100.0)), Some(1)), // success, IoU 0.6
+            rec(2, None, None, None),                   // absent, no output: fine
+            rec(3, None, Some(other), Some(2)),         // absent, output: wrong target
+            rec(4, Some(g), Some(other), Some(2)),      // back, wrong person: wrong target
+            rec(5, Some(g), None, None),                // no output: miss, not wrong
+            rec(6, Some(g), Some(g), Some(3)),          // re-acquired 2 frames after the return
+        ];
+        let m = score(&records);
+        assert_eq!((m.frames, m.target_frames), (7, 5));
+        assert!((m.success_rate - 3.0 / 5.0).abs() < 1e-12);
+        assert!((m.success_iou50 - 3.0 / 5.0).abs() < 1e-12);
+        assert_eq!(m.wrong_target_frames, 2);
+        assert!((m.wrong_target_rate - 2.0 / 7.0).abs() < 1e-12);
+        assert_eq!(m.reacquisitions, vec![Reacquisition { returned_at: 4, frames: Some(2) }]);
+        assert_eq!(m.id_switches, 2, "1 → 2 → 3");
+        let never = score(&records[..6]);
+        assert_eq!(never.reacquisitions[0].frames, None);
+    }
+}

@@ -1,0 +1,254 @@
+//! The whole pipeline in one process, in lock-step: per frame perception (or a
+//! detection file plus keypoints), tracking, ReID and — for `ocl` — a
+//! configured number of trainer steps, weights handed to reid every few frames.
+//! Same libraries as the services, no transport, fixed seeds: two runs give
+//! the same result.
+
+use std::time::Instant;
+
+use rpf_perception::detector::PersonBox;
+use rpf_perception::image::RgbImage;
+use rpf_perception::{Perception, PerceptionConfig};
+use rpf_proto::{BBox, Detections, LifecycleState, PersonDetection, Tracks};
+use rpf_reid::patch::RgbView;
+use rpf_reid::target_reid::TargetReid;
+use rpf_reid::target_selection::InitialTarget;
+use rpf_reid::ReidConfig;
+use rpf_tracker::service::TrackerNode;
+use rpf_tracker::TrackerConfig;
+use rpf_trainer::online_trainer::OnlineTrainer;
+use rpf_trainer::TrainerConfig;
+use serde::Serialize;
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+pub enum ReidMode {
+    /// The tracker alone, locked on the first track (never recovers).
+    None,
+    /// RPF-ReID with the pretrained extractor.
+    Fixed,
+    /// RPF-ReID with the online-continual-learning trainer.
+    Ocl,
+}
+
+impl ReidMode {
+    pub fn parse(s: &str) -> Result<ReidMode, String> {
+        match s {
+            "none" => Ok(ReidMode::None),
+            "fixed" => Ok(ReidMode::Fixed),
+            "ocl" => Ok(ReidMode::Ocl),
+            o => Err(format!("unknown --reid {o:?}: expected none, fixed or ocl")),
+        }
+    }
+}
+
+#[derive(Debug, thiserror::Error)]
+pub enum LockstepError {
+    #[error("perception: {0}")]
+    Perception(#[from] rpf_engines::EngineError),
+    #[error("tracker: {0}")]
+    Tracker(#[from] rpf_tracker::TrackerError),
+    #[error("reid: {0}")]
+    Reid(#[from] rpf_reid::target_reid::ReidError),
+    #[error("trainer: {0}")]
+    Trainer(#[from] rpf_trainer::online_trainer::TrainerError),
+    #[error("frame {0}: {1}")]
+    Frame(u64, String),
+}
+
+#[derive(Debug, Clone)]
+pub struct FollowSetup {
+    pub mode: ReidMode,
+    pub tracker: TrackerConfig,
+    pub perception: PerceptionConfig,
+    pub reid: ReidConfig,
+    pub trainer: TrainerConfig,
+    /// Trainer steps per frame (fractions accumulate: 0.5 = one step every other frame).
+    pub steps_per_frame: f64,
+    /// Frames between handing the trainer's weights to reid.
+    pub publish_every: u64,
+}
+
+/// What the pipeline says about one frame.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct FrameOutput {
+    pub target_track: Option<u64>,
+    pub bbox: Option<BBox>,
+    pub state: String,
+    pub confidence: f32,
+    pub weights_version: u64,
+    pub tracks: usize,
+}
+
+/// Milliseconds per stage, per frame.
+#[derive(Debug, Clone, Default, Serialize)]
+pub struct StageTimes {
+    pub perception_ms: Vec<f64>,
+    pub tracking_ms: Vec<f64>,
+    pub reid_ms: Vec<f64>,
+    pub ocl_step_ms: Vec<f64>,
+}
+
+pub struct LockstepFollower {
+    setup: FollowSetup,
+    perception: Option<Perception>,
+    tracker: TrackerNode,
+    reid: Option<TargetReid>,
+    trainer: Option<OnlineTrainer>,
+    /// `--reid none`: the track locked on.
+    locked: Option<u64>,
+    step_credit: f64,
+    stepped_since_publish: bool,
+    pub times: StageTimes,
+}
+
+fn state_name(s: LifecycleState) -> String {
+    match s {
+        LifecycleState::Initial => "initial",
+        LifecycleState::InitialTraining => "initial-training",
+        LifecycleState::Tracking => "tracking",
+        LifecycleState::Reidentifying => "re-identifying",
+    }
+    .to_string()
+}
+
+/// The track the target is locked on at start: best IoU ≥ 0.5 with its labelled box.
+pub fn lock_track(tracks: &Tracks, target: &BBox) -> Option<u64> {
+    tracks.tracks.iter().map(|t| (t.bbox.iou(target), t.id)).filter(|(v, _)| *v >= 0.5).max_by(|a, b| a.0.total_cmp(&b.0)).map(|(_, id)| id)
+}
+
+impl LockstepFollower {
+    /// `needs_detector`: no detection file, so perception detects too.
+    pub fn new(setup: &FollowSetup, needs_detector: bool) -> Result<LockstepFollower, LockstepError> {
+        let needs_keypoints = setup.mode != ReidMode::None;
+        let perception = (needs_detector || needs_keypoints).then(|| Perception::load(&setup.perception)).transpose()?;
+        let device = rpf_engines::torch::select_device();
+        let reid = (setup.mode != ReidMode::None)
+            .then(|| TargetReid::new(&setup.reid, InitialTarget::TrackId(u64::MAX), device))
+            .transpose()?;
+        let trainer = (setup.mode == ReidMode::Ocl).then(|| OnlineTrainer::new(&setup.trainer, &setup.reid, device)).transpose()?;
+        Ok(LockstepFollower {
+            setup: setup.clone(),
+            perception,
+            tracker: TrackerNode::new(&setup.tracker)?,
+            reid,
+            trainer,
+            locked: None,
+            step_credit: 0.0,
+            stepped_since_publish: false,
+            times: StageTimes::default(),
+        })
+    }
+
+    pub fn needs_images(&self) -> bool {
+        self.perception.is_some()
+    }
+
+    /// One frame. `boxes`: detections from a file (else perception detects);
+    /// `init`: the target's labelled box while it is not locked yet.
+    pub fn process(&mut self, frame: u64, image: Option<&RgbImage>, boxes: Option<&[PersonBox]>, init: Option<BBox>) -> Result<FrameOutput, LockstepError> {
+        let t0 = Instant::now();
+        let (w, h) = image.map_or((0, 0), |i| (i.width, i.height));
+        // Keypoints only matter to ReID, and only once there is a target.
+        let describe = self.reid.as_ref().is_some_and(|r| r.state() != LifecycleState::Initial || init.is_some());
+        let detected;
+        let boxes = match (boxes, &mut self.perception, image) {
+            (None, Some(p), Some(img)) if !describe => {
+                detected = p.detector.detect(img)?;
+                Some(detected.as_slice())
+            }
+            _ => boxes,
+        };
+        let perception = if describe { self.perception.as_mut() } else { None };
+        let detections = match (boxes, perception, image) {
+            (Some(b), Some(p), Some(img)) => Detections {
+                frame_seq: frame,
+                image_width: w,
+                image_height: h,
+                persons: b.iter().map(|b| p.describe(img, b)).collect::<Result<_, _>>()?,
+            },
+            (Some(b), _, _) => Detections {
+                frame_seq: frame,
+                image_width: w,
+                image_height: h,
+                persons: b
+                    .iter()
+                    .map(|b| PersonDetection {
+                        bbox: BBox { x: b.x1, y: b.y1, w: b.x2 - b.x1, h: b.y2 - b.y1 },
+                        score: b.score,
+                        low_score: b.score < self.setup.perception.high_score,
+                        ..Default::default()
+                    })
+                    .collect(),
+            },
+            (None, Some(p), Some(img)) => p.process(img, frame)?,
+            _ => return Err(LockstepError::Frame(frame, "no detections and no image to detect on".into())),
+        };
+        let t1 = Instant::now();
+        let tracks = self.tracker.process(&detections);
+        let t2 = Instant::now();
+        self.times.perception_ms.push((t1 - t0).as_secs_f64() * 1e3);
+        self.times.tracking_ms.push((t2 - t1).as_secs_f64() * 1e3);
+        let Some(reid) = self.reid.as_mut() else {
+            // The tracker alone: lock once, then follow that id.
+            if self.locked.is_none() {
+                self.locked = init.and_then(|b| lock_track(&tracks, &b));
+            }
+            let t = self.locked.and_then(|id| tracks.tracks.iter().find(|t| t.id == id));
+            return Ok(FrameOutput {
+                target_track: t.map(|t| t.id),
+                bbox: t.map(|t| t.bbox),
+                state: if self.locked.is_some() { "locked" } else { "initial" }.into(),
+                confidence: t.map_or(0.0, |_| 1.0),
+                weights_version: 0,
+                tracks: tracks.tracks.len(),
+            });
+        };
+        if reid.state() == LifecycleState::Initial {
+            match init.and_then(|b| lock_track(&tracks, &b)) {
+                Some(id) => reid.set_initial_target(InitialTarget::TrackId(id)),
+                None => {
+                    return Ok(FrameOutput {
+                        target_track: None,
+                        bbox: None,
+                        state: "initial".into(),
+                        confidence: 0.0,
+                        weights_version: 0,
+                        tracks: tracks.tracks.len(),
+                    })
+                }
+            }
+        }
+        let img = image.ok_or_else(|| LockstepError::Frame(frame, "ReID needs the frame's pixels".into()))?;
+        let result = reid.process(frame, RgbView { width: img.width, height: img.height, data: &img.data }, &tracks.tracks);
+        let t3 = Instant::now();
+        self.times.reid_ms.push((t3 - t2).as_secs_f64() * 1e3);
+        if let Some(trainer) = self.trainer.as_mut() {
+            if let Some(samples) = &result.samples {
+                trainer.add_samples(samples);
+            }
+            self.step_credit += self.setup.steps_per_frame;
+            while self.step_credit >= 1.0 {
+                self.step_credit -= 1.0;
+                let s = Instant::now();
+                if trainer.step().is_some() {
+                    self.stepped_since_publish = true;
+                    self.times.ocl_step_ms.push(s.elapsed().as_secs_f64() * 1e3);
+                }
+            }
+            if self.stepped_since_publish && (frame + 1) % self.setup.publish_every.max(1) == 0 {
+                let w = trainer.export_weights();
+                reid.apply_weights(&w)?;
+                self.stepped_since_publish = false;
+            }
+        }
+        let s = &result.state;
+        Ok(FrameOutput {
+            target_track: s.target_id,
+            bbox: s.bbox,
+            state: state_name(s.state),
+            confidence: s.confidence,
+            weights_version: s.weights_version,
+            tracks: tracks.tracks.len(),
+        })
+    }
+}

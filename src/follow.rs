@@ -1,0 +1,292 @@
+//! `rpf eval follow` and `rpf eval pets09`: the whole pipeline in lock-step on a
+//! recorded sequence, scored against the target's labels; outputs in a folder.
+
+use std::collections::BTreeMap;
+use std::io::Write;
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+
+use anyhow::Context;
+use rpf_camera::source::{open_source, Pixels, SourceSpec};
+use rpf_evaluation::following_metrics::{score, FollowMetrics, FrameRecord};
+use rpf_evaluation::lockstep::{FollowSetup, LockstepFollower, ReidMode, StageTimes};
+use rpf_evaluation::plots;
+use rpf_evaluation::target_labels::{self, TargetLabels};
+use rpf_perception::detector::PersonBox;
+use rpf_perception::image::RgbImage;
+
+#[derive(Debug, Clone, clap::Args)]
+pub struct MethodArgs {
+    /// MOTChallenge detections to use instead of the detector (keypoints are still computed on them).
+    #[arg(long)]
+    pub detections: Option<PathBuf>,
+    #[arg(long, value_parser = ["bytetrack", "sort", "ocsort"])]
+    pub tracker: Option<String>,
+    /// ByteTrack settings (default: the config's).
+    #[arg(long, value_parser = ["reference", "oclreid"])]
+    pub preset: Option<String>,
+    /// Sequence frame rate for the tracker (default: the config's).
+    #[arg(long)]
+    pub fps: Option<f64>,
+    /// Consolidation strategy of the trainer (`--reid ocl`).
+    #[arg(long, value_parser = ["reservoir", "mir", "bioslam", "latest", "none"])]
+    pub memory: Option<String>,
+    /// Trainer steps per frame (`--reid ocl`; fractions accumulate).
+    #[arg(long, default_value_t = 0.5)]
+    pub steps_per_frame: f64,
+    /// Frames between handing the trainer's weights to reid.
+    #[arg(long, default_value_t = 5)]
+    pub publish_every: u64,
+    /// Stop after this many frames of the source.
+    #[arg(long)]
+    pub max_frames: Option<u64>,
+    #[arg(long, default_value = "configs/rpf.toml")]
+    pub config: PathBuf,
+}
+
+#[derive(Debug, Clone, clap::Args)]
+pub struct FollowArgs {
+    /// A video file, a MOTChallenge folder or an image folder.
+    #[arg(long)]
+    pub source: String,
+    /// Target labels: MOTChallenge gt (with --target-id), OCLReID labels.txt or TPT-Bench .json.
+    #[arg(long)]
+    pub labels: PathBuf,
+    #[arg(long)]
+    pub target_id: Option<u64>,
+    #[arg(long, default_value = "ocl", value_parser = ["none", "fixed", "ocl"])]
+    pub reid: String,
+    #[command(flatten)]
+    pub method: MethodArgs,
+    /// Output folder.
+    #[arg(long)]
+    pub out: PathBuf,
+}
+
+#[derive(Debug, Clone, clap::Args)]
+pub struct Pets09Args {
+    /// The PETS09 S2L1 folder.
+    #[arg(long, default_value = "../shared/data/pets09_s2l1")]
+    pub sequence: PathBuf,
+    /// Methods to run, comma-separated.
+    #[arg(long, default_value = "none,fixed,ocl")]
+    pub reid: String,
+    /// Only these task ids (comma-separated; default: all 16).
+    #[arg(long)]
+    pub tasks: Option<String>,
+    #[command(flatten)]
+    pub method: MethodArgs,
+    #[arg(long)]
+    pub out: PathBuf,
+}
+
+fn setup(mode: ReidMode, m: &MethodArgs) -> anyhow::Result<FollowSetup> {
+    let cfg = Some(m.config.as_path());
+    let mut tracker: rpf_tracker::TrackerConfig = rpf_runtime::load_section(cfg, "tracker")?;
+    if let Some(t) = &m.tracker {
+        tracker.algorithm = t.clone();
+    }
+    if let Some(p) = &m.preset {
+        tracker.preset = p.clone();
+    }
+    if let Some(f) = m.fps {
+        tracker.fps = f;
+    }
+    let mut trainer: rpf_trainer::TrainerConfig = rpf_runtime::load_section(cfg, "trainer")?;
+    if let Some(mem) = &m.memory {
+        trainer.memory = mem.clone();
+    }
+    Ok(FollowSetup {
+        mode,
+        tracker,
+        perception: rpf_runtime::load_section(cfg, "perception")?,
+        reid: rpf_runtime::load_section(cfg, "reid")?,
+        trainer,
+        steps_per_frame: m.steps_per_frame,
+        publish_every: m.publish_every,
+    })
+}
+
+fn method_name(mode: ReidMode, s: &FollowSetup, m: &MethodArgs) -> String {
+    let det = if m.detections.is_some() { "file detections" } else { "rpf detector" };
+    match mode {
+        ReidMode::None => format!("{} ({}) without ReID, {det}", s.tracker.algorithm, s.tracker.preset),
+        ReidMode::Fixed => format!("{} + RPF-ReID (fixed extractor), {det}", s.tracker.algorithm),
+        ReidMode::Ocl => format!("{} + RPF-ReID + OCL ({}, {} steps/frame), {det}", s.tracker.algorithm, s.trainer.memory, m.steps_per_frame),
+    }
+}
+
+fn boxes_by_frame(path: &Path) -> anyhow::Result<BTreeMap<u64, Vec<PersonBox>>> {
+    let mut out: BTreeMap<u64, Vec<PersonBox>> = BTreeMap::new();
+    for r in rpf_motchallenge::read_mot_file(path)? {
+        let b = PersonBox { x1: r.x as f32, y1: r.y as f32, x2: (r.x + r.w) as f32, y2: (r.y + r.h) as f32, score: r.score as f32 };
+        out.entry(r.frame as u64 - 1).or_default().push(b);
+    }
+    Ok(out)
+}
+
+fn rgb(p: Pixels) -> anyhow::Result<RgbImage> {
+    Ok(match p {
+        Pixels::Rgb { width, height, data } => RgbImage { width, height, data },
+        Pixels::Jpeg { data, .. } => {
+            let (width, height, data) = rpf_camera::encoding::decode_jpeg(&data).map_err(anyhow::Error::msg)?;
+            RgbImage { width, height, data }
+        }
+    })
+}
+
+/// One run: every frame from the start (the tracker needs the history), scored from the target's first labelled frame.
+pub fn follow_once(source: &str, labels: &TargetLabels, mode: ReidMode, m: &MethodArgs, tag: &str) -> anyhow::Result<(Vec<FrameRecord>, StageTimes, String)> {
+    let setup = setup(mode, m)?;
+    let name = method_name(mode, &setup, m);
+    let dets = m.detections.as_deref().map(boxes_by_frame).transpose()?;
+    let mut follower = LockstepFollower::new(&setup, dets.is_none())?;
+    let first = labels.first_present().context("the labels never show the target")? as u64;
+    let mut src = if follower.needs_images() {
+        let spec = SourceSpec::parse(source)?;
+        Some(open_source(&spec, &Default::default()).with_context(|| format!("opening {source}"))?)
+    } else {
+        None
+    };
+    let last_det = dets.as_ref().and_then(|d| d.keys().next_back().copied()).unwrap_or(0);
+    let total = match &src {
+        Some(s) => s.info().frames.unwrap_or(labels.frames.len() as u64),
+        None => (labels.frames.len() as u64).max(last_det + 1),
+    };
+    let total = m.max_frames.map_or(total, |n| total.min(n));
+    let mut records = Vec::new();
+    let mut locked = false;
+    let empty = Vec::new();
+    for frame in 0..total {
+        let image = match src.as_mut() {
+            Some(s) => match s.next_frame()? {
+                Some(p) => Some(rgb(p)?),
+                None => break,
+            },
+            None => None,
+        };
+        let boxes = dets.as_ref().map(|d| d.get(&frame).unwrap_or(&empty).as_slice());
+        let init = if frame >= first && !locked { labels.get(frame as usize) } else { None };
+        let out = follower.process(frame, image.as_ref(), boxes, init)?;
+        locked |= out.target_track.is_some() || (out.state != "initial");
+        if frame >= first {
+            records.push(FrameRecord {
+                frame,
+                gt: labels.get(frame as usize),
+                output: out.bbox,
+                output_track: out.target_track,
+                state: out.state,
+                confidence: out.confidence,
+            });
+        }
+        if frame % 25 == 0 || frame + 1 == total {
+            eprint!("\r{tag}: frame {}/{total}", frame + 1);
+        }
+    }
+    eprintln!();
+    Ok((records, follower.times.clone(), name))
+}
+
+fn median(v: &[f64]) -> f64 {
+    crate::bench::median(v.to_vec())
+}
+
+fn timing(t: &StageTimes) -> serde_json::Value {
+    serde_json::json!({
+        "perception_ms": median(&t.perception_ms), "tracking_ms": median(&t.tracking_ms),
+        "reid_ms": median(&t.reid_ms), "ocl_step_ms": median(&t.ocl_step_ms), "ocl_steps": t.ocl_step_ms.len(),
+    })
+}
+
+fn summary(m: &FollowMetrics, method: &str, t: &StageTimes) -> serde_json::Value {
+    serde_json::json!({
+        "method": method,
+        "success_rate": m.success_rate, "success_iou50": m.success_iou50, "wrong_target_rate": m.wrong_target_rate,
+        "frames": m.frames, "target_frames": m.target_frames, "wrong_target_frames": m.wrong_target_frames,
+        "reacquisitions": m.reacquisitions, "id_switches": m.id_switches,
+        "timing": timing(t),
+    })
+}
+
+fn write_run(out: &Path, records: &[FrameRecord], summary: &serde_json::Value, thresholds: &[f32]) -> anyhow::Result<()> {
+    std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
+    std::fs::write(out.join("summary.json"), serde_json::to_string_pretty(summary)? + "\n")?;
+    let mut f = std::io::BufWriter::new(std::fs::File::create(out.join("frames.jsonl"))?);
+    for r in records {
+        writeln!(f, "{}", serde_json::to_string(r)?)?;
+    }
+    f.flush()?;
+    plots::confidence_timeline(records, thresholds, &out.join("confidence.png"))?;
+    Ok(())
+}
+
+fn thresholds(m: &MethodArgs) -> Vec<f32> {
+    let reid: rpf_reid::ReidConfig = rpf_runtime::load_section(Some(m.config.as_path()), "reid").unwrap_or_default();
+    vec![reid.delta_sw, reid.delta_reid]
+}
+
+pub fn run_follow(a: FollowArgs) -> anyhow::Result<ExitCode> {
+    let labels = target_labels::load(&a.labels, a.target_id)?;
+    let mode = ReidMode::parse(&a.reid).map_err(anyhow::Error::msg)?;
+    let (records, times, name) = follow_once(&a.source, &labels, mode, &a.method, &a.reid)?;
+    let m = score(&records);
+    let s = summary(&m, &name, &times);
+    write_run(&a.out, &records, &s, &thresholds(&a.method))?;
+    println!("{name}: success {:.3} (IoU≥0.5: {:.3}), wrong target {:.3}, {} target frames of {}, {} id switches",
+        m.success_rate, m.success_iou50, m.wrong_target_rate, m.target_frames, m.frames, m.id_switches);
+    println!("outputs in {}", a.out.display());
+    Ok(ExitCode::SUCCESS)
+}
+
+pub fn run_pets09(a: Pets09Args) -> anyhow::Result<ExitCode> {
+    let gt = a.sequence.join("gt/gt.txt");
+    let mut tasks = target_labels::following_tasks(&gt, 100)?;
+    if let Some(t) = &a.tasks {
+        let only: Vec<u64> = t.split(',').map(|x| x.trim().parse()).collect::<Result<_, _>>().context("--tasks")?;
+        tasks.retain(|id| only.contains(id));
+    }
+    let source = a.sequence.display().to_string();
+    let mut table: BTreeMap<String, Vec<(u64, FollowMetrics)>> = BTreeMap::new();
+    let mut csv = String::from("method,task,frames,target_frames,success_rate,success_iou50,wrong_target_rate,id_switches,reacquisitions,never_reacquired\n");
+    let mut methods = Vec::new();
+    for reid in a.reid.split(',') {
+        let mode = ReidMode::parse(reid.trim()).map_err(anyhow::Error::msg)?;
+        let mut bars = Vec::new();
+        for id in &tasks {
+            let labels = target_labels::mot_gt(&gt, *id)?;
+            let (records, times, name) = follow_once(&source, &labels, mode, &a.method, &format!("{reid} task {id}"))?;
+            let m = score(&records);
+            write_run(&a.out.join(reid).join(format!("task{id:02}")), &records, &summary(&m, &name, &times), &thresholds(&a.method))?;
+            let never = m.reacquisitions.iter().filter(|r| r.frames.is_none()).count();
+            csv += &format!("{reid},{id},{},{},{:.4},{:.4},{:.4},{},{},{never}\n", m.frames, m.target_frames, m.success_rate, m.success_iou50, m.wrong_target_rate, m.id_switches, m.reacquisitions.len());
+            bars.push((format!("{id}"), m.success_rate, m.wrong_target_rate));
+            if !methods.iter().any(|(r, _)| r == reid) {
+                methods.push((reid.to_string(), name));
+            }
+            table.entry(reid.to_string()).or_default().push((*id, m));
+        }
+        plots::success_bars(&bars, &a.out.join(format!("success_{reid}.png")))?;
+    }
+    std::fs::create_dir_all(&a.out)?;
+    std::fs::write(a.out.join("tasks.csv"), &csv)?;
+    println!("{:<6} {}", "task", methods.iter().map(|(r, _)| format!("{:>22}", format!("{r} success/wrong"))).collect::<String>());
+    for (i, id) in tasks.iter().enumerate() {
+        let cells: String = methods.iter().map(|(r, _)| { let m = &table[r][i].1; format!("{:>22}", format!("{:.3} / {:.3}", m.success_rate, m.wrong_target_rate)) }).collect();
+        println!("{id:<6} {cells}");
+    }
+    let mut means = serde_json::Map::new();
+    let cells: String = methods
+        .iter()
+        .map(|(r, name)| {
+            let rows = &table[r];
+            let s = rows.iter().map(|(_, m)| m.success_rate).sum::<f64>() / rows.len() as f64;
+            let w = rows.iter().map(|(_, m)| m.wrong_target_rate).sum::<f64>() / rows.len() as f64;
+            means.insert(r.clone(), serde_json::json!({"method": name, "mean_success_rate": s, "mean_wrong_target_rate": w, "tasks": rows.len()}));
+            format!("{:>22}", format!("{s:.3} / {w:.3}"))
+        })
+        .collect();
+    println!("{:<6} {cells}", "mean");
+    std::fs::write(a.out.join("summary.json"), serde_json::to_string_pretty(&serde_json::Value::Object(means))? + "\n")?;
+    println!("table in {}, plots success_<method>.png", a.out.join("tasks.csv").display());
+    Ok(ExitCode::SUCCESS)
+}

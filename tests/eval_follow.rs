@@ -1,0 +1,64 @@
+//! `rpf eval pets09` / `rpf eval follow` on the real PETS09 sequence: the
+//! tracker-only floor of the shared data README is reproduced, every output
+//! is written, and lock-step runs are deterministic.
+
+mod common;
+
+use std::process::Command;
+
+use common::*;
+
+fn rpf(args: &[&str]) -> String {
+    let out = Command::new(bin("rpf")).args(["--log", "warn"]).args(args).current_dir(env!("CARGO_MANIFEST_DIR")).output().unwrap();
+    assert!(out.status.success(), "rpf {args:?}: {}", String::from_utf8_lossy(&out.stderr));
+    String::from_utf8_lossy(&out.stdout).into_owned()
+}
+
+#[test]
+fn tracker_only_following_reproduces_the_040_floor_on_the_16_pets09_tasks() {
+    let out = std::env::temp_dir().join(format!("rpf-pets09-none-{}", std::process::id()));
+    let seq = shared().join("data/pets09_s2l1");
+    let det = seq.join("det/det.txt");
+    let table = rpf(&["eval", "pets09", "--reid", "none", "--detections", det.to_str().unwrap(), "--preset", "reference", "--fps", "7",
+        "--sequence", seq.to_str().unwrap(), "--out", out.to_str().unwrap()]);
+    println!("{table}");
+    let summary: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
+    let mean = summary["none"]["mean_success_rate"].as_f64().unwrap();
+    assert_eq!(summary["none"]["tasks"], 16);
+    assert!((mean - 0.40).abs() <= 0.03, "mean success {mean}, the data README says 0.40");
+    let csv = std::fs::read_to_string(out.join("tasks.csv")).unwrap();
+    assert_eq!(csv.lines().count(), 17, "a header and 16 tasks");
+    let task = out.join("none/task01");
+    let s: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(task.join("summary.json")).unwrap()).unwrap();
+    for k in ["success_rate", "success_iou50", "wrong_target_rate", "frames", "target_frames", "reacquisitions", "method", "timing"] {
+        assert!(!s[k].is_null(), "summary.json lacks {k}");
+    }
+    let frames = std::fs::read_to_string(task.join("frames.jsonl")).unwrap();
+    assert_eq!(frames.lines().count() as u64, s["frames"].as_u64().unwrap());
+    assert!(image::open(task.join("confidence.png")).is_ok() && image::open(out.join("success_none.png")).is_ok());
+    std::fs::remove_dir_all(&out).ok();
+}
+
+#[test]
+fn lockstep_ocl_runs_are_identical() {
+    // Task 9 is present from the first frame; 90 frames of OCL, twice.
+    let seq = shared().join("data/pets09_s2l1");
+    let gt = seq.join("gt/gt.txt");
+    let runs: Vec<serde_json::Value> = (0..2)
+        .map(|i| {
+            let out = std::env::temp_dir().join(format!("rpf-follow-det-{}-{i}", std::process::id()));
+            rpf(&["eval", "follow", "--source", seq.to_str().unwrap(), "--labels", gt.to_str().unwrap(), "--target-id", "9",
+                "--reid", "ocl", "--detections", seq.join("det/det.txt").to_str().unwrap(), "--fps", "7", "--max-frames", "90",
+                "--out", out.to_str().unwrap()]);
+            let mut s: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
+            let frames = std::fs::read_to_string(out.join("frames.jsonl")).unwrap();
+            s["timing"] = serde_json::Value::Null;
+            s["frames_jsonl"] = serde_json::json!(frames);
+            std::fs::remove_dir_all(&out).ok();
+            s
+        })
+        .collect();
+    println!("success {} wrong {}", runs[0]["success_rate"], runs[0]["wrong_target_rate"]);
+    assert!(runs[0]["frames"].as_u64().unwrap() >= 80);
+    assert_eq!(runs[0], runs[1], "two lock-step runs differ");
+}
