@@ -1,6 +1,6 @@
-//! ReID speed: feature maps of 1, 4 and 8 patches through the native libtorch
-//! OSNet (fp32, and bf16), through ONNX Runtime (the same network's reference
-//! export), and through PyTorch eager with torchreid's own definition as the
+//! ReID speed: feature maps of 1, 4 and 8 patches through the frame path's
+//! ONNX Runtime engine (the export's graph with the libtorch weights folded
+//! in), through the native libtorch OSNet (fp32 NHWC and NCHW, bf16), and through PyTorch eager with torchreid's own definition as the
 //! peer; plus the ridge classifier's fit and predict.
 
 use std::path::{Path, PathBuf};
@@ -82,7 +82,8 @@ pub fn run(args: ReidBenchArgs) -> anyhow::Result<ExitCode> {
     let mut e_nhwc = Extractor::new(Architecture::OsNetX0_25, tch::Device::Cpu);
     e_nhwc.load(&args.models.join("osnet_x0_25_market1501.safetensors"))?;
     e_nhwc.use_channels_last();
-    let mut ort = rpf_engines::onnx::load_session(&args.models.join("osnet_x0_25_market1501_featuremap.onnx"), args.threads)?;
+    // The frame path: the export's graph with these weights folded in.
+    let mut ort = rpf_reid::model::onnx_frame_path::OnnxFramePath::build(&args.models.join("osnet_x0_25_market1501_featuremap.onnx"), &e, args.threads)?;
     let mut rows = Vec::new();
     for b in BATCHES {
         let x = tch::Tensor::randn([b, 3, 256, 128], (tch::Kind::Float, tch::Device::Cpu));
@@ -93,10 +94,8 @@ pub fn run(args: ReidBenchArgs) -> anyhow::Result<ExitCode> {
         let fp32_nhwc = time_ms(args.repeats, || {
             let _ = tch::no_grad(|| e_nhwc.featuremap(&xl, false));
         });
-        let input: Vec<f32> = Vec::<f32>::try_from(x.flatten(0, -1))?;
         let onnx = time_ms(args.repeats, || {
-            let t = ort::value::Tensor::from_array(([b as usize, 3, 256, 128], input.clone())).expect("tensor");
-            ort.run(ort::inputs!["images" => t]).expect("ort run");
+            let _ = ort.featuremap(&x).expect("ort run");
         });
         rows.push((b, fp32, fp32_nhwc, onnx));
     }
@@ -140,14 +139,15 @@ pub fn run(args: ReidBenchArgs) -> anyhow::Result<ExitCode> {
         let p = peer_ms(*b).map_or("-".to_string(), |v| format!("{v:.1}"));
         println!("{b:<6} {fp32:>12.1} {nhwc:>16.1} {:>12.1} {onnx:>12.1} {p:>14}", bf16[i]);
     }
-    println!("the reid frame path on CPU uses the NHWC column (channels-last weights and input)");
+    println!("the reid frame path uses onnxruntime ([reid] engine); libtorch NHWC is its fallback (channels-last weights and input)");
     if let Some(Err(e)) = &peer {
         println!("PyTorch peer not measured: {e:#}");
     }
     println!("ridge fit (64 × 128) {fit_us:.0} µs, predict {predict_us:.2} µs per sample");
     if args.json {
         let v = serde_json::json!({
-            "extract_ms_b1": rows[0].2, "extract_ms_b4": rows[1].2, "extract_ms_b8": rows[2].2,
+            "extract_ms_b1": rows[0].3, "extract_ms_b4": rows[1].3, "extract_ms_b8": rows[2].3,
+            "extract_libtorch_ms_b1": rows[0].2, "extract_libtorch_ms_b4": rows[1].2, "extract_libtorch_ms_b8": rows[2].2,
             "extract_nchw_ms_b1": rows[0].1, "extract_nchw_ms_b4": rows[1].1, "extract_nchw_ms_b8": rows[2].1,
             "extract_bf16_ms_b1": bf16[0], "extract_bf16_ms_b4": bf16[1], "extract_bf16_ms_b8": bf16[2],
             "onnxruntime_ms_b1": rows[0].3, "onnxruntime_ms_b4": rows[1].3, "onnxruntime_ms_b8": rows[2].3,

@@ -238,6 +238,8 @@ impl LockstepFollower {
             if self.stepped_since_publish && (frame + 1) % self.setup.publish_every.max(1) == 0 {
                 let w = trainer.export_weights();
                 reid.apply_weights(&w)?;
+                // Lock-step: the new weights are in use from the next frame on.
+                reid.wait_for_weights();
                 self.stepped_since_publish = false;
             }
         }

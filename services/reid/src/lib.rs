@@ -28,6 +28,13 @@ pub struct ReidConfig {
     pub backbone: String,
     /// Pretrained weights (safetensors, torchreid tensor names).
     pub weights: String,
+    /// Engine of the frame path: `onnxruntime` (the OSNet export's graph with
+    /// the current weights folded in; fastest on CPU) or `libtorch`.
+    pub engine: String,
+    /// The feature-map export whose graph the `onnxruntime` engine runs.
+    pub onnx_featuremap: String,
+    /// Intra-op threads of the frame path (both engines).
+    pub threads: usize,
     /// Patch size fed to the extractor (H × W).
     pub patch_height: u32,
     pub patch_width: u32,
@@ -53,6 +60,9 @@ impl Default for ReidConfig {
         ReidConfig {
             backbone: "osnet_x0_25".into(),
             weights: "../shared/models/osnet_x0_25_market1501.safetensors".into(),
+            engine: "onnxruntime".into(),
+            onnx_featuremap: "../shared/models/osnet_x0_25_market1501_featuremap.onnx".into(),
+            threads: 2,
             patch_height: 256,
             patch_width: 128,
             ridge_lambda: 1.0,

@@ -11,6 +11,7 @@ use tch::Device;
 
 use crate::classifier::PartClassifiers;
 use crate::lifecycle::{Lifecycle, LifecycleParams};
+use crate::model::onnx_frame_path::{patched_model, read_graph, ConvGraph, FramePathError, OnnxFramePath};
 use crate::model::{preprocess, Architecture, Extractor, ModelError};
 use crate::part_features::{part_features, PartFeatures};
 use crate::patch::{crop_resize, RgbView};
@@ -22,6 +23,10 @@ use crate::ReidConfig;
 pub enum ReidError {
     #[error(transparent)]
     Model(#[from] ModelError),
+    #[error(transparent)]
+    FramePath(#[from] FramePathError),
+    #[error("config: {0}")]
+    Config(String),
     #[error("weights version {version} rejected: {reason}")]
     Weights { version: u64, reason: String },
 }
@@ -45,6 +50,10 @@ pub struct TargetReid {
     next_sample_id: u64,
     /// Memory samples whose features predate the weights in use are being recomputed.
     refreshing: bool,
+    /// The ONNX Runtime frame path, its graph, and a session being built for new weights.
+    onnx: Option<OnnxFramePath>,
+    onnx_graph: Option<std::sync::Arc<ConvGraph>>,
+    pending: Option<(u64, std::sync::mpsc::Receiver<Result<OnnxFramePath, FramePathError>>)>,
 }
 
 /// Stale memory samples recomputed per frame after a weight update, so the
@@ -58,7 +67,20 @@ impl TargetReid {
         if device == Device::Cpu {
             extractor.use_channels_last();
         }
+        let (onnx, onnx_graph) = match config.engine.as_str() {
+            "libtorch" => (None, None),
+            "onnxruntime" => {
+                let path = Path::new(&config.onnx_featuremap);
+                let graph = read_graph(path)?;
+                let session = OnnxFramePath::from_bytes(path, &patched_model(path, &graph, &extractor)?, config.threads)?;
+                (Some(session), Some(std::sync::Arc::new(graph)))
+            }
+            other => return Err(ReidError::Config(format!("[reid] engine = {other:?}: expected onnxruntime or libtorch"))),
+        };
         Ok(TargetReid {
+            onnx,
+            onnx_graph,
+            pending: None,
             config: config.clone(),
             extractor,
             weights_version: 0,
@@ -93,23 +115,77 @@ impl TargetReid {
         (self.config.patch_width as usize, self.config.patch_height as usize)
     }
 
+    /// Which engine computes the frame path's feature maps.
+    pub fn engine(&self) -> &'static str {
+        if self.onnx.is_some() { "onnxruntime" } else { "libtorch" }
+    }
+
     /// Part features of patches, in one batch.
-    fn features(&self, patches: &[&[u8]], tracks: &[(rpf_proto::BodyParts, rpf_proto::Orientation)]) -> Vec<PartFeatures> {
+    fn features(&mut self, patches: &[&[u8]], tracks: &[(rpf_proto::BodyParts, rpf_proto::Orientation)]) -> Vec<PartFeatures> {
         if patches.is_empty() {
             return vec![];
         }
         let (w, h) = self.patch_size();
         let device = self.extractor.vs.device();
         let x = preprocess::batch(patches, w, h, device);
-        let x = if device == Device::Cpu { crate::model::channels_last(&x) } else { x };
-        let fmap = tch::no_grad(|| self.extractor.featuremap(&x, false));
+        let from_onnx = self.onnx.as_mut().map(|o| o.featuremap(&x));
+        let fmap = match from_onnx {
+            Some(Ok(f)) => f,
+            other => {
+                if let Some(Err(e)) = other {
+                    tracing::warn!(error = %e, "ONNX Runtime frame path failed; this batch on libtorch");
+                }
+                let x = if device == Device::Cpu { crate::model::channels_last(&x) } else { x };
+                tch::no_grad(|| self.extractor.featuremap(&x, false))
+            }
+        };
         let parts: Vec<_> = tracks.iter().map(|(p, _)| *p).collect();
         let orientations: Vec<_> = tracks.iter().map(|(_, o)| *o).collect();
         part_features(&fmap, &parts, &orientations)
     }
 
+    /// Swaps in an ONNX Runtime session built for newer weights, once it is ready.
+    fn take_ready_session(&mut self) {
+        let Some((version, rx)) = &self.pending else { return };
+        match rx.try_recv() {
+            Ok(Ok(session)) => {
+                self.onnx = Some(session);
+                self.weights_version = *version;
+                self.refreshing = true;
+                self.pending = None;
+            }
+            Ok(Err(e)) => {
+                tracing::warn!(version, error = %e, "could not build the frame path for these weights; the previous ones stay");
+                self.pending = None;
+            }
+            Err(std::sync::mpsc::TryRecvError::Empty) => {}
+            Err(std::sync::mpsc::TryRecvError::Disconnected) => self.pending = None,
+        }
+    }
+
+    /// The version of weights waiting to take effect (a session being built), if any.
+    pub fn pending_version(&self) -> Option<u64> {
+        self.pending.as_ref().map(|(v, _)| *v)
+    }
+
+    /// Waits until weights given to [`TargetReid::apply_weights`] are in use (tests, lock-step evaluation).
+    pub fn wait_for_weights(&mut self) {
+        if let Some((version, rx)) = self.pending.take() {
+            match rx.recv() {
+                Ok(Ok(session)) => {
+                    self.onnx = Some(session);
+                    self.weights_version = version;
+                    self.refreshing = true;
+                }
+                Ok(Err(e)) => tracing::warn!(version, error = %e, "could not build the frame path for these weights"),
+                Err(_) => {}
+            }
+        }
+    }
+
     /// One frame: the frame's pixels and its tracks.
     pub fn process(&mut self, frame_seq: u64, image: RgbView<'_>, tracks: &[Track]) -> FrameResult {
+        self.take_ready_session();
         let (w, h) = self.patch_size();
         let patches: Vec<Vec<u8>> = tracks.iter().map(|t| crop_resize(image, &t.bbox, w, h)).collect();
         let refs: Vec<&[u8]> = patches.iter().map(|p| p.as_slice()).collect();
@@ -180,10 +256,27 @@ impl TargetReid {
     /// the next frames before the classifiers are refit. On any error nothing changes.
     pub fn apply_weights(&mut self, w: &ModelWeights) -> Result<(), ReidError> {
         let reject = |reason: String| ReidError::Weights { version: w.version, reason };
-        if w.version <= self.weights_version {
-            return Err(reject(format!("not newer than the version in use ({})", self.weights_version)));
+        let newest = self.weights_version.max(self.pending_version().unwrap_or(0));
+        if w.version <= newest {
+            return Err(reject(format!("not newer than the version in use ({newest})")));
         }
         crate::model::weights::apply(&mut self.extractor, w).map_err(reject)?;
+        if let Some(graph) = &self.onnx_graph {
+            // A new session with these weights is built off the frame path and
+            // swapped in between frames; until then the previous one runs.
+            let path = std::path::PathBuf::from(&self.config.onnx_featuremap);
+            let bytes = patched_model(&path, graph, &self.extractor).map_err(|e| reject(e.to_string()))?;
+            let threads = self.config.threads;
+            let (tx, rx) = std::sync::mpsc::channel();
+            std::thread::Builder::new()
+                .name("rpf-reid-onnx-build".into())
+                .spawn(move || {
+                    let _ = tx.send(OnnxFramePath::from_bytes(&path, &bytes, threads));
+                })
+                .map_err(|e| reject(e.to_string()))?;
+            self.pending = Some((w.version, rx));
+            return Ok(());
+        }
         self.weights_version = w.version;
         // The classifiers keep their fit until every memory sample has features
         // from these weights (recomputed a few per frame): never a stale refit.

@@ -32,6 +32,7 @@ fn gt() -> BTreeMap<u32, Vec<(u64, BBox)>> {
 fn locks_on_learns_notices_the_loss_and_never_takes_another_person() {
     let config = ReidConfig {
         weights: shared().join("models/osnet_x0_25_market1501.safetensors").display().to_string(),
+        onnx_featuremap: shared().join("models/osnet_x0_25_market1501_featuremap.onnx").display().to_string(),
         ..ReidConfig::default()
     };
     // Identity 1 from its first frame; hidden for 20 frames after 60, then back under a new id.

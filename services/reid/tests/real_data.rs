@@ -154,3 +154,35 @@ fn retrieval_on_pets09_crops_beats_its_floors() {
 const FLOOR_GLOBAL: (f64, f64) = (0.618, 0.513);
 const FLOOR_POOLED: (f64, f64) = (0.600, 0.507);
 const FLOOR_PARTS: (f64, f64) = (0.628, 0.513);
+
+#[test]
+fn onnx_frame_path_computes_the_libtorch_network_also_with_changed_weights() {
+    use rpf_reid::model::onnx_frame_path::OnnxFramePath;
+    let all = crops();
+    let batch: Vec<&[u8]> = all.iter().step_by(all.len() / 8).take(8).map(|(_, p)| p.as_slice()).collect();
+    let x = preprocess::batch(&batch, 128, 256, Device::Cpu);
+    let model = shared().join("models/osnet_x0_25_market1501_featuremap.onnx");
+    let e = extractor();
+    let check = |e: &Extractor, what: &str| {
+        let mut ort = OnnxFramePath::build(&model, e, 2).unwrap();
+        let theirs = ort.featuremap(&x).unwrap();
+        let ours = tch::no_grad(|| e.featuremap(&x, false));
+        let d = (ours - theirs).abs().max().double_value(&[]);
+        println!("{what}: max |Δ| feature map {d:.2e}");
+        assert!(d <= 1e-4, "{what}: {d}");
+    };
+    check(&e, "pretrained weights");
+    // As the trainer would change them: every tensor from conv3 on, BN statistics included.
+    tch::manual_seed(7);
+    tch::no_grad(|| {
+        for name in e.variables_from("conv3") {
+            let mut v = e.vs.variables()[&name].shallow_clone();
+            let noise = v.randn_like() * 0.05 * v.abs().mean(Kind::Float);
+            let _ = v.f_add_(&noise).unwrap();
+            if name.ends_with("running_var") {
+                let _ = v.f_abs_().unwrap();
+            }
+        }
+    });
+    check(&e, "perturbed conv3+ weights");
+}

@@ -7,6 +7,7 @@
 //! - [`preprocess`]: RGB patches → normalised NCHW tensors (ImageNet mean/std);
 //! - [`weights`]: tensors as `ModelWeights` on the wire, checked before they are applied.
 
+pub mod onnx_frame_path;
 pub mod osnet;
 pub mod preprocess;
 pub mod resnet;
@@ -135,6 +136,15 @@ impl Extractor {
         match &self.net {
             Net::OsNet(n) => n.global(fmap, train),
             Net::ResNet(_) => fmap.adaptive_avg_pool2d([1, 1]).flatten(1, -1),
+        }
+    }
+
+    /// (conv, BatchNorm) name prefixes in forward order, for the ONNX frame path
+    /// (OSNet only: there is no ONNX export of the ResNet18 here).
+    pub fn folded_layers(&self) -> Vec<(String, String)> {
+        match &self.net {
+            Net::OsNet(n) => n.folded_layers(),
+            Net::ResNet(_) => vec![],
         }
     }
 

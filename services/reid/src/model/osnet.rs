@@ -206,6 +206,36 @@ impl OsNet {
         self.forward_stages(x, 0, Self::STAGES.len(), train)
     }
 
+    /// Every (conv, BatchNorm) pair of the feature-map network, as variable-name
+    /// prefixes, in torchreid's forward order — the order an ONNX export of it
+    /// lists its BatchNorm-folded convolutions in.
+    pub fn folded_layers(&self) -> Vec<(String, String)> {
+        let pair = |p: String, conv: &str| (format!("{p}.{conv}"), format!("{p}.bn"));
+        let mut out = vec![pair("conv1".into(), "conv")];
+        for (si, stage) in self.stages.iter().enumerate() {
+            let name = Self::STAGES[si + 1];
+            for (bi, block) in stage.blocks.iter().enumerate() {
+                let p = format!("{name}.{bi}");
+                out.push(pair(format!("{p}.conv1"), "conv"));
+                out.push(pair(format!("{p}.conv2a"), "conv2"));
+                for (stream, depth) in [("conv2b", 2), ("conv2c", 3), ("conv2d", 4)] {
+                    for j in 0..depth {
+                        out.push(pair(format!("{p}.{stream}.{j}"), "conv2"));
+                    }
+                }
+                out.push(pair(format!("{p}.conv3"), "conv"));
+                if block.downsample.is_some() {
+                    out.push(pair(format!("{p}.downsample"), "conv"));
+                }
+            }
+            if stage.transition.is_some() {
+                out.push(pair(format!("{name}.{}.0", stage.blocks.len()), "conv"));
+            }
+        }
+        out.push(pair("conv5".into(), "conv"));
+        out
+    }
+
     pub fn global(&self, fmap: &Tensor, train: bool) -> Tensor {
         let v = fmap.adaptive_avg_pool2d([1, 1]).flatten(1, -1);
         self.fc_bn.forward_t(&self.fc.forward(&v), train).relu()

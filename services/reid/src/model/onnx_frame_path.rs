@@ -1,0 +1,306 @@
+//! The frame path on ONNX Runtime with the trainer's weights.
+//!
+//! ONNX Runtime runs OSNet several times faster than libtorch on a small CPU,
+//! but the reference export (`osnet_x0_25_market1501_featuremap.onnx`) has
+//! every BatchNorm folded into the convolution before it, under generated
+//! names (`onnx::Conv_1034`). So the network keeps its one definition here in
+//! [`super::osnet`], and the ONNX file only lends its graph: its Conv nodes, in
+//! graph order, are matched to the libtorch layers in the same forward order
+//! (a conv that kept its name, e.g. `m.conv2.0.conv2a.conv1.weight`, maps by
+//! name; a folded one takes the next conv + BatchNorm of [`OsNet::folded_layers`]),
+//! shapes checked. A session is then created from the model's bytes with every
+//! conv initializer overwritten by the values folded from the libtorch
+//! variables — the trainer's weights — so both engines compute the same function.
+//! (ONNX Runtime's own initializer override comes too late: its layout
+//! optimisation has already repacked the file's conv weights by then.)
+
+use std::path::{Path, PathBuf};
+
+use tch::{Kind, Tensor};
+
+use super::Extractor;
+
+#[derive(Debug, thiserror::Error)]
+pub enum FramePathError {
+    #[error("{path}: {reason}")]
+    Model { path: String, reason: String },
+    #[error("ONNX Runtime: {0}")]
+    Runtime(String),
+}
+
+/// One Conv node of the graph: its weight and (optional) bias initializer names and the weight's shape.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ConvNode {
+    pub weight: String,
+    pub bias: Option<String>,
+    pub weight_dims: Vec<i64>,
+}
+
+// --- a minimal protobuf reader: just what finds Conv nodes and initializer shapes ---
+
+struct Reader<'a> {
+    b: &'a [u8],
+    at: usize,
+}
+
+impl<'a> Reader<'a> {
+    fn varint(&mut self) -> Result<u64, String> {
+        let mut v = 0u64;
+        for shift in (0..64).step_by(7) {
+            let byte = *self.b.get(self.at).ok_or("truncated varint")?;
+            self.at += 1;
+            v |= ((byte & 0x7f) as u64) << shift;
+            if byte & 0x80 == 0 {
+                return Ok(v);
+            }
+        }
+        Err("varint too long".into())
+    }
+
+    /// The next field: (number, wire type, payload for length-delimited, value for varints).
+    fn field(&mut self) -> Result<Option<(u64, &'a [u8], u64)>, String> {
+        if self.at >= self.b.len() {
+            return Ok(None);
+        }
+        let key = self.varint()?;
+        let (num, wire) = (key >> 3, key & 7);
+        match wire {
+            0 => Ok(Some((num, &[], self.varint()?))),
+            1 => {
+                self.at += 8;
+                Ok(Some((num, &[], 0)))
+            }
+            2 => {
+                let len = self.varint()? as usize;
+                let s = self.b.get(self.at..self.at + len).ok_or("truncated field")?;
+                self.at += len;
+                Ok(Some((num, s, 0)))
+            }
+            5 => {
+                self.at += 4;
+                Ok(Some((num, &[], 0)))
+            }
+            w => Err(format!("unsupported wire type {w}")),
+        }
+    }
+}
+
+fn fields(b: &[u8]) -> Reader<'_> {
+    Reader { b, at: 0 }
+}
+
+/// The parsed graph: Conv nodes in order, and where each initializer's raw
+/// little-endian data sits in the file's bytes.
+pub struct ConvGraph {
+    pub bytes: Vec<u8>,
+    pub convs: Vec<ConvNode>,
+    pub raw_data: std::collections::HashMap<String, std::ops::Range<usize>>,
+}
+
+/// Conv nodes of an ONNX model in graph order.
+pub fn conv_nodes(path: &Path) -> Result<Vec<ConvNode>, FramePathError> {
+    Ok(read_graph(path)?.convs)
+}
+
+pub fn read_graph(path: &Path) -> Result<ConvGraph, FramePathError> {
+    let err = |reason: String| FramePathError::Model { path: path.display().to_string(), reason };
+    let bytes = std::fs::read(path).map_err(|e| err(e.to_string()))?;
+    let base = bytes.as_ptr() as usize;
+    let mut raw_data = std::collections::HashMap::new();
+    let mut graph = None;
+    let mut r = fields(&bytes);
+    while let Some((num, payload, _)) = r.field().map_err(err)? {
+        if num == 7 {
+            graph = Some(payload);
+        }
+    }
+    let graph = graph.ok_or_else(|| err("no graph".into()))?;
+    let mut dims = std::collections::HashMap::new();
+    let mut nodes: Vec<(String, Vec<String>)> = Vec::new();
+    let mut r = fields(graph);
+    while let Some((num, payload, _)) = r.field().map_err(err)? {
+        match num {
+            1 => {
+                let (mut op, mut inputs) = (String::new(), Vec::new());
+                let mut n = fields(payload);
+                while let Some((f, p, _)) = n.field().map_err(err)? {
+                    match f {
+                        1 => inputs.push(String::from_utf8_lossy(p).into_owned()),
+                        4 => op = String::from_utf8_lossy(p).into_owned(),
+                        _ => {}
+                    }
+                }
+                nodes.push((op, inputs));
+            }
+            5 => {
+                let (mut name, mut d, mut raw) = (String::new(), Vec::new(), None);
+                let mut t = fields(payload);
+                while let Some((f, p, v)) = t.field().map_err(err)? {
+                    match f {
+                        9 => {
+                            let start = p.as_ptr() as usize - base;
+                            raw = Some(start..start + p.len());
+                        }
+                        1 if p.is_empty() => d.push(v as i64),
+                        1 => {
+                            let mut packed = fields(p);
+                            while packed.at < p.len() {
+                                d.push(packed.varint().map_err(err)? as i64);
+                            }
+                        }
+                        8 => name = String::from_utf8_lossy(p).into_owned(),
+                        _ => {}
+                    }
+                }
+                if let Some(r) = raw {
+                    raw_data.insert(name.clone(), r);
+                }
+                dims.insert(name, d);
+            }
+            _ => {}
+        }
+    }
+    let convs = nodes
+        .into_iter()
+        .filter(|(op, _)| op == "Conv")
+        .map(|(_, inputs)| ConvNode {
+            weight_dims: dims.get(&inputs[1]).cloned().unwrap_or_default(),
+            weight: inputs[1].clone(),
+            bias: inputs.get(2).cloned(),
+        })
+        .collect();
+    Ok(ConvGraph { bytes, convs, raw_data })
+}
+
+/// What a Conv node's initializers are made from.
+#[derive(Debug, Clone, PartialEq)]
+pub enum ConvSource {
+    /// A conv that kept its name in the export (no BatchNorm after it).
+    Named { weight: String, bias: Option<String> },
+    /// conv `conv` (no bias) followed by BatchNorm `bn`, folded.
+    Folded { conv: String, bn: String },
+}
+
+/// Initializer name → the libtorch variables it comes from, for every Conv node.
+pub fn map_convs(nodes: &[ConvNode], extractor: &Extractor, prefix: &str) -> Result<Vec<(ConvNode, ConvSource)>, String> {
+    let vars = extractor.vs.variables();
+    let mut folded = extractor.folded_layers().into_iter();
+    let mut out = Vec::new();
+    for n in nodes {
+        let own = n.weight.strip_prefix(prefix).unwrap_or(&n.weight);
+        let source = if vars.contains_key(own) {
+            ConvSource::Named { weight: own.to_string(), bias: n.bias.as_ref().map(|b| b.strip_prefix(prefix).unwrap_or(b).to_string()) }
+        } else {
+            let (conv, bn) = folded.next().ok_or_else(|| format!("more folded convs in the graph than in the network ({})", n.weight))?;
+            ConvSource::Folded { conv, bn }
+        };
+        let w = match &source {
+            ConvSource::Named { weight, .. } => weight.clone(),
+            ConvSource::Folded { conv, .. } => format!("{conv}.weight"),
+        };
+        let shape = vars.get(&w).ok_or_else(|| format!("the network has no {w}"))?.size();
+        if shape != n.weight_dims {
+            return Err(format!("{} has shape {:?} in the graph but {w} is {shape:?}", n.weight, n.weight_dims));
+        }
+        out.push((n.clone(), source));
+    }
+    if let Some((conv, _)) = folded.next() {
+        return Err(format!("the graph has fewer folded convs than the network ({conv} unmatched)"));
+    }
+    Ok(out)
+}
+
+/// BatchNorm folded into the conv before it: w·γ/√(σ²+ε), β − μ·γ/√(σ²+ε).
+pub fn fold(weight: &Tensor, gamma: &Tensor, beta: &Tensor, mean: &Tensor, var: &Tensor, eps: f64) -> (Tensor, Tensor) {
+    let scale = gamma / (var + eps).sqrt();
+    let w = weight * scale.view([-1, 1, 1, 1]);
+    let b = beta - mean * &scale;
+    (w.to_kind(Kind::Float).contiguous(), b.to_kind(Kind::Float).contiguous())
+}
+
+/// An ONNX Runtime session of the feature-map graph with the extractor's current weights.
+pub struct OnnxFramePath {
+    pub session: ort::session::Session,
+    model: PathBuf,
+}
+
+/// The model's bytes with every conv initializer overwritten by the values
+/// folded from `extractor` (same shapes, so the same lengths): every graph
+/// optimisation of the session then sees them. Fast (a few ms); the session
+/// itself is made by [`OnnxFramePath::from_bytes`].
+pub fn patched_model(model: &Path, graph: &ConvGraph, extractor: &Extractor) -> Result<Vec<u8>, FramePathError> {
+        let model_err = |reason: String| FramePathError::Model { path: model.display().to_string(), reason };
+        let mapping = map_convs(&graph.convs, extractor, "m.").map_err(model_err)?;
+        let mut bytes = graph.bytes.clone();
+        let vars = extractor.vs.variables();
+        let mut values: Vec<(String, Tensor)> = Vec::new();
+        tch::no_grad(|| {
+            for (node, source) in &mapping {
+                match source {
+                    ConvSource::Named { weight, bias } => {
+                        values.push((node.weight.clone(), vars[weight].shallow_clone()));
+                        if let (Some(name), Some(b)) = (&node.bias, bias) {
+                            values.push((name.clone(), vars[b].shallow_clone()));
+                        }
+                    }
+                    ConvSource::Folded { conv, bn } => {
+                        let g = |s: &str| vars[&format!("{bn}.{s}")].shallow_clone();
+                        let (w, b) = fold(&vars[&format!("{conv}.weight")], &g("weight"), &g("bias"), &g("running_mean"), &g("running_var"), 1e-5);
+                        values.push((node.weight.clone(), w));
+                        if let Some(name) = &node.bias {
+                            values.push((name.clone(), b));
+                        }
+                    }
+                }
+            }
+        });
+        // The new values go straight into the model's bytes (same shapes, so the
+        // same lengths): every graph optimisation then sees them.
+        for (name, t) in &values {
+            let range = graph.raw_data.get(name).ok_or_else(|| model_err(format!("initializer {name} has no raw data")))?;
+            let t = t.detach().to_kind(Kind::Float).to_device(tch::Device::Cpu).contiguous();
+            let data: Vec<f32> = Vec::<f32>::try_from(t.flatten(0, -1)).map_err(|e| FramePathError::Runtime(e.to_string()))?;
+            if data.len() * 4 != range.len() {
+                return Err(model_err(format!("initializer {name} holds {} bytes, the network's tensor {}", range.len(), data.len() * 4)));
+            }
+            for (dst, v) in bytes[range.clone()].chunks_exact_mut(4).zip(&data) {
+                dst.copy_from_slice(&v.to_le_bytes());
+            }
+        }
+    Ok(bytes)
+}
+
+impl OnnxFramePath {
+    pub fn build(model: &Path, extractor: &Extractor, threads: usize) -> Result<OnnxFramePath, FramePathError> {
+        let graph = read_graph(model)?;
+        let bytes = patched_model(model, &graph, extractor)?;
+        OnnxFramePath::from_bytes(model, &bytes, threads)
+    }
+
+    /// A session of patched model bytes (the slow part: run it off the frame path).
+    pub fn from_bytes(model: &Path, bytes: &[u8], threads: usize) -> Result<OnnxFramePath, FramePathError> {
+        let model_err = |reason: String| FramePathError::Model { path: model.display().to_string(), reason };
+        let env = rpf_engines::onnx::environment().map_err(|e| FramePathError::Runtime(e.to_string()))?;
+        let rt = |e: ort::Error| FramePathError::Runtime(e.to_string());
+        let builder = ort::session::Session::builder(env).map_err(rt)?.with_intra_threads(threads).map_err(|e| rt(e.into()))?;
+        let mut builder = builder.with_intra_op_spinning(false).map_err(|e| rt(e.into()))?;
+        let session = builder.commit_from_memory(bytes).map_err(|e| model_err(format!("not a loadable ONNX model: {e}")))?;
+        Ok(OnnxFramePath { session, model: model.to_path_buf() })
+    }
+
+    pub fn model(&self) -> &Path {
+        &self.model
+    }
+
+    /// Feature map `[B, C, H, W]` of normalised images `[B, 3, H, W]`.
+    pub fn featuremap(&mut self, x: &Tensor) -> Result<Tensor, FramePathError> {
+        let x = x.to_kind(Kind::Float).to_device(tch::Device::Cpu).contiguous();
+        let shape: Vec<usize> = x.size().iter().map(|d| *d as usize).collect();
+        let data: Vec<f32> = Vec::<f32>::try_from(x.flatten(0, -1)).map_err(|e| FramePathError::Runtime(e.to_string()))?;
+        let input = ort::value::Tensor::from_array((shape, data)).map_err(|e| FramePathError::Runtime(e.to_string()))?;
+        let out = self.session.run(ort::inputs!["images" => input]).map_err(|e| FramePathError::Runtime(e.to_string()))?;
+        let (shape, data) = out[0].try_extract_tensor::<f32>().map_err(|e| FramePathError::Runtime(e.to_string()))?;
+        let dims: Vec<i64> = shape.iter().copied().collect();
+        Ok(Tensor::from_slice(data).view(dims.as_slice()))
+    }
+}
