@@ -14,6 +14,8 @@ pub enum EvalCommand {
     Follow(crate::follow::FollowArgs),
     /// The PETS09 following benchmark: every identity with ≥ 100 frames is a task; a table per method.
     Pets09(crate::follow::Pets09Args),
+    /// The paper's OCL evaluation: 8 segments learned in order, the accuracy matrix and r-mEAcc.
+    Ocl(crate::ocl::OclArgs),
 }
 
 #[derive(Debug, Clone, clap::Args)]
@@ -33,6 +35,7 @@ pub fn run(which: EvalCommand) -> anyhow::Result<ExitCode> {
     match which {
         EvalCommand::Follow(a) => crate::follow::run_follow(a),
         EvalCommand::Pets09(a) => crate::follow::run_pets09(a),
+        EvalCommand::Ocl(a) => crate::ocl::run(a),
         EvalCommand::Mot(a) => {
             let m = evaluate(&read_mot_file(&a.gt)?, &read_mot_file(&a.res)?, a.iou);
             if a.json {

@@ -6,6 +6,7 @@ mod detect;
 mod doctor;
 mod eval;
 mod follow;
+mod ocl;
 mod launch;
 mod monitor;
 mod router;

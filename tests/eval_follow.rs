@@ -62,3 +62,27 @@ fn lockstep_ocl_runs_are_identical() {
     assert!(runs[0]["frames"].as_u64().unwrap() >= 80);
     assert_eq!(runs[0], runs[1], "two lock-step runs differ");
 }
+
+#[test]
+fn ocl_evaluation_gives_the_accuracy_matrix_and_learning_beats_the_fixed_extractor() {
+    let out = std::env::temp_dir().join(format!("rpf-eval-ocl-{}", std::process::id()));
+    let seq = shared().join("data/pets09_s2l1");
+    let printed = rpf(&["eval", "ocl", "--sequence", seq.to_str().unwrap(), "--target-id", "9", "--every", "6",
+        "--memory", "reservoir,none,fixed", "--out", out.to_str().unwrap()]);
+    println!("{printed}");
+    let v: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(out.join("ocl.json")).unwrap()).unwrap();
+    for m in ["reservoir", "none", "fixed"] {
+        let matrix = v[m]["matrix"].as_array().unwrap();
+        assert_eq!(matrix.len(), 8, "{m}: 8 segments");
+        for (i, row) in matrix.iter().enumerate() {
+            let row = row.as_array().unwrap();
+            assert_eq!(row.len(), i + 1, "{m}: row {i} covers the segments seen so far");
+            assert!(row.iter().all(|a| (0.0..=1.0).contains(&a.as_f64().unwrap())));
+        }
+    }
+    let r = |m: &str| v[m]["r_meacc"].as_f64().unwrap();
+    // First measurement (every 6th frame): reservoir 0.973, fixed 0.747.
+    assert!(r("reservoir") > r("fixed") + 0.1, "reservoir {} vs fixed {}", r("reservoir"), r("fixed"));
+    assert!(image::open(out.join("ocl.png")).is_ok());
+    std::fs::remove_dir_all(&out).ok();
+}

@@ -3,9 +3,11 @@
 //! - [`target_labels`]: the target's ground truth (MOTChallenge + id, OCLReID, TPT-Bench);
 //! - [`following_metrics`]: success, wrong-target rate, re-acquisition, id switches;
 //! - [`lockstep`]: perception → tracker → reid (→ trainer) in one process, deterministic;
+//! - [`ocl_evaluation`]: the paper's accuracy matrix and r-mEAcc over 8 segments;
 //! - [`plots`]: the pictures.
 
 pub mod following_metrics;
 pub mod lockstep;
+pub mod ocl_evaluation;
 pub mod plots;
 pub mod target_labels;

@@ -96,3 +96,35 @@ pub fn success_bars(rows: &[(String, f64, f64)], path: &Path) -> Result<(), imag
     fill(&mut img, 0, y, width, y + 1, BLACK);
     img.save(path)
 }
+
+/// Colours of the methods of an OCL plot, in the order given.
+pub const CURVE_COLOURS: [Rgb<u8>; 5] = [GREEN, RED, GREY, Rgb([60, 110, 220]), Rgb([240, 140, 30])];
+
+/// `ocl.png`: mean accuracy on the segments seen so far against segments
+/// learned (the paper's Fig. 3), one line per method in [`CURVE_COLOURS`]
+/// order; y from 0.5 (bottom) to 1.0 (top), grid lines every 0.05.
+pub fn ocl_curves(curves: &[Vec<f64>], path: &Path) -> Result<(), image::ImageError> {
+    let (w, h, step) = (480u32, 240u32, 60u32);
+    let mut img = RgbImage::from_pixel(w, h, WHITE);
+    for k in 1..10 {
+        let y = h - k * h / 10;
+        fill(&mut img, 0, y, w, y + 1, LIGHT);
+    }
+    let y_of = |a: f64| (((1.0 - a.clamp(0.5, 1.0)) / 0.5) * (h - 1) as f64) as i64;
+    for (c, curve) in curves.iter().enumerate() {
+        let colour = CURVE_COLOURS[c % CURVE_COLOURS.len()];
+        for (i, a) in curve.iter().enumerate() {
+            let x = 20 + i as u32 * step;
+            let y = y_of(*a) as u32;
+            fill(&mut img, x.saturating_sub(3), y.saturating_sub(3), x + 4, y + 4, colour);
+            if let Some(next) = curve.get(i + 1) {
+                let (y0, y1) = (y_of(*a), y_of(*next));
+                for dx in 0..step {
+                    let yy = y0 + (y1 - y0) * dx as i64 / step as i64;
+                    fill(&mut img, x + dx, yy as u32, x + dx + 1, yy as u32 + 2, colour);
+                }
+            }
+        }
+    }
+    img.save(path)
+}
