@@ -15,7 +15,7 @@ pub async fn run(service: &Service, worker: &mut Worker) -> Result<(), PubSubErr
     let status_pub = Publisher::declare(s, k, TRAINER_STATUS, st).await?;
     let mut shutdown = service.shutdown.clone();
     if let Some(w) = worker.weights.borrow_and_update().clone() {
-        weights_pub.put(&w, 0).await?;
+        weights_pub.put(&w, rpf_proto::now_ns()).await?;
     }
     loop {
         tokio::select! {
@@ -31,13 +31,13 @@ pub async fn run(service: &Service, worker: &mut Worker) -> Result<(), PubSubErr
                 if r.is_err() { return Ok(()); }
                 let w = worker.weights.borrow_and_update().clone();
                 if let Some(w) = w {
-                    weights_pub.put(&w, 0).await?;
+                    weights_pub.put(&w, rpf_proto::now_ns()).await?;
                 }
             }
             r = worker.status.changed() => {
                 if r.is_err() { return Ok(()); }
                 let status = worker.status.borrow_and_update().clone();
-                status_pub.put(&status, 0).await?;
+                status_pub.put(&status, rpf_proto::now_ns()).await?;
             }
         }
     }
