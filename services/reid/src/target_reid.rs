@@ -144,19 +144,26 @@ impl TargetReid {
         part_features(&fmap, &parts, &orientations)
     }
 
+    /// Puts a finished session build in use (or logs why it failed; the previous one stays).
+    fn install(&mut self, version: u64, built: Result<OnnxFramePath, FramePathError>) {
+        match built {
+            Ok(session) => {
+                self.onnx = Some(session);
+                self.weights_version = version;
+                self.refreshing = true;
+            }
+            Err(e) => tracing::warn!(version, error = %e, "could not build the frame path for these weights; the previous ones stay"),
+        }
+    }
+
     /// Swaps in an ONNX Runtime session built for newer weights, once it is ready.
     fn take_ready_session(&mut self) {
         let Some((version, rx)) = &self.pending else { return };
+        let version = *version;
         match rx.try_recv() {
-            Ok(Ok(session)) => {
-                self.onnx = Some(session);
-                self.weights_version = *version;
-                self.refreshing = true;
+            Ok(built) => {
                 self.pending = None;
-            }
-            Ok(Err(e)) => {
-                tracing::warn!(version, error = %e, "could not build the frame path for these weights; the previous ones stay");
-                self.pending = None;
+                self.install(version, built);
             }
             Err(std::sync::mpsc::TryRecvError::Empty) => {}
             Err(std::sync::mpsc::TryRecvError::Disconnected) => self.pending = None,
@@ -171,14 +178,8 @@ impl TargetReid {
     /// Waits until weights given to [`TargetReid::apply_weights`] are in use (tests, lock-step evaluation).
     pub fn wait_for_weights(&mut self) {
         if let Some((version, rx)) = self.pending.take() {
-            match rx.recv() {
-                Ok(Ok(session)) => {
-                    self.onnx = Some(session);
-                    self.weights_version = version;
-                    self.refreshing = true;
-                }
-                Ok(Err(e)) => tracing::warn!(version, error = %e, "could not build the frame path for these weights"),
-                Err(_) => {}
+            if let Ok(built) = rx.recv() {
+                self.install(version, built);
             }
         }
     }
