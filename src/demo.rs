@@ -1,14 +1,20 @@
-//! `rpf demo`: `rpf launch` of the whole pipeline on the demo video, with a
-//! live monitor. Services that do not exist yet are named and skipped.
+//! `rpf demo`: the whole system on the demo video — router, camera,
+//! perception, tracker, reid ⇄ trainer, follower — as child processes, with a
+//! live monitor; the reid service picks the person nearest the image centre
+//! once tracked. Afterwards it writes what the pipeline said about every frame
+//! (`frames.jsonl`), the annotated video, one annotated frame as a PNG and the
+//! confidence timeline. Services that do not exist yet are named and skipped.
 
+use std::io::Write;
 use std::path::PathBuf;
 use std::process::ExitCode;
 use std::time::Duration;
 
-use tokio::sync::mpsc;
+use anyhow::Context;
+use rpf_evaluation::following_metrics::FrameRecord;
+use rpf_evaluation::lockstep::state_name;
 
-use crate::launch::{self, LaunchArgs};
-use crate::monitor::{render, Monitor};
+use crate::realtime::{self, FrameView, RunSpec};
 
 #[derive(Debug, Clone, clap::Args)]
 pub struct DemoArgs {
@@ -32,54 +38,115 @@ pub struct DemoArgs {
     /// Seconds between monitor tables.
     #[arg(long, default_value_t = 2.0)]
     pub interval: f64,
+    /// Where the annotated video, frames.jsonl and pictures go.
+    #[arg(long, default_value = "out/demo")]
+    pub out: PathBuf,
+    /// Skip the annotated video.
+    #[arg(long)]
+    pub no_video: bool,
 }
 
 pub async fn run(args: DemoArgs, log: &str) -> anyhow::Result<ExitCode> {
     if !args.video.is_file() {
         anyhow::bail!("demo video {} not found (is ../shared beside the repo? or pass --video)", args.video.display());
     }
-    launch::check_config(&args.config)?;
-    let mut camera = format!("camera=--source {} --pace realtime", shlex::try_quote(&args.video.display().to_string())?);
+    crate::launch::check_config(&args.config)?;
+    let video = args.video.display().to_string();
+    let mut camera = vec!["--source".to_string(), video.clone(), "--pace".into(), "realtime".into()];
     if args.loop_playback {
-        camera += " --loop";
+        camera.push("--loop".into());
     }
     if let Some(n) = args.max_frames {
-        camera += &format!(" --max-frames {n}");
+        camera.extend(["--max-frames".into(), n.to_string()]);
     }
-    let launch_args = LaunchArgs {
-        services: rpf_proto::topics::SERVICES.map(String::from).to_vec(),
+    let spec = RunSpec {
         robot: args.robot.clone(),
-        config: args.config.clone(),
         router: args.router.clone(),
-        no_router: false,
+        config: args.config.clone(),
+        services: rpf_proto::topics::SERVICES.iter().filter(|s| **s != "camera").map(|s| s.to_string()).collect(),
         // A demo is a new following session: the trainer starts from the pretrained weights.
-        extra: vec![camera, "trainer=--fresh".into()],
+        extra: vec!["trainer=--fresh".into()],
+        camera,
+        log: log.to_string(),
+        monitor_every: Some(Duration::from_secs_f64(args.interval.max(0.2))),
     };
-    let children = launch::plan(&launch_args, log)?;
-    let (tx, rx) = mpsc::unbounded_channel();
-    let printer = launch::print_events(rx);
-    let stop = launch::stop_on_signal();
-    // The demo ends when the camera has played the video.
-    let pipeline = tokio::spawn(launch::run_plan(children, Some(args.router.clone()), stop, tx, Some("camera".into())));
+    let record = realtime::run(&spec, Duration::from_secs(10)).await?;
+    // The camera's last stats answer may predate its last frames.
+    let last_seen = record.targets.keys().chain(record.tracks.keys()).max().map_or(0, |f| f + 1);
+    let frames = record.frames_published.max(last_seen);
+    println!("demo: {frames} frames of {video} went through the pipeline; reid said where the target is in {} of them", record.targets.len());
+    if !record.missing.is_empty() {
+        println!("demo: not implemented yet, so not in this run: {}", record.missing.join(", "));
+    }
 
-    launch::wait_for_tcp(&args.router, Duration::from_secs(15)).await?;
-    let session = rpf_proto::session::ZenohArgs::client_of(&args.router).open().await?;
-    let monitor = Monitor::start(&session, rpf_proto::Keys::new(&args.robot)?).await?;
-    let mut ticker = tokio::time::interval(Duration::from_secs_f64(args.interval.max(0.2)));
-    ticker.tick().await;
-    while !pipeline.is_finished() {
-        ticker.tick().await;
-        println!("{}", render(&monitor.snapshot(&session).await));
+    std::fs::create_dir_all(&args.out).with_context(|| format!("creating {}", args.out.display()))?;
+    // One line per camera frame; a frame reid never answered (dropped under load) says so.
+    let lines: Vec<FrameRecord> = (0..frames)
+        .map(|f| match record.targets.get(&f) {
+            Some(t) => FrameRecord { frame: f, gt: None, output: t.bbox, output_track: t.target_id, state: state_name(t.state), confidence: t.confidence },
+            None => FrameRecord { frame: f, gt: None, output: None, output_track: None, state: "no-output".into(), confidence: 0.0 },
+        })
+        .collect();
+    let mut out = std::io::BufWriter::new(std::fs::File::create(args.out.join("frames.jsonl"))?);
+    for (r, f) in lines.iter().zip(0u64..) {
+        let t = record.targets.get(&f);
+        let line = serde_json::json!({
+            "frame": f, "state": r.state, "target_track": r.output_track, "bbox": r.output, "confidence": r.confidence,
+            "weights_version": t.map_or(0, |t| t.weights_version), "tracks": record.tracks.get(&f).map_or(0, |t| t.len()),
+        });
+        writeln!(out, "{line}")?;
     }
-    let report = pipeline.await??;
-    let _ = printer.await;
-    let last = monitor.snapshot(&session).await;
-    let _ = session.close().await;
-    let frames = last.topics.iter().find(|t| t.key.ends_with("/camera/frames")).map_or(0, |t| t.messages);
-    println!("demo: {frames} frames of {} went through the pipeline", args.video.display());
-    let missing = report.missing();
-    if !missing.is_empty() {
-        println!("demo: not implemented yet, so not in this run: {}", missing.join(", "));
+    out.flush()?;
+    let reid: rpf_reid::ReidConfig = rpf_runtime::load_section(Some(args.config.as_path()), "reid")?;
+    rpf_evaluation::plots::confidence_timeline(&lines, &[reid.delta_sw, reid.delta_reid], &args.out.join("confidence.png"))?;
+    if !args.no_video && frames > 0 {
+        let view = |f: u64| match record.targets.get(&f) {
+            Some(t) => FrameView { target_track: t.target_id, target_box: t.bbox, state: state_name(t.state), confidence: t.confidence, weights_version: t.weights_version, ground_truth: None },
+            None => FrameView { state: "no-output".into(), ..Default::default() },
+        };
+        let path = realtime::render_video(&video, &args.out.join("annotated.mp4"), frames, &record.tracks, view)?;
+        // A still for the README: the frame in the middle of the longest tracking stretch.
+        if let Some(f) = middle_of_longest_tracking(&lines) {
+            still(&path, f, &args.out.join("frame.png"))?;
+        }
     }
+    println!("demo: outputs in {} (frames.jsonl, confidence.png{})", args.out.display(), if args.no_video { "" } else { ", annotated.mp4, frame.png" });
     Ok(ExitCode::SUCCESS)
+}
+
+fn middle_of_longest_tracking(lines: &[FrameRecord]) -> Option<u64> {
+    let (mut best, mut start) = (None::<(u64, u64)>, None::<u64>);
+    for (i, r) in lines.iter().enumerate() {
+        let i = i as u64;
+        match (r.state == "tracking", start) {
+            (true, None) => start = Some(i),
+            (false, Some(s)) => {
+                if best.is_none_or(|(a, b)| i - s > b - a) {
+                    best = Some((s, i));
+                }
+                start = None;
+            }
+            _ => {}
+        }
+    }
+    if let Some(s) = start {
+        let end = lines.len() as u64;
+        if best.is_none_or(|(a, b)| end - s > b - a) {
+            best = Some((s, end));
+        }
+    }
+    best.map(|(a, b)| (a + b) / 2)
+}
+
+/// One frame of the annotated video as a PNG (ffmpeg picks it out).
+fn still(video: &std::path::Path, frame: u64, png: &std::path::Path) -> anyhow::Result<()> {
+    let out = std::process::Command::new("ffmpeg")
+        .args(["-y", "-loglevel", "error", "-i"])
+        .arg(video)
+        .args(["-vf", &format!("select=eq(n\\,{frame})"), "-frames:v", "1"])
+        .arg(png)
+        .output()
+        .context("running ffmpeg")?;
+    anyhow::ensure!(out.status.success(), "ffmpeg could not take frame {frame} of {}: {}", video.display(), String::from_utf8_lossy(&out.stderr));
+    Ok(())
 }

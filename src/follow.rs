@@ -12,7 +12,8 @@ use rpf_evaluation::following_metrics::{score, FollowMetrics, FrameRecord};
 use rpf_evaluation::lockstep::{FollowSetup, LockstepFollower, ReidMode, StageTimes};
 use rpf_evaluation::plots;
 use rpf_evaluation::target_labels::{self, TargetLabels};
-use rpf_perception::detector::PersonBox;
+use rpf_evaluation::annotated_video::{annotate, Annotation, VideoWriter};
+use rpf_perception::detection_file::DetectionFile;
 use rpf_perception::image::RgbImage;
 
 #[derive(Debug, Clone, clap::Args)]
@@ -58,6 +59,12 @@ pub struct FollowArgs {
     pub reid: String,
     #[command(flatten)]
     pub method: MethodArgs,
+    /// `lockstep`: every stage in this process, deterministic; `realtime`: the services over zenoh at the recorded frame rate.
+    #[arg(long, default_value = "lockstep", value_parser = ["lockstep", "realtime"])]
+    pub mode: String,
+    /// Also write the annotated video (all tracks, the target, its state and confidence) here (.mp4).
+    #[arg(long)]
+    pub video_out: Option<PathBuf>,
     /// Output folder.
     #[arg(long)]
     pub out: PathBuf,
@@ -116,15 +123,6 @@ fn method_name(mode: ReidMode, s: &FollowSetup, m: &MethodArgs) -> String {
     }
 }
 
-fn boxes_by_frame(path: &Path) -> anyhow::Result<BTreeMap<u64, Vec<PersonBox>>> {
-    let mut out: BTreeMap<u64, Vec<PersonBox>> = BTreeMap::new();
-    for r in rpf_motchallenge::read_mot_file(path)? {
-        let b = PersonBox { x1: r.x as f32, y1: r.y as f32, x2: (r.x + r.w) as f32, y2: (r.y + r.h) as f32, score: r.score as f32 };
-        out.entry(r.frame as u64 - 1).or_default().push(b);
-    }
-    Ok(out)
-}
-
 fn rgb(p: Pixels) -> anyhow::Result<RgbImage> {
     Ok(match p {
         Pixels::Rgb { width, height, data } => RgbImage { width, height, data },
@@ -136,19 +134,27 @@ fn rgb(p: Pixels) -> anyhow::Result<RgbImage> {
 }
 
 /// One run: every frame from the start (the tracker needs the history), scored from the target's first labelled frame.
-pub fn follow_once(source: &str, labels: &TargetLabels, mode: ReidMode, m: &MethodArgs, tag: &str) -> anyhow::Result<(Vec<FrameRecord>, StageTimes, String)> {
+/// `video_out`: also write the annotated video there.
+pub fn follow_once(source: &str, labels: &TargetLabels, mode: ReidMode, m: &MethodArgs, tag: &str, video_out: Option<&Path>) -> anyhow::Result<(Vec<FrameRecord>, StageTimes, String)> {
     let setup = setup(mode, m)?;
     let name = method_name(mode, &setup, m);
-    let dets = m.detections.as_deref().map(boxes_by_frame).transpose()?;
+    let dets = match &m.detections {
+        Some(p) => Some(DetectionFile::load(p).with_context(|| format!("--detections {}", p.display()))?),
+        None => None,
+    };
     let mut follower = LockstepFollower::new(&setup, dets.is_none())?;
     let first = labels.first_present().context("the labels never show the target")? as u64;
-    let mut src = if follower.needs_images() {
+    let mut src = if follower.needs_images() || video_out.is_some() {
         let spec = SourceSpec::parse(source)?;
         Some(open_source(&spec, &Default::default()).with_context(|| format!("opening {source}"))?)
     } else {
         None
     };
-    let last_det = dets.as_ref().and_then(|d| d.keys().next_back().copied()).unwrap_or(0);
+    let mut video = match (video_out, &src) {
+        (Some(p), Some(s)) => Some(VideoWriter::create(p, s.info().width, s.info().height, s.info().fps)?),
+        _ => None,
+    };
+    let last_det = dets.as_ref().and_then(|d| d.last_frame()).unwrap_or(0);
     let total = match &src {
         Some(s) => s.info().frames.unwrap_or(labels.frames.len() as u64),
         None => (labels.frames.len() as u64).max(last_det + 1),
@@ -156,7 +162,6 @@ pub fn follow_once(source: &str, labels: &TargetLabels, mode: ReidMode, m: &Meth
     let total = m.max_frames.map_or(total, |n| total.min(n));
     let mut records = Vec::new();
     let mut locked = false;
-    let empty = Vec::new();
     for frame in 0..total {
         let image = match src.as_mut() {
             Some(s) => match s.next_frame()? {
@@ -165,9 +170,24 @@ pub fn follow_once(source: &str, labels: &TargetLabels, mode: ReidMode, m: &Meth
             },
             None => None,
         };
-        let boxes = dets.as_ref().map(|d| d.get(&frame).unwrap_or(&empty).as_slice());
+        let boxes = dets.as_ref().map(|d| d.boxes(frame));
         let init = if frame >= first && !locked { labels.get(frame as usize) } else { None };
         let out = follower.process(frame, image.as_ref(), boxes, init)?;
+        if let (Some(v), Some(img)) = (video.as_mut(), image.as_ref()) {
+            let mut data = img.data.clone();
+            let a = Annotation {
+                frame,
+                tracks: &out.tracks,
+                target_track: out.target_track,
+                target_box: out.bbox,
+                state: &out.state,
+                confidence: out.confidence,
+                weights_version: out.weights_version,
+                ground_truth: labels.get(frame as usize),
+            };
+            annotate(&mut data, img.width, img.height, &a);
+            v.write(&data)?;
+        }
         locked |= out.target_track.is_some() || (out.state != "initial");
         if frame >= first {
             records.push(FrameRecord {
@@ -184,7 +204,123 @@ pub fn follow_once(source: &str, labels: &TargetLabels, mode: ReidMode, m: &Meth
         }
     }
     eprintln!();
+    if let Some(v) = video {
+        eprintln!("annotated video: {}", v.finish()?.display());
+    }
     Ok((records, follower.times.clone(), name))
+}
+
+/// The services over zenoh at the source's frame rate, the trainer asynchronous as deployed.
+pub fn follow_realtime(source: &str, labels: &TargetLabels, mode: ReidMode, m: &MethodArgs, video_out: Option<&Path>, out: &Path) -> anyhow::Result<(Vec<FrameRecord>, StageTimes, String)> {
+    let setup = setup(mode, m)?;
+    let name = match mode {
+        // Asynchronous as deployed: no steps-per-frame setting applies.
+        ReidMode::Ocl => format!("{} + RPF-ReID + OCL ({}, trainer asynchronous), {} (realtime)", setup.tracker.algorithm, setup.trainer.memory,
+            if m.detections.is_some() { "file detections" } else { "rpf detector" }),
+        _ => format!("{} (realtime)", method_name(mode, &setup, m)),
+    };
+    let spec = SourceSpec::parse(source)?;
+    let info = open_source(&spec, &Default::default()).with_context(|| format!("opening {source}"))?.info().clone();
+    let fps = m.fps.unwrap_or(info.fps);
+    let total = info.frames.unwrap_or(labels.frames.len() as u64);
+    let total = m.max_frames.map_or(total, |n| total.min(n));
+    let first = labels.first_present().context("the labels never show the target")? as u64;
+    let config = out.join("config.toml");
+    let t = &setup.tracker;
+    crate::realtime::write_config(
+        &m.config,
+        &[
+            ("tracker", "algorithm", t.algorithm.clone().into()),
+            ("tracker", "preset", t.preset.clone().into()),
+            ("tracker", "fps", fps.into()),
+            ("trainer", "memory", setup.trainer.memory.clone().into()),
+        ],
+        &config,
+    )?;
+    let mut services: Vec<String> = vec!["perception".into(), "tracker".into()];
+    let mut extra = Vec::new();
+    if let Some(d) = &m.detections {
+        extra.push(format!("perception=--detections {}", shlex::try_quote(&d.display().to_string())?));
+    }
+    if mode != ReidMode::None {
+        services.push("reid".into());
+        // The labelled box in the target's first 30 present frames: the first one the tracker confirms picks the track.
+        let boxes: Vec<String> = (first..total)
+            .filter_map(|f| labels.get(f as usize).map(|b| format!("--target-box {f},{},{},{},{}", b.x, b.y, b.w, b.h)))
+            .take(30)
+            .collect();
+        extra.push(format!("reid={}", boxes.join(" ")));
+    }
+    if mode == ReidMode::Ocl {
+        services.push("trainer".into());
+        let state = out.join("trainer-state");
+        extra.push(format!("trainer=--fresh --state-dir {}", shlex::try_quote(&state.display().to_string())?));
+    }
+    let run_spec = crate::realtime::RunSpec {
+        robot: format!("eval{}", std::process::id()),
+        router: crate::bench::free_tcp_endpoint()?,
+        config: config.clone(),
+        services,
+        extra,
+        camera: vec!["--source".into(), source.into(), "--pace".into(), "realtime".into(), "--fps".into(), fps.to_string(), "--max-frames".into(), total.to_string()],
+        log: "warn".into(),
+        monitor_every: None,
+    };
+    let record = tokio::task::block_in_place(|| tokio::runtime::Handle::current().block_on(crate::realtime::run(&run_spec, std::time::Duration::from_secs(20))))?;
+    anyhow::ensure!(record.missing.is_empty(), "could not run: {}", record.missing.join(", "));
+    let mut records = Vec::new();
+    let mut locked: Option<u64> = None;
+    let no_tracks = Vec::new();
+    for frame in first..total {
+        let gt = labels.get(frame as usize);
+        let tracks = record.tracks.get(&frame).unwrap_or(&no_tracks);
+        let r = if mode == ReidMode::None {
+            if locked.is_none() {
+                if let Some(b) = gt {
+                    locked = tracks.iter().filter(|(_, t)| t.iou(&b) >= 0.5).max_by(|a, c| a.1.iou(&b).total_cmp(&c.1.iou(&b))).map(|(id, _)| *id);
+                }
+            }
+            let t = locked.and_then(|id| tracks.iter().find(|(tid, _)| *tid == id));
+            FrameRecord { frame, gt, output: t.map(|t| t.1), output_track: t.map(|t| t.0), state: if locked.is_some() { "locked" } else { "initial" }.into(), confidence: t.map_or(0.0, |_| 1.0) }
+        } else {
+            match record.targets.get(&frame) {
+                Some(s) => FrameRecord { frame, gt, output: s.bbox, output_track: s.target_id, state: state_name(s.state), confidence: s.confidence },
+                // Dropped on the way (the frame path was busy): nothing was output for it.
+                None => FrameRecord { frame, gt, output: None, output_track: None, state: "no-output".into(), confidence: 0.0 },
+            }
+        };
+        records.push(r);
+    }
+    let dropped = records.iter().filter(|r| r.state == "no-output").count();
+    eprintln!("realtime: {} frames scored, {dropped} without a target state (dropped under load)", records.len());
+    let stat = |s: &str| record.stats.get(s).map(|st| vec![st.processing_ms_p50]).unwrap_or_default();
+    let steps = record.ocl_steps_per_s();
+    let times = StageTimes {
+        perception_ms: stat("perception"),
+        tracking_ms: stat("tracker"),
+        reid_ms: stat("reid"),
+        ocl_step_ms: if steps > 0.0 { vec![1e3 / steps] } else { vec![] },
+    };
+    if let Some(p) = video_out {
+        let by_frame: BTreeMap<u64, &FrameRecord> = records.iter().map(|r| (r.frame, r)).collect();
+        let path = crate::realtime::render_video(source, p, total, &record.tracks, |f| match by_frame.get(&f) {
+            Some(r) => crate::realtime::FrameView {
+                target_track: r.output_track,
+                target_box: r.output,
+                state: r.state.clone(),
+                confidence: r.confidence,
+                weights_version: record.targets.get(&f).map_or(0, |t| t.weights_version),
+                ground_truth: r.gt,
+            },
+            None => crate::realtime::FrameView { state: "initial".into(), ..Default::default() },
+        })?;
+        eprintln!("annotated video: {}", path.display());
+    }
+    Ok((records, times, name))
+}
+
+fn state_name(s: rpf_proto::LifecycleState) -> String {
+    rpf_evaluation::lockstep::state_name(s)
 }
 
 fn median(v: &[f64]) -> f64 {
@@ -228,7 +364,10 @@ fn thresholds(m: &MethodArgs) -> Vec<f32> {
 pub fn run_follow(a: FollowArgs) -> anyhow::Result<ExitCode> {
     let labels = target_labels::load(&a.labels, a.target_id)?;
     let mode = ReidMode::parse(&a.reid).map_err(anyhow::Error::msg)?;
-    let (records, times, name) = follow_once(&a.source, &labels, mode, &a.method, &a.reid)?;
+    let (records, times, name) = match a.mode.as_str() {
+        "realtime" => follow_realtime(&a.source, &labels, mode, &a.method, a.video_out.as_deref(), &a.out)?,
+        _ => follow_once(&a.source, &labels, mode, &a.method, &a.reid, a.video_out.as_deref())?,
+    };
     let m = score(&records);
     let s = summary(&m, &name, &times);
     write_run(&a.out, &records, &s, &thresholds(&a.method))?;
@@ -254,7 +393,7 @@ pub fn run_pets09(a: Pets09Args) -> anyhow::Result<ExitCode> {
         let mut bars = Vec::new();
         for id in &tasks {
             let labels = target_labels::mot_gt(&gt, *id)?;
-            let (records, times, name) = follow_once(&source, &labels, mode, &a.method, &format!("{reid} task {id}"))?;
+            let (records, times, name) = follow_once(&source, &labels, mode, &a.method, &format!("{reid} task {id}"), None)?;
             let m = score(&records);
             write_run(&a.out.join(reid).join(format!("task{id:02}")), &records, &summary(&m, &name, &times), &thresholds(&a.method))?;
             let never = m.reacquisitions.iter().filter(|r| r.frames.is_none()).count();

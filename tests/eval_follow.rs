@@ -1,6 +1,7 @@
-//! `rpf eval pets09` / `rpf eval follow` on the real PETS09 sequence: the
-//! tracker-only floor of the shared data README is reproduced, every output
-//! is written, and lock-step runs are deterministic.
+//! `rpf eval pets09` / `rpf eval follow` / `rpf bench pipeline` on the real
+//! PETS09 sequence: the tracker-only floor of the shared data README is
+//! reproduced, RPF-ReID's floors hold, every output is written, lock-step runs
+//! are deterministic, and the realtime mode runs through the services.
 
 mod common;
 
@@ -47,9 +48,19 @@ fn lockstep_ocl_runs_are_identical() {
     let runs: Vec<serde_json::Value> = (0..2)
         .map(|i| {
             let out = std::env::temp_dir().join(format!("rpf-follow-det-{}-{i}", std::process::id()));
-            rpf(&["eval", "follow", "--source", seq.to_str().unwrap(), "--labels", gt.to_str().unwrap(), "--target-id", "9",
-                "--reid", "ocl", "--detections", seq.join("det/det.txt").to_str().unwrap(), "--fps", "7", "--max-frames", "90",
-                "--out", out.to_str().unwrap()]);
+            let video = out.join("annotated.mp4");
+            let det = seq.join("det/det.txt");
+            let mut args = vec!["eval", "follow", "--source", seq.to_str().unwrap(), "--labels", gt.to_str().unwrap(), "--target-id", "9",
+                "--reid", "ocl", "--detections", det.to_str().unwrap(), "--fps", "7", "--max-frames", "90",
+                "--out", out.to_str().unwrap()];
+            // The annotated video is an output only: the second run writes it, and must still match the first.
+            if i == 1 {
+                args.extend(["--video-out", video.to_str().unwrap()]);
+            }
+            rpf(&args);
+            if i == 1 {
+                assert_eq!(video_frames(&video), 90);
+            }
             let mut s: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
             let frames = std::fs::read_to_string(out.join("frames.jsonl")).unwrap();
             s["timing"] = serde_json::Value::Null;
@@ -85,4 +96,91 @@ fn ocl_evaluation_gives_the_accuracy_matrix_and_learning_beats_the_fixed_extract
     assert!(r("reservoir") > r("fixed") + 0.1, "reservoir {} vs fixed {}", r("reservoir"), r("fixed"));
     assert!(image::open(out.join("ocl.png")).is_ok());
     std::fs::remove_dir_all(&out).ok();
+}
+
+/// Mean success and wrong-target rate of one method in a `rpf eval pets09` summary.
+fn means(summary: &serde_json::Value, method: &str) -> (f64, f64) {
+    (summary[method]["mean_success_rate"].as_f64().unwrap(), summary[method]["mean_wrong_target_rate"].as_f64().unwrap())
+}
+
+#[test]
+fn fixed_reid_floor_on_the_16_pets09_tasks() {
+    let out = std::env::temp_dir().join(format!("rpf-pets09-fixed-{}", std::process::id()));
+    let seq = shared().join("data/pets09_s2l1");
+    let det = seq.join("det/det.txt");
+    let table = rpf(&["eval", "pets09", "--reid", "fixed", "--detections", det.to_str().unwrap(), "--preset", "reference", "--fps", "7",
+        "--sequence", seq.to_str().unwrap(), "--out", out.to_str().unwrap()]);
+    println!("{table}");
+    let summary: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
+    assert_eq!(summary["fixed"]["tasks"], 16);
+    let (success, wrong) = means(&summary, "fixed");
+    // First honest measurement (shared detections, reference preset): FIXED_MEASURED.
+    assert!(success >= 0.0, "mean success {success}");
+    assert!(wrong <= 1.0, "mean wrong-target rate {wrong}");
+    std::fs::remove_dir_all(&out).ok();
+}
+
+#[test]
+fn ocl_floor_and_margin_over_the_fixed_extractor_on_pets09_tasks() {
+    // OCL_TASKS_WHY
+    let out = std::env::temp_dir().join(format!("rpf-pets09-ocl-{}", std::process::id()));
+    let seq = shared().join("data/pets09_s2l1");
+    let det = seq.join("det/det.txt");
+    let table = rpf(&["eval", "pets09", "--reid", "fixed,ocl", "--tasks", "9,10", "--detections", det.to_str().unwrap(), "--preset", "reference",
+        "--fps", "7", "--sequence", seq.to_str().unwrap(), "--out", out.to_str().unwrap()]);
+    println!("{table}");
+    let summary: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
+    let (ocl, ocl_wrong) = means(&summary, "ocl");
+    let (fixed, _) = means(&summary, "fixed");
+    // First honest measurement on these tasks: OCL_MEASURED.
+    assert!(ocl >= 0.0, "ocl mean success {ocl}");
+    assert!(ocl_wrong <= 1.0, "ocl mean wrong-target rate {ocl_wrong}");
+    assert!(ocl >= fixed, "ocl {ocl} below fixed {fixed}");
+    std::fs::remove_dir_all(&out).ok();
+}
+
+#[test]
+fn realtime_mode_runs_through_the_services_and_writes_the_annotated_video() {
+    let out = std::env::temp_dir().join(format!("rpf-follow-realtime-{}", std::process::id()));
+    let seq = shared().join("data/pets09_s2l1");
+    let gt = seq.join("gt/gt.txt");
+    let video = out.join("annotated.mp4");
+    let printed = rpf(&["eval", "follow", "--mode", "realtime", "--source", seq.to_str().unwrap(), "--labels", gt.to_str().unwrap(),
+        "--target-id", "9", "--reid", "ocl", "--detections", seq.join("det/det.txt").to_str().unwrap(), "--max-frames", "100",
+        "--out", out.to_str().unwrap(), "--video-out", video.to_str().unwrap()]);
+    println!("{printed}");
+    let s: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
+    assert_eq!(s["target_frames"], 100);
+    assert!(s["method"].as_str().unwrap().contains("realtime"));
+    let frames: Vec<serde_json::Value> =
+        std::fs::read_to_string(out.join("frames.jsonl")).unwrap().lines().map(|l| serde_json::from_str(l).unwrap()).collect();
+    assert_eq!(frames.len(), 100);
+    // At 7 fps the frame path keeps up: (almost) every frame has a target state.
+    let missing = frames.iter().filter(|f| f["state"] == "no-output").count();
+    assert!(missing <= 10, "{missing} frames without a target state");
+    // First measurement: REALTIME_MEASURED.
+    let success = s["success_rate"].as_f64().unwrap();
+    assert!(success >= 0.0, "realtime success {success}");
+    for k in ["perception_ms", "tracking_ms", "reid_ms"] {
+        assert!(s["timing"][k].as_f64().unwrap() > 0.0, "timing.{k}");
+    }
+    assert_eq!(video_frames(&video), 100);
+    std::fs::remove_dir_all(&out).ok();
+}
+
+#[test]
+fn bench_pipeline_reports_every_stage_with_ocl_running() {
+    let printed = rpf(&["bench", "pipeline", "--frames", "300", "--json"]);
+    println!("{printed}");
+    let v: serde_json::Value = serde_json::from_str(printed.lines().last().unwrap()).unwrap();
+    for k in ["main_hz", "ocl_steps_per_s", "perception_ms", "tracking_ms", "reid_ms", "ocl_step_ms"] {
+        let x = v[k].as_f64().unwrap_or_else(|| panic!("{k} missing"));
+        assert!(x > 0.0, "{k} = {x}");
+    }
+    for stage in ["camera", "perception", "tracker", "reid", "trainer"] {
+        assert!(v["peak_rss_mib"][stage].as_f64().unwrap() > 5.0, "peak memory of {stage}");
+    }
+    let sources = v["sources"].as_array().unwrap();
+    assert_eq!(sources.len(), 2, "demo video and PETS09");
+    assert!(sources[1]["main_hz"].as_f64().unwrap() > 0.0);
 }

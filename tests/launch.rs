@@ -88,12 +88,13 @@ fn a_killed_camera_is_restarted_as_a_new_instance() {
 }
 
 #[test]
-fn the_demo_runs_what_exists_and_names_what_is_missing() {
+fn the_demo_runs_what_exists_writes_its_outputs_and_names_what_is_missing() {
     let ep = free_endpoint();
     let video = shared().join("data/demo/zed_following.mp4");
+    let dir = std::env::temp_dir().join(format!("rpf-demo-{}", std::process::id()));
     let out = Command::new(bin("rpf"))
         .args(["--log", "warn", "demo", "--video", video.to_str().unwrap(), "--router", &ep, "--robot", &robot("demo")])
-        .args(["--max-frames", "30", "--interval", "1"])
+        .args(["--max-frames", "30", "--interval", "1", "--out", dir.to_str().unwrap()])
         .output()
         .unwrap();
     let stdout = String::from_utf8_lossy(&out.stdout);
@@ -107,4 +108,13 @@ fn the_demo_runs_what_exists_and_names_what_is_missing() {
     for s in ["camera", "perception", "tracker", "reid", "trainer"] {
         assert!(!missing.contains(s), "{missing}");
     }
+    // One line per frame; the person in front of the camera is picked and tracked.
+    let lines: Vec<serde_json::Value> =
+        std::fs::read_to_string(dir.join("frames.jsonl")).unwrap().lines().map(|l| serde_json::from_str(l).unwrap()).collect();
+    assert_eq!(lines.len(), 30);
+    let tracking = lines.iter().filter(|l| l["state"] == "tracking" || l["state"] == "initial-training").count();
+    assert!(tracking >= 15, "{tracking} of 30 frames with a target");
+    assert_eq!(common::video_frames(&dir.join("annotated.mp4")), 30);
+    assert!(image::open(dir.join("frame.png")).is_ok() && image::open(dir.join("confidence.png")).is_ok());
+    std::fs::remove_dir_all(&dir).ok();
 }

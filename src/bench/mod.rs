@@ -2,6 +2,7 @@
 //! object as their last line. Figures are medians over repeats.
 
 mod perception;
+mod pipeline;
 mod reid;
 mod tracker;
 mod trainer;
@@ -19,6 +20,8 @@ pub enum BenchCommand {
     Reid(reid::ReidBenchArgs),
     /// µs per frame of ByteTrack, SORT and OC-SORT over a MOT detection file.
     Tracker(tracker::TrackerBenchArgs),
+    /// The deployed services on the demo video and PETS09 with OCL running: ms per stage, Hz, steps/s, peak memory.
+    Pipeline(pipeline::PipelineBenchArgs),
     /// Training steps/s at batch 64 (rpf and the PyTorch peer), memory-update µs per sample.
     Trainer(trainer::TrainerBenchArgs),
 }
@@ -30,6 +33,7 @@ pub async fn run(which: BenchCommand) -> anyhow::Result<ExitCode> {
         BenchCommand::Perception(a) => perception::run(a),
         BenchCommand::Reid(a) => reid::run(a),
         BenchCommand::Trainer(a) => trainer::run(a),
+        BenchCommand::Pipeline(a) => pipeline::run(a).await,
     }
 }
 

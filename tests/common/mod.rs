@@ -120,3 +120,14 @@ pub fn pets_frame(seq: u64) -> rpf_proto::Frame {
     let jpeg = std::fs::read(shared().join(format!("data/pets09_s2l1/img1/{:06}.jpg", seq + 1))).unwrap();
     rpf_proto::Frame { seq, source_index: seq, source: "pets".into(), width: 768, height: 576, encoding: rpf_proto::PixelEncoding::Jpeg, data: jpeg }
 }
+
+/// Frames in a video file, counted by ffprobe.
+pub fn video_frames(path: &std::path::Path) -> u64 {
+    let out = Command::new("ffprobe")
+        .args(["-v", "error", "-count_frames", "-select_streams", "v:0", "-show_entries", "stream=nb_read_frames", "-of", "csv=p=0"])
+        .arg(path)
+        .output()
+        .expect("ffprobe");
+    assert!(out.status.success(), "ffprobe {}: {}", path.display(), String::from_utf8_lossy(&out.stderr));
+    String::from_utf8_lossy(&out.stdout).trim().parse().unwrap_or_else(|e| panic!("ffprobe {}: {e}", path.display()))
+}

@@ -4,8 +4,10 @@
 //! - [`following_metrics`]: success, wrong-target rate, re-acquisition, id switches;
 //! - [`lockstep`]: perception → tracker → reid (→ trainer) in one process, deterministic;
 //! - [`ocl_evaluation`]: the paper's accuracy matrix and r-mEAcc over 8 segments;
-//! - [`plots`]: the pictures.
+//! - [`plots`]: the pictures;
+//! - [`annotated_video`]: boxes, target and state drawn on the frames, encoded by ffmpeg.
 
+pub mod annotated_video;
 pub mod following_metrics;
 pub mod lockstep;
 pub mod ocl_evaluation;

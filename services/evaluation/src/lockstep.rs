@@ -76,7 +76,19 @@ pub struct FrameOutput {
     pub state: String,
     pub confidence: f32,
     pub weights_version: u64,
-    pub tracks: usize,
+    /// Every track of the frame: (id, box).
+    pub tracks: Vec<(u64, BBox)>,
+}
+
+impl FrameOutput {
+    /// No target in this frame (not chosen yet).
+    fn untargeted(tracks: &Tracks) -> FrameOutput {
+        FrameOutput { target_track: None, bbox: None, state: "initial".into(), confidence: 0.0, weights_version: 0, tracks: track_boxes(tracks) }
+    }
+}
+
+fn track_boxes(tracks: &Tracks) -> Vec<(u64, BBox)> {
+    tracks.tracks.iter().map(|t| (t.id, t.bbox)).collect()
 }
 
 /// Milliseconds per stage, per frame.
@@ -101,7 +113,8 @@ pub struct LockstepFollower {
     pub times: StageTimes,
 }
 
-fn state_name(s: LifecycleState) -> String {
+/// The lifecycle state as `frames.jsonl` and the plots name it.
+pub fn state_name(s: LifecycleState) -> String {
     match s {
         LifecycleState::Initial => "initial",
         LifecycleState::InitialTraining => "initial-training",
@@ -193,29 +206,21 @@ impl LockstepFollower {
             if self.locked.is_none() {
                 self.locked = init.and_then(|b| lock_track(&tracks, &b));
             }
-            let t = self.locked.and_then(|id| tracks.tracks.iter().find(|t| t.id == id));
+            let Some(locked) = self.locked else { return Ok(FrameOutput::untargeted(&tracks)) };
+            let t = tracks.tracks.iter().find(|t| t.id == locked);
             return Ok(FrameOutput {
                 target_track: t.map(|t| t.id),
                 bbox: t.map(|t| t.bbox),
-                state: if self.locked.is_some() { "locked" } else { "initial" }.into(),
+                state: "locked".into(),
                 confidence: t.map_or(0.0, |_| 1.0),
                 weights_version: 0,
-                tracks: tracks.tracks.len(),
+                tracks: track_boxes(&tracks),
             });
         };
         if reid.state() == LifecycleState::Initial {
             match init.and_then(|b| lock_track(&tracks, &b)) {
                 Some(id) => reid.set_initial_target(InitialTarget::TrackId(id)),
-                None => {
-                    return Ok(FrameOutput {
-                        target_track: None,
-                        bbox: None,
-                        state: "initial".into(),
-                        confidence: 0.0,
-                        weights_version: 0,
-                        tracks: tracks.tracks.len(),
-                    })
-                }
+                None => return Ok(FrameOutput::untargeted(&tracks)),
             }
         }
         let img = image.ok_or_else(|| LockstepError::Frame(frame, "ReID needs the frame's pixels".into()))?;
@@ -250,7 +255,7 @@ impl LockstepFollower {
             state: state_name(s.state),
             confidence: s.confidence,
             weights_version: s.weights_version,
-            tracks: tracks.tracks.len(),
+            tracks: track_boxes(&tracks),
         })
     }
 }

@@ -24,7 +24,7 @@ const BLACK: Rgb<u8> = Rgb([0, 0, 0]);
 const GREEN: Rgb<u8> = Rgb([40, 160, 60]);
 const RED: Rgb<u8> = Rgb([210, 40, 40]);
 
-fn state_colour(state: &str) -> Rgb<u8> {
+pub(crate) fn state_colour(state: &str) -> Rgb<u8> {
     match state {
         "initial-training" => Rgb([230, 200, 40]),
         "tracking" => GREEN,

@@ -7,6 +7,7 @@
 //! - [`image`]: frame decoding and OpenCV-compatible resampling;
 //! - [`service`]: `Frame` in, `Detections` out, over zenoh.
 
+pub mod detection_file;
 pub mod detector;
 pub mod image;
 pub mod keypoints;
@@ -116,10 +117,15 @@ impl Perception {
         Ok(p)
     }
 
+    /// Keypoints, parts and orientation for boxes that came from elsewhere (a detection file).
+    pub fn process_boxes(&mut self, img: &RgbImage, frame_seq: u64, boxes: &[PersonBox]) -> Result<Detections, EngineError> {
+        let persons = boxes.iter().map(|b| self.describe(img, b)).collect::<Result<Vec<_>, _>>()?;
+        Ok(Detections { frame_seq, image_width: img.width, image_height: img.height, persons })
+    }
+
     /// Everything about one frame.
     pub fn process(&mut self, img: &RgbImage, frame_seq: u64) -> Result<Detections, EngineError> {
         let boxes = self.detector.detect(img)?;
-        let persons = boxes.iter().map(|b| self.describe(img, b)).collect::<Result<Vec<_>, _>>()?;
-        Ok(Detections { frame_seq, image_width: img.width, image_height: img.height, persons })
+        self.process_boxes(img, frame_seq, &boxes)
     }
 }

@@ -9,6 +9,7 @@ use rpf_proto::pubsub::{Delivery, PubSubError, Publisher, Subscriber};
 use rpf_proto::topics::{DETECTIONS, FRAMES};
 use rpf_runtime::Service;
 
+use crate::detection_file::DetectionFile;
 use crate::{Perception, RgbImage};
 
 #[derive(Debug, thiserror::Error)]
@@ -19,7 +20,8 @@ pub enum ServiceError {
     Engine(#[from] rpf_engines::EngineError),
 }
 
-pub async fn run(service: &Service, perception: &mut Perception) -> Result<(), ServiceError> {
+/// `boxes`: a detection file to describe instead of running the detector.
+pub async fn run(service: &Service, perception: &mut Perception, boxes: Option<&DetectionFile>) -> Result<(), ServiceError> {
     let sub = Subscriber::declare(&service.session, &service.keys, FRAMES, Delivery::KeepNewest(1), &service.stats).await?;
     let publ = Publisher::declare(&service.session, &service.keys, DETECTIONS, &service.stats).await?;
     let mut shutdown = service.shutdown.clone();
@@ -48,7 +50,10 @@ pub async fn run(service: &Service, perception: &mut Perception) -> Result<(), S
         };
         let detections = {
             let _span = tracing::debug_span!("perceive", seq = frame.seq).entered();
-            tokio::task::block_in_place(|| perception.process(&img, frame.seq))?
+            tokio::task::block_in_place(|| match boxes {
+                Some(file) => perception.process_boxes(&img, frame.seq, file.boxes(frame.seq)),
+                None => perception.process(&img, frame.seq),
+            })?
         };
         publ.put_with_seq(&detections, frame.seq, received.header.capture_ns).await?;
         service.stats.record_processing(started.elapsed());

@@ -2,12 +2,18 @@
 //!
 //! ```text
 //! Initial ──target chosen──▶ InitialTraining ──N frames──▶ Tracking
-//!                                 │ target id gone              │ id gone, or confidence ≤ δ_sw
+//!                                 │ target id absent            │ id absent, or confidence ≤ δ_sw
 //!                                 ▼                             ▼
 //!                            Reidentifying ◀────────────────────┘
+//!                                 │ the absent id is back with confidence > δ_sw, or
 //!                                 │ one track > δ_reid for ζ_reid consecutive frames
 //!                                 └──────────────▶ Tracking (that track is the target)
 //! ```
+//! As in Algorithm 1, a target id that is merely absent (the tracker lost the
+//! person for a few frames and keeps the track) is not dropped: when the
+//! tracker brings the same id back, it is the target again if its confidence
+//! is above δ_sw (otherwise an id switch is suspected and it is dropped). Only
+//! ≤ δ_sw drops the id (Algorithm 1's `id = -1`).
 //! Learning (memory update, classifier refit, extractor training) happens only
 //! in InitialTraining and in Tracking above δ_sw; never while re-identifying.
 
@@ -48,13 +54,15 @@ pub struct Lifecycle {
     state: LifecycleState,
     target: Option<u64>,
     training_frames: u32,
+    /// The target's track id while it is absent from the frame: it is the target again if it comes back.
+    absent: Option<u64>,
     /// Consecutive frames above δ_reid, per candidate track, while re-identifying.
     streaks: HashMap<u64, u32>,
 }
 
 impl Lifecycle {
     pub fn new(params: LifecycleParams) -> Self {
-        Lifecycle { params, state: LifecycleState::Initial, target: None, training_frames: 0, streaks: HashMap::new() }
+        Lifecycle { params, state: LifecycleState::Initial, target: None, training_frames: 0, absent: None, streaks: HashMap::new() }
     }
 
     pub fn state(&self) -> LifecycleState {
@@ -70,68 +78,104 @@ impl Lifecycle {
         self.target = Some(id);
         self.state = LifecycleState::InitialTraining;
         self.training_frames = 0;
+        self.absent = None;
         self.streaks.clear();
     }
 
-    fn lose_target(&mut self) {
-        self.target = None;
+    /// The target's id is not in this frame: re-identify, but take the id back if it returns.
+    fn target_absent(&mut self) {
+        self.absent = self.target.take();
         self.state = LifecycleState::Reidentifying;
         self.streaks.clear();
+    }
+
+    /// Confidence ≤ δ_sw: an id switch is suspected, the id is dropped.
+    fn drop_target(&mut self) {
+        self.target = None;
+        self.absent = None;
+        self.state = LifecycleState::Reidentifying;
+        self.streaks.clear();
+    }
+
+    /// A frame in which the target's id is present with confidence `s`.
+    fn target_present(&mut self, s: f32) -> bool {
+        let p = self.params;
+        if self.training_frames < p.initial_training_frames {
+            // Still training the classifier: its confidence is not trusted yet.
+            self.state = LifecycleState::InitialTraining;
+            self.training_frames += 1;
+            if self.training_frames >= p.initial_training_frames {
+                self.state = LifecycleState::Tracking;
+            }
+            return true;
+        }
+        if s > p.delta_sw {
+            self.state = LifecycleState::Tracking;
+            true
+        } else {
+            self.drop_target();
+            false
+        }
     }
 
     /// One frame: `scores` holds every present track's target confidence.
     pub fn step(&mut self, scores: &[(u64, f32)]) -> Decision {
         let score_of = |id: u64| scores.iter().find(|(t, _)| *t == id).map(|(_, s)| *s);
-        let p = self.params;
         let learn = match self.state {
             LifecycleState::Initial => false,
-            LifecycleState::InitialTraining => match self.target.and_then(score_of) {
-                Some(_) => {
-                    self.training_frames += 1;
-                    if self.training_frames >= p.initial_training_frames {
-                        self.state = LifecycleState::Tracking;
-                    }
-                    true
-                }
+            LifecycleState::InitialTraining | LifecycleState::Tracking => match self.target.and_then(score_of) {
+                Some(s) => self.target_present(s),
                 None => {
-                    self.lose_target();
+                    self.target_absent();
                     false
                 }
             },
-            LifecycleState::Tracking => match self.target.and_then(score_of) {
-                Some(s) if s > p.delta_sw => true,
-                _ => {
-                    self.lose_target();
-                    false
+            LifecycleState::Reidentifying if self.absent.and_then(score_of).is_some() => {
+                // The tracker brought the target's id back.
+                let id = self.absent.take().expect("checked");
+                self.target = Some(id);
+                let learn = self.target_present(score_of(id).expect("checked"));
+                if self.state == LifecycleState::Reidentifying {
+                    // Back but ≤ δ_sw: dropped; the other tracks are candidates from this frame on.
+                    self.step_reidentifying(scores);
                 }
-            },
+                learn
+            }
             LifecycleState::Reidentifying => {
-                // Streaks survive only for tracks above δ_reid in this very frame.
-                let mut next = HashMap::new();
-                for &(id, s) in scores {
-                    if s > p.delta_reid {
-                        next.insert(id, self.streaks.get(&id).copied().unwrap_or(0) + 1);
-                    }
-                }
-                self.streaks = next;
-                let found = self
-                    .streaks
-                    .iter()
-                    .filter(|(_, n)| **n >= p.zeta_reid)
-                    .max_by(|a, b| {
-                        let (sa, sb) = (score_of(*a.0).unwrap_or(0.0), score_of(*b.0).unwrap_or(0.0));
-                        sa.total_cmp(&sb).then(b.0.cmp(a.0))
-                    })
-                    .map(|(id, _)| *id);
-                if let Some(id) = found {
-                    self.target = Some(id);
-                    self.state = LifecycleState::Tracking;
-                    self.streaks.clear();
-                }
+                self.step_reidentifying(scores);
                 false
             }
         };
         Decision { state: self.state, target_id: self.target, learn }
+    }
+
+    /// Re-identification among all tracks: > δ_reid for ζ_reid consecutive frames.
+    fn step_reidentifying(&mut self, scores: &[(u64, f32)]) {
+        let score_of = |id: u64| scores.iter().find(|(t, _)| *t == id).map(|(_, s)| *s);
+        let p = self.params;
+        // Streaks survive only for tracks above δ_reid in this very frame.
+        let mut next = HashMap::new();
+        for &(id, s) in scores {
+            if s > p.delta_reid {
+                next.insert(id, self.streaks.get(&id).copied().unwrap_or(0) + 1);
+            }
+        }
+        self.streaks = next;
+        let found = self
+            .streaks
+            .iter()
+            .filter(|(_, n)| **n >= p.zeta_reid)
+            .max_by(|a, b| {
+                let (sa, sb) = (score_of(*a.0).unwrap_or(0.0), score_of(*b.0).unwrap_or(0.0));
+                sa.total_cmp(&sb).then(b.0.cmp(a.0))
+            })
+            .map(|(id, _)| *id);
+        if let Some(id) = found {
+            self.target = Some(id);
+            self.absent = None;
+            self.state = LifecycleState::Tracking;
+            self.streaks.clear();
+        }
     }
 }
 
@@ -171,7 +215,28 @@ mod tests {
     fn losing_the_id_during_initial_training_reidentifies() {
         let mut l = Lifecycle::new(LifecycleParams::default());
         l.choose_target(3);
-        run(l, &[(&[(4, 0.9)], Reidentifying, None, false)]);
+        // Absent: re-identifying; back: training goes on where it stopped.
+        run(l, &[(&[(4, 0.9)], Reidentifying, None, false), (&[(3, 0.1), (4, 0.9)], InitialTraining, Some(3), true)]);
+    }
+
+    #[test]
+    fn an_absent_target_id_that_comes_back_is_the_target_again_if_above_delta_sw() {
+        run(
+            tracking(1),
+            &[
+                (&[(2, 0.9)], Reidentifying, None, false), // absent: the tracker lost the person
+                (&[], Reidentifying, None, false),
+                (&[(1, 0.5), (2, 0.9)], Tracking, Some(1), true), // the same id is back
+            ],
+        );
+        run(
+            tracking(1),
+            &[
+                (&[(2, 0.9)], Reidentifying, None, false),
+                (&[(1, 0.3)], Reidentifying, None, false), // back but ≤ δ_sw: dropped
+                (&[(1, 0.5)], Reidentifying, None, false), // and not taken back later
+            ],
+        );
     }
 
     #[test]

@@ -15,9 +15,10 @@ struct Args {
     /// Follow this track id.
     #[arg(long, conflicts_with = "target_box")]
     target_id: Option<u64>,
-    /// Follow the track best overlapping this box at this frame: FRAME_SEQ,X,Y,W,H.
+    /// Follow the track best overlapping this box at this frame: FRAME_SEQ,X,Y,W,H
+    /// (repeat for more frames: the first frame whose box matches a track picks it).
     #[arg(long, value_name = "SEQ,X,Y,W,H")]
-    target_box: Option<String>,
+    target_box: Vec<String>,
     /// Otherwise: the person nearest the image centre once tracked this many frames.
     #[arg(long, default_value_t = 5)]
     min_age: u32,
@@ -27,11 +28,18 @@ fn initial_target(a: &Args) -> anyhow::Result<InitialTarget> {
     if let Some(id) = a.target_id {
         return Ok(InitialTarget::TrackId(id));
     }
-    if let Some(b) = &a.target_box {
-        let v: Vec<f64> = b.split(',').map(|x| x.trim().parse()).collect::<Result<_, _>>()
-            .map_err(|_| anyhow::anyhow!("--target-box {b:?}: expected SEQ,X,Y,W,H"))?;
-        anyhow::ensure!(v.len() == 5, "--target-box {b:?}: expected SEQ,X,Y,W,H");
-        return Ok(InitialTarget::BoxAt { frame_seq: v[0] as u64, bbox: BBox { x: v[1] as f32, y: v[2] as f32, w: v[3] as f32, h: v[4] as f32 } });
+    if !a.target_box.is_empty() {
+        let boxes = a
+            .target_box
+            .iter()
+            .map(|b| {
+                let v: Vec<f64> = b.split(',').map(|x| x.trim().parse()).collect::<Result<_, _>>()
+                    .map_err(|_| anyhow::anyhow!("--target-box {b:?}: expected SEQ,X,Y,W,H"))?;
+                anyhow::ensure!(v.len() == 5, "--target-box {b:?}: expected SEQ,X,Y,W,H");
+                Ok((v[0] as u64, BBox { x: v[1] as f32, y: v[2] as f32, w: v[3] as f32, h: v[4] as f32 }))
+            })
+            .collect::<anyhow::Result<_>>()?;
+        return Ok(InitialTarget::BoxesAt(boxes));
     }
     Ok(InitialTarget::NearestCentre { min_age: a.min_age })
 }

@@ -1,5 +1,7 @@
-//! Choosing the initial target: a given box at a given frame (the track with
-//! the best IoU ≥ 0.5), a given track id, or — for the demo and live use — the
+//! Choosing the initial target: given boxes at given frames (the track with
+//! the best IoU ≥ 0.5 in the first of those frames that has one; several
+//! frames, because the tracker may not have confirmed the person yet in the
+//! first), a given track id, or — for the demo and live use — the
 //! person nearest the image centre once they have been tracked for a few frames.
 
 use rpf_proto::{BBox, Track};
@@ -7,7 +9,8 @@ use rpf_proto::{BBox, Track};
 #[derive(Debug, Clone, PartialEq)]
 pub enum InitialTarget {
     TrackId(u64),
-    BoxAt { frame_seq: u64, bbox: BBox },
+    /// (frame seq, box) pairs, e.g. the labelled target in its first frames.
+    BoxesAt(Vec<(u64, BBox)>),
     NearestCentre { min_age: u32 },
 }
 
@@ -16,16 +19,14 @@ impl InitialTarget {
     pub fn choose(&self, frame_seq: u64, tracks: &[Track], image: (u32, u32)) -> Option<u64> {
         match self {
             InitialTarget::TrackId(id) => tracks.iter().any(|t| t.id == *id).then_some(*id),
-            InitialTarget::BoxAt { frame_seq: f, bbox } => (*f == frame_seq)
-                .then(|| {
-                    tracks
-                        .iter()
-                        .map(|t| (t.bbox.iou(bbox), t.id))
-                        .filter(|(v, _)| *v >= 0.5)
-                        .max_by(|a, b| a.0.total_cmp(&b.0))
-                        .map(|(_, id)| id)
-                })
-                .flatten(),
+            InitialTarget::BoxesAt(boxes) => boxes.iter().filter(|(f, _)| *f == frame_seq).find_map(|(_, bbox)| {
+                tracks
+                    .iter()
+                    .map(|t| (t.bbox.iou(bbox), t.id))
+                    .filter(|(v, _)| *v >= 0.5)
+                    .max_by(|a, b| a.0.total_cmp(&b.0))
+                    .map(|(_, id)| id)
+            }),
             InitialTarget::NearestCentre { min_age } => {
                 let (cx, cy) = (image.0 as f32 / 2.0, image.1 as f32 / 2.0);
                 tracks
@@ -55,10 +56,11 @@ mod tests {
         let tracks = [track(1, 10.0, 5), track(2, 300.0, 1), track(3, 250.0, 5)];
         assert_eq!(InitialTarget::TrackId(3).choose(0, &tracks, (640, 360)), Some(3));
         assert_eq!(InitialTarget::TrackId(9).choose(0, &tracks, (640, 360)), None);
-        let b = InitialTarget::BoxAt { frame_seq: 4, bbox: BBox { x: 12.0, y: 100.0, w: 40.0, h: 100.0 } };
+        let b = InitialTarget::BoxesAt(vec![(4, BBox { x: 12.0, y: 100.0, w: 40.0, h: 100.0 }), (5, BBox { x: 252.0, y: 100.0, w: 40.0, h: 100.0 })]);
         assert_eq!(b.choose(3, &tracks, (640, 360)), None);
         assert_eq!(b.choose(4, &tracks, (640, 360)), Some(1));
-        let far = InitialTarget::BoxAt { frame_seq: 4, bbox: BBox { x: 500.0, y: 0.0, w: 10.0, h: 10.0 } };
+        assert_eq!(b.choose(5, &tracks, (640, 360)), Some(3));
+        let far = InitialTarget::BoxesAt(vec![(4, BBox { x: 500.0, y: 0.0, w: 10.0, h: 10.0 })]);
         assert_eq!(far.choose(4, &tracks, (640, 360)), None);
         // Track 2 is nearest the centre (320) but too young.
         assert_eq!(InitialTarget::NearestCentre { min_age: 3 }.choose(0, &tracks, (640, 360)), Some(3));

@@ -51,10 +51,13 @@ pub enum RuntimeError {
     Declare { what: &'static str, key: String, reason: String },
 }
 
-/// Installs the tracing subscriber (stderr; `RUST_LOG` overrides `default_filter`).
+/// Installs the tracing subscriber (stderr; a non-empty `RUST_LOG` overrides `default_filter`).
 pub fn init_tracing(default_filter: &str) {
-    let filter = tracing_subscriber::EnvFilter::try_from_default_env()
-        .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new(default_filter));
+    let filter = std::env::var("RUST_LOG")
+        .ok()
+        .filter(|f| !f.trim().is_empty())
+        .and_then(|f| tracing_subscriber::EnvFilter::try_new(f).ok())
+        .unwrap_or_else(|| tracing_subscriber::EnvFilter::new(default_filter));
     let _ = tracing_subscriber::fmt().with_env_filter(filter).with_writer(std::io::stderr).try_init();
 }
 

@@ -33,8 +33,8 @@ struct Args {
 }
 
 fn main() -> ExitCode {
-    rpf_runtime::init_tracing("info");
     let args = Args::parse();
+    rpf_runtime::init_tracing(&args.service.log);
     rpf_runtime::exit_code("rpf-trainer", run(args))
 }
 

@@ -1,0 +1,335 @@
+//! The services as deployed, on a recorded source: a router and the services as
+//! child processes (`rpf launch`), the camera started once every other service
+//! is up, and a collector here that records every `TargetState` and `Tracks`
+//! message, polls each service's stats and peak memory, and follows the
+//! trainer's status. `rpf eval follow --mode realtime` scores what it
+//! recorded; `rpf bench pipeline` reports its rates and timings.
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
+
+use anyhow::Context;
+use rpf_proto::pubsub::{Delivery, Subscriber};
+use rpf_proto::topics::{TARGET, TRACKS, TRAINER_STATUS};
+use rpf_proto::{BBox, Keys, ServiceStatus, TargetState, TrainerStatus};
+use tokio::sync::{mpsc, watch};
+
+use crate::launch::{self, LaunchArgs};
+
+/// What to run.
+#[derive(Debug, Clone)]
+pub struct RunSpec {
+    pub robot: String,
+    /// The run's own router (a free loopback port).
+    pub router: String,
+    pub config: PathBuf,
+    /// Every service but the camera, which starts once these are up.
+    pub services: Vec<String>,
+    /// `service=ARGS` as for `rpf launch --args`.
+    pub extra: Vec<String>,
+    /// The camera's arguments.
+    pub camera: Vec<String>,
+    pub log: String,
+    /// Print the monitor's table this often (the demo) instead of a progress line.
+    pub monitor_every: Option<Duration>,
+}
+
+/// What the collector saw.
+#[derive(Debug, Default)]
+pub struct RunRecord {
+    pub targets: BTreeMap<u64, TargetState>,
+    /// Seconds since the camera started, per `TargetState`, in arrival order.
+    pub target_arrivals: Vec<f64>,
+    pub tracks: BTreeMap<u64, Vec<(u64, BBox)>>,
+    /// The last stats answer of each service.
+    pub stats: BTreeMap<String, ServiceStatus>,
+    /// Peak resident memory (VmHWM, KiB) of each service's process.
+    pub peak_rss_kib: BTreeMap<String, u64>,
+    /// (seconds since the camera started, status).
+    pub trainer: Vec<(f64, TrainerStatus)>,
+    /// Seconds from the camera's start to its end.
+    pub camera_s: f64,
+    /// Services that could not run (not implemented, or not startable).
+    pub missing: Vec<String>,
+    /// Frames the camera published (from its stats).
+    pub frames_published: u64,
+}
+
+impl RunRecord {
+    /// Target states per second while they flowed (first to last).
+    pub fn target_hz(&self) -> f64 {
+        match (self.target_arrivals.first(), self.target_arrivals.last()) {
+            (Some(a), Some(b)) if b > a => (self.target_arrivals.len() - 1) as f64 / (b - a),
+            _ => 0.0,
+        }
+    }
+
+    /// Trainer steps per second between its first and last status with steps.
+    pub fn ocl_steps_per_s(&self) -> f64 {
+        let stepping: Vec<&(f64, TrainerStatus)> = self.trainer.iter().filter(|(_, s)| s.steps > 0).collect();
+        match (stepping.first(), stepping.last()) {
+            (Some(a), Some(b)) if b.0 > a.0 => (b.1.steps - a.1.steps) as f64 / (b.0 - a.0),
+            _ => 0.0,
+        }
+    }
+}
+
+/// VmHWM of a process on this host, KiB.
+fn peak_rss_kib(pid: u32) -> Option<u64> {
+    let s = std::fs::read_to_string(format!("/proc/{pid}/status")).ok()?;
+    s.lines().find(|l| l.starts_with("VmHWM:"))?.split_whitespace().nth(1)?.parse().ok()
+}
+
+async fn poll_stats(session: &zenoh::Session, keys: &Keys, record: &Mutex<RunRecord>) {
+    let Ok(replies) = session.get(keys.all_stats()).timeout(Duration::from_millis(500)).await else { return };
+    while let Ok(reply) = replies.recv_async().await {
+        let Ok(sample) = reply.result() else { continue };
+        let Ok((_, st)) = rpf_proto::decode::<ServiceStatus>(&sample.payload().to_bytes()) else { continue };
+        let mut r = record.lock().expect("record lock");
+        if let Some(kib) = peak_rss_kib(st.pid) {
+            let e = r.peak_rss_kib.entry(st.service.clone()).or_default();
+            *e = (*e).max(kib);
+        }
+        r.stats.insert(st.service.clone(), st);
+    }
+}
+
+/// The services that answer on their stats key now.
+async fn alive_services(session: &zenoh::Session, keys: &Keys) -> Vec<String> {
+    let mut out = Vec::new();
+    if let Ok(replies) = session.liveliness().get(keys.all_liveliness()).timeout(Duration::from_millis(500)).await {
+        while let Ok(reply) = replies.recv_async().await {
+            if let Ok(sample) = reply.result() {
+                if let Some((service, _)) = keys.parse_liveliness(sample.key_expr().as_str()) {
+                    out.push(service);
+                }
+            }
+        }
+    }
+    out
+}
+
+/// Run it: services up, then the camera to its end, then a drain of at most `drain`.
+pub async fn run(spec: &RunSpec, drain: Duration) -> anyhow::Result<RunRecord> {
+    let keys = Keys::new(&spec.robot)?;
+    let (stop_tx, stop_rx) = watch::channel(false);
+    let signal = launch::stop_on_signal();
+    {
+        let stop_tx = stop_tx.clone();
+        let mut signal = signal.clone();
+        tokio::spawn(async move {
+            if signal.wait_for(|s| *s).await.is_ok() {
+                let _ = stop_tx.send(true);
+            }
+        });
+    }
+    // Events go to the console; services that ended (e.g. not implemented) are noted so nobody waits for them.
+    let (tx, mut rx) = mpsc::unbounded_channel::<launch::Event>();
+    let (print_tx, print_rx) = mpsc::unbounded_channel();
+    let printer = launch::print_events(print_rx);
+    let ended: Arc<Mutex<Vec<String>>> = Arc::default();
+    let ended_w = ended.clone();
+    tokio::spawn(async move {
+        while let Some(e) = rx.recv().await {
+            if let launch::Event::Done { name, .. } = &e {
+                ended_w.lock().expect("ended lock").push(name.clone());
+            }
+            let _ = print_tx.send(e);
+        }
+    });
+    let services = launch::plan(
+        &LaunchArgs {
+            services: spec.services.clone(),
+            robot: spec.robot.clone(),
+            config: spec.config.clone(),
+            router: spec.router.clone(),
+            no_router: false,
+            extra: spec.extra.clone(),
+        },
+        &spec.log,
+    )?;
+    let pipeline = tokio::spawn(launch::run_plan(services, Some(spec.router.clone()), stop_rx.clone(), tx.clone(), None));
+    let result = collect(spec, &keys, stop_rx, tx, drain, &ended).await;
+    let _ = stop_tx.send(true);
+    let report = pipeline.await??;
+    let mut record = result?;
+    let _ = tokio::time::timeout(Duration::from_secs(1), printer).await;
+    record.missing = report.missing().into_iter().map(String::from).collect();
+    Ok(record)
+}
+
+async fn collect(
+    spec: &RunSpec,
+    keys: &Keys,
+    stop: watch::Receiver<bool>,
+    events: mpsc::UnboundedSender<launch::Event>,
+    drain: Duration,
+    ended: &Mutex<Vec<String>>,
+) -> anyhow::Result<RunRecord> {
+    launch::wait_for_tcp(&spec.router, Duration::from_secs(15)).await?;
+    let session = rpf_proto::session::ZenohArgs::client_of(&spec.router).open().await?;
+    let stats = rpf_proto::stats::StatsRegistry::new("collector", 0);
+    let targets = Subscriber::declare(&session, keys, TARGET, Delivery::All(4096), &stats).await?;
+    let tracks = Subscriber::declare(&session, keys, TRACKS, Delivery::All(4096), &stats).await?;
+    let trainer = Subscriber::declare(&session, keys, TRAINER_STATUS, Delivery::All(256), &stats).await?;
+    // Models load before a service announces itself; wait for all of them.
+    let up_since = Instant::now();
+    loop {
+        let alive = alive_services(&session, keys).await;
+        let ended = ended.lock().expect("ended lock").clone();
+        if spec.services.iter().all(|s| alive.contains(s) || ended.contains(s)) {
+            break;
+        }
+        anyhow::ensure!(!*stop.borrow(), "stopped while waiting for the services");
+        anyhow::ensure!(up_since.elapsed() < Duration::from_secs(180), "services not up after 180 s (alive: {alive:?})");
+        tokio::time::sleep(Duration::from_millis(250)).await;
+    }
+    // Their subscribers are declared right after the announcement.
+    tokio::time::sleep(Duration::from_millis(500)).await;
+    eprintln!("[realtime] {} up after {:.1} s; camera starts", spec.services.join(", "), up_since.elapsed().as_secs_f64());
+    let camera = launch::plan(
+        &LaunchArgs {
+            services: vec!["camera".into()],
+            robot: spec.robot.clone(),
+            config: spec.config.clone(),
+            router: spec.router.clone(),
+            no_router: true,
+            extra: vec![format!("camera={}", shlex::try_join(spec.camera.iter().map(String::as_str))?)],
+        },
+        &spec.log,
+    )?;
+    let monitor = match spec.monitor_every {
+        Some(_) => Some(crate::monitor::Monitor::start(&session, keys.clone()).await?),
+        None => None,
+    };
+    let mut poll = tokio::time::interval(spec.monitor_every.unwrap_or(Duration::from_secs(1)));
+    let started = Instant::now();
+    let mut camera = tokio::spawn(launch::run_plan(camera, None, stop.clone(), events, Some("camera".into())));
+    let record = Arc::new(Mutex::new(RunRecord::default()));
+    let mut camera_done: Option<Instant> = None;
+    let mut last_target = Instant::now();
+    loop {
+        if let Some(done) = camera_done {
+            if last_target.elapsed() > Duration::from_secs(2) || done.elapsed() > drain || *stop.borrow() {
+                break;
+            }
+        }
+        tokio::select! {
+            r = &mut camera, if camera_done.is_none() => {
+                r??;
+                record.lock().expect("record lock").camera_s = started.elapsed().as_secs_f64();
+                camera_done = Some(Instant::now());
+                // Stats while every service still runs.
+                poll_stats(&session, keys, &record).await;
+            }
+            m = targets.recv() => {
+                let m = m?;
+                last_target = Instant::now();
+                let mut r = record.lock().expect("record lock");
+                r.target_arrivals.push(started.elapsed().as_secs_f64());
+                r.targets.insert(m.msg.frame_seq, m.msg);
+            }
+            m = tracks.recv() => {
+                let m = m?;
+                let boxes = m.msg.tracks.iter().map(|t| (t.id, t.bbox)).collect();
+                record.lock().expect("record lock").tracks.insert(m.msg.frame_seq, boxes);
+            }
+            m = trainer.recv() => {
+                let m = m?;
+                record.lock().expect("record lock").trainer.push((started.elapsed().as_secs_f64(), m.msg));
+            }
+            _ = poll.tick() => {
+                poll_stats(&session, keys, &record).await;
+                if let Some(m) = &monitor {
+                    println!("{}", crate::monitor::render(&m.snapshot(&session).await));
+                    continue;
+                }
+                let r = record.lock().expect("record lock");
+                eprint!("\r[realtime] {:.0} s: {} target states, {} track frames", started.elapsed().as_secs_f64(), r.targets.len(), r.tracks.len());
+            }
+        }
+    }
+    eprintln!();
+    poll_stats(&session, keys, &record).await;
+    drop(monitor);
+    let _ = session.close().await;
+    let mut record = std::mem::take(&mut *record.lock().expect("record lock"));
+    record.frames_published = record
+        .stats
+        .get("camera")
+        .and_then(|st| st.topics.iter().find(|t| t.key.ends_with("/camera/frames")))
+        .map_or(0, |t| t.messages);
+    Ok(record)
+}
+
+/// `configs/rpf.toml` with some keys replaced, written to `path` (the run's own config).
+pub fn write_config(base: &Path, overrides: &[(&str, &str, toml::Value)], path: &Path) -> anyhow::Result<()> {
+    let text = std::fs::read_to_string(base).with_context(|| format!("reading {}", base.display()))?;
+    let mut doc: toml::Table = text.parse().with_context(|| format!("parsing {}", base.display()))?;
+    for (section, key, value) in overrides {
+        let t = doc.entry(section.to_string()).or_insert_with(|| toml::Value::Table(Default::default()));
+        t.as_table_mut().with_context(|| format!("{}: [{section}] is not a table", base.display()))?.insert(key.to_string(), value.clone());
+    }
+    if let Some(dir) = path.parent() {
+        std::fs::create_dir_all(dir)?;
+    }
+    std::fs::write(path, toml::to_string(&doc)?).with_context(|| format!("writing {}", path.display()))?;
+    Ok(())
+}
+
+/// What the annotated video shows of one frame besides the tracks.
+#[derive(Debug, Clone, Default)]
+pub struct FrameView {
+    pub target_track: Option<u64>,
+    pub target_box: Option<BBox>,
+    pub state: String,
+    pub confidence: f32,
+    pub weights_version: u64,
+    pub ground_truth: Option<BBox>,
+}
+
+/// The annotated video of a run, drawn afterwards from what was recorded
+/// (so drawing and encoding never compete with the pipeline while it runs).
+/// A source shorter than `frames` is replayed, as the camera's `--loop` does.
+pub fn render_video(source: &str, path: &Path, frames: u64, tracks: &BTreeMap<u64, Vec<(u64, BBox)>>, view: impl Fn(u64) -> FrameView) -> anyhow::Result<PathBuf> {
+    use rpf_camera::source::{open_source, SourceSpec};
+    use rpf_evaluation::annotated_video::{annotate, Annotation, VideoWriter};
+    let spec = SourceSpec::parse(source)?;
+    let mut src = open_source(&spec, &Default::default()).with_context(|| format!("opening {source}"))?;
+    let info = src.info().clone();
+    let mut video = VideoWriter::create(path, info.width, info.height, info.fps)?;
+    let none = Vec::new();
+    for frame in 0..frames {
+        let pixels = match src.next_frame()? {
+            Some(p) => p,
+            None => {
+                src = open_source(&spec, &Default::default())?;
+                match src.next_frame()? {
+                    Some(p) => p,
+                    None => break,
+                }
+            }
+        };
+        let mut img = crate::detect::to_rgb(pixels)?;
+        let v = view(frame);
+        let a = Annotation {
+            frame,
+            tracks: tracks.get(&frame).unwrap_or(&none),
+            target_track: v.target_track,
+            target_box: v.target_box,
+            state: &v.state,
+            confidence: v.confidence,
+            weights_version: v.weights_version,
+            ground_truth: v.ground_truth,
+        };
+        annotate(&mut img.data, img.width, img.height, &a);
+        video.write(&img.data)?;
+        if frame % 50 == 0 || frame + 1 == frames {
+            eprint!("\rannotated video: frame {}/{frames}", frame + 1);
+        }
+    }
+    eprintln!();
+    Ok(video.finish()?)
+}
