@@ -3,7 +3,7 @@
 //! live monitor; the reid service picks the person nearest the image centre
 //! once tracked. Afterwards it writes what the pipeline said about every frame
 //! (`frames.jsonl`), the annotated video, one annotated frame as a PNG and the
-//! confidence timeline. Services that do not exist yet are named and skipped.
+//! confidence timeline, with the follower's velocity command per frame.
 
 use std::io::Write;
 use std::path::PathBuf;
@@ -74,7 +74,12 @@ pub async fn run(args: DemoArgs, log: &str) -> anyhow::Result<ExitCode> {
     // The camera's last stats answer may predate its last frames.
     let last_seen = record.targets.keys().chain(record.tracks.keys()).max().map_or(0, |f| f + 1);
     let frames = record.frames_published.max(last_seen);
-    println!("demo: {frames} frames of {video} went through the pipeline; reid said where the target is in {} of them", record.targets.len());
+    println!(
+        "demo: {frames} frames of {video} went through the pipeline; reid said where the target is in {} of them; the follower commanded {} of them ({} moving)",
+        record.targets.len(),
+        record.commands.len(),
+        record.commands.values().filter(|c| c.stop.is_none() && (c.linear_x != 0.0 || c.angular_z != 0.0)).count()
+    );
     if !record.missing.is_empty() {
         println!("demo: not implemented yet, so not in this run: {}", record.missing.join(", "));
     }
@@ -83,8 +88,8 @@ pub async fn run(args: DemoArgs, log: &str) -> anyhow::Result<ExitCode> {
     // One line per camera frame; a frame reid never answered (dropped under load) says so.
     let lines: Vec<FrameRecord> = (0..frames)
         .map(|f| match record.targets.get(&f) {
-            Some(t) => FrameRecord { frame: f, gt: None, output: t.bbox, output_track: t.target_id, state: state_name(t.state), confidence: t.confidence },
-            None => FrameRecord { frame: f, gt: None, output: None, output_track: None, state: "no-output".into(), confidence: 0.0 },
+            Some(t) => FrameRecord { frame: f, gt: None, output: t.bbox, output_track: t.target_id, state: state_name(t.state), confidence: t.confidence, target_detected: None },
+            None => FrameRecord { frame: f, gt: None, output: None, output_track: None, state: "no-output".into(), confidence: 0.0, target_detected: None },
         })
         .collect();
     let mut out = std::io::BufWriter::new(std::fs::File::create(args.out.join("frames.jsonl"))?);
@@ -93,6 +98,7 @@ pub async fn run(args: DemoArgs, log: &str) -> anyhow::Result<ExitCode> {
         let line = serde_json::json!({
             "frame": f, "state": r.state, "target_track": r.output_track, "bbox": r.output, "confidence": r.confidence,
             "weights_version": t.map_or(0, |t| t.weights_version), "tracks": record.tracks.get(&f).map_or(0, |t| t.len()),
+            "cmd_vel": record.commands.get(&f),
         });
         writeln!(out, "{line}")?;
     }

@@ -81,6 +81,10 @@ pub struct Pets09Args {
     /// Only these task ids (comma-separated; default: all 16).
     #[arg(long)]
     pub tasks: Option<String>,
+    /// Do not run: score the `frames.jsonl` an earlier run left in `--out` again (with the
+    /// current metrics; `--detections` tells which frames had a box on the target).
+    #[arg(long)]
+    pub rescore: bool,
     #[command(flatten)]
     pub method: MethodArgs,
     #[arg(long)]
@@ -121,6 +125,11 @@ fn method_name(mode: ReidMode, s: &FollowSetup, m: &MethodArgs) -> String {
         ReidMode::Fixed => format!("{} + RPF-ReID (fixed extractor), {det}", s.tracker.algorithm),
         ReidMode::Ocl => format!("{} + RPF-ReID + OCL ({}, {} steps/frame), {det}", s.tracker.algorithm, s.trainer.memory, m.steps_per_frame),
     }
+}
+
+/// A person box on the target (IoU ≥ 0.5 with its labelled box).
+fn detected(boxes: &[rpf_proto::BBox], gt: &rpf_proto::BBox) -> bool {
+    boxes.iter().any(|b| b.iou(gt) >= 0.5)
 }
 
 fn rgb(p: Pixels) -> anyhow::Result<RgbImage> {
@@ -190,13 +199,15 @@ pub fn follow_once(source: &str, labels: &TargetLabels, mode: ReidMode, m: &Meth
         }
         locked |= out.target_track.is_some() || (out.state != "initial");
         if frame >= first {
+            let gt = labels.get(frame as usize);
             records.push(FrameRecord {
                 frame,
-                gt: labels.get(frame as usize),
+                gt,
                 output: out.bbox,
                 output_track: out.target_track,
                 state: out.state,
                 confidence: out.confidence,
+                target_detected: gt.map(|g| detected(&out.detections, &g)),
             });
         }
         if frame % 25 == 0 || frame + 1 == total {
@@ -281,14 +292,23 @@ pub fn follow_realtime(source: &str, labels: &TargetLabels, mode: ReidMode, m: &
                 }
             }
             let t = locked.and_then(|id| tracks.iter().find(|(tid, _)| *tid == id));
-            FrameRecord { frame, gt, output: t.map(|t| t.1), output_track: t.map(|t| t.0), state: if locked.is_some() { "locked" } else { "initial" }.into(), confidence: t.map_or(0.0, |_| 1.0) }
+            FrameRecord {
+                frame,
+                gt,
+                output: t.map(|t| t.1),
+                output_track: t.map(|t| t.0),
+                state: if locked.is_some() { "locked" } else { "initial" }.into(),
+                confidence: t.map_or(0.0, |_| 1.0),
+                target_detected: None,
+            }
         } else {
             match record.targets.get(&frame) {
-                Some(s) => FrameRecord { frame, gt, output: s.bbox, output_track: s.target_id, state: state_name(s.state), confidence: s.confidence },
+                Some(s) => FrameRecord { frame, gt, output: s.bbox, output_track: s.target_id, state: state_name(s.state), confidence: s.confidence, target_detected: None },
                 // Dropped on the way (the frame path was busy): nothing was output for it.
-                None => FrameRecord { frame, gt, output: None, output_track: None, state: "no-output".into(), confidence: 0.0 },
+                None => FrameRecord { frame, gt, output: None, output_track: None, state: "no-output".into(), confidence: 0.0, target_detected: None },
             }
         };
+        let r = FrameRecord { target_detected: gt.and_then(|g| record.detections.get(&frame).map(|d| detected(d, &g))), ..r };
         records.push(r);
     }
     let dropped = records.iter().filter(|r| r.state == "no-output").count();
@@ -323,6 +343,28 @@ fn state_name(s: rpf_proto::LifecycleState) -> String {
     rpf_evaluation::lockstep::state_name(s)
 }
 
+fn read_json(path: &Path) -> anyhow::Result<serde_json::Value> {
+    let text = std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
+    serde_json::from_str(&text).with_context(|| format!("parsing {}", path.display()))
+}
+
+/// An earlier run's records, with `target_detected` filled from a detection file where missing.
+fn rescored(dir: &Path, boxes: Option<&DetectionFile>) -> anyhow::Result<(Vec<FrameRecord>, StageTimes, String)> {
+    let path = dir.join("frames.jsonl");
+    let text = std::fs::read_to_string(&path).with_context(|| format!("reading {} (run without --rescore first)", path.display()))?;
+    let mut records = Vec::new();
+    for (i, line) in text.lines().enumerate() {
+        let mut r: FrameRecord = serde_json::from_str(line).with_context(|| format!("{} line {}", path.display(), i + 1))?;
+        if let (None, Some(g), Some(b)) = (r.target_detected, r.gt, boxes) {
+            let persons: Vec<rpf_proto::BBox> = b.boxes(r.frame).iter().map(|p| rpf_proto::BBox { x: p.x1, y: p.y1, w: p.x2 - p.x1, h: p.y2 - p.y1 }).collect();
+            r.target_detected = Some(detected(&persons, &g));
+        }
+        records.push(r);
+    }
+    let name = read_json(&dir.join("summary.json"))?["method"].as_str().unwrap_or_default().to_string();
+    Ok((records, StageTimes::default(), name))
+}
+
 fn median(v: &[f64]) -> f64 {
     crate::bench::median(v.to_vec())
 }
@@ -339,7 +381,7 @@ fn summary(m: &FollowMetrics, method: &str, t: &StageTimes) -> serde_json::Value
         "method": method,
         "success_rate": m.success_rate, "success_iou50": m.success_iou50, "wrong_target_rate": m.wrong_target_rate,
         "frames": m.frames, "target_frames": m.target_frames, "wrong_target_frames": m.wrong_target_frames,
-        "reacquisitions": m.reacquisitions, "id_switches": m.id_switches,
+        "reacquisitions": m.reacquisitions, "id_switches": m.id_switches, "failures": m.failures,
         "timing": timing(t),
     })
 }
@@ -386,18 +428,40 @@ pub fn run_pets09(a: Pets09Args) -> anyhow::Result<ExitCode> {
     }
     let source = a.sequence.display().to_string();
     let mut table: BTreeMap<String, Vec<(u64, FollowMetrics)>> = BTreeMap::new();
-    let mut csv = String::from("method,task,frames,target_frames,success_rate,success_iou50,wrong_target_rate,id_switches,reacquisitions,never_reacquired\n");
+    let mut csv = String::from(
+        "method,task,frames,target_frames,success_rate,success_iou50,wrong_target_rate,id_switches,reacquisitions,never_reacquired,\
+         fail_id_switch,fail_wrong_reidentification,fail_not_detected,fail_not_reidentified,fail_output_while_absent\n",
+    );
+    let file_boxes = match (&a.method.detections, a.rescore) {
+        (Some(p), true) => Some(DetectionFile::load(p).with_context(|| format!("--detections {}", p.display()))?),
+        _ => None,
+    };
     let mut methods = Vec::new();
     for reid in a.reid.split(',') {
         let mode = ReidMode::parse(reid.trim()).map_err(anyhow::Error::msg)?;
         let mut bars = Vec::new();
         for id in &tasks {
             let labels = target_labels::mot_gt(&gt, *id)?;
-            let (records, times, name) = follow_once(&source, &labels, mode, &a.method, &format!("{reid} task {id}"), None)?;
+            let dir = a.out.join(reid).join(format!("task{id:02}"));
+            let (records, times, name) = if a.rescore {
+                rescored(&dir, file_boxes.as_ref())?
+            } else {
+                follow_once(&source, &labels, mode, &a.method, &format!("{reid} task {id}"), None)?
+            };
             let m = score(&records);
-            write_run(&a.out.join(reid).join(format!("task{id:02}")), &records, &summary(&m, &name, &times), &thresholds(&a.method))?;
+            let mut s = summary(&m, &name, &times);
+            if a.rescore {
+                // The run's own timing stays.
+                s["timing"] = read_json(&dir.join("summary.json"))?["timing"].clone();
+            }
+            write_run(&dir, &records, &s, &thresholds(&a.method))?;
             let never = m.reacquisitions.iter().filter(|r| r.frames.is_none()).count();
-            csv += &format!("{reid},{id},{},{},{:.4},{:.4},{:.4},{},{},{never}\n", m.frames, m.target_frames, m.success_rate, m.success_iou50, m.wrong_target_rate, m.id_switches, m.reacquisitions.len());
+            let f = &m.failures;
+            csv += &format!(
+                "{reid},{id},{},{},{:.4},{:.4},{:.4},{},{},{never},{},{},{},{},{}\n",
+                m.frames, m.target_frames, m.success_rate, m.success_iou50, m.wrong_target_rate, m.id_switches, m.reacquisitions.len(),
+                f.id_switch, f.wrong_reidentification, f.not_detected, f.not_reidentified, f.output_while_absent
+            );
             bars.push((format!("{id}"), m.success_rate, m.wrong_target_rate));
             if !methods.iter().any(|(r, _)| r == reid) {
                 methods.push((reid.to_string(), name));
@@ -420,11 +484,26 @@ pub fn run_pets09(a: Pets09Args) -> anyhow::Result<ExitCode> {
             let rows = &table[r];
             let s = rows.iter().map(|(_, m)| m.success_rate).sum::<f64>() / rows.len() as f64;
             let w = rows.iter().map(|(_, m)| m.wrong_target_rate).sum::<f64>() / rows.len() as f64;
-            means.insert(r.clone(), serde_json::json!({"method": name, "mean_success_rate": s, "mean_wrong_target_rate": w, "tasks": rows.len()}));
+            let mut f = rpf_evaluation::following_metrics::FailureBreakdown::default();
+            for (_, m) in rows {
+                f.id_switch += m.failures.id_switch;
+                f.wrong_reidentification += m.failures.wrong_reidentification;
+                f.not_detected += m.failures.not_detected;
+                f.not_reidentified += m.failures.not_reidentified;
+                f.output_while_absent += m.failures.output_while_absent;
+            }
+            means.insert(r.clone(), serde_json::json!({"method": name, "mean_success_rate": s, "mean_wrong_target_rate": w, "tasks": rows.len(), "failed_frames": f}));
             format!("{:>22}", format!("{s:.3} / {w:.3}"))
         })
         .collect();
     println!("{:<6} {cells}", "mean");
+    for (r, _) in &methods {
+        let f = &means[r]["failed_frames"];
+        println!(
+            "{r}: failed frames over all tasks — id switch {}, wrong re-identification {}, target not detected {}, not re-identified {}, output while absent {}",
+            f["id_switch"], f["wrong_reidentification"], f["not_detected"], f["not_reidentified"], f["output_while_absent"]
+        );
+    }
     std::fs::write(a.out.join("summary.json"), serde_json::to_string_pretty(&serde_json::Value::Object(means))? + "\n")?;
     println!("table in {}, plots success_<method>.png", a.out.join("tasks.csv").display());
     Ok(ExitCode::SUCCESS)

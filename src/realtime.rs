@@ -12,8 +12,8 @@ use std::time::{Duration, Instant};
 
 use anyhow::Context;
 use rpf_proto::pubsub::{Delivery, Subscriber};
-use rpf_proto::topics::{TARGET, TRACKS, TRAINER_STATUS};
-use rpf_proto::{BBox, Keys, ServiceStatus, TargetState, TrainerStatus};
+use rpf_proto::topics::{CMD_VEL, DETECTIONS, TARGET, TRACKS, TRAINER_STATUS};
+use rpf_proto::{BBox, Keys, ServiceStatus, TargetState, TrainerStatus, VelocityCommand};
 use tokio::sync::{mpsc, watch};
 
 use crate::launch::{self, LaunchArgs};
@@ -43,6 +43,10 @@ pub struct RunRecord {
     /// Seconds since the camera started, per `TargetState`, in arrival order.
     pub target_arrivals: Vec<f64>,
     pub tracks: BTreeMap<u64, Vec<(u64, BBox)>>,
+    /// The follower's command for each frame (the last one given for it).
+    pub commands: BTreeMap<u64, VelocityCommand>,
+    /// Person boxes perception published, per frame.
+    pub detections: BTreeMap<u64, Vec<BBox>>,
     /// The last stats answer of each service.
     pub stats: BTreeMap<String, ServiceStatus>,
     /// Peak resident memory (VmHWM, KiB) of each service's process.
@@ -174,6 +178,8 @@ async fn collect(
     let targets = Subscriber::declare(&session, keys, TARGET, Delivery::All(4096), &stats).await?;
     let tracks = Subscriber::declare(&session, keys, TRACKS, Delivery::All(4096), &stats).await?;
     let trainer = Subscriber::declare(&session, keys, TRAINER_STATUS, Delivery::All(256), &stats).await?;
+    let detections = Subscriber::declare(&session, keys, DETECTIONS, Delivery::All(4096), &stats).await?;
+    let commands = Subscriber::declare(&session, keys, CMD_VEL, Delivery::All(4096), &stats).await?;
     // Models load before a service announces itself; wait for all of them.
     let up_since = Instant::now();
     loop {
@@ -235,6 +241,15 @@ async fn collect(
                 let m = m?;
                 let boxes = m.msg.tracks.iter().map(|t| (t.id, t.bbox)).collect();
                 record.lock().expect("record lock").tracks.insert(m.msg.frame_seq, boxes);
+            }
+            m = commands.recv() => {
+                let m = m?;
+                record.lock().expect("record lock").commands.insert(m.msg.frame_seq, m.msg);
+            }
+            m = detections.recv() => {
+                let m = m?;
+                let boxes = m.msg.persons.iter().map(|p| p.bbox).collect();
+                record.lock().expect("record lock").detections.insert(m.msg.frame_seq, boxes);
             }
             m = trainer.recv() => {
                 let m = m?;

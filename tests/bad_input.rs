@@ -41,16 +41,6 @@ fn a_config_typo_names_file_section_and_key() {
 }
 
 #[test]
-fn services_not_built_yet_say_so_and_exit_69() {
-    for s in ["follower"] {
-        let out = Command::new(bin(&format!("rpf-{s}"))).output().unwrap();
-        assert_eq!(out.status.code(), Some(69), "rpf-{s}");
-        assert!(String::from_utf8_lossy(&out.stderr).contains("not implemented yet"), "rpf-{s}");
-        assert!(out.stdout.is_empty(), "rpf-{s} must publish or print nothing");
-    }
-}
-
-#[test]
 fn a_trainer_with_an_unknown_memory_strategy_or_stage_says_which() {
     let path = std::env::temp_dir().join(format!("rpf-trainer-bad-{}.toml", std::process::id()));
     std::fs::write(&path, "[trainer]\ntrainable_from = \"conv9\"\n").unwrap();

@@ -88,7 +88,7 @@ fn a_killed_camera_is_restarted_as_a_new_instance() {
 }
 
 #[test]
-fn the_demo_runs_what_exists_writes_its_outputs_and_names_what_is_missing() {
+fn the_demo_runs_every_service_and_writes_its_outputs() {
     let ep = free_endpoint();
     let video = shared().join("data/demo/zed_following.mp4");
     let dir = std::env::temp_dir().join(format!("rpf-demo-{}", std::process::id()));
@@ -101,19 +101,17 @@ fn the_demo_runs_what_exists_writes_its_outputs_and_names_what_is_missing() {
     let stderr = String::from_utf8_lossy(&out.stderr);
     assert!(out.status.success(), "demo failed:\n{stdout}\n{stderr}");
     assert!(stdout.contains("demo: 30 frames of"), "{stdout}");
-    let missing = stdout.lines().find(|l| l.contains("not implemented yet")).expect("the demo names missing services");
-    for s in ["follower"] {
-        assert!(missing.contains(s), "{missing}");
-    }
-    for s in ["camera", "perception", "tracker", "reid", "trainer"] {
-        assert!(!missing.contains(s), "{missing}");
-    }
+    assert!(!stdout.contains("not implemented yet"), "{stdout}");
     // One line per frame; the person in front of the camera is picked and tracked.
     let lines: Vec<serde_json::Value> =
         std::fs::read_to_string(dir.join("frames.jsonl")).unwrap().lines().map(|l| serde_json::from_str(l).unwrap()).collect();
     assert_eq!(lines.len(), 30);
     let tracking = lines.iter().filter(|l| l["state"] == "tracking" || l["state"] == "initial-training").count();
     assert!(tracking >= 15, "{tracking} of 30 frames with a target");
+    // The follower answers target states with commands within its limits.
+    let cmds: Vec<&serde_json::Value> = lines.iter().map(|l| &l["cmd_vel"]).filter(|c| !c.is_null()).collect();
+    assert!(cmds.len() >= 15, "{} commands", cmds.len());
+    assert!(cmds.iter().all(|c| c["linear_x"].as_f64().unwrap().abs() <= 0.8 && c["angular_z"].as_f64().unwrap().abs() <= 1.0));
     assert_eq!(common::video_frames(&dir.join("annotated.mp4")), 30);
     assert!(image::open(dir.join("frame.png")).is_ok() && image::open(dir.join("confidence.png")).is_ok());
     std::fs::remove_dir_all(&dir).ok();

@@ -7,7 +7,11 @@
 //!   target absent, or the output not a success — over all scored frames;
 //! - re-acquisition: after each absence, frames from the target's return to the
 //!   first success (`None`: never within the sequence);
-//! - id switches: how often the followed track id changes.
+//! - id switches: how often the followed track id changes;
+//! - why frames failed ([`FailureBreakdown`]): the target not detected, the
+//!   target detected but no output (re-identification too slow), the followed
+//!   track moved to someone else (a tracker id switch reid did not catch), a
+//!   wrong person re-identified, or an output while the target is absent.
 
 use rpf_proto::BBox;
 use serde::{Deserialize, Serialize};
@@ -25,6 +29,26 @@ pub struct FrameRecord {
     /// Lifecycle state ("tracking", …; "locked" for `--reid none`).
     pub state: String,
     pub confidence: f32,
+    /// Whether a person box of this frame (detector or detection file) has IoU ≥ 0.5 with
+    /// the ground truth; `None` when the target is absent or it is not known.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub target_detected: Option<bool>,
+}
+
+/// Failed frames by cause (each failed frame counted once, in this order of precedence).
+#[derive(Debug, Clone, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub struct FailureBreakdown {
+    /// Target present, output on someone else, on a track that had been the target earlier:
+    /// the tracker's id moved to another person and the confidence stayed above δ_sw.
+    pub id_switch: usize,
+    /// Target present, output on someone else, on a track that never was the target.
+    pub wrong_reidentification: usize,
+    /// Target present, no output, and no person box on the target: a detector miss.
+    pub not_detected: usize,
+    /// Target present and detected, no output: re-identification too slow (or not yet locked).
+    pub not_reidentified: usize,
+    /// Target absent, output on someone.
+    pub output_while_absent: usize,
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -45,6 +69,31 @@ pub struct FollowMetrics {
     pub wrong_target_frames: usize,
     pub reacquisitions: Vec<Reacquisition>,
     pub id_switches: usize,
+    pub failures: FailureBreakdown,
+}
+
+fn failures(records: &[FrameRecord]) -> FailureBreakdown {
+    let mut f = FailureBreakdown::default();
+    let mut was_target = std::collections::HashSet::new();
+    for r in records {
+        let ok = is_success(r.output.as_ref(), r.gt.as_ref());
+        match (r.gt.is_some(), r.output.is_some(), ok) {
+            (_, _, true) => {
+                if let Some(t) = r.output_track {
+                    was_target.insert(t);
+                }
+            }
+            (false, true, _) => f.output_while_absent += 1,
+            (false, false, _) => {}
+            (true, true, false) => match r.output_track {
+                Some(t) if was_target.contains(&t) => f.id_switch += 1,
+                _ => f.wrong_reidentification += 1,
+            },
+            (true, false, _) if r.target_detected == Some(false) => f.not_detected += 1,
+            (true, false, _) => f.not_reidentified += 1,
+        }
+    }
+    f
 }
 
 pub fn centre_distance(a: &BBox, b: &BBox) -> f32 {
@@ -88,6 +137,7 @@ pub fn score(records: &[FrameRecord]) -> FollowMetrics {
         wrong_target_frames: wrong,
         reacquisitions,
         id_switches,
+        failures: failures(records),
     }
 }
 
@@ -100,7 +150,25 @@ mod tests {
     }
 
     fn rec(frame: u64, gt: Option<BBox>, output: Option<BBox>, track: Option<u64>) -> FrameRecord {
-        FrameRecord { frame, gt, output, output_track: track, state: "tracking".into(), confidence: 0.0 }
+        FrameRecord { frame, gt, output, output_track: track, state: "tracking".into(), confidence: 0.0, target_detected: None }
+    }
+
+    #[test]
+    fn failed_frames_are_put_down_to_one_cause_each() {
+        let g = b(100.0, 100.0);
+        let other = b(400.0, 100.0);
+        let undetected = FrameRecord { target_detected: Some(false), ..rec(3, Some(g), None, None) };
+        let records = vec![
+            rec(0, Some(g), Some(g), Some(1)),     // success on track 1
+            rec(1, Some(g), Some(other), Some(1)), // track 1 moved to someone else
+            rec(2, Some(g), Some(other), Some(2)), // track 2 never was the target
+            undetected,                            // nobody output, the detector missed the target
+            rec(4, Some(g), None, None),           // detected (unknown), nobody output
+            rec(5, None, Some(other), Some(2)),    // absent, output
+            rec(6, None, None, None),              // absent, nothing: fine
+        ];
+        let f = score(&records).failures;
+        assert_eq!(f, FailureBreakdown { id_switch: 1, wrong_reidentification: 1, not_detected: 1, not_reidentified: 1, output_while_absent: 1 });
     }
 
     #[test]

@@ -78,13 +78,27 @@ pub struct FrameOutput {
     pub weights_version: u64,
     /// Every track of the frame: (id, box).
     pub tracks: Vec<(u64, BBox)>,
+    /// Every person box the tracker was given.
+    pub detections: Vec<BBox>,
 }
 
 impl FrameOutput {
     /// No target in this frame (not chosen yet).
-    fn untargeted(tracks: &Tracks) -> FrameOutput {
-        FrameOutput { target_track: None, bbox: None, state: "initial".into(), confidence: 0.0, weights_version: 0, tracks: track_boxes(tracks) }
+    fn untargeted(tracks: &Tracks, detections: &Detections) -> FrameOutput {
+        FrameOutput {
+            target_track: None,
+            bbox: None,
+            state: "initial".into(),
+            confidence: 0.0,
+            weights_version: 0,
+            tracks: track_boxes(tracks),
+            detections: detection_boxes(detections),
+        }
     }
+}
+
+fn detection_boxes(d: &Detections) -> Vec<BBox> {
+    d.persons.iter().map(|p| p.bbox).collect()
 }
 
 fn track_boxes(tracks: &Tracks) -> Vec<(u64, BBox)> {
@@ -206,7 +220,7 @@ impl LockstepFollower {
             if self.locked.is_none() {
                 self.locked = init.and_then(|b| lock_track(&tracks, &b));
             }
-            let Some(locked) = self.locked else { return Ok(FrameOutput::untargeted(&tracks)) };
+            let Some(locked) = self.locked else { return Ok(FrameOutput::untargeted(&tracks, &detections)) };
             let t = tracks.tracks.iter().find(|t| t.id == locked);
             return Ok(FrameOutput {
                 target_track: t.map(|t| t.id),
@@ -215,12 +229,13 @@ impl LockstepFollower {
                 confidence: t.map_or(0.0, |_| 1.0),
                 weights_version: 0,
                 tracks: track_boxes(&tracks),
+                detections: detection_boxes(&detections),
             });
         };
         if reid.state() == LifecycleState::Initial {
             match init.and_then(|b| lock_track(&tracks, &b)) {
                 Some(id) => reid.set_initial_target(InitialTarget::TrackId(id)),
-                None => return Ok(FrameOutput::untargeted(&tracks)),
+                None => return Ok(FrameOutput::untargeted(&tracks, &detections)),
             }
         }
         let img = image.ok_or_else(|| LockstepError::Frame(frame, "ReID needs the frame's pixels".into()))?;
@@ -256,6 +271,7 @@ impl LockstepFollower {
             confidence: s.confidence,
             weights_version: s.weights_version,
             tracks: track_boxes(&tracks),
+            detections: detection_boxes(&detections),
         })
     }
 }

@@ -1,6 +1,13 @@
-//! The follower service: target image position and size → velocity commands (issue #8).
+//! The follower service: the target's image position and box height →
+//! velocity commands, as rpf's `VelocityCommand` and as a ROS 2 `Twist`.
 //!
-//! This crate holds the `[follower]` config now; the controller lands with issue #8.
+//! - [`controller`]: gains, dead bands, limits, acceleration limits, stops;
+//! - [`twist`]: the CDR encoding and the key a ROS 2 base listens on;
+//! - [`service`]: `reid/target` in, `follower/cmd_vel` and the Twist out.
+
+pub mod controller;
+pub mod service;
+pub mod twist;
 
 use serde::{Deserialize, Serialize};
 
@@ -22,6 +29,8 @@ pub struct FollowerConfig {
     pub max_angular_accel: f32,
     /// Stop when the newest target state is older than this.
     pub target_timeout_ms: u64,
+    /// Zenoh key of the ROS 2 `geometry_msgs/msg/Twist` (`{robot}` is replaced by the robot name).
+    pub ros2_key: String,
 }
 
 impl Default for FollowerConfig {
@@ -36,6 +45,7 @@ impl Default for FollowerConfig {
             max_linear_accel: 0.5,
             max_angular_accel: 2.0,
             target_timeout_ms: 500,
+            ros2_key: "{robot}/cmd_vel".into(),
         }
     }
 }

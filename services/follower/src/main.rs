@@ -1,9 +1,10 @@
 use std::process::ExitCode;
 
 use clap::Parser;
-use rpf_runtime::ServiceArgs;
+use rpf_follower::FollowerConfig;
+use rpf_runtime::{Service, ServiceArgs};
 
-/// rpf follower service.
+/// rpf follower: the target's image position and size → velocity commands (rpf and ROS 2 Twist).
 #[derive(Parser)]
 #[command(name = "rpf-follower", version)]
 struct Args {
@@ -11,12 +12,17 @@ struct Args {
     service: ServiceArgs,
 }
 
-fn main() -> ExitCode {
+#[tokio::main(flavor = "multi_thread", worker_threads = 2)]
+async fn main() -> ExitCode {
     let args = Args::parse();
-    // The config is still checked, so a broken file is reported now, not later.
-    if let Err(e) = rpf_runtime::load_section::<rpf_follower::FollowerConfig>(args.service.config.as_deref(), "follower") {
-        eprintln!("rpf-follower: {e}");
-        return ExitCode::FAILURE;
-    }
-    rpf_runtime::not_implemented("follower", 8)
+    rpf_runtime::init_tracing(&args.service.log);
+    rpf_runtime::exit_code("rpf-follower", run(args).await)
+}
+
+async fn run(args: Args) -> anyhow::Result<()> {
+    let config: FollowerConfig = rpf_runtime::load_section(args.service.config.as_deref(), "follower")?;
+    let service = Service::start("follower", &args.service).await?;
+    let result = rpf_follower::service::run(&service, &config).await;
+    service.close().await;
+    Ok(result?)
 }

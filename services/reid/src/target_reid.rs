@@ -48,17 +48,14 @@ pub struct TargetReid {
     lifecycle: Lifecycle,
     initial: InitialTarget,
     next_sample_id: u64,
-    /// Memory samples whose features predate the weights in use are being recomputed.
-    refreshing: bool,
     /// The ONNX Runtime frame path, its graph, and a session being built for new weights.
     onnx: Option<OnnxFramePath>,
     onnx_graph: Option<std::sync::Arc<ConvGraph>>,
     pending: Option<(u64, std::sync::mpsc::Receiver<Result<OnnxFramePath, FramePathError>>)>,
 }
 
-/// Stale memory samples recomputed per frame after a weight update, so the
-/// frame path never waits for the whole memory.
-const REFRESH_PER_FRAME: usize = 8;
+/// Memory samples re-extracted per batch after a weight update.
+const REFRESH_BATCH: usize = 16;
 
 impl TargetReid {
     pub fn new(config: &ReidConfig, initial: InitialTarget, device: Device) -> Result<TargetReid, ReidError> {
@@ -94,7 +91,6 @@ impl TargetReid {
             }),
             initial,
             next_sample_id: 0,
-            refreshing: false,
         })
     }
 
@@ -150,7 +146,7 @@ impl TargetReid {
             Ok(session) => {
                 self.onnx = Some(session);
                 self.weights_version = version;
-                self.refreshing = true;
+                self.refresh_memory();
             }
             Err(e) => tracing::warn!(version, error = %e, "could not build the frame path for these weights; the previous ones stay"),
         }
@@ -225,13 +221,8 @@ impl TargetReid {
                 });
                 self.next_sample_id += 1;
             }
-            if !self.refreshing {
-                self.refit();
-            }
+            self.refit();
             samples = Some(TrainingSamples { frame_seq, samples: out });
-        }
-        if self.refreshing {
-            self.refresh_some();
         }
         let target = decision.target_id.and_then(|id| tracks.iter().find(|t| t.id == id));
         let state = TargetState {
@@ -253,8 +244,10 @@ impl TargetReid {
     }
 
     /// Applies trainer weights: checks version, checksum, architecture, names and
-    /// shapes and copies them in; the memory's features are then recomputed over
-    /// the next frames before the classifiers are refit. On any error nothing changes.
+    /// shapes and copies them in; once they are in use the memory's features are
+    /// recomputed with them and the classifiers refit, in the same step (the
+    /// classifier must never score new features with a fit on old ones). On
+    /// any error nothing changes.
     pub fn apply_weights(&mut self, w: &ModelWeights) -> Result<(), ReidError> {
         let reject = |reason: String| ReidError::Weights { version: w.version, reason };
         let newest = self.weights_version.max(self.pending_version().unwrap_or(0));
@@ -279,33 +272,36 @@ impl TargetReid {
             return Ok(());
         }
         self.weights_version = w.version;
-        // The classifiers keep their fit until every memory sample has features
-        // from these weights (recomputed a few per frame): never a stale refit.
-        self.refreshing = true;
+        self.refresh_memory();
         Ok(())
     }
 
-    /// Recomputes up to `REFRESH_PER_FRAME` stale memory samples; refits when none is left.
-    fn refresh_some(&mut self) {
+    /// Recomputes every memory sample's features with the weights in use, then
+    /// refits. |S| = 64 patches: about 150 ms on ONNX Runtime on this CPU, once
+    /// per weight version (when scores and memory would otherwise disagree,
+    /// the old design refreshed a few per frame and, with versions arriving
+    /// faster than that, never refit at all).
+    fn refresh_memory(&mut self) {
         let version = self.weights_version;
-        let stale: Vec<(Vec<u8>, rpf_proto::BodyParts, rpf_proto::Orientation)> = self
-            .memory
-            .stale_mut(version)
-            .take(REFRESH_PER_FRAME)
-            .map(|s| (s.patch.clone(), s.parts, s.orientation))
-            .collect();
-        if stale.is_empty() {
-            self.refreshing = false;
-            self.refit();
-            return;
+        loop {
+            let stale: Vec<(Vec<u8>, rpf_proto::BodyParts, rpf_proto::Orientation)> = self
+                .memory
+                .stale_mut(version)
+                .take(REFRESH_BATCH)
+                .map(|s| (s.patch.clone(), s.parts, s.orientation))
+                .collect();
+            if stale.is_empty() {
+                break;
+            }
+            let refs: Vec<&[u8]> = stale.iter().map(|(p, _, _)| p.as_slice()).collect();
+            let meta: Vec<_> = stale.iter().map(|(_, p, o)| (*p, *o)).collect();
+            let feats = self.features(&refs, &meta);
+            for (s, f) in self.memory.stale_mut(version).zip(feats) {
+                s.features = f;
+                s.version = version;
+            }
         }
-        let refs: Vec<&[u8]> = stale.iter().map(|(p, _, _)| p.as_slice()).collect();
-        let meta: Vec<_> = stale.iter().map(|(_, p, o)| (*p, *o)).collect();
-        let feats = self.features(&refs, &meta);
-        for (s, f) in self.memory.stale_mut(version).zip(feats) {
-            s.features = f;
-            s.version = version;
-        }
+        self.refit();
     }
 
     /// The trainable tensors from `stage` on, as the trainer would publish them.
