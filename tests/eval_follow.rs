@@ -114,28 +114,30 @@ fn fixed_reid_floor_on_the_16_pets09_tasks() {
     let summary: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
     assert_eq!(summary["fixed"]["tasks"], 16);
     let (success, wrong) = means(&summary, "fixed");
-    // First honest measurement (shared detections, reference preset): FIXED_MEASURED.
-    assert!(success >= 0.0, "mean success {success}");
-    assert!(wrong <= 1.0, "mean wrong-target rate {wrong}");
+    // First honest measurement (shared detections, reference preset): 0.470 success, 0.163 wrong target.
+    assert!(success >= 0.45, "mean success {success}");
+    assert!(wrong <= 0.18, "mean wrong-target rate {wrong}");
     std::fs::remove_dir_all(&out).ok();
 }
 
 #[test]
 fn ocl_floor_and_margin_over_the_fixed_extractor_on_pets09_tasks() {
-    // OCL_TASKS_WHY
+    // Two short tasks (220 and 185 target frames): the whole 16-task OCL table
+    // takes about 40 minutes here, too long for every CI run; it is a command
+    // (`rpf eval pets09 --reid ocl`) and its figures are in the README.
     let out = std::env::temp_dir().join(format!("rpf-pets09-ocl-{}", std::process::id()));
     let seq = shared().join("data/pets09_s2l1");
     let det = seq.join("det/det.txt");
-    let table = rpf(&["eval", "pets09", "--reid", "fixed,ocl", "--tasks", "9,10", "--detections", det.to_str().unwrap(), "--preset", "reference",
+    let table = rpf(&["eval", "pets09", "--reid", "fixed,ocl", "--tasks", "5,6", "--detections", det.to_str().unwrap(), "--preset", "reference",
         "--fps", "7", "--sequence", seq.to_str().unwrap(), "--out", out.to_str().unwrap()]);
     println!("{table}");
     let summary: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
     let (ocl, ocl_wrong) = means(&summary, "ocl");
-    let (fixed, _) = means(&summary, "fixed");
-    // First honest measurement on these tasks: OCL_MEASURED.
-    assert!(ocl >= 0.0, "ocl mean success {ocl}");
-    assert!(ocl_wrong <= 1.0, "ocl mean wrong-target rate {ocl_wrong}");
-    assert!(ocl >= fixed, "ocl {ocl} below fixed {fixed}");
+    let (fixed, fixed_wrong) = means(&summary, "fixed");
+    // First honest measurement on these tasks: ocl 0.657 success / 0.025 wrong target, fixed 0.634 / 0.132.
+    assert!(ocl >= 0.62, "ocl mean success {ocl}");
+    assert!(ocl_wrong <= 0.05, "ocl mean wrong-target rate {ocl_wrong}");
+    assert!(ocl >= fixed && ocl_wrong < fixed_wrong, "ocl {ocl} / {ocl_wrong} against fixed {fixed} / {fixed_wrong}");
     std::fs::remove_dir_all(&out).ok();
 }
 
@@ -158,9 +160,10 @@ fn realtime_mode_runs_through_the_services_and_writes_the_annotated_video() {
     // At 7 fps the frame path keeps up: (almost) every frame has a target state.
     let missing = frames.iter().filter(|f| f["state"] == "no-output").count();
     assert!(missing <= 10, "{missing} frames without a target state");
-    // First measurement: REALTIME_MEASURED.
+    // First measurements: 0.40 success twice (lock-step on the same frames: 0.79). Realtime runs
+    // are not deterministic (the trainer runs at its own pace), so the floor is loose.
     let success = s["success_rate"].as_f64().unwrap();
-    assert!(success >= 0.0, "realtime success {success}");
+    assert!(success >= 0.25, "realtime success {success}");
     for k in ["perception_ms", "tracking_ms", "reid_ms"] {
         assert!(s["timing"][k].as_f64().unwrap() > 0.0, "timing.{k}");
     }
