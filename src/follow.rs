@@ -41,6 +41,11 @@ pub struct MethodArgs {
     /// Stop after this many frames of the source.
     #[arg(long)]
     pub max_frames: Option<u64>,
+    /// How the target is chosen: `first` (the labelled box of the first frame the target is
+    /// present in), `FRAME` (the labelled box from that frame on) or `FRAME,X,Y,W,H` (this box
+    /// at that frame). Scoring starts at that frame.
+    #[arg(long, default_value = "first")]
+    pub init: String,
     #[arg(long, default_value = "configs/rpf.toml")]
     pub config: PathBuf,
 }
@@ -142,6 +147,27 @@ fn rgb(p: Pixels) -> anyhow::Result<RgbImage> {
     })
 }
 
+/// Where the target is given to the pipeline: (frame, box) candidates tried in
+/// order until one matches a track (the tracker may not have confirmed the
+/// person yet in the first).
+fn init_boxes(init: &str, labels: &TargetLabels) -> anyhow::Result<Vec<(u64, rpf_proto::BBox)>> {
+    let from_labels = |start: u64| -> Vec<(u64, rpf_proto::BBox)> {
+        (start as usize..labels.frames.len()).filter_map(|f| labels.get(f).map(|b| (f as u64, b))).collect()
+    };
+    let v: Vec<&str> = init.split(',').map(str::trim).collect();
+    let boxes = match v.as_slice() {
+        ["first"] => from_labels(labels.first_present().context("the labels never show the target")? as u64),
+        [f] => from_labels(f.parse().with_context(|| format!("--init {init:?}: expected first, FRAME or FRAME,X,Y,W,H"))?),
+        [f, x, y, w, h] => {
+            let n = |s: &str| s.parse::<f32>().with_context(|| format!("--init {init:?}: {s:?} is not a number"));
+            vec![(f.parse().with_context(|| format!("--init {init:?}: {f:?} is not a frame"))?, rpf_proto::BBox { x: n(x)?, y: n(y)?, w: n(w)?, h: n(h)? })]
+        }
+        _ => anyhow::bail!("--init {init:?}: expected first, FRAME or FRAME,X,Y,W,H"),
+    };
+    anyhow::ensure!(!boxes.is_empty(), "--init {init:?}: the labels show the target in no frame from there on");
+    Ok(boxes)
+}
+
 /// One run: every frame from the start (the tracker needs the history), scored from the target's first labelled frame.
 /// `video_out`: also write the annotated video there.
 pub fn follow_once(source: &str, labels: &TargetLabels, mode: ReidMode, m: &MethodArgs, tag: &str, video_out: Option<&Path>) -> anyhow::Result<(Vec<FrameRecord>, StageTimes, String)> {
@@ -152,7 +178,8 @@ pub fn follow_once(source: &str, labels: &TargetLabels, mode: ReidMode, m: &Meth
         None => None,
     };
     let mut follower = LockstepFollower::new(&setup, dets.is_none())?;
-    let first = labels.first_present().context("the labels never show the target")? as u64;
+    let init_at: BTreeMap<u64, rpf_proto::BBox> = init_boxes(&m.init, labels)?.into_iter().collect();
+    let first = *init_at.keys().next().expect("init_boxes is never empty");
     let mut src = if follower.needs_images() || video_out.is_some() {
         let spec = SourceSpec::parse(source)?;
         Some(open_source(&spec, &Default::default()).with_context(|| format!("opening {source}"))?)
@@ -180,7 +207,7 @@ pub fn follow_once(source: &str, labels: &TargetLabels, mode: ReidMode, m: &Meth
             None => None,
         };
         let boxes = dets.as_ref().map(|d| d.boxes(frame));
-        let init = if frame >= first && !locked { labels.get(frame as usize) } else { None };
+        let init = if !locked { init_at.get(&frame).copied() } else { None };
         let out = follower.process(frame, image.as_ref(), boxes, init)?;
         if let (Some(v), Some(img)) = (video.as_mut(), image.as_ref()) {
             let mut data = img.data.clone();
@@ -235,7 +262,8 @@ pub fn follow_realtime(source: &str, labels: &TargetLabels, mode: ReidMode, m: &
     let fps = m.fps.unwrap_or(info.fps);
     let total = info.frames.unwrap_or(labels.frames.len() as u64);
     let total = m.max_frames.map_or(total, |n| total.min(n));
-    let first = labels.first_present().context("the labels never show the target")? as u64;
+    let init_at = init_boxes(&m.init, labels)?;
+    let first = init_at[0].0;
     let config = out.join("config.toml");
     let t = &setup.tracker;
     crate::realtime::write_config(
@@ -255,11 +283,8 @@ pub fn follow_realtime(source: &str, labels: &TargetLabels, mode: ReidMode, m: &
     }
     if mode != ReidMode::None {
         services.push("reid".into());
-        // The labelled box in the target's first 30 present frames: the first one the tracker confirms picks the track.
-        let boxes: Vec<String> = (first..total)
-            .filter_map(|f| labels.get(f as usize).map(|b| format!("--target-box {f},{},{},{},{}", b.x, b.y, b.w, b.h)))
-            .take(30)
-            .collect();
+        // The first of these boxes that matches a track picks the target (30 are plenty).
+        let boxes: Vec<String> = init_at.iter().take(30).map(|(f, b)| format!("--target-box {f},{},{},{},{}", b.x, b.y, b.w, b.h)).collect();
         extra.push(format!("reid={}", boxes.join(" ")));
     }
     if mode == ReidMode::Ocl {
@@ -287,7 +312,7 @@ pub fn follow_realtime(source: &str, labels: &TargetLabels, mode: ReidMode, m: &
         let tracks = record.tracks.get(&frame).unwrap_or(&no_tracks);
         let r = if mode == ReidMode::None {
             if locked.is_none() {
-                if let Some(b) = gt {
+                if let Some(b) = init_at.iter().find(|(f, _)| *f == frame).map(|(_, b)| *b) {
                     locked = tracks.iter().filter(|(_, t)| t.iou(&b) >= 0.5).max_by(|a, c| a.1.iou(&b).total_cmp(&c.1.iou(&b))).map(|(id, _)| *id);
                 }
             }
@@ -507,4 +532,24 @@ pub fn run_pets09(a: Pets09Args) -> anyhow::Result<ExitCode> {
     std::fs::write(a.out.join("summary.json"), serde_json::to_string_pretty(&serde_json::Value::Object(means))? + "\n")?;
     println!("table in {}, plots success_<method>.png", a.out.join("tasks.csv").display());
     Ok(ExitCode::SUCCESS)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rpf_proto::BBox;
+
+    #[test]
+    fn init_picks_the_first_labelled_frame_a_given_frame_or_a_given_box() {
+        let b = |x: f32| Some(BBox { x, y: 0.0, w: 10.0, h: 20.0 });
+        let labels = TargetLabels { frames: vec![None, None, b(1.0), None, b(2.0), b(3.0)] };
+        let frames = |v: Vec<(u64, BBox)>| v.iter().map(|(f, _)| *f).collect::<Vec<_>>();
+        assert_eq!(frames(init_boxes("first", &labels).unwrap()), vec![2, 4, 5]);
+        assert_eq!(frames(init_boxes("3", &labels).unwrap()), vec![4, 5]);
+        assert_eq!(init_boxes("7,1,2,3,4", &labels).unwrap(), vec![(7, BBox { x: 1.0, y: 2.0, w: 3.0, h: 4.0 })]);
+        for bad in ["6", "x", "1,2", "1,2,3,4,y"] {
+            let e = init_boxes(bad, &labels).unwrap_err().to_string();
+            assert!(e.contains("--init"), "{bad}: {e}");
+        }
+    }
 }

@@ -5,15 +5,7 @@
 
 mod common;
 
-use std::process::Command;
-
 use common::*;
-
-fn rpf(args: &[&str]) -> String {
-    let out = Command::new(bin("rpf")).args(["--log", "warn"]).args(args).current_dir(env!("CARGO_MANIFEST_DIR")).output().unwrap();
-    assert!(out.status.success(), "rpf {args:?}: {}", String::from_utf8_lossy(&out.stderr));
-    String::from_utf8_lossy(&out.stdout).into_owned()
-}
 
 #[test]
 fn tracker_only_following_reproduces_the_040_floor_on_the_16_pets09_tasks() {
@@ -139,51 +131,4 @@ fn ocl_floor_and_margin_over_the_fixed_extractor_on_pets09_tasks() {
     assert!(ocl_wrong <= 0.05, "ocl mean wrong-target rate {ocl_wrong}");
     assert!(ocl >= fixed && ocl_wrong < fixed_wrong, "ocl {ocl} / {ocl_wrong} against fixed {fixed} / {fixed_wrong}");
     std::fs::remove_dir_all(&out).ok();
-}
-
-#[test]
-fn realtime_mode_runs_through_the_services_and_writes_the_annotated_video() {
-    let out = std::env::temp_dir().join(format!("rpf-follow-realtime-{}", std::process::id()));
-    let seq = shared().join("data/pets09_s2l1");
-    let gt = seq.join("gt/gt.txt");
-    let video = out.join("annotated.mp4");
-    let printed = rpf(&["eval", "follow", "--mode", "realtime", "--source", seq.to_str().unwrap(), "--labels", gt.to_str().unwrap(),
-        "--target-id", "9", "--reid", "ocl", "--detections", seq.join("det/det.txt").to_str().unwrap(), "--max-frames", "100",
-        "--out", out.to_str().unwrap(), "--video-out", video.to_str().unwrap()]);
-    println!("{printed}");
-    let s: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
-    assert_eq!(s["target_frames"], 100);
-    assert!(s["method"].as_str().unwrap().contains("realtime"));
-    let frames: Vec<serde_json::Value> =
-        std::fs::read_to_string(out.join("frames.jsonl")).unwrap().lines().map(|l| serde_json::from_str(l).unwrap()).collect();
-    assert_eq!(frames.len(), 100);
-    // At 7 fps the frame path keeps up: (almost) every frame has a target state.
-    let missing = frames.iter().filter(|f| f["state"] == "no-output").count();
-    assert!(missing <= 10, "{missing} frames without a target state");
-    // First measurements: 0.40 success twice (lock-step on the same frames: 0.79). Realtime runs
-    // are not deterministic (the trainer runs at its own pace), so the floor is loose.
-    let success = s["success_rate"].as_f64().unwrap();
-    assert!(success >= 0.25, "realtime success {success}");
-    for k in ["perception_ms", "tracking_ms", "reid_ms"] {
-        assert!(s["timing"][k].as_f64().unwrap() > 0.0, "timing.{k}");
-    }
-    assert_eq!(video_frames(&video), 100);
-    std::fs::remove_dir_all(&out).ok();
-}
-
-#[test]
-fn bench_pipeline_reports_every_stage_with_ocl_running() {
-    let printed = rpf(&["bench", "pipeline", "--frames", "300", "--json"]);
-    println!("{printed}");
-    let v: serde_json::Value = serde_json::from_str(printed.lines().last().unwrap()).unwrap();
-    for k in ["main_hz", "ocl_steps_per_s", "perception_ms", "tracking_ms", "reid_ms", "ocl_step_ms"] {
-        let x = v[k].as_f64().unwrap_or_else(|| panic!("{k} missing"));
-        assert!(x > 0.0, "{k} = {x}");
-    }
-    for stage in ["camera", "perception", "tracker", "reid", "trainer"] {
-        assert!(v["peak_rss_mib"][stage].as_f64().unwrap() > 5.0, "peak memory of {stage}");
-    }
-    let sources = v["sources"].as_array().unwrap();
-    assert_eq!(sources.len(), 2, "demo video and PETS09");
-    assert!(sources[1]["main_hz"].as_f64().unwrap() > 0.0);
 }

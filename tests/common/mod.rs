@@ -131,3 +131,10 @@ pub fn video_frames(path: &std::path::Path) -> u64 {
     assert!(out.status.success(), "ffprobe {}: {}", path.display(), String::from_utf8_lossy(&out.stderr));
     String::from_utf8_lossy(&out.stdout).trim().parse().unwrap_or_else(|e| panic!("ffprobe {}: {e}", path.display()))
 }
+
+/// `rpf ARGS` from the repo root; panics with its stderr unless it succeeds; its stdout.
+pub fn rpf(args: &[&str]) -> String {
+    let out = Command::new(bin("rpf")).args(["--log", "warn"]).args(args).current_dir(env!("CARGO_MANIFEST_DIR")).output().unwrap();
+    assert!(out.status.success(), "rpf {args:?}: {}", String::from_utf8_lossy(&out.stderr));
+    String::from_utf8_lossy(&out.stdout).into_owned()
+}

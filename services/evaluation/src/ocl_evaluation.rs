@@ -170,7 +170,7 @@ pub fn evaluate(
         let mut memory = ShortTermMemory::new(reid.short_term_size);
         for k in recent.into_iter().rev() {
             let s = seen[k];
-            memory.push(MemorySample { patch: vec![], parts: s.parts, orientation: s.orientation, label: s.label, features: feats[k].clone(), version: 0 });
+            memory.push(MemorySample { id: k as u64, patch: vec![], parts: s.parts, orientation: s.orientation, label: s.label, features: feats[k].clone(), version: 0 });
         }
         let classifiers = PartClassifiers::fit(&memory, reid.ridge_lambda, reid.min_positive_samples);
         let mut row = Vec::new();

@@ -69,7 +69,7 @@ mod tests {
     }
 
     fn sample(label: SampleLabel, f: PartFeatures) -> MemorySample {
-        MemorySample { patch: vec![], parts: BodyParts::default(), orientation: Orientation::Front, label, features: f, version: 0 }
+        MemorySample { id: 0, patch: vec![], parts: BodyParts::default(), orientation: Orientation::Front, label, features: f, version: 0 }
     }
 
     #[test]

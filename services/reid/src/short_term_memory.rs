@@ -11,6 +11,8 @@ use crate::part_features::PartFeatures;
 
 #[derive(Debug, Clone)]
 pub struct MemorySample {
+    /// The training sample id it was published under (identifies it across a weight swap).
+    pub id: u64,
     pub patch: Vec<u8>,
     pub parts: BodyParts,
     pub orientation: Orientation,
@@ -72,6 +74,7 @@ mod tests {
 
     fn sample(label: SampleLabel, tag: u8) -> MemorySample {
         MemorySample {
+            id: tag as u64,
             patch: vec![tag],
             parts: BodyParts::default(),
             orientation: Orientation::Front,

@@ -51,11 +51,35 @@ pub struct TargetReid {
     /// The ONNX Runtime frame path, its graph, and a session being built for new weights.
     onnx: Option<OnnxFramePath>,
     onnx_graph: Option<std::sync::Arc<ConvGraph>>,
-    pending: Option<(u64, std::sync::mpsc::Receiver<Result<OnnxFramePath, FramePathError>>)>,
+    pending: Option<(u64, std::sync::mpsc::Receiver<Result<Rebuilt, FramePathError>>)>,
 }
 
 /// Memory samples re-extracted per batch after a weight update.
 const REFRESH_BATCH: usize = 16;
+
+/// What the builder thread hands back for new weights: the session, and the
+/// memory's features (by sample id) as of when the weights came, computed with it.
+struct Rebuilt {
+    session: OnnxFramePath,
+    features: Vec<(u64, PartFeatures)>,
+}
+
+/// The memory as of a weight update: (sample id, patch, parts, orientation).
+type MemorySnapshot = Vec<(u64, Vec<u8>, rpf_proto::BodyParts, rpf_proto::Orientation)>;
+
+/// Off the frame path: the memory's part features with a new session, in batches.
+fn extract_snapshot(session: &mut OnnxFramePath, snapshot: &MemorySnapshot, (w, h): (usize, usize)) -> Result<Vec<(u64, PartFeatures)>, FramePathError> {
+    let mut out = Vec::with_capacity(snapshot.len());
+    for chunk in snapshot.chunks(REFRESH_BATCH) {
+        let refs: Vec<&[u8]> = chunk.iter().map(|(_, p, _, _)| p.as_slice()).collect();
+        let x = preprocess::batch(&refs, w, h, Device::Cpu);
+        let fmap = session.featuremap(&x)?;
+        let parts: Vec<_> = chunk.iter().map(|(_, _, p, _)| *p).collect();
+        let orientations: Vec<_> = chunk.iter().map(|(_, _, _, o)| *o).collect();
+        out.extend(chunk.iter().map(|(id, ..)| *id).zip(part_features(&fmap, &parts, &orientations)));
+    }
+    Ok(out)
+}
 
 impl TargetReid {
     pub fn new(config: &ReidConfig, initial: InitialTarget, device: Device) -> Result<TargetReid, ReidError> {
@@ -140,12 +164,21 @@ impl TargetReid {
         part_features(&fmap, &parts, &orientations)
     }
 
-    /// Puts a finished session build in use (or logs why it failed; the previous one stays).
-    fn install(&mut self, version: u64, built: Result<OnnxFramePath, FramePathError>) {
+    /// Puts a finished session build in use, with the memory features it computed
+    /// (or logs why it failed; the previous one stays). Samples that entered the
+    /// memory after the snapshot are re-extracted here; then the classifiers refit.
+    fn install(&mut self, version: u64, built: Result<Rebuilt, FramePathError>) {
         match built {
-            Ok(session) => {
+            Ok(Rebuilt { session, features }) => {
                 self.onnx = Some(session);
                 self.weights_version = version;
+                let by_id: std::collections::HashMap<u64, PartFeatures> = features.into_iter().collect();
+                for s in self.memory.stale_mut(version) {
+                    if let Some(f) = by_id.get(&s.id) {
+                        s.features = f.clone();
+                        s.version = version;
+                    }
+                }
                 self.refresh_memory();
             }
             Err(e) => tracing::warn!(version, error = %e, "could not build the frame path for these weights; the previous ones stay"),
@@ -203,6 +236,7 @@ impl TargetReid {
             for ((t, f), patch) in tracks.iter().zip(feats.iter()).zip(patches) {
                 let label = if Some(t.id) == target { SampleLabel::Target } else { SampleLabel::Other };
                 self.memory.push(MemorySample {
+                    id: self.next_sample_id,
                     patch: patch.clone(),
                     parts: t.detection.parts,
                     orientation: t.detection.orientation,
@@ -261,11 +295,17 @@ impl TargetReid {
             let path = std::path::PathBuf::from(&self.config.onnx_featuremap);
             let bytes = patched_model(&path, graph, &self.extractor).map_err(|e| reject(e.to_string()))?;
             let threads = self.config.threads;
+            let size = self.patch_size();
+            let snapshot: MemorySnapshot = self.memory.iter().map(|s| (s.id, s.patch.clone(), s.parts, s.orientation)).collect();
             let (tx, rx) = std::sync::mpsc::channel();
             std::thread::Builder::new()
                 .name("rpf-reid-onnx-build".into())
                 .spawn(move || {
-                    let _ = tx.send(OnnxFramePath::from_bytes(&path, &bytes, threads));
+                    let built = OnnxFramePath::from_bytes(&path, &bytes, threads).and_then(|mut session| {
+                        let features = extract_snapshot(&mut session, &snapshot, size)?;
+                        Ok(Rebuilt { session, features })
+                    });
+                    let _ = tx.send(built);
                 })
                 .map_err(|e| reject(e.to_string()))?;
             self.pending = Some((w.version, rx));
@@ -276,11 +316,11 @@ impl TargetReid {
         Ok(())
     }
 
-    /// Recomputes every memory sample's features with the weights in use, then
-    /// refits. |S| = 64 patches: about 150 ms on ONNX Runtime on this CPU, once
-    /// per weight version (when scores and memory would otherwise disagree,
-    /// the old design refreshed a few per frame and, with versions arriving
-    /// faster than that, never refit at all).
+    /// Recomputes the features of every memory sample older than the weights in
+    /// use, then refits: the classifier never scores new features with a fit on
+    /// old ones. With ONNX Runtime the builder thread has done the memory as of
+    /// the update already, so only samples added since are left here; on
+    /// libtorch it is the whole memory (|S| = 64 patches).
     fn refresh_memory(&mut self) {
         let version = self.weights_version;
         loop {

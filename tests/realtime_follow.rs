@@ -1,0 +1,38 @@
+//! `rpf eval follow --mode realtime`: the services over zenoh at the recorded frame rate. Alone in its test binary (test binaries run one after another)
+//! so that no lock-step evaluation competes with it for the 2 cores: its
+//! figures depend on the frame path keeping up and on the trainer (at nice 10)
+//! getting CPU time.
+
+mod common;
+
+use common::*;
+
+#[test]
+fn realtime_mode_runs_through_the_services_and_writes_the_annotated_video() {
+    let out = std::env::temp_dir().join(format!("rpf-follow-realtime-{}", std::process::id()));
+    let seq = shared().join("data/pets09_s2l1");
+    let gt = seq.join("gt/gt.txt");
+    let video = out.join("annotated.mp4");
+    let printed = rpf(&["eval", "follow", "--mode", "realtime", "--source", seq.to_str().unwrap(), "--labels", gt.to_str().unwrap(),
+        "--target-id", "9", "--reid", "ocl", "--detections", seq.join("det/det.txt").to_str().unwrap(), "--max-frames", "100",
+        "--out", out.to_str().unwrap(), "--video-out", video.to_str().unwrap()]);
+    println!("{printed}");
+    let s: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
+    assert_eq!(s["target_frames"], 100);
+    assert!(s["method"].as_str().unwrap().contains("realtime"));
+    let frames: Vec<serde_json::Value> =
+        std::fs::read_to_string(out.join("frames.jsonl")).unwrap().lines().map(|l| serde_json::from_str(l).unwrap()).collect();
+    assert_eq!(frames.len(), 100);
+    // At 7 fps the frame path keeps up: (almost) every frame has a target state.
+    let missing = frames.iter().filter(|f| f["state"] == "no-output").count();
+    assert!(missing <= 10, "{missing} frames without a target state");
+    // First measurements: 0.40 success twice (lock-step on the same frames: 0.79). Realtime runs
+    // are not deterministic (the trainer runs at its own pace), so the floor is loose.
+    let success = s["success_rate"].as_f64().unwrap();
+    assert!(success >= 0.25, "realtime success {success}");
+    for k in ["perception_ms", "tracking_ms", "reid_ms"] {
+        assert!(s["timing"][k].as_f64().unwrap() > 0.0, "timing.{k}");
+    }
+    assert_eq!(video_frames(&video), 100);
+    std::fs::remove_dir_all(&out).ok();
+}
