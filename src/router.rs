@@ -16,24 +16,38 @@ pub struct RouterArgs {
     /// A full zenoh JSON5 router config instead (listen/connect still override).
     #[arg(long = "zenoh-config", value_name = "FILE")]
     pub config: Option<PathBuf>,
+    /// Any zenoh config key, `KEY:JSON5` (repeatable), applied last: e.g. the
+    /// paths of deploy/'s TLS certificates or user dictionary.
+    #[arg(long = "zenoh-cfg", value_name = "KEY:JSON5")]
+    pub cfg: Vec<String>,
+    /// Credentials this router presents when it links to another router that
+    /// asks for them (deploy/: the base station's router logs in to the robot's).
+    #[arg(long = "zenoh-user", value_name = "USER", env = "RPF_ZENOH_USER")]
+    pub user: Option<String>,
 }
 
 pub async fn run(args: RouterArgs) -> anyhow::Result<ExitCode> {
-    let config = match &args.config {
-        Some(path) => {
-            let z = rpf_proto::session::ZenohArgs {
-                config: Some(path.clone()),
-                mode: Some("router".into()),
-                connect: args.connect.clone(),
-                listen: args.listen.clone(),
-            };
-            z.to_config()?
-        }
-        None if args.listen.is_empty() => {
-            rpf_proto::session::router_config(&["tcp/127.0.0.1:7447".to_string()], &args.connect)?
-        }
-        None => rpf_proto::session::router_config(&args.listen, &args.connect)?,
+    let z = rpf_proto::session::ZenohArgs {
+        config: args.config.clone(),
+        mode: Some("router".into()),
+        connect: args.connect.clone(),
+        listen: args.listen.clone(),
+        cfg: args.cfg.clone(),
+        user: args.user.clone(),
+        password: std::env::var("RPF_ZENOH_PASSWORD").ok(),
     };
+    let mut config = match &args.config {
+        Some(_) => z.to_config()?,
+        None => {
+            let listen = if args.listen.is_empty() { vec!["tcp/127.0.0.1:7447".to_string()] } else { args.listen.clone() };
+            rpf_proto::session::router_config(&listen, &args.connect)?
+        }
+    };
+    if args.config.is_none() {
+        // The --zenoh-cfg keys and credentials on top of the built-in router config.
+        let extra = rpf_proto::session::ZenohArgs { config: None, mode: None, connect: vec![], listen: vec![], ..z };
+        extra.apply_overrides(&mut config)?;
+    }
     let session = zenoh::open(config)
         .await
         .map_err(|e| anyhow::anyhow!("{e}"))

@@ -17,6 +17,16 @@ pub struct ZenohArgs {
     /// Endpoint(s) to listen on.
     #[arg(long, value_name = "ENDPOINT")]
     pub listen: Vec<String>,
+    /// Any zenoh config key, as zenohd's `--cfg`: `KEY:JSON5`, e.g.
+    /// `transport/auth/usrpwd/dictionary_file:"/etc/rpf/zenoh-users.txt"` (repeatable).
+    #[arg(long = "zenoh-cfg", value_name = "KEY:JSON5")]
+    pub cfg: Vec<String>,
+    /// User name for zenoh's user/password authentication (deploy/: one user per service).
+    #[arg(long = "zenoh-user", value_name = "USER", env = "RPF_ZENOH_USER")]
+    pub user: Option<String>,
+    /// Its password. From the environment (an EnvironmentFile under systemd), never the command line.
+    #[arg(skip = std::env::var("RPF_ZENOH_PASSWORD").ok())]
+    pub password: Option<String>,
 }
 
 #[derive(Debug, thiserror::Error)]
@@ -25,6 +35,10 @@ pub enum SessionError {
     ConfigFile { path: String, reason: String },
     #[error("zenoh config key {key}: {reason}")]
     ConfigKey { key: String, reason: String },
+    #[error("--zenoh-cfg {arg:?}: expected KEY:JSON5_VALUE")]
+    ConfigArg { arg: String },
+    #[error("zenoh user {user:?} has no password: set RPF_ZENOH_PASSWORD")]
+    NoPassword { user: String },
     #[error("cannot open zenoh session ({mode}, connect {connect:?}, listen {listen:?}): {reason}")]
     Open { mode: String, connect: Vec<String>, listen: Vec<String>, reason: String },
 }
@@ -61,16 +75,31 @@ impl ZenohArgs {
             })?,
             None => zenoh::Config::from_json5(DEFAULT_CLIENT_CONFIG).expect("built-in config parses"),
         };
+        self.apply_overrides(&mut config)?;
+        Ok(config)
+    }
+
+    /// Mode, endpoints, `--zenoh-cfg` keys and credentials on top of `config`.
+    pub fn apply_overrides(&self, config: &mut zenoh::Config) -> Result<(), SessionError> {
         if let Some(mode) = &self.mode {
-            set(&mut config, "mode", format!("{mode:?}"))?;
+            set(config, "mode", format!("{mode:?}"))?;
         }
         if !self.connect.is_empty() {
-            set(&mut config, "connect/endpoints", json_list(&self.connect))?;
+            set(config, "connect/endpoints", json_list(&self.connect))?;
         }
         if !self.listen.is_empty() {
-            set(&mut config, "listen/endpoints", json_list(&self.listen))?;
+            set(config, "listen/endpoints", json_list(&self.listen))?;
         }
-        Ok(config)
+        for arg in &self.cfg {
+            let (key, value) = arg.split_once(':').ok_or_else(|| SessionError::ConfigArg { arg: arg.clone() })?;
+            set(config, key.trim(), value.trim().to_string())?;
+        }
+        if let Some(user) = &self.user {
+            let password = self.password.as_ref().ok_or_else(|| SessionError::NoPassword { user: user.clone() })?;
+            set(config, "transport/auth/usrpwd/user", serde_json::to_string(user).expect("string"))?;
+            set(config, "transport/auth/usrpwd/password", serde_json::to_string(password).expect("string"))?;
+        }
+        Ok(())
     }
 
     /// Opens the session, saying what it tried when it fails.
@@ -119,6 +148,23 @@ mod tests {
         assert!(c.get_json("connect/endpoints").unwrap().contains("127.0.0.1:9000"));
         assert!(c.get_json("listen/endpoints").unwrap().contains("127.0.0.1:9001"));
         assert_eq!(c.get_json("scouting/multicast/enabled").unwrap(), "false");
+    }
+
+    #[test]
+    fn cfg_keys_and_credentials_are_set() {
+        let args = ZenohArgs {
+            cfg: vec!["transport/auth/usrpwd/dictionary_file:\"/tmp/users.txt\"".into()],
+            user: Some("follower".into()),
+            password: Some("s3cret".into()),
+            ..Default::default()
+        };
+        let c = args.to_config().unwrap();
+        assert_eq!(c.get_json("transport/auth/usrpwd/dictionary_file").unwrap(), "\"/tmp/users.txt\"");
+        assert_eq!(c.get_json("transport/auth/usrpwd/user").unwrap(), "\"follower\"");
+        let bad = ZenohArgs { cfg: vec!["no-colon".into()], ..Default::default() };
+        assert!(bad.to_config().unwrap_err().to_string().contains("no-colon"));
+        let no_pw = ZenohArgs { user: Some("camera".into()), ..Default::default() };
+        assert!(no_pw.to_config().unwrap_err().to_string().contains("RPF_ZENOH_PASSWORD"));
     }
 
     #[test]
