@@ -59,13 +59,21 @@ pub async fn run(args: DemoArgs, log: &str) -> anyhow::Result<ExitCode> {
     if let Some(n) = args.max_frames {
         camera.extend(["--max-frames".into(), n.to_string()]);
     }
+    // Fresh state directories: a new session, which a service the launcher restarts continues.
+    let reid_state = std::path::PathBuf::from(".rpf/state/demo/reid");
+    let trainer_state = std::path::PathBuf::from(".rpf/state/demo/trainer");
+    let _ = std::fs::remove_dir_all(".rpf/state/demo");
     let spec = RunSpec {
         robot: args.robot.clone(),
         router: args.router.clone(),
         config: args.config.clone(),
         services: rpf_proto::topics::SERVICES.iter().filter(|s| **s != "camera").map(|s| s.to_string()).collect(),
-        // A demo is a new following session: the trainer starts from the pretrained weights.
-        extra: vec!["trainer=--fresh".into()],
+        // A demo is a new following session: the trainer starts from the pretrained
+        // weights, reid from no target (a crashed one restarted by the launcher continues).
+        extra: vec![
+            format!("trainer=--state-dir {}", shlex::try_quote(&trainer_state.display().to_string())?),
+            format!("reid=--state-dir {}", shlex::try_quote(&reid_state.display().to_string())?),
+        ],
         camera,
         log: log.to_string(),
         monitor_every: Some(Duration::from_secs_f64(args.interval.max(0.2))),

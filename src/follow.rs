@@ -285,12 +285,16 @@ pub fn follow_realtime(source: &str, labels: &TargetLabels, mode: ReidMode, m: &
         services.push("reid".into());
         // The first of these boxes that matches a track picks the target (30 are plenty).
         let boxes: Vec<String> = init_at.iter().take(30).map(|(f, b)| format!("--target-box {f},{},{},{},{}", b.x, b.y, b.w, b.h)).collect();
-        extra.push(format!("reid={}", boxes.join(" ")));
+        // A new session (nothing to continue from); a reid the launcher restarts continues.
+        let reid_state = out.join("reid-state");
+        let _ = std::fs::remove_dir_all(&reid_state);
+        extra.push(format!("reid=--state-dir {} {}", shlex::try_quote(&reid_state.display().to_string())?, boxes.join(" ")));
     }
     if mode == ReidMode::Ocl {
         services.push("trainer".into());
         let state = out.join("trainer-state");
-        extra.push(format!("trainer=--fresh --state-dir {}", shlex::try_quote(&state.display().to_string())?));
+        let _ = std::fs::remove_dir_all(&state);
+        extra.push(format!("trainer=--state-dir {}", shlex::try_quote(&state.display().to_string())?));
     }
     let run_spec = crate::realtime::RunSpec {
         robot: format!("eval{}", std::process::id()),

@@ -21,7 +21,7 @@ use serde::de::DeserializeOwned;
 use serde::Serialize;
 
 pub const MAGIC: [u8; 4] = *b"RPFW";
-pub const SCHEMA_VERSION: u16 = 1;
+pub const SCHEMA_VERSION: u16 = 2;
 pub const HEADER_LEN: usize = 48;
 const CHECKSUM_AT: usize = 40;
 /// Largest payload a decoder accepts (a guard against hostile length prefixes).
@@ -46,10 +46,11 @@ pub enum MessageKind {
     TrainerStatus = 7,
     VelocityCommand = 8,
     ServiceStatus = 9,
+    SamplesAck = 10,
 }
 
 impl MessageKind {
-    pub const ALL: [MessageKind; 9] = [
+    pub const ALL: [MessageKind; 10] = [
         MessageKind::Frame,
         MessageKind::Detections,
         MessageKind::Tracks,
@@ -59,6 +60,7 @@ impl MessageKind {
         MessageKind::TrainerStatus,
         MessageKind::VelocityCommand,
         MessageKind::ServiceStatus,
+        MessageKind::SamplesAck,
     ];
 
     pub fn from_u16(v: u16) -> Option<MessageKind> {
@@ -76,6 +78,7 @@ impl MessageKind {
             MessageKind::TrainerStatus => "TrainerStatus",
             MessageKind::VelocityCommand => "VelocityCommand",
             MessageKind::ServiceStatus => "ServiceStatus",
+            MessageKind::SamplesAck => "SamplesAck",
         }
     }
 }
@@ -222,6 +225,7 @@ pub fn decode_to_json(bytes: &[u8]) -> Result<(Header, serde_json::Value), Decod
         MessageKind::TrainerStatus => json::<TrainerStatus>(bytes),
         MessageKind::VelocityCommand => json::<VelocityCommand>(bytes),
         MessageKind::ServiceStatus => json::<ServiceStatus>(bytes),
+        MessageKind::SamplesAck => json::<SamplesAck>(bytes),
     }
 }
 

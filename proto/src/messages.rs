@@ -243,6 +243,18 @@ pub struct TrainingSample {
 pub struct TrainingSamples {
     pub frame_seq: u64,
     pub samples: Vec<TrainingSample>,
+    /// `frame_seq` of the message this reid sent before it (none: its first, or
+    /// the first after what the trainer acknowledged). The trainer takes a
+    /// message only if it has that one, so nothing lost in between goes unnoticed.
+    pub previous_frame_seq: Option<u64>,
+}
+
+/// Trainer → reid: every samples message of `producer` up to `frame_seq` is in
+/// (cumulative; the reid's outbox forgets them).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+pub struct SamplesAck {
+    pub producer: u64,
+    pub frame_seq: u64,
 }
 
 // ---------------------------------------------------------------------------
@@ -416,4 +428,5 @@ impl_message! {
     TrainerStatus => TrainerStatus,
     VelocityCommand => VelocityCommand,
     ServiceStatus => ServiceStatus,
+    SamplesAck => SamplesAck,
 }

@@ -110,6 +110,10 @@ impl<M: Message> Publisher<M> {
         &self.key
     }
 
+    pub fn counters(&self) -> &TopicCounters {
+        &self.counters
+    }
+
     /// Publishes with the next sequence number of this publisher; returns it.
     pub async fn put(&self, msg: &M, capture_ns: u64) -> Result<u64, PubSubError> {
         let seq = self.next_seq.fetch_add(1, Ordering::Relaxed);
@@ -148,6 +152,34 @@ impl<M: Message> Publisher<M> {
             tokio::time::sleep(Duration::from_millis(20)).await;
         }
     }
+}
+
+/// Asks a latched topic's publisher for its latest message (after it restarted,
+/// or a link came back); `None` when nobody answers within `timeout`.
+/// Malformed replies are counted in `counters` and skipped.
+pub async fn query_latest<M: Message>(
+    session: &zenoh::Session,
+    key: &str,
+    timeout: Duration,
+    counters: &TopicCounters,
+) -> Result<Option<Received<M>>, PubSubError> {
+    let replies = session.get(key.to_string()).timeout(timeout).await.map_err(|e| zerr(key, e))?;
+    let mut newest = None;
+    while let Ok(reply) = replies.recv_async().await {
+        let Ok(sample) = reply.result() else { continue };
+        let bytes = sample.payload().to_bytes();
+        match envelope::decode::<M>(&bytes) {
+            Ok((header, msg)) => {
+                counters.count_message(bytes.len());
+                newest = Some(Received { header, msg, bytes: bytes.len() });
+            }
+            Err(e) => {
+                counters.count_decode_error();
+                tracing::warn!(%key, error = %e, "dropped a malformed latched reply");
+            }
+        }
+    }
+    Ok(newest)
 }
 
 /// How a subscriber buffers messages it has not taken yet.
@@ -234,6 +266,10 @@ impl<M: Message> Subscriber<M> {
 
     pub fn counters(&self) -> &TopicCounters {
         &self.counters
+    }
+
+    pub fn counters_arc(&self) -> Arc<TopicCounters> {
+        self.counters.clone()
     }
 
     async fn next_raw(&self) -> Result<Vec<u8>, PubSubError> {

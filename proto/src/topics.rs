@@ -49,6 +49,7 @@ pub const TRACKS: Topic<Tracks> = Topic::new("tracker", "tracks", Qos::Realtime)
 pub const TARGET: Topic<TargetState> = Topic::new("reid", "target", Qos::Realtime);
 pub const SAMPLES: Topic<TrainingSamples> = Topic::new("reid", "samples", Qos::Reliable);
 pub const WEIGHTS: Topic<ModelWeights> = Topic::new("trainer", "weights", Qos::Latched);
+pub const SAMPLES_ACK: Topic<SamplesAck> = Topic::new("trainer", "samples_ack", Qos::Reliable);
 pub const TRAINER_STATUS: Topic<TrainerStatus> = Topic::new("trainer", "status", Qos::Realtime);
 pub const CMD_VEL: Topic<VelocityCommand> = Topic::new("follower", "cmd_vel", Qos::Realtime);
 

@@ -60,10 +60,12 @@ pub async fn run(a: PipelineBenchArgs) -> anyhow::Result<ExitCode> {
     for source in [&a.video, &a.mot] {
         let mut services: Vec<String> = ["perception", "tracker", "reid"].map(String::from).to_vec();
         let state = std::env::temp_dir().join(format!("rpf-bench-pipeline-{}", std::process::id()));
-        let mut extra = Vec::new();
+        let _ = std::fs::remove_dir_all(state.join("reid"));
+        let mut extra = vec![format!("reid=--state-dir {}", shlex::try_quote(&state.join("reid").display().to_string())?)];
         if !a.no_trainer {
             services.push("trainer".into());
-            extra.push(format!("trainer=--fresh --state-dir {}", shlex::try_quote(&state.display().to_string())?));
+            let _ = std::fs::remove_dir_all(state.join("trainer"));
+            extra.push(format!("trainer=--state-dir {}", shlex::try_quote(&state.join("trainer").display().to_string())?));
         }
         let spec = RunSpec {
             robot: format!("bench{}", std::process::id()),

@@ -84,7 +84,7 @@ pub fn collect(seq: &Path, target_id: u64, every: usize, perception: &mut Percep
                 patch: Patch { width: w as u32, height: h as u32, rgb: patch },
             });
         }
-        out.push(LabelledFrame { frame: *f as u64 - 1, samples: TrainingSamples { frame_seq: *f as u64 - 1, samples } });
+        out.push(LabelledFrame { frame: *f as u64 - 1, samples: TrainingSamples { frame_seq: *f as u64 - 1, samples, previous_frame_seq: None } });
         progress(k + 1, chosen.len());
     }
     Ok(out)

@@ -6,6 +6,8 @@
 //! - [`lifecycle`]: Algorithm 1's state machine; [`target_selection`]: the initial target;
 //! - [`short_term_memory`]: the samples the classifiers are fit on; [`classifier`]: Eq. 3;
 //! - [`target_reid`]: one frame, all of the above; [`patch`]: person patches;
+//! - [`snapshot`]: the state a restarted reid continues from;
+//! - [`sample_outbox`]: samples kept until the trainer acknowledges them;
 //! - [`service`]: frames and tracks in, `TargetState` and samples out, weights applied.
 
 pub mod classifier;
@@ -15,7 +17,9 @@ pub mod part_features;
 pub mod patch;
 pub mod ridge;
 pub mod service;
+pub mod sample_outbox;
 pub mod short_term_memory;
+pub mod snapshot;
 pub mod target_reid;
 pub mod target_selection;
 
@@ -52,6 +56,17 @@ pub struct ReidConfig {
     pub zeta_reid: u32,
     /// Frames of initial training after the target is chosen.
     pub initial_training_frames: u32,
+    /// Where the service keeps its snapshot (memory, classifier inputs, lifecycle).
+    pub state_dir: String,
+    /// Snapshot period while running (0: only on shutdown).
+    pub snapshot_interval_ms: u64,
+    /// A snapshot older than this at start is a past session and is not restored.
+    pub snapshot_max_age_s: u64,
+    /// Sample messages kept for the trainer until it acknowledges them (the
+    /// bound while it is unreachable; the oldest are dropped, and counted, beyond).
+    pub sample_buffer: usize,
+    /// Unacknowledged samples are sent again after this long without an acknowledgement.
+    pub sample_resend_ms: u64,
 }
 
 impl Default for ReidConfig {
@@ -72,6 +87,11 @@ impl Default for ReidConfig {
             delta_reid: 0.7,
             zeta_reid: 5,
             initial_training_frames: 10,
+            state_dir: ".rpf/state/reid".into(),
+            snapshot_interval_ms: 1000,
+            snapshot_max_age_s: 30,
+            sample_buffer: 256,
+            sample_resend_ms: 2000,
         }
     }
 }

@@ -60,7 +60,35 @@ pub struct Lifecycle {
     streaks: HashMap<u64, u32>,
 }
 
+/// The lifecycle's state without its parameters: what a reid snapshot keeps
+/// across a restart (the parameters come from the config in use).
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct LifecycleSnapshot {
+    pub state: LifecycleState,
+    pub target: Option<u64>,
+    pub training_frames: u32,
+    pub absent: Option<u64>,
+    pub streaks: Vec<(u64, u32)>,
+}
+
 impl Lifecycle {
+    pub fn snapshot(&self) -> LifecycleSnapshot {
+        let mut streaks: Vec<(u64, u32)> = self.streaks.iter().map(|(k, v)| (*k, *v)).collect();
+        streaks.sort_unstable();
+        LifecycleSnapshot { state: self.state, target: self.target, training_frames: self.training_frames, absent: self.absent, streaks }
+    }
+
+    pub fn restore(params: LifecycleParams, s: &LifecycleSnapshot) -> Lifecycle {
+        Lifecycle {
+            params,
+            state: s.state,
+            target: s.target,
+            training_frames: s.training_frames,
+            absent: s.absent,
+            streaks: s.streaks.iter().copied().collect(),
+        }
+    }
+
     pub fn new(params: LifecycleParams) -> Self {
         Lifecycle { params, state: LifecycleState::Initial, target: None, training_frames: 0, absent: None, streaks: HashMap::new() }
     }

@@ -1,9 +1,11 @@
+use std::path::Path;
 use std::process::ExitCode;
+use std::time::Duration;
 
 use clap::Parser;
 use rpf_proto::BBox;
 use rpf_reid::target_selection::InitialTarget;
-use rpf_reid::{target_reid::TargetReid, ReidConfig};
+use rpf_reid::{snapshot, target_reid::TargetReid, ReidConfig};
 use rpf_runtime::{Service, ServiceArgs};
 
 /// rpf reid: which track is the target, every frame (OCLReID's RPF-ReID).
@@ -22,6 +24,12 @@ struct Args {
     /// Otherwise: the person nearest the image centre once tracked this many frames.
     #[arg(long, default_value_t = 5)]
     min_age: u32,
+    /// Start a new following session: delete the snapshot instead of continuing from it.
+    #[arg(long)]
+    fresh: bool,
+    /// Snapshot directory (overrides `[reid] state_dir`).
+    #[arg(long)]
+    state_dir: Option<std::path::PathBuf>,
 }
 
 fn initial_target(a: &Args) -> anyhow::Result<InitialTarget> {
@@ -44,6 +52,25 @@ fn initial_target(a: &Args) -> anyhow::Result<InitialTarget> {
     Ok(InitialTarget::NearestCentre { min_age: a.min_age })
 }
 
+/// Continues from the newest readable snapshot of this robot, if it is recent
+/// enough to be the same session; otherwise starts over (and says why).
+fn resume(reid: &mut TargetReid, dir: &Path, robot: &str, max_age: Duration) {
+    let Some((path, snap)) = snapshot::load(dir) else {
+        tracing::info!(dir = %dir.display(), "no reid snapshot; starting a new session");
+        return;
+    };
+    let age = snap.age();
+    if snap.robot != robot || age > max_age {
+        tracing::info!(path = %path.display(), age_s = age.as_secs_f32(), robot = %snap.robot, "reid snapshot is another session; starting a new one");
+        return;
+    }
+    match reid.restore(&snap) {
+        Ok(()) => tracing::info!(path = %path.display(), age_s = age.as_secs_f32(), state = ?reid.state(), target = ?reid.target(),
+            weights_version = reid.weights_version(), "continuing from the reid snapshot"),
+        Err(e) => tracing::warn!(path = %path.display(), error = %e, "reid snapshot not usable; starting a new session"),
+    }
+}
+
 #[tokio::main(flavor = "multi_thread", worker_threads = 2)]
 async fn main() -> ExitCode {
     let args = Args::parse();
@@ -56,8 +83,18 @@ async fn run(args: Args) -> anyhow::Result<()> {
     let device = rpf_engines::select_device();
     let mut reid = TargetReid::new(&config, initial_target(&args)?, device)?;
     tracing::info!(backbone = %config.backbone, weights = %config.weights, ?device, "extractor loaded");
+    let mut options = rpf_reid::service::ServiceOptions::from_config(&config);
+    if let Some(dir) = &args.state_dir {
+        options.snapshot_dir = Some(dir.clone());
+    }
+    let dir = options.snapshot_dir.clone().expect("from the config");
+    if args.fresh {
+        snapshot::discard(&dir)?;
+    } else {
+        resume(&mut reid, &dir, &args.service.robot, Duration::from_secs(config.snapshot_max_age_s));
+    }
     let service = Service::start("reid", &args.service).await?;
-    let result = rpf_reid::service::run(&service, &mut reid).await;
+    let result = rpf_reid::service::run(&service, &mut reid, &options).await;
     service.close().await;
     Ok(result?)
 }

@@ -12,7 +12,7 @@ pub const PARTS: usize = 10;
 pub const WHOLE: usize = 4;
 
 /// One person's part features and which are present.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct PartFeatures {
     /// `PARTS` vectors of the feature-map channel count (zeros where not visible).
     pub features: Vec<Vec<f32>>,

@@ -1,19 +1,26 @@
 //! RPF-ReID as a service. Tracks arrive after their frame; the frame's pixels
 //! are kept for a short while by sequence number and decoded only when its
 //! tracks come. A `TargetState` goes out for every `Tracks`; samples go to the
-//! trainer on learning frames; trainer weights are taken between frames and
-//! never hold a frame up (a bad update is logged and the old weights stay).
+//! trainer on learning frames through the [`SampleOutbox`] (kept until
+//! acknowledged); trainer weights are taken between frames and never hold a
+//! frame up (a bad update is logged and the old weights stay). When a trainer
+//! appears (started, restarted, or its link came back) its latest weights are
+//! asked for. The state is snapshot periodically and on shutdown.
 
 use std::collections::BTreeMap;
-use std::time::Instant;
+use std::path::PathBuf;
+use std::time::{Duration, Instant};
 
-use rpf_proto::pubsub::{Delivery, PubSubError, Publisher, Subscriber};
-use rpf_proto::topics::{FRAMES, SAMPLES, TARGET, TRACKS, WEIGHTS};
-use rpf_proto::Frame;
+use rpf_proto::pubsub::{query_latest, Delivery, PubSubError, Publisher, Received, Subscriber};
+use rpf_proto::topics::{FRAMES, SAMPLES, SAMPLES_ACK, TARGET, TRACKS, WEIGHTS};
+use rpf_proto::{Frame, ModelWeights};
 use rpf_runtime::Service;
 
 use crate::patch::RgbView;
+use crate::sample_outbox::SampleOutbox;
+use crate::snapshot::SnapshotWriter;
 use crate::target_reid::TargetReid;
+use crate::ReidConfig;
 
 /// Frames kept waiting for their tracks.
 const FRAME_BUFFER: usize = 32;
@@ -24,19 +31,97 @@ pub enum ServiceError {
     PubSub(#[from] PubSubError),
 }
 
-pub async fn run(service: &Service, reid: &mut TargetReid) -> Result<(), ServiceError> {
+/// What the service does besides the frame path.
+#[derive(Debug, Clone)]
+pub struct ServiceOptions {
+    /// Snapshot directory (none: no snapshots).
+    pub snapshot_dir: Option<PathBuf>,
+    pub snapshot_interval: Duration,
+    pub sample_buffer: usize,
+    pub sample_resend: Duration,
+}
+
+impl ServiceOptions {
+    pub fn from_config(c: &ReidConfig) -> ServiceOptions {
+        ServiceOptions {
+            snapshot_dir: Some(PathBuf::from(&c.state_dir)),
+            snapshot_interval: Duration::from_millis(c.snapshot_interval_ms),
+            sample_buffer: c.sample_buffer,
+            sample_resend: Duration::from_millis(c.sample_resend_ms),
+        }
+    }
+}
+
+/// Applies trainer weights unless they are the version in use already.
+fn take_weights(reid: &mut TargetReid, w: &Received<ModelWeights>, weights: &Subscriber<ModelWeights>) {
+    if w.msg.version == reid.weights_version() || Some(w.msg.version) == reid.pending_version() {
+        // The latched topic repeats the newest version to late joiners.
+        return;
+    }
+    match reid.apply_weights(&w.msg) {
+        Ok(()) => tracing::info!(version = w.msg.version, "applied trainer weights"),
+        Err(e) => {
+            weights.counters().count_dropped(1);
+            tracing::warn!(error = %e, "kept the weights in use");
+        }
+    }
+}
+
+pub async fn run(service: &Service, reid: &mut TargetReid, options: &ServiceOptions) -> Result<(), ServiceError> {
     let (s, k, st) = (&service.session, &service.keys, &service.stats);
     let frames = Subscriber::declare(s, k, FRAMES, Delivery::All(FRAME_BUFFER), st).await?;
     let tracks = Subscriber::declare(s, k, TRACKS, Delivery::All(32), st).await?;
     let weights = Subscriber::declare(s, k, WEIGHTS, Delivery::KeepNewest(1), st).await?;
+    let acks = Subscriber::declare(s, k, SAMPLES_ACK, Delivery::KeepNewest(16), st).await?;
     let target_pub = Publisher::declare(s, k, TARGET, st).await?;
     let samples_pub = Publisher::declare(s, k, SAMPLES, st).await?;
+    let trainer_alive = k.all_liveliness().replace("/**", "/trainer/*");
+    let trainers = s
+        .liveliness()
+        .declare_subscriber(trainer_alive.clone())
+        .await
+        .map_err(|e| PubSubError::Zenoh { key: trainer_alive.clone(), reason: e.to_string() })?;
+    let (resync_tx, mut resync) = tokio::sync::mpsc::channel::<Received<ModelWeights>>(2);
+    let weights_key = WEIGHTS.key(k);
+    let mut outbox = SampleOutbox::new(options.sample_buffer, options.sample_resend);
+    let mut outbox_dropped = 0;
+    let writer = options.snapshot_dir.clone().map(SnapshotWriter::spawn);
+    let mut last_snapshot = Instant::now();
+    let mut last_seq = 0;
+    let mut tick = tokio::time::interval(Duration::from_millis(500));
     let mut buffer: BTreeMap<u64, Frame> = BTreeMap::new();
     let mut shutdown = service.shutdown.clone();
-    tracing::info!(weights_version = reid.weights_version(), "reid running (pretrained weights until a trainer publishes)");
-    loop {
+    tracing::info!(weights_version = reid.weights_version(), state = ?reid.state(), "reid running (pretrained weights until a trainer publishes)");
+    let result = loop {
         tokio::select! {
-            _ = shutdown.wait() => return Ok(()),
+            _ = shutdown.wait() => break Ok(()),
+            a = acks.recv() => {
+                let a = a?;
+                if a.msg.producer == service.instance {
+                    outbox.ack(a.msg.frame_seq);
+                }
+            }
+            t = trainers.recv_async() => {
+                // A trainer appeared (started, restarted, or its link is back): ask for its latest weights.
+                let Ok(t) = t else { continue };
+                if t.kind() == zenoh::sample::SampleKind::Put {
+                    tracing::info!(trainer = %t.key_expr(), "trainer reachable; asking for its latest weights");
+                    let (session, key, tx, counters) = (s.clone(), weights_key.clone(), resync_tx.clone(), weights.counters_arc());
+                    tokio::spawn(async move {
+                        if let Ok(Some(w)) = query_latest::<ModelWeights>(&session, &key, Duration::from_secs(3), &counters).await {
+                            let _ = tx.send(w).await;
+                        }
+                    });
+                }
+            }
+            w = resync.recv() => {
+                if let Some(w) = w {
+                    take_weights(reid, &w, &weights);
+                }
+            }
+            _ = tick.tick() => {
+                flush_samples(&mut outbox, &samples_pub).await?;
+            }
             f = frames.recv() => {
                 let f = f?;
                 buffer.insert(f.msg.seq, f.msg);
@@ -46,17 +131,7 @@ pub async fn run(service: &Service, reid: &mut TargetReid) -> Result<(), Service
             }
             w = weights.recv() => {
                 let w = w?;
-                if w.msg.version == reid.weights_version() {
-                    // The latched topic repeats the newest version to late joiners.
-                    continue;
-                }
-                match reid.apply_weights(&w.msg) {
-                    Ok(()) => tracing::info!(version = w.msg.version, "applied trainer weights"),
-                    Err(e) => {
-                        weights.counters().count_dropped(1);
-                        tracing::warn!(error = %e, "kept the weights in use");
-                    }
-                }
+                take_weights(reid, &w, &weights);
             }
             t = tracks.recv() => {
                 let t = t?;
@@ -89,11 +164,41 @@ pub async fn run(service: &Service, reid: &mut TargetReid) -> Result<(), Service
                 let view = RgbView { width: frame.width, height: frame.height, data: &rgb };
                 let result = tokio::task::block_in_place(|| reid.process(seq, view, &t.msg.tracks));
                 target_pub.put_with_seq(&result.state, seq, t.header.capture_ns).await?;
+                last_seq = seq;
                 if let Some(samples) = result.samples {
-                    samples_pub.put_with_seq(&samples, seq, t.header.capture_ns).await?;
+                    outbox.push(samples);
+                    flush_samples(&mut outbox, &samples_pub).await?;
+                }
+                if outbox.dropped() > outbox_dropped {
+                    samples_pub.counters().count_dropped(outbox.dropped() - outbox_dropped);
+                    tracing::warn!(dropped = outbox.dropped(), bound = options.sample_buffer, "trainer unreachable; oldest samples dropped");
+                    outbox_dropped = outbox.dropped();
+                }
+                if let Some(w) = &writer {
+                    if !options.snapshot_interval.is_zero() && last_snapshot.elapsed() >= options.snapshot_interval {
+                        w.offer(reid.snapshot(k.robot(), seq));
+                        last_snapshot = Instant::now();
+                    }
                 }
                 service.stats.record_processing(started.elapsed());
             }
         }
+    };
+    if let Some(w) = writer {
+        w.finish(reid.snapshot(k.robot(), last_seq));
+        tracing::info!(unacknowledged_samples = outbox.unacknowledged(), "reid state saved");
     }
+    result
+}
+
+/// Publishes what the outbox has due, if a trainer subscribes.
+async fn flush_samples(outbox: &mut SampleOutbox, samples_pub: &Publisher<rpf_proto::TrainingSamples>) -> Result<(), PubSubError> {
+    if outbox.unacknowledged() == 0 {
+        return Ok(());
+    }
+    let reachable = samples_pub.has_subscribers().await?;
+    for m in outbox.due(Instant::now(), reachable) {
+        samples_pub.put_with_seq(&m, m.frame_seq, rpf_proto::now_ns()).await?;
+    }
+    Ok(())
 }

@@ -9,7 +9,7 @@ use rpf_proto::{BodyParts, Orientation, SampleLabel};
 
 use crate::part_features::PartFeatures;
 
-#[derive(Debug, Clone)]
+#[derive(Debug, Clone, serde::Serialize, serde::Deserialize)]
 pub struct MemorySample {
     /// The training sample id it was published under (identifies it across a weight swap).
     pub id: u64,
@@ -60,6 +60,12 @@ impl ShortTermMemory {
 
     pub fn iter(&self) -> impl Iterator<Item = &MemorySample> {
         self.targets.iter().chain(self.others.iter())
+    }
+
+    /// Empties the memory.
+    pub fn clear(&mut self) {
+        self.targets.clear();
+        self.others.clear();
     }
 
     /// Samples whose features are older than `version`.

@@ -16,6 +16,7 @@ use crate::model::{preprocess, Architecture, Extractor, ModelError};
 use crate::part_features::{part_features, PartFeatures};
 use crate::patch::{crop_resize, RgbView};
 use crate::short_term_memory::{MemorySample, ShortTermMemory};
+use crate::snapshot::ReidSnapshot;
 use crate::target_selection::InitialTarget;
 use crate::ReidConfig;
 
@@ -52,6 +53,9 @@ pub struct TargetReid {
     onnx: Option<OnnxFramePath>,
     onnx_graph: Option<std::sync::Arc<ConvGraph>>,
     pending: Option<(u64, std::sync::mpsc::Receiver<Result<Rebuilt, FramePathError>>)>,
+    /// The trainer weights in use, and those waiting for their session (kept for the snapshot).
+    applied: Option<std::sync::Arc<ModelWeights>>,
+    pending_weights: Option<std::sync::Arc<ModelWeights>>,
 }
 
 /// Memory samples re-extracted per batch after a weight update.
@@ -115,7 +119,58 @@ impl TargetReid {
             }),
             initial,
             next_sample_id: 0,
+            applied: None,
+            pending_weights: None,
         })
+    }
+
+    /// The state a restarted reid continues from (see [`crate::snapshot`]).
+    pub fn snapshot(&self, robot: &str, frame_seq: u64) -> ReidSnapshot {
+        ReidSnapshot {
+            saved_unix_ms: crate::snapshot::unix_ms(),
+            robot: robot.to_string(),
+            weights: self.applied.as_deref().cloned(),
+            memory: self.memory.iter().cloned().collect(),
+            lifecycle: self.lifecycle.snapshot(),
+            next_sample_id: self.next_sample_id,
+            frame_seq,
+        }
+    }
+
+    /// Continues from a snapshot: its weights in use (waiting for their session),
+    /// its memory, the classifiers refit on it, its lifecycle. On an error
+    /// nothing of the snapshot is used.
+    pub fn restore(&mut self, s: &ReidSnapshot) -> Result<(), ReidError> {
+        if let Some(w) = &s.weights {
+            self.apply_weights(w)?;
+            self.wait_for_weights();
+            if self.weights_version != w.version {
+                return Err(ReidError::Weights { version: w.version, reason: "the snapshot's weights did not build".into() });
+            }
+        }
+        self.memory.clear();
+        for m in &s.memory {
+            self.memory.push(m.clone());
+        }
+        // Features from other weights than those now in use are recomputed.
+        self.refresh_memory();
+        self.lifecycle = Lifecycle::restore(self.lifecycle_params(), &s.lifecycle);
+        self.next_sample_id = s.next_sample_id;
+        Ok(())
+    }
+
+    fn lifecycle_params(&self) -> LifecycleParams {
+        LifecycleParams {
+            delta_sw: self.config.delta_sw,
+            delta_reid: self.config.delta_reid,
+            zeta_reid: self.config.zeta_reid,
+            initial_training_frames: self.config.initial_training_frames,
+        }
+    }
+
+    /// The target's track id, if one is chosen.
+    pub fn target(&self) -> Option<u64> {
+        self.lifecycle.target()
     }
 
     /// Replaces the rule that picks the initial target (while none is chosen yet).
@@ -168,10 +223,12 @@ impl TargetReid {
     /// (or logs why it failed; the previous one stays). Samples that entered the
     /// memory after the snapshot are re-extracted here; then the classifiers refit.
     fn install(&mut self, version: u64, built: Result<Rebuilt, FramePathError>) {
+        let weights = self.pending_weights.take();
         match built {
             Ok(Rebuilt { session, features }) => {
                 self.onnx = Some(session);
                 self.weights_version = version;
+                self.applied = weights;
                 let by_id: std::collections::HashMap<u64, PartFeatures> = features.into_iter().collect();
                 for s in self.memory.stale_mut(version) {
                     if let Some(f) = by_id.get(&s.id) {
@@ -256,7 +313,7 @@ impl TargetReid {
                 self.next_sample_id += 1;
             }
             self.refit();
-            samples = Some(TrainingSamples { frame_seq, samples: out });
+            samples = Some(TrainingSamples { frame_seq, samples: out, previous_frame_seq: None });
         }
         let target = decision.target_id.and_then(|id| tracks.iter().find(|t| t.id == id));
         let state = TargetState {
@@ -309,9 +366,11 @@ impl TargetReid {
                 })
                 .map_err(|e| reject(e.to_string()))?;
             self.pending = Some((w.version, rx));
+            self.pending_weights = Some(std::sync::Arc::new(w.clone()));
             return Ok(());
         }
         self.weights_version = w.version;
+        self.applied = Some(std::sync::Arc::new(w.clone()));
         self.refresh_memory();
         Ok(())
     }

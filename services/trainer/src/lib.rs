@@ -7,6 +7,8 @@
 //!   [`consolidation::bioslam`], [`consolidation::latest`], none;
 //! - [`losses`]: Eq. 1–2; [`sgd`]: the optimiser; [`online_trainer`]: a training step;
 //! - [`checkpoint`] and [`journal`]: state on disk, resume after a crash;
+//! - [`sample_intake`]: which samples messages are taken (in order, once) and acknowledged;
+//! - [`sample_intake`]: which samples messages are taken (in order, once) and acknowledged;
 //! - [`worker`]: the training thread; [`service`]: zenoh in and out.
 
 pub mod checkpoint;
@@ -17,6 +19,7 @@ pub mod losses;
 pub mod memory_manager;
 pub mod online_trainer;
 pub mod sample;
+pub mod sample_intake;
 pub mod service;
 pub mod sgd;
 pub mod worker;

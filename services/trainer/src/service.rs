@@ -1,11 +1,14 @@
-//! The trainer as a service: `TrainingSamples` in (handed to the worker),
-//! `ModelWeights` out on a latched topic (a reid that starts later gets the
-//! newest version at once), `TrainerStatus` out about once a second.
+//! The trainer as a service: `TrainingSamples` in (taken in order and once,
+//! handed to the worker, acknowledged), `ModelWeights` out on a latched topic
+//! (a reid that starts later gets the newest version at once), `TrainerStatus`
+//! out about once a second.
 
 use rpf_proto::pubsub::{Delivery, PubSubError, Publisher, Subscriber};
-use rpf_proto::topics::{SAMPLES, TRAINER_STATUS, WEIGHTS};
+use rpf_proto::topics::{SAMPLES, SAMPLES_ACK, TRAINER_STATUS, WEIGHTS};
+use rpf_proto::SamplesAck;
 use rpf_runtime::Service;
 
+use crate::sample_intake::{Intake, SampleIntake};
 use crate::worker::Worker;
 
 pub async fn run(service: &Service, worker: &mut Worker) -> Result<(), PubSubError> {
@@ -13,6 +16,8 @@ pub async fn run(service: &Service, worker: &mut Worker) -> Result<(), PubSubErr
     let samples = Subscriber::declare(s, k, SAMPLES, Delivery::All(256), st).await?;
     let weights_pub = Publisher::declare(s, k, WEIGHTS, st).await?;
     let status_pub = Publisher::declare(s, k, TRAINER_STATUS, st).await?;
+    let ack_pub = Publisher::declare(s, k, SAMPLES_ACK, st).await?;
+    let mut intake = SampleIntake::default();
     let mut shutdown = service.shutdown.clone();
     if let Some(w) = worker.weights.borrow_and_update().clone() {
         weights_pub.put(&w, rpf_proto::now_ns()).await?;
@@ -22,9 +27,22 @@ pub async fn run(service: &Service, worker: &mut Worker) -> Result<(), PubSubErr
             _ = shutdown.wait() => return Ok(()),
             m = samples.recv() => {
                 let m = m?;
-                if !worker.offer(m.msg) {
-                    samples.counters().count_dropped(1);
-                    tracing::warn!(seq = m.header.seq, dropped = worker.dropped(), "training queue full; learning frame dropped");
+                let producer = m.header.producer;
+                let before = intake.last(producer);
+                match intake.offer(producer, &m.msg) {
+                    Intake::Take => {
+                        if !worker.offer(m.msg) {
+                            // Not acknowledged: the reid sends it again.
+                            intake.undo(producer, before);
+                            samples.counters().count_dropped(1);
+                            tracing::warn!(seq = m.header.seq, dropped = worker.dropped(), "training queue full; learning frame refused");
+                        }
+                    }
+                    Intake::Duplicate => tracing::debug!(seq = m.header.seq, "samples taken before; acknowledged again"),
+                    Intake::Gap => tracing::debug!(seq = m.header.seq, previous = ?m.msg.previous_frame_seq, last = ?before, "samples after a gap; waiting for the resend"),
+                }
+                if let Some(last) = intake.last(producer) {
+                    ack_pub.put(&SamplesAck { producer, frame_seq: last }, rpf_proto::now_ns()).await?;
                 }
             }
             r = worker.weights.changed() => {

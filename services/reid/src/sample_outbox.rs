@@ -1,0 +1,140 @@
+//! Samples for the trainer, kept until it acknowledges them, so that a trainer
+//! restart or a cut link between the robot and the base station loses nothing
+//! within the bound.
+//!
+//! Every samples message names the one sent before it (`previous_frame_seq`);
+//! the trainer takes a message only if it has that one and acknowledges
+//! cumulatively (`SamplesAck`). What is not acknowledged `resend_after` after
+//! it was sent is sent again, in order, once the trainer is reachable. Beyond
+//! `capacity` unacknowledged messages the oldest are dropped and counted; the
+//! chain then restarts from the last acknowledged message, so the trainer
+//! takes what follows instead of waiting for what is gone.
+
+use std::collections::VecDeque;
+use std::time::{Duration, Instant};
+
+use rpf_proto::TrainingSamples;
+
+struct Pending {
+    msg: TrainingSamples,
+    sent_at: Option<Instant>,
+}
+
+pub struct SampleOutbox {
+    capacity: usize,
+    resend_after: Duration,
+    queue: VecDeque<Pending>,
+    acked: Option<u64>,
+    dropped: u64,
+    resent: u64,
+}
+
+impl SampleOutbox {
+    pub fn new(capacity: usize, resend_after: Duration) -> SampleOutbox {
+        SampleOutbox { capacity: capacity.max(1), resend_after, queue: VecDeque::new(), acked: None, dropped: 0, resent: 0 }
+    }
+
+    /// A learning frame's samples, to be sent.
+    pub fn push(&mut self, msg: TrainingSamples) {
+        self.queue.push_back(Pending { msg, sent_at: None });
+        while self.queue.len() > self.capacity {
+            self.queue.pop_front();
+            self.dropped += 1;
+        }
+    }
+
+    /// The trainer has everything up to `frame_seq`.
+    pub fn ack(&mut self, frame_seq: u64) {
+        while self.queue.front().is_some_and(|p| p.msg.frame_seq <= frame_seq) {
+            self.queue.pop_front();
+        }
+        self.acked = Some(self.acked.map_or(frame_seq, |a| a.max(frame_seq)));
+    }
+
+    /// What to publish now, in order, each naming its predecessor. Nothing while
+    /// the trainer is unreachable; everything unacknowledged once the oldest has
+    /// waited `resend_after` for its acknowledgement; otherwise what was never sent.
+    pub fn due(&mut self, now: Instant, reachable: bool) -> Vec<TrainingSamples> {
+        if !reachable {
+            return vec![];
+        }
+        let stalled = self.queue.front().and_then(|p| p.sent_at).is_some_and(|t| now.duration_since(t) >= self.resend_after);
+        let mut previous = self.acked;
+        let mut out = Vec::new();
+        for p in self.queue.iter_mut() {
+            if stalled || p.sent_at.is_none() {
+                if p.sent_at.is_some() {
+                    self.resent += 1;
+                }
+                p.sent_at = Some(now);
+                let mut msg = p.msg.clone();
+                msg.previous_frame_seq = previous;
+                out.push(msg);
+            }
+            previous = Some(p.msg.frame_seq);
+        }
+        out
+    }
+
+    /// Messages not acknowledged yet.
+    pub fn unacknowledged(&self) -> usize {
+        self.queue.len()
+    }
+
+    /// Messages dropped because more than `capacity` were waiting.
+    pub fn dropped(&self) -> u64 {
+        self.dropped
+    }
+
+    /// Messages sent more than once.
+    pub fn resent(&self) -> u64 {
+        self.resent
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn msg(seq: u64) -> TrainingSamples {
+        TrainingSamples { frame_seq: seq, ..Default::default() }
+    }
+
+    fn seqs(v: &[TrainingSamples]) -> Vec<(u64, Option<u64>)> {
+        v.iter().map(|m| (m.frame_seq, m.previous_frame_seq)).collect()
+    }
+
+    #[test]
+    fn sends_once_chains_and_resends_what_is_not_acknowledged() {
+        let t0 = Instant::now();
+        let mut o = SampleOutbox::new(8, Duration::from_secs(2));
+        o.push(msg(3));
+        o.push(msg(5));
+        assert_eq!(seqs(&o.due(t0, true)), [(3, None), (5, Some(3))]);
+        assert!(o.due(t0 + Duration::from_secs(1), true).is_empty(), "sent once until the resend time");
+        o.ack(3);
+        o.push(msg(8));
+        assert_eq!(seqs(&o.due(t0 + Duration::from_secs(1), true)), [(8, Some(5))]);
+        // 5 and 8 are never acknowledged: both again, in order, after the resend time.
+        assert_eq!(seqs(&o.due(t0 + Duration::from_secs(3), true)), [(5, Some(3)), (8, Some(5))]);
+        assert_eq!(o.resent(), 2);
+    }
+
+    #[test]
+    fn keeps_the_newest_while_unreachable_and_counts_what_it_drops() {
+        let t0 = Instant::now();
+        let mut o = SampleOutbox::new(3, Duration::from_secs(2));
+        o.push(msg(1));
+        o.due(t0, true);
+        o.ack(1);
+        for s in 2..=6 {
+            o.push(msg(s));
+            assert!(o.due(t0, false).is_empty(), "nothing goes out while the trainer is unreachable");
+        }
+        assert_eq!((o.unacknowledged(), o.dropped()), (3, 2));
+        // The chain restarts at the last acknowledged message: 2 and 3 are gone.
+        assert_eq!(seqs(&o.due(t0, true)), [(4, Some(1)), (5, Some(4)), (6, Some(5))]);
+        o.ack(6);
+        assert_eq!(o.unacknowledged(), 0);
+    }
+}

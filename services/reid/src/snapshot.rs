@@ -1,0 +1,212 @@
+//! The reid service's state on disk, so a restarted reid goes on following the
+//! same person: the trainer weights in use, the short-term memory (patches and
+//! their features), and the lifecycle (target id, state, counters). The
+//! classifiers are refit from the memory on restore, so they are not stored.
+//!
+//! Written periodically while running (off the frame path, by
+//! [`SnapshotWriter`]) and once more on shutdown. A file under its final name
+//! is complete (temporary file, sync, rename); the previous snapshot is kept as
+//! `snapshot.prev.bin`, and a corrupt newest one falls back to it.
+//!
+//! File: `RPFREID1` · u64 payload length · u64 xxh3 of the payload · payload (bincode).
+
+use std::path::{Path, PathBuf};
+use std::sync::mpsc;
+use std::time::{Duration, SystemTime, UNIX_EPOCH};
+
+use rpf_proto::ModelWeights;
+use serde::{Deserialize, Serialize};
+
+use crate::lifecycle::LifecycleSnapshot;
+use crate::short_term_memory::MemorySample;
+
+const MAGIC: &[u8; 8] = b"RPFREID1";
+const CURRENT: &str = "snapshot.bin";
+const PREVIOUS: &str = "snapshot.prev.bin";
+
+#[derive(Debug, thiserror::Error)]
+pub enum SnapshotError {
+    #[error("reid snapshot {path}: {reason}")]
+    File { path: String, reason: String },
+}
+
+fn file_err(path: &Path, reason: impl ToString) -> SnapshotError {
+    SnapshotError::File { path: path.display().to_string(), reason: reason.to_string() }
+}
+
+/// Everything a restarted reid needs to continue.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct ReidSnapshot {
+    /// When it was taken (ms since the Unix epoch): an old snapshot is a different session.
+    pub saved_unix_ms: u64,
+    /// Robot name it belongs to.
+    pub robot: String,
+    /// The trainer weights in use (none: the pretrained weights).
+    pub weights: Option<ModelWeights>,
+    pub memory: Vec<MemorySample>,
+    pub lifecycle: LifecycleSnapshot,
+    pub next_sample_id: u64,
+    /// The last frame it answered.
+    pub frame_seq: u64,
+}
+
+impl ReidSnapshot {
+    pub fn age(&self) -> Duration {
+        Duration::from_millis(unix_ms().saturating_sub(self.saved_unix_ms))
+    }
+}
+
+pub fn unix_ms() -> u64 {
+    SystemTime::now().duration_since(UNIX_EPOCH).map_or(0, |d| d.as_millis() as u64)
+}
+
+/// Writes `snapshot` into `dir` atomically, keeping the previous one.
+pub fn write(dir: &Path, snapshot: &ReidSnapshot) -> Result<(), SnapshotError> {
+    use std::io::Write;
+    std::fs::create_dir_all(dir).map_err(|e| file_err(dir, e))?;
+    let payload = bincode::serde::encode_to_vec(snapshot, bincode::config::standard()).map_err(|e| file_err(dir, e))?;
+    let current = dir.join(CURRENT);
+    let tmp = dir.join("snapshot.bin.tmp");
+    let mut f = std::fs::File::create(&tmp).map_err(|e| file_err(&tmp, e))?;
+    f.write_all(MAGIC).map_err(|e| file_err(&tmp, e))?;
+    f.write_all(&(payload.len() as u64).to_le_bytes()).map_err(|e| file_err(&tmp, e))?;
+    f.write_all(&xxhash_rust::xxh3::xxh3_64(&payload).to_le_bytes()).map_err(|e| file_err(&tmp, e))?;
+    f.write_all(&payload).map_err(|e| file_err(&tmp, e))?;
+    f.sync_all().map_err(|e| file_err(&tmp, e))?;
+    if current.exists() {
+        std::fs::rename(&current, dir.join(PREVIOUS)).map_err(|e| file_err(&current, e))?;
+    }
+    std::fs::rename(&tmp, &current).map_err(|e| file_err(&current, e))?;
+    if let Ok(d) = std::fs::File::open(dir) {
+        let _ = d.sync_all();
+    }
+    Ok(())
+}
+
+/// Reads and verifies one snapshot file.
+pub fn read(path: &Path) -> Result<ReidSnapshot, SnapshotError> {
+    let bytes = std::fs::read(path).map_err(|e| file_err(path, e))?;
+    if bytes.len() < 24 || &bytes[..8] != MAGIC {
+        return Err(file_err(path, "not an rpf reid snapshot (bad magic or too short)"));
+    }
+    let len = u64::from_le_bytes(bytes[8..16].try_into().expect("8 bytes")) as usize;
+    let sum = u64::from_le_bytes(bytes[16..24].try_into().expect("8 bytes"));
+    let payload = &bytes[24..];
+    if payload.len() != len {
+        return Err(file_err(path, format!("truncated: {} of {len} payload bytes", payload.len())));
+    }
+    if xxhash_rust::xxh3::xxh3_64(payload) != sum {
+        return Err(file_err(path, "checksum mismatch"));
+    }
+    let (s, used) = bincode::serde::decode_from_slice::<ReidSnapshot, _>(payload, bincode::config::standard()).map_err(|e| file_err(path, e))?;
+    if used != len {
+        return Err(file_err(path, "trailing bytes after the snapshot"));
+    }
+    Ok(s)
+}
+
+/// The newest readable snapshot in `dir`: the current one, else the previous
+/// one (a corrupt file is logged and skipped); `None` when neither is there.
+pub fn load(dir: &Path) -> Option<(PathBuf, ReidSnapshot)> {
+    for name in [CURRENT, PREVIOUS] {
+        let path = dir.join(name);
+        if !path.exists() {
+            continue;
+        }
+        match read(&path) {
+            Ok(s) => return Some((path, s)),
+            Err(e) => tracing::warn!(error = %e, "skipping a reid snapshot that does not read"),
+        }
+    }
+    None
+}
+
+/// Deletes the snapshots in `dir` (a fresh start).
+pub fn discard(dir: &Path) -> Result<(), SnapshotError> {
+    for name in [CURRENT, PREVIOUS] {
+        let path = dir.join(name);
+        if path.exists() {
+            std::fs::remove_file(&path).map_err(|e| file_err(&path, e))?;
+        }
+    }
+    Ok(())
+}
+
+/// Writes snapshots on a thread of its own, so encoding and syncing ~6 MB of
+/// patches never delays a frame. At most one waits; a newer one replaces it.
+pub struct SnapshotWriter {
+    tx: Option<mpsc::SyncSender<ReidSnapshot>>,
+    handle: Option<std::thread::JoinHandle<()>>,
+}
+
+impl SnapshotWriter {
+    pub fn spawn(dir: PathBuf) -> SnapshotWriter {
+        let (tx, rx) = mpsc::sync_channel::<ReidSnapshot>(1);
+        let handle = std::thread::Builder::new()
+            .name("rpf-reid-snapshot".into())
+            .spawn(move || {
+                while let Ok(s) = rx.recv() {
+                    if let Err(e) = write(&dir, &s) {
+                        tracing::warn!(error = %e, "could not write the reid snapshot");
+                    }
+                }
+            })
+            .expect("spawning the snapshot writer");
+        SnapshotWriter { tx: Some(tx), handle: Some(handle) }
+    }
+
+    /// Hands a snapshot over; false when the previous one is still being written (this one is skipped).
+    pub fn offer(&self, s: ReidSnapshot) -> bool {
+        self.tx.as_ref().is_some_and(|tx| tx.try_send(s).is_ok())
+    }
+
+    /// Writes `last` after everything offered, and waits for it.
+    pub fn finish(mut self, last: ReidSnapshot) {
+        if let Some(tx) = self.tx.take() {
+            let _ = tx.send(last);
+        }
+        if let Some(h) = self.handle.take() {
+            let _ = h.join();
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn snap(seq: u64) -> ReidSnapshot {
+        ReidSnapshot {
+            saved_unix_ms: unix_ms(),
+            robot: "bot".into(),
+            weights: None,
+            memory: vec![],
+            lifecycle: LifecycleSnapshot { state: rpf_proto::LifecycleState::Tracking, target: Some(3), training_frames: 10, absent: None, streaks: vec![] },
+            next_sample_id: 7,
+            frame_seq: seq,
+        }
+    }
+
+    #[test]
+    fn a_corrupt_newest_snapshot_falls_back_to_the_previous_one() {
+        let dir = std::env::temp_dir().join(format!("rpf-reid-snap-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        assert!(load(&dir).is_none());
+        write(&dir, &snap(1)).unwrap();
+        write(&dir, &snap(2)).unwrap();
+        assert_eq!(load(&dir).unwrap().1.frame_seq, 2);
+        // Flip a payload byte of the newest: the checksum catches it.
+        let cur = dir.join(CURRENT);
+        let mut b = std::fs::read(&cur).unwrap();
+        let n = b.len() - 1;
+        b[n] ^= 0xff;
+        std::fs::write(&cur, &b).unwrap();
+        let err = read(&cur).unwrap_err().to_string();
+        assert!(err.contains("snapshot.bin") && err.contains("checksum"), "{err}");
+        let (path, s) = load(&dir).unwrap();
+        assert_eq!((s.frame_seq, path.file_name().unwrap().to_str().unwrap()), (1, PREVIOUS));
+        discard(&dir).unwrap();
+        assert!(load(&dir).is_none());
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+}

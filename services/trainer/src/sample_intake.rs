@@ -1,0 +1,80 @@
+//! Which samples messages the trainer takes: per reid instance (the envelope's
+//! producer), a message is taken only if it follows the last one taken
+//! (`previous_frame_seq`), so a message lost on the way is noticed and the
+//! reid's outbox sends it again; a message taken already is a duplicate. The
+//! acknowledgement is always the last message taken (see reid's `sample_outbox`).
+
+use std::collections::HashMap;
+
+use rpf_proto::TrainingSamples;
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Intake {
+    /// New and in order: train on it.
+    Take,
+    /// Taken before (a resend).
+    Duplicate,
+    /// Something before it is missing: not taken; the reid resends from the gap.
+    Gap,
+}
+
+#[derive(Debug, Default)]
+pub struct SampleIntake {
+    last: HashMap<u64, u64>,
+}
+
+impl SampleIntake {
+    /// Whether to take `msg` from `producer`; a taken one becomes the last.
+    pub fn offer(&mut self, producer: u64, msg: &TrainingSamples) -> Intake {
+        let verdict = match self.last.get(&producer) {
+            // A reid this trainer has not heard from: start its chain here.
+            None => Intake::Take,
+            Some(&last) if msg.frame_seq <= last => Intake::Duplicate,
+            Some(&last) if msg.previous_frame_seq.is_none_or(|p| p <= last) => Intake::Take,
+            Some(_) => Intake::Gap,
+        };
+        if verdict == Intake::Take {
+            self.last.insert(producer, msg.frame_seq);
+        }
+        verdict
+    }
+
+    /// Forgets a take that could not be queued for training (it is not
+    /// acknowledged, so it comes again).
+    pub fn undo(&mut self, producer: u64, previous_last: Option<u64>) {
+        match previous_last {
+            Some(p) => self.last.insert(producer, p),
+            None => self.last.remove(&producer),
+        };
+    }
+
+    /// The last message taken from `producer`: what to acknowledge.
+    pub fn last(&self, producer: u64) -> Option<u64> {
+        self.last.get(&producer).copied()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn msg(seq: u64, previous: Option<u64>) -> TrainingSamples {
+        TrainingSamples { frame_seq: seq, previous_frame_seq: previous, ..Default::default() }
+    }
+
+    #[test]
+    fn takes_in_order_refuses_gaps_and_ignores_duplicates() {
+        let mut i = SampleIntake::default();
+        assert_eq!(i.offer(1, &msg(4, Some(2))), Intake::Take, "a new producer's chain starts anywhere");
+        assert_eq!(i.offer(1, &msg(7, Some(6))), Intake::Gap, "6 never came");
+        assert_eq!(i.last(1), Some(4));
+        assert_eq!(i.offer(1, &msg(6, Some(4))), Intake::Take);
+        assert_eq!(i.offer(1, &msg(7, Some(6))), Intake::Take);
+        assert_eq!(i.offer(1, &msg(6, Some(4))), Intake::Duplicate);
+        // After the outbox dropped messages, its chain restarts at what was acknowledged.
+        assert_eq!(i.offer(1, &msg(20, Some(7))), Intake::Take);
+        assert_eq!(i.offer(2, &msg(1, None)), Intake::Take, "producers are independent");
+        i.undo(2, None);
+        assert_eq!(i.last(2), None);
+    }
+}
