@@ -25,13 +25,16 @@ pub struct SampleOutbox {
     resend_after: Duration,
     queue: VecDeque<Pending>,
     acked: Option<u64>,
+    /// When an acknowledgement last moved forward: while they keep coming
+    /// (a trainer working through a backlog) nothing is sent twice.
+    progress_at: Option<Instant>,
     dropped: u64,
     resent: u64,
 }
 
 impl SampleOutbox {
     pub fn new(capacity: usize, resend_after: Duration) -> SampleOutbox {
-        SampleOutbox { capacity: capacity.max(1), resend_after, queue: VecDeque::new(), acked: None, dropped: 0, resent: 0 }
+        SampleOutbox { capacity: capacity.max(1), resend_after, queue: VecDeque::new(), acked: None, progress_at: None, dropped: 0, resent: 0 }
     }
 
     /// A learning frame's samples, to be sent.
@@ -43,8 +46,11 @@ impl SampleOutbox {
         }
     }
 
-    /// The trainer has everything up to `frame_seq`.
-    pub fn ack(&mut self, frame_seq: u64) {
+    /// The trainer has everything up to `frame_seq` (as of `now`).
+    pub fn ack(&mut self, frame_seq: u64, now: Instant) {
+        if self.acked.is_none_or(|a| frame_seq > a) {
+            self.progress_at = Some(now);
+        }
         while self.queue.front().is_some_and(|p| p.msg.frame_seq <= frame_seq) {
             self.queue.pop_front();
         }
@@ -53,12 +59,14 @@ impl SampleOutbox {
 
     /// What to publish now, in order, each naming its predecessor. Nothing while
     /// the trainer is unreachable; everything unacknowledged once the oldest has
-    /// waited `resend_after` for its acknowledgement; otherwise what was never sent.
+    /// waited `resend_after` for its acknowledgement and no acknowledgement has
+    /// moved forward for as long; otherwise what was never sent.
     pub fn due(&mut self, now: Instant, reachable: bool) -> Vec<TrainingSamples> {
         if !reachable {
             return vec![];
         }
-        let stalled = self.queue.front().and_then(|p| p.sent_at).is_some_and(|t| now.duration_since(t) >= self.resend_after);
+        let waited = |t: Instant| now.duration_since(t) >= self.resend_after;
+        let stalled = self.queue.front().and_then(|p| p.sent_at).is_some_and(waited) && self.progress_at.is_none_or(waited);
         let mut previous = self.acked;
         let mut out = Vec::new();
         for p in self.queue.iter_mut() {
@@ -112,11 +120,13 @@ mod tests {
         o.push(msg(5));
         assert_eq!(seqs(&o.due(t0, true)), [(3, None), (5, Some(3))]);
         assert!(o.due(t0 + Duration::from_secs(1), true).is_empty(), "sent once until the resend time");
-        o.ack(3);
+        o.ack(3, t0 + Duration::from_millis(1500));
         o.push(msg(8));
         assert_eq!(seqs(&o.due(t0 + Duration::from_secs(1), true)), [(8, Some(5))]);
-        // 5 and 8 are never acknowledged: both again, in order, after the resend time.
-        assert_eq!(seqs(&o.due(t0 + Duration::from_secs(3), true)), [(5, Some(3)), (8, Some(5))]);
+        // An acknowledgement came 1.5 s in: the trainer is working through them, nothing twice yet.
+        assert!(o.due(t0 + Duration::from_secs(3), true).is_empty());
+        // 5 and 8 are never acknowledged: both again, in order, once nothing moved for the resend time.
+        assert_eq!(seqs(&o.due(t0 + Duration::from_millis(3600), true)), [(5, Some(3)), (8, Some(5))]);
         assert_eq!(o.resent(), 2);
     }
 
@@ -126,7 +136,7 @@ mod tests {
         let mut o = SampleOutbox::new(3, Duration::from_secs(2));
         o.push(msg(1));
         o.due(t0, true);
-        o.ack(1);
+        o.ack(1, t0);
         for s in 2..=6 {
             o.push(msg(s));
             assert!(o.due(t0, false).is_empty(), "nothing goes out while the trainer is unreachable");
@@ -134,7 +144,7 @@ mod tests {
         assert_eq!((o.unacknowledged(), o.dropped()), (3, 2));
         // The chain restarts at the last acknowledged message: 2 and 3 are gone.
         assert_eq!(seqs(&o.due(t0, true)), [(4, Some(1)), (5, Some(4)), (6, Some(5))]);
-        o.ack(6);
+        o.ack(6, t0);
         assert_eq!(o.unacknowledged(), 0);
     }
 }

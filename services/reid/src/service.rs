@@ -98,7 +98,7 @@ pub async fn run(service: &Service, reid: &mut TargetReid, options: &ServiceOpti
             a = acks.recv() => {
                 let a = a?;
                 if a.msg.producer == service.instance {
-                    outbox.ack(a.msg.frame_seq);
+                    outbox.ack(a.msg.frame_seq, Instant::now());
                 }
             }
             t = trainers.recv_async() => {

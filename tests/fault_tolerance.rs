@@ -1,0 +1,352 @@
+//! Faults on loopback, with real PETS09 frames and their ground-truth tracks
+//! (so "the same target" is the labelled person, id 9, present in frames
+//! 0–518): reid killed with SIGKILL and restarted; the link between the
+//! robot's and the base station's routers cut for 10 s; two robots on one
+//! router. (The trainer's SIGKILL is in trainer_service.rs.) Recovery times
+//! are printed. The tests take turns: each needs both cores.
+
+mod common;
+
+use std::collections::{BTreeMap, BTreeSet};
+use std::process::Command;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
+
+use common::*;
+use rpf_proto::pubsub::{Delivery, Publisher, Subscriber};
+use rpf_proto::stats::StatsRegistry;
+use rpf_proto::topics::{CMD_VEL, FRAMES, SAMPLES, SAMPLES_ACK, TARGET, TRACKS, TRAINER_STATUS};
+use rpf_proto::{Keys, LifecycleState, Qos, TargetState, Tracks};
+
+const TARGET_ID: u64 = 9;
+/// Frames are sent at 5 fps.
+const FRAME_PERIOD: Duration = Duration::from_millis(200);
+
+static ONE_AT_A_TIME: Mutex<()> = Mutex::new(());
+
+fn temp(tag: &str) -> std::path::PathBuf {
+    let d = std::env::temp_dir().join(format!("rpf-fault-{tag}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+fn reid(ep: &str, robot: &str, config: &std::path::Path, state: &std::path::Path) -> Command {
+    let mut c = Command::new(bin("rpf-reid"));
+    c.args(["--robot", robot, "--connect", ep, "--log", "warn", "--target-id", &TARGET_ID.to_string()])
+        .arg("--config")
+        .arg(config)
+        .arg("--state-dir")
+        .arg(state)
+        .current_dir(env!("CARGO_MANIFEST_DIR"));
+    c
+}
+
+fn trainer(ep: &str, robot: &str, config: &std::path::Path, state: &std::path::Path) -> Command {
+    let mut c = Command::new(bin("rpf-trainer"));
+    c.args(["--robot", robot, "--connect", ep, "--log", "warn"])
+        .arg("--config")
+        .arg(config)
+        .arg("--state-dir")
+        .arg(state)
+        .current_dir(env!("CARGO_MANIFEST_DIR"));
+    c
+}
+
+fn sigkill(g: &mut Guard) {
+    nix::sys::signal::kill(nix::unistd::Pid::from_raw(g.pid() as i32), nix::sys::signal::Signal::SIGKILL).unwrap();
+    g.wait_timeout(Duration::from_secs(5)).expect("killed");
+}
+
+/// The test's camera and tracker: PETS09 frames with their ground-truth tracks.
+struct Feed {
+    frames: Publisher<rpf_proto::Frame>,
+    tracks: Publisher<Tracks>,
+    gt: BTreeMap<u64, Vec<rpf_proto::Track>>,
+}
+
+impl Feed {
+    async fn new(session: &zenoh::Session, keys: &Keys, stats: &StatsRegistry) -> Feed {
+        Feed {
+            frames: Publisher::declare_with_qos(session, keys, FRAMES, Qos::Reliable, stats).await.unwrap(),
+            tracks: Publisher::declare_with_qos(session, keys, TRACKS, Qos::Reliable, stats).await.unwrap(),
+            gt: pets_gt_tracks(),
+        }
+    }
+
+    async fn send(&self, seq: u64) {
+        self.frames.put_with_seq(&pets_frame(seq), seq, rpf_proto::now_ns()).await.unwrap();
+        let t = Tracks { frame_seq: seq, image_width: 768, image_height: 576, tracks: self.gt.get(&seq).cloned().unwrap_or_default() };
+        self.tracks.put_with_seq(&t, seq, rpf_proto::now_ns()).await.unwrap();
+    }
+}
+
+/// A target state and when it arrived.
+#[derive(Clone)]
+struct Answer {
+    state: TargetState,
+    at: Instant,
+}
+
+/// Sends `range` at 5 fps; collects the target states that arrive meanwhile.
+async fn play(feed: &Feed, range: std::ops::Range<u64>, targets: &Subscriber<TargetState>, answers: &mut Vec<Answer>) {
+    for seq in range {
+        feed.send(seq).await;
+        let until = Instant::now() + FRAME_PERIOD;
+        while let Some(r) = targets.recv_timeout(until.saturating_duration_since(Instant::now())).await.unwrap() {
+            answers.push(Answer { state: r.msg, at: Instant::now() });
+        }
+    }
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_killed_reid_continues_on_the_same_target_from_its_snapshot() {
+    let _turn = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
+    let tmp = temp("reid");
+    let config = tmp.join("rpf.toml");
+    std::fs::write(&config, "[reid]\nsnapshot_interval_ms = 500\n").unwrap();
+    let state = tmp.join("reid-state");
+    let (_router, ep) = router();
+    let robot = robot("reidkill");
+    let keys = Keys::new(&robot).unwrap();
+    let session = client(&ep).await;
+    let stats = StatsRegistry::new("test", 4);
+    let targets = Subscriber::declare(&session, &keys, TARGET, Delivery::All(1024), &stats).await.unwrap();
+    let feed = Feed::new(&session, &keys, &stats).await;
+    let mut reid1 = Guard::spawn(&mut reid(&ep, &robot, &config, &state));
+    assert!(feed.tracks.wait_for_subscribers(Duration::from_secs(60)).await.unwrap(), "reid never subscribed");
+    tokio::time::sleep(Duration::from_millis(1500)).await;
+
+    let mut before = Vec::new();
+    play(&feed, 0..60, &targets, &mut before).await;
+    let last = before.last().expect("reid answers").state.clone();
+    assert_eq!((last.state, last.target_id), (LifecycleState::Tracking, Some(TARGET_ID)), "tracking the labelled person before the kill");
+    sigkill(&mut reid1);
+    let killed = Instant::now();
+
+    // Frames go on while reid is down; it is restarted at once (what systemd's Restart=always does).
+    let restarted = Instant::now();
+    let _reid2 = Guard::spawn(&mut reid(&ep, &robot, &config, &state));
+    let mut after = Vec::new();
+    let mut seq = 60;
+    while after.is_empty() {
+        assert!(seq < 200, "the restarted reid never answered");
+        play(&feed, seq..seq + 1, &targets, &mut after).await;
+        seq += 1;
+    }
+    play(&feed, seq..seq + 25, &targets, &mut after).await;
+    let first = &after[0];
+    let up = first.at.duration_since(restarted);
+    let first_frame = first.state.frame_seq;
+    let back = after.iter().find(|a| a.state.state == LifecycleState::Tracking && a.state.target_id == Some(TARGET_ID)).expect("back in tracking on the target");
+    let frames_to_tracking = back.state.frame_seq - first_frame;
+    println!(
+        "reid killed; restarted {:.2} s later answered frame {first_frame} ({}, target {:?}); tracking the target again at frame {} = {} frames = {:.1} s of frames after its first answer; down {:.2} s in all",
+        up.as_secs_f64(), rpf_evaluation::lockstep::state_name(first.state.state), first.state.target_id,
+        back.state.frame_seq, frames_to_tracking, frames_to_tracking as f64 * FRAME_PERIOD.as_secs_f64(), back.at.duration_since(killed).as_secs_f64()
+    );
+    assert_eq!((first.state.state, first.state.target_id), (LifecycleState::Tracking, Some(TARGET_ID)),
+        "the restarted reid continues from its snapshot (a new session would start in initial training)");
+    assert!(frames_to_tracking as f64 * FRAME_PERIOD.as_secs_f64() <= 1.0, "back in tracking within 1 s of frames: {frames_to_tracking} frames");
+    let wrong: Vec<(u64, Option<u64>)> =
+        after.iter().filter(|a| a.state.target_id.is_some_and(|t| t != TARGET_ID)).map(|a| (a.state.frame_seq, a.state.target_id)).collect();
+    assert!(wrong.is_empty(), "no wrong-target frame after the restart: {wrong:?}");
+    let answered: BTreeSet<u64> = after.iter().map(|a| a.state.frame_seq).collect();
+    assert_eq!(answered.len() as u64, seq + 25 - first_frame, "every frame from its first answer on is answered");
+    std::fs::remove_dir_all(&tmp).ok();
+}
+
+/// A TCP relay between two routers that the test can cut: while cut, every
+/// connection through it is closed and new ones are refused.
+struct Link {
+    cut: Arc<AtomicBool>,
+    pub endpoint: String,
+}
+
+impl Link {
+    async fn new(to: &str) -> Link {
+        let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await.unwrap();
+        let endpoint = format!("tcp/{}", listener.local_addr().unwrap());
+        let cut = Arc::new(AtomicBool::new(false));
+        let to = to.trim_start_matches("tcp/").to_string();
+        let flag = cut.clone();
+        tokio::spawn(async move {
+            loop {
+                let Ok((mut inbound, _)) = listener.accept().await else { return };
+                if flag.load(Ordering::SeqCst) {
+                    continue; // dropped: refused while cut
+                }
+                let to = to.clone();
+                let flag = flag.clone();
+                tokio::spawn(async move {
+                    let Ok(mut outbound) = tokio::net::TcpStream::connect(&to).await else { return };
+                    let relay = tokio::io::copy_bidirectional(&mut inbound, &mut outbound);
+                    let cut = async {
+                        while !flag.load(Ordering::SeqCst) {
+                            tokio::time::sleep(Duration::from_millis(20)).await;
+                        }
+                    };
+                    tokio::select! { _ = relay => {}, _ = cut => {} }
+                });
+            }
+        });
+        Link { cut, endpoint }
+    }
+
+    fn set_cut(&self, cut: bool) {
+        self.cut.store(cut, Ordering::SeqCst);
+    }
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_cut_link_to_the_base_station_loses_no_samples_and_the_weights_converge() {
+    let _turn = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
+    let tmp = temp("link");
+    let config = tmp.join("rpf.toml");
+    std::fs::write(&config, "[trainer]\npublish_interval_ms = 500\nbatch_size = 32\n[reid]\nsample_buffer = 256\n").unwrap();
+    // The robot's router (reid, the test's camera) and the base station's (the trainer), linked through the relay.
+    let (_robot_router, robot_ep) = router();
+    let link = Link::new(&robot_ep).await;
+    let base_ep = free_endpoint();
+    let _base_router = Guard::spawn(Command::new(bin("rpf")).args(["--log", "warn", "router", "--listen", &base_ep, "--connect", &link.endpoint]));
+    wait_for_tcp(&base_ep, Duration::from_secs(10));
+    let robot = robot("linkcut");
+    let keys = Keys::new(&robot).unwrap();
+    let on_robot = client(&robot_ep).await;
+    let on_base = client(&base_ep).await;
+    let stats = StatsRegistry::new("test", 5);
+    let targets = Subscriber::declare(&on_robot, &keys, TARGET, Delivery::All(2048), &stats).await.unwrap();
+    let sent = Subscriber::declare(&on_robot, &keys, SAMPLES, Delivery::All(2048), &stats).await.unwrap();
+    let acks = Subscriber::declare(&on_robot, &keys, SAMPLES_ACK, Delivery::All(2048), &stats).await.unwrap();
+    let crossed = Subscriber::declare(&on_base, &keys, SAMPLES, Delivery::All(2048), &stats).await.unwrap();
+    let status = Subscriber::declare(&on_base, &keys, TRAINER_STATUS, Delivery::All(256), &stats).await.unwrap();
+    // The trainer's version over time.
+    let trainer_versions: Arc<Mutex<Vec<(Instant, u64)>>> = Arc::default();
+    let tv = trainer_versions.clone();
+    tokio::spawn(async move {
+        while let Ok(s) = status.recv().await {
+            tv.lock().unwrap().push((Instant::now(), s.msg.weights_version));
+        }
+    });
+    let version_at = |t: Instant| trainer_versions.lock().unwrap().iter().filter(|(at, _)| *at <= t).map(|(_, v)| *v).max().unwrap_or(0);
+    let feed = Feed::new(&on_robot, &keys, &stats).await;
+    let _reid = Guard::spawn(&mut reid(&robot_ep, &robot, &config, &tmp.join("reid-state")));
+    let _trainer = Guard::spawn(&mut trainer(&base_ep, &robot, &config, &tmp.join("trainer-state")));
+    assert!(feed.tracks.wait_for_subscribers(Duration::from_secs(60)).await.unwrap(), "reid never subscribed");
+    tokio::time::sleep(Duration::from_millis(2000)).await;
+
+    let mut answers = Vec::new();
+    play(&feed, 0..50, &targets, &mut answers).await;
+    link.set_cut(true);
+    let cut_at = Instant::now();
+    play(&feed, 50..100, &targets, &mut answers).await; // 10 s of frames
+    link.set_cut(false);
+    let restored = Instant::now();
+    println!("link cut for {:.1} s", restored.duration_since(cut_at).as_secs_f64());
+    let trainer_version_at_restore = version_at(restored);
+    play(&feed, 100..175, &targets, &mut answers).await;
+    // Settle: what is left in the outbox goes out and is acknowledged (resends every 2 s).
+    let mut published: BTreeMap<u64, u32> = BTreeMap::new();
+    let mut arrived: BTreeSet<u64> = BTreeSet::new();
+    let mut last_ack = None;
+    let settle = Instant::now();
+    loop {
+        while let Ok(Some(m)) = sent.recv_timeout(Duration::ZERO).await {
+            *published.entry(m.msg.frame_seq).or_default() += 1;
+        }
+        while let Ok(Some(m)) = crossed.recv_timeout(Duration::ZERO).await {
+            arrived.insert(m.msg.frame_seq);
+        }
+        while let Ok(Some(a)) = acks.recv_timeout(Duration::ZERO).await {
+            last_ack = Some(a.msg.frame_seq);
+        }
+        if last_ack.is_some() && last_ack == published.keys().last().copied() || settle.elapsed() > Duration::from_secs(30) {
+            break;
+        }
+        tokio::time::sleep(Duration::from_millis(200)).await;
+    }
+    println!("outbox acknowledged {:.1} s after the last frame", settle.elapsed().as_secs_f64());
+    // A few more frames: the weights reid answers with now, against the trainer's a moment ago.
+    play(&feed, 175..185, &targets, &mut answers).await;
+    let learning: BTreeSet<u64> = published.keys().copied().collect();
+    let lost: Vec<u64> = learning.iter().copied().filter(|s| !arrived.contains(s)).collect();
+    let resent = published.values().filter(|n| **n > 1).count();
+    let during_cut = learning.iter().filter(|s| (50..100).contains(*s)).count();
+    println!(
+        "samples: {} learning frames, {during_cut} of them during the cut (bound 256), {resent} sent more than once; {} crossed the link; last acknowledged frame {last_ack:?}",
+        learning.len(), arrived.len()
+    );
+    assert!(during_cut > 0, "reid kept learning while the link was cut");
+    assert!(lost.is_empty(), "samples lost beyond the buffer bound: {lost:?}");
+    assert_eq!(last_ack, learning.last().copied(), "the trainer took every samples message, in order");
+
+    // Weights: reid reaches the version the trainer had when the link came back,
+    // and at the end answers with the trainer's version of 3 s before (training
+    // never stops, so reid trails it by a publish interval and a session build).
+    let caught_up = answers.iter().find(|a| a.at > restored && a.state.weights_version >= trainer_version_at_restore.max(1));
+    let last = answers.last().unwrap();
+    let trainer_before_last = version_at(last.at - Duration::from_secs(3));
+    println!(
+        "weights: trainer at v{trainer_version_at_restore} when the link came back; reid had it {:.2} s later; at the end reid v{}, trainer v{trainer_before_last} 3 s earlier, v{} now",
+        caught_up.map_or(f64::NAN, |a| a.at.duration_since(restored).as_secs_f64()), last.state.weights_version, version_at(Instant::now())
+    );
+    assert!(caught_up.is_some(), "reid never reached the trainer's version after the link came back");
+    assert!(last.state.weights_version >= trainer_before_last, "reid's weights follow the trainer's");
+    let answered: BTreeSet<u64> = answers.iter().map(|a| a.state.frame_seq).collect();
+    assert_eq!(answered.len(), 185, "reid answered every frame, also while the link was cut");
+    std::fs::remove_dir_all(&tmp).ok();
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn two_robots_on_one_router_do_not_interfere() {
+    let _turn = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
+    let (_router, ep) = router();
+    let (a, b) = (robot("alpha"), robot("beta"));
+    let (ka, kb) = (Keys::new(&a).unwrap(), Keys::new(&b).unwrap());
+    let session = client(&ep).await;
+    let stats = StatsRegistry::new("test", 6);
+    let follower = |robot: &str| {
+        Guard::spawn(Command::new(bin("rpf-follower")).args(["--robot", robot, "--connect", &ep, "--log", "warn"]))
+    };
+    let (_fa, _fb) = (follower(&a), follower(&b));
+    let cmd_a = Subscriber::declare(&session, &ka, CMD_VEL, Delivery::All(1024), &stats).await.unwrap();
+    let cmd_b = Subscriber::declare(&session, &kb, CMD_VEL, Delivery::All(1024), &stats).await.unwrap();
+    let everything_b = session.declare_subscriber(format!("rpf/{b}/**")).await.unwrap();
+    let target_a = Publisher::declare(&session, &ka, TARGET, &stats).await.unwrap();
+    assert!(target_a.wait_for_subscribers(Duration::from_secs(20)).await.unwrap(), "robot a's follower never subscribed");
+    // Robot a's target walks away and to the right: its follower drives; robot b's hears nothing of it.
+    for seq in 0..30u64 {
+        let h = 300.0 - 4.0 * seq as f32;
+        let s = TargetState {
+            frame_seq: seq,
+            state: LifecycleState::Tracking,
+            target_id: Some(1),
+            bbox: Some(rpf_proto::BBox { x: 500.0, y: 100.0, w: h / 3.0, h }),
+            confidence: 0.9,
+            image_width: 768,
+            image_height: 576,
+            scores: vec![],
+            weights_version: 0,
+        };
+        target_a.put_with_seq(&s, seq, rpf_proto::now_ns()).await.unwrap();
+        tokio::time::sleep(Duration::from_millis(100)).await;
+    }
+    tokio::time::sleep(Duration::from_millis(500)).await;
+    let mut a_moving = 0;
+    while let Ok(Some(c)) = cmd_a.recv_timeout(Duration::ZERO).await {
+        a_moving += (c.msg.stop.is_none() && (c.msg.linear_x > 0.0 || c.msg.angular_z != 0.0)) as u32;
+    }
+    let mut b_commands = Vec::new();
+    while let Ok(Some(c)) = cmd_b.recv_timeout(Duration::ZERO).await {
+        b_commands.push(c.msg);
+    }
+    let mut b_keys = BTreeSet::new();
+    while let Ok(Ok(s)) = tokio::time::timeout(Duration::from_millis(10), everything_b.recv_async()).await {
+        b_keys.insert(s.key_expr().to_string());
+    }
+    println!("robot a: {a_moving} moving commands; robot b: {} commands, keys {b_keys:?}", b_commands.len());
+    assert!(a_moving >= 20, "robot a follows its target: {a_moving} moving commands of 30");
+    assert!(b_commands.iter().all(|c| c.stop.is_some() && c.linear_x == 0.0 && c.angular_z == 0.0), "robot b never moves: {b_commands:?}");
+    assert!(b_keys.iter().all(|k| !k.contains("/reid/")), "nothing of robot a's reaches robot b's keys: {b_keys:?}");
+}
