@@ -116,3 +116,74 @@ fn the_demo_runs_every_service_and_writes_its_outputs() {
     assert!(image::open(dir.join("frame.png")).is_ok() && image::open(dir.join("confidence.png")).is_ok());
     std::fs::remove_dir_all(&dir).ok();
 }
+
+/// (instance, pid) of every live service in a monitor snapshot.
+fn live_services(snap: &serde_json::Value) -> std::collections::BTreeMap<String, (String, u64)> {
+    snap["services"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .filter(|s| s["alive"] == true)
+        .filter_map(|s| Some((s["service"].as_str()?.to_string(), (s["instance"].as_str()?.to_string(), s["stats"]["pid"].as_u64()?))))
+        .collect()
+}
+
+fn rate(snap: &serde_json::Value, suffix: &str) -> f64 {
+    snap["topics"].as_array().unwrap().iter().find(|t| t["key"].as_str().unwrap().ends_with(suffix)).map_or(0.0, |t| t["rate_hz"].as_f64().unwrap())
+}
+
+#[test]
+fn every_service_survives_the_restart_of_any_other() {
+    let ep = free_endpoint();
+    let robot = robot("restarts");
+    let pets = shared().join("data/pets09_s2l1");
+    let state = std::env::temp_dir().join(format!("rpf-restarts-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&state);
+    let args = [
+        format!("camera=--source {} --loop --fps 7", pets.display()),
+        format!("reid=--state-dir {}", state.join("reid").display()),
+        format!("trainer=--state-dir {}", state.join("trainer").display()),
+    ];
+    let mut cmd = Command::new(bin("rpf"));
+    cmd.args(["--log", "warn", "launch", "--robot", &robot, "--router", &ep]).current_dir(env!("CARGO_MANIFEST_DIR")).stdout(Stdio::null());
+    for a in &args {
+        cmd.args(["--args", a]);
+    }
+    let mut launch = Guard::spawn(&mut cmd);
+    wait_for_tcp(&ep, Duration::from_secs(15));
+    let all = ["camera", "perception", "tracker", "reid", "trainer", "follower"];
+    let t0 = std::time::Instant::now();
+    let mut live = loop {
+        assert!(t0.elapsed() < Duration::from_secs(90), "the pipeline did not start");
+        let snap = monitor(&ep, &robot, 1.5);
+        let live = live_services(&snap);
+        if all.iter().all(|s| live.contains_key(*s)) && rate(&snap, "/follower/cmd_vel") > 0.0 {
+            break live;
+        }
+    };
+    let mut recovery = Vec::new();
+    for victim in ["perception", "tracker", "reid", "trainer", "follower", "camera"] {
+        let (old_instance, pid) = live[victim].clone();
+        let killed = std::time::Instant::now();
+        nix::sys::signal::kill(nix::unistd::Pid::from_raw(pid as i32), nix::sys::signal::Signal::SIGKILL).unwrap();
+        // Back: a new instance of the victim, and velocity commands flowing again.
+        let snap = loop {
+            assert!(killed.elapsed() < Duration::from_secs(60), "{victim} did not come back");
+            let snap = monitor(&ep, &robot, 1.0);
+            let now = live_services(&snap);
+            if now.get(victim).is_some_and(|(i, _)| *i != old_instance) && rate(&snap, "/reid/target") > 0.0 && rate(&snap, "/follower/cmd_vel") > 0.0 {
+                break snap;
+            }
+        };
+        let now = live_services(&snap);
+        for other in all.iter().filter(|s| **s != victim) {
+            assert_eq!(now.get(*other), live.get(*other), "{other} did not survive the restart of {victim}");
+        }
+        recovery.push(format!("{victim} {:.1} s", killed.elapsed().as_secs_f64()));
+        live = now;
+    }
+    println!("SIGKILL → new instance and target states and commands flowing again (monitor windows of 1 s): {}", recovery.join(", "));
+    nix::sys::signal::kill(nix::unistd::Pid::from_raw(launch.pid() as i32), nix::sys::signal::Signal::SIGINT).unwrap();
+    assert!(launch.wait_timeout(Duration::from_secs(30)).expect("launch exits after SIGINT").success());
+    std::fs::remove_dir_all(&state).ok();
+}
