@@ -105,7 +105,7 @@ async fn a_killed_reid_continues_on_the_same_target_from_its_snapshot() {
     let _turn = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
     let tmp = temp("reid");
     let config = tmp.join("rpf.toml");
-    std::fs::write(&config, "[reid]\nsnapshot_interval_ms = 500\n").unwrap();
+    std::fs::write(&config, "[reid]\nsnapshot_interval_ms = 500\n[trainer]\npublish_interval_ms = 500\nbatch_size = 32\n").unwrap();
     let state = tmp.join("reid-state");
     let (_router, ep) = router();
     let robot = robot("reidkill");
@@ -115,6 +115,8 @@ async fn a_killed_reid_continues_on_the_same_target_from_its_snapshot() {
     let targets = Subscriber::declare(&session, &keys, TARGET, Delivery::All(1024), &stats).await.unwrap();
     let feed = Feed::new(&session, &keys, &stats).await;
     let mut reid1 = Guard::spawn(&mut reid(&ep, &robot, &config, &state));
+    // The trainer runs too, so the snapshot holds trainer weights that the restarted reid must rebuild.
+    let _trainer = Guard::spawn(&mut trainer(&ep, &robot, &config, &tmp.join("trainer-state")));
     assert!(feed.tracks.wait_for_subscribers(Duration::from_secs(60)).await.unwrap(), "reid never subscribed");
     tokio::time::sleep(Duration::from_millis(1500)).await;
 
@@ -122,6 +124,7 @@ async fn a_killed_reid_continues_on_the_same_target_from_its_snapshot() {
     play(&feed, 0..60, &targets, &mut before).await;
     let last = before.last().expect("reid answers").state.clone();
     assert_eq!((last.state, last.target_id), (LifecycleState::Tracking, Some(TARGET_ID)), "tracking the labelled person before the kill");
+    assert!(last.weights_version > 0, "reid uses trainer weights before the kill");
     sigkill(&mut reid1);
     let killed = Instant::now();
 
@@ -137,13 +140,14 @@ async fn a_killed_reid_continues_on_the_same_target_from_its_snapshot() {
     }
     play(&feed, seq..seq + 25, &targets, &mut after).await;
     let first = &after[0];
+    assert!(first.state.weights_version >= last.weights_version, "the restarted reid answers with the weights it had: v{} → v{}", last.weights_version, first.state.weights_version);
     let up = first.at.duration_since(restarted);
     let first_frame = first.state.frame_seq;
     let back = after.iter().find(|a| a.state.state == LifecycleState::Tracking && a.state.target_id == Some(TARGET_ID)).expect("back in tracking on the target");
     let frames_to_tracking = back.state.frame_seq - first_frame;
     println!(
-        "reid killed; restarted {:.2} s later answered frame {first_frame} ({}, target {:?}); tracking the target again at frame {} = {} frames = {:.1} s of frames after its first answer; down {:.2} s in all",
-        up.as_secs_f64(), rpf_evaluation::lockstep::state_name(first.state.state), first.state.target_id,
+        "reid killed at v{} weights; restarted {:.2} s later answered frame {first_frame} ({}, target {:?}, v{}); tracking the target again at frame {} = {} frames = {:.1} s of frames after its first answer; down {:.2} s in all",
+        last.weights_version, up.as_secs_f64(), rpf_evaluation::lockstep::state_name(first.state.state), first.state.target_id, first.state.weights_version,
         back.state.frame_seq, frames_to_tracking, frames_to_tracking as f64 * FRAME_PERIOD.as_secs_f64(), back.at.duration_since(killed).as_secs_f64()
     );
     assert_eq!((first.state.state, first.state.target_id), (LifecycleState::Tracking, Some(TARGET_ID)),

@@ -25,6 +25,8 @@ async fn weights_swap_between_frames_and_bad_ones_are_refused() {
     let stats = StatsRegistry::new("test", 3);
     let targets = Subscriber::declare(&session, &keys, TARGET, Delivery::All(256), &stats).await.unwrap();
     let samples = Subscriber::declare(&session, &keys, SAMPLES, Delivery::All(256), &stats).await.unwrap();
+    // The test stands in for the trainer: reid sends samples only while a trainer's token is alive.
+    let _trainer = session.liveliness().declare_token(keys.liveliness("trainer", 77)).await.unwrap();
     let target_id = gt[&0][0].id.to_string();
     let _reid = Guard::spawn(
         Command::new(bin("rpf-reid"))

@@ -76,14 +76,19 @@ pub async fn run(service: &Service, reid: &mut TargetReid, options: &ServiceOpti
     let target_pub = Publisher::declare(s, k, TARGET, st).await?;
     let samples_pub = Publisher::declare(s, k, SAMPLES, st).await?;
     let trainer_alive = k.all_liveliness().replace("/**", "/trainer/*");
+    // Live trainers, by liveliness token (history: those alive now count too).
+    // Samples go out only while one is reachable; any other subscriber (a
+    // monitor) does not make the trainer reachable.
     let trainers = s
         .liveliness()
         .declare_subscriber(trainer_alive.clone())
+        .history(true)
         .await
         .map_err(|e| PubSubError::Zenoh { key: trainer_alive.clone(), reason: e.to_string() })?;
     let (resync_tx, mut resync) = tokio::sync::mpsc::channel::<Received<ModelWeights>>(2);
     let weights_key = WEIGHTS.key(k);
     let mut outbox = SampleOutbox::new(options.sample_buffer, options.sample_resend);
+    let mut live_trainers: std::collections::HashSet<String> = Default::default();
     let mut outbox_dropped = 0;
     let writer = options.snapshot_dir.clone().map(SnapshotWriter::spawn);
     let mut last_snapshot = Instant::now();
@@ -104,7 +109,10 @@ pub async fn run(service: &Service, reid: &mut TargetReid, options: &ServiceOpti
             t = trainers.recv_async() => {
                 // A trainer appeared (started, restarted, or its link is back): ask for its latest weights.
                 let Ok(t) = t else { continue };
-                if t.kind() == zenoh::sample::SampleKind::Put {
+                if t.kind() != zenoh::sample::SampleKind::Put {
+                    live_trainers.remove(t.key_expr().as_str());
+                    tracing::info!(trainer = %t.key_expr(), "trainer gone; samples wait in the outbox");
+                } else if live_trainers.insert(t.key_expr().to_string()) {
                     tracing::info!(trainer = %t.key_expr(), "trainer reachable; asking for its latest weights");
                     let (session, key, tx, counters) = (s.clone(), weights_key.clone(), resync_tx.clone(), weights.counters_arc());
                     tokio::spawn(async move {
@@ -120,7 +128,7 @@ pub async fn run(service: &Service, reid: &mut TargetReid, options: &ServiceOpti
                 }
             }
             _ = tick.tick() => {
-                flush_samples(&mut outbox, &samples_pub).await?;
+                flush_samples(&mut outbox, &samples_pub, !live_trainers.is_empty()).await?;
             }
             f = frames.recv() => {
                 let f = f?;
@@ -167,7 +175,7 @@ pub async fn run(service: &Service, reid: &mut TargetReid, options: &ServiceOpti
                 last_seq = seq;
                 if let Some(samples) = result.samples {
                     outbox.push(samples);
-                    flush_samples(&mut outbox, &samples_pub).await?;
+                    flush_samples(&mut outbox, &samples_pub, !live_trainers.is_empty()).await?;
                 }
                 if outbox.dropped() > outbox_dropped {
                     samples_pub.counters().count_dropped(outbox.dropped() - outbox_dropped);
@@ -191,12 +199,13 @@ pub async fn run(service: &Service, reid: &mut TargetReid, options: &ServiceOpti
     result
 }
 
-/// Publishes what the outbox has due, if a trainer subscribes.
-async fn flush_samples(outbox: &mut SampleOutbox, samples_pub: &Publisher<rpf_proto::TrainingSamples>) -> Result<(), PubSubError> {
+/// Publishes what the outbox has due, if a trainer is reachable (its
+/// liveliness token is seen, and something subscribes to the samples).
+async fn flush_samples(outbox: &mut SampleOutbox, samples_pub: &Publisher<rpf_proto::TrainingSamples>, trainer_alive: bool) -> Result<(), PubSubError> {
     if outbox.unacknowledged() == 0 {
         return Ok(());
     }
-    let reachable = samples_pub.has_subscribers().await?;
+    let reachable = trainer_alive && samples_pub.has_subscribers().await?;
     for m in outbox.due(Instant::now(), reachable) {
         samples_pub.put_with_seq(&m, m.frame_seq, rpf_proto::now_ns()).await?;
     }
