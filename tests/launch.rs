@@ -182,6 +182,26 @@ fn every_service_survives_the_restart_of_any_other() {
         recovery.push(format!("{victim} {:.1} s", killed.elapsed().as_secs_f64()));
         live = now;
     }
+    // The router too: every service reconnects to the new one, as the same instance.
+    let router_pid = String::from_utf8(Command::new("pgrep").args(["-f", &format!("router --listen {ep}")]).output().unwrap().stdout).unwrap();
+    let router_pid: i32 = router_pid.lines().next().expect("the launched router").trim().parse().unwrap();
+    let killed = std::time::Instant::now();
+    nix::sys::signal::kill(nix::unistd::Pid::from_raw(router_pid), nix::sys::signal::Signal::SIGKILL).unwrap();
+    std::thread::sleep(Duration::from_millis(200));
+    loop {
+        assert!(killed.elapsed() < Duration::from_secs(60), "the pipeline did not come back after the router's restart");
+        let Ok(out) = Command::new(bin("rpf"))
+            .args(["--log", "error", "monitor", "--robot", &robot, "--mode", "client", "--connect", &ep, "--json", "--duration", "1", "--interval", "1"])
+            .output()
+        else { continue };
+        let Some(line) = String::from_utf8_lossy(&out.stdout).lines().last().map(String::from) else { continue };
+        let Ok(snap) = serde_json::from_str::<serde_json::Value>(&line) else { continue };
+        if rate(&snap, "/follower/cmd_vel") > 0.0 && live_services(&snap).len() == all.len() {
+            assert_eq!(live_services(&snap), live, "every service survived the router's restart as the same instance");
+            break;
+        }
+    }
+    recovery.push(format!("router {:.1} s", killed.elapsed().as_secs_f64()));
     println!("SIGKILL → new instance and target states and commands flowing again (monitor windows of 1 s): {}", recovery.join(", "));
     nix::sys::signal::kill(nix::unistd::Pid::from_raw(launch.pid() as i32), nix::sys::signal::Signal::SIGINT).unwrap();
     assert!(launch.wait_timeout(Duration::from_secs(30)).expect("launch exits after SIGINT").success());
