@@ -317,7 +317,7 @@ pub fn follow_realtime(source: &str, labels: &TargetLabels, mode: ReidMode, m: &
         let r = if mode == ReidMode::None {
             if locked.is_none() {
                 if let Some(b) = init_at.iter().find(|(f, _)| *f == frame).map(|(_, b)| *b) {
-                    locked = tracks.iter().filter(|(_, t)| t.iou(&b) >= 0.5).max_by(|a, c| a.1.iou(&b).total_cmp(&c.1.iou(&b))).map(|(id, _)| *id);
+                    locked = rpf_reid::target_selection::best_overlap(tracks.iter().map(|(id, t)| (*id, t)), &b);
                 }
             }
             let t = locked.and_then(|id| tracks.iter().find(|(tid, _)| *tid == id));

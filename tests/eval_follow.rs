@@ -5,17 +5,28 @@
 
 mod common;
 
+use std::path::PathBuf;
+
 use common::*;
+
+/// `rpf eval pets09 --reid METHODS` on the shared detections (reference preset,
+/// 7 fps) with `extra` arguments (the table is printed): `summary.json` and the output directory.
+fn pets09(methods: &str, extra: &[&str]) -> (serde_json::Value, PathBuf) {
+    let out = std::env::temp_dir().join(format!("rpf-pets09-{}-{}", methods.replace(',', "-"), std::process::id()));
+    let seq = shared().join("data/pets09_s2l1");
+    let det = seq.join("det/det.txt");
+    let mut args = vec!["eval", "pets09", "--reid", methods, "--detections", det.to_str().unwrap(), "--preset", "reference", "--fps", "7",
+        "--sequence", seq.to_str().unwrap(), "--out", out.to_str().unwrap()];
+    args.extend(extra);
+    let table = rpf(&args);
+    println!("{table}");
+    let summary = serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
+    (summary, out)
+}
 
 #[test]
 fn tracker_only_following_reproduces_the_040_floor_on_the_16_pets09_tasks() {
-    let out = std::env::temp_dir().join(format!("rpf-pets09-none-{}", std::process::id()));
-    let seq = shared().join("data/pets09_s2l1");
-    let det = seq.join("det/det.txt");
-    let table = rpf(&["eval", "pets09", "--reid", "none", "--detections", det.to_str().unwrap(), "--preset", "reference", "--fps", "7",
-        "--sequence", seq.to_str().unwrap(), "--out", out.to_str().unwrap()]);
-    println!("{table}");
-    let summary: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
+    let (summary, out) = pets09("none", &[]);
     let mean = summary["none"]["mean_success_rate"].as_f64().unwrap();
     assert_eq!(summary["none"]["tasks"], 16);
     assert!((mean - 0.40).abs() <= 0.03, "mean success {mean}, the data README says 0.40");
@@ -97,13 +108,7 @@ fn means(summary: &serde_json::Value, method: &str) -> (f64, f64) {
 
 #[test]
 fn fixed_reid_floor_on_the_16_pets09_tasks() {
-    let out = std::env::temp_dir().join(format!("rpf-pets09-fixed-{}", std::process::id()));
-    let seq = shared().join("data/pets09_s2l1");
-    let det = seq.join("det/det.txt");
-    let table = rpf(&["eval", "pets09", "--reid", "fixed", "--detections", det.to_str().unwrap(), "--preset", "reference", "--fps", "7",
-        "--sequence", seq.to_str().unwrap(), "--out", out.to_str().unwrap()]);
-    println!("{table}");
-    let summary: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
+    let (summary, out) = pets09("fixed", &[]);
     assert_eq!(summary["fixed"]["tasks"], 16);
     let (success, wrong) = means(&summary, "fixed");
     // First honest measurement (shared detections, reference preset): 0.470 success, 0.163 wrong target.
@@ -117,13 +122,7 @@ fn ocl_floor_and_margin_over_the_fixed_extractor_on_pets09_tasks() {
     // Two short tasks (220 and 185 target frames): the whole 16-task OCL table
     // takes about 40 minutes here, too long for every CI run; it is a command
     // (`rpf eval pets09 --reid ocl`) and its figures are in the README.
-    let out = std::env::temp_dir().join(format!("rpf-pets09-ocl-{}", std::process::id()));
-    let seq = shared().join("data/pets09_s2l1");
-    let det = seq.join("det/det.txt");
-    let table = rpf(&["eval", "pets09", "--reid", "fixed,ocl", "--tasks", "5,6", "--detections", det.to_str().unwrap(), "--preset", "reference",
-        "--fps", "7", "--sequence", seq.to_str().unwrap(), "--out", out.to_str().unwrap()]);
-    println!("{table}");
-    let summary: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
+    let (summary, out) = pets09("fixed,ocl", &["--tasks", "5,6"]);
     let (ocl, ocl_wrong) = means(&summary, "ocl");
     let (fixed, fixed_wrong) = means(&summary, "fixed");
     // First honest measurement on these tasks: ocl 0.657 success / 0.025 wrong target, fixed 0.634 / 0.132.

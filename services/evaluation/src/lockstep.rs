@@ -140,7 +140,7 @@ pub fn state_name(s: LifecycleState) -> String {
 
 /// The track the target is locked on at start: best IoU ≥ 0.5 with its labelled box.
 pub fn lock_track(tracks: &Tracks, target: &BBox) -> Option<u64> {
-    tracks.tracks.iter().map(|t| (t.bbox.iou(target), t.id)).filter(|(v, _)| *v >= 0.5).max_by(|a, b| a.0.total_cmp(&b.0)).map(|(_, id)| id)
+    rpf_reid::target_selection::best_overlap(tracks.tracks.iter().map(|t| (t.id, &t.bbox)), target)
 }
 
 impl LockstepFollower {
