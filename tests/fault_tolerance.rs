@@ -43,21 +43,7 @@ fn reid(ep: &str, robot: &str, config: &std::path::Path, state: &std::path::Path
     c
 }
 
-fn trainer(ep: &str, robot: &str, config: &std::path::Path, state: &std::path::Path) -> Command {
-    let mut c = Command::new(bin("rpf-trainer"));
-    c.args(["--robot", robot, "--connect", ep, "--log", "warn"])
-        .arg("--config")
-        .arg(config)
-        .arg("--state-dir")
-        .arg(state)
-        .current_dir(env!("CARGO_MANIFEST_DIR"));
-    c
-}
 
-fn sigkill(g: &mut Guard) {
-    nix::sys::signal::kill(nix::unistd::Pid::from_raw(g.pid() as i32), nix::sys::signal::Signal::SIGKILL).unwrap();
-    g.wait_timeout(Duration::from_secs(5)).expect("killed");
-}
 
 /// The test's camera and tracker: PETS09 frames with their ground-truth tracks.
 struct Feed {

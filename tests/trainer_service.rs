@@ -17,16 +17,6 @@ use rpf_proto::stats::StatsRegistry;
 use rpf_proto::topics::{FRAMES, TARGET, TRACKS, TRAINER_STATUS};
 use rpf_proto::{Keys, Qos, TrainerStatus, Tracks};
 
-fn trainer(ep: &str, robot: &str, config: &std::path::Path, state: &std::path::Path) -> Command {
-    let mut c = Command::new(bin("rpf-trainer"));
-    c.args(["--robot", robot, "--connect", ep, "--log", "warn"])
-        .arg("--config")
-        .arg(config)
-        .arg("--state-dir")
-        .arg(state)
-        .current_dir(env!("CARGO_MANIFEST_DIR"));
-    c
-}
 
 #[tokio::test(flavor = "multi_thread")]
 async fn trainer_survives_sigkill_and_resumes_from_its_journal() {
@@ -97,8 +87,7 @@ async fn trainer_survives_sigkill_and_resumes_from_its_journal() {
     let long_before: u32 = before.memory.iter().filter(|b| b.name.starts_with("long/")).map(|b| b.len).sum();
     assert!(long_before > 0, "the long-term memory holds samples");
 
-    nix::sys::signal::kill(nix::unistd::Pid::from_raw(trainer_proc.pid() as i32), nix::sys::signal::Signal::SIGKILL).unwrap();
-    trainer_proc.wait_timeout(Duration::from_secs(5)).expect("killed");
+    sigkill(&mut trainer_proc);
     let killed_at = Instant::now();
     // What the files hold now, through the trainer's own recovery.
     let out = trainer(&ep, &robot, &config, &state).arg("--inspect").output().unwrap();

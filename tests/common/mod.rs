@@ -138,3 +138,21 @@ pub fn rpf(args: &[&str]) -> String {
     assert!(out.status.success(), "rpf {args:?}: {}", String::from_utf8_lossy(&out.stderr));
     String::from_utf8_lossy(&out.stdout).into_owned()
 }
+
+/// The trainer binary with its config and state directory, run from the repo root.
+pub fn trainer(ep: &str, robot: &str, config: &Path, state: &Path) -> Command {
+    let mut c = Command::new(bin("rpf-trainer"));
+    c.args(["--robot", robot, "--connect", ep, "--log", "warn"])
+        .arg("--config")
+        .arg(config)
+        .arg("--state-dir")
+        .arg(state)
+        .current_dir(env!("CARGO_MANIFEST_DIR"));
+    c
+}
+
+/// SIGKILL to a guarded child; waits until it is gone.
+pub fn sigkill(g: &mut Guard) {
+    nix::sys::signal::kill(nix::unistd::Pid::from_raw(g.pid() as i32), nix::sys::signal::Signal::SIGKILL).unwrap();
+    g.wait_timeout(Duration::from_secs(5)).expect("killed");
+}

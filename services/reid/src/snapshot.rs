@@ -8,13 +8,14 @@
 //! is complete (temporary file, sync, rename); the previous snapshot is kept as
 //! `snapshot.prev.bin`, and a corrupt newest one falls back to it.
 //!
-//! File: `RPFREID1` · u64 payload length · u64 xxh3 of the payload · payload (bincode).
+//! File: [`rpf_runtime::state_file`] with magic `RPFREID1`, bincode payload.
 
 use std::path::{Path, PathBuf};
 use std::sync::mpsc;
 use std::time::{Duration, SystemTime, UNIX_EPOCH};
 
 use rpf_proto::ModelWeights;
+use rpf_runtime::state_file;
 use serde::{Deserialize, Serialize};
 
 use crate::lifecycle::LifecycleSnapshot;
@@ -28,6 +29,8 @@ const PREVIOUS: &str = "snapshot.prev.bin";
 pub enum SnapshotError {
     #[error("reid snapshot {path}: {reason}")]
     File { path: String, reason: String },
+    #[error("reid snapshot {0}")]
+    StateFile(#[from] state_file::StateFileError),
 }
 
 fn file_err(path: &Path, reason: impl ToString) -> SnapshotError {
@@ -62,47 +65,19 @@ pub fn unix_ms() -> u64 {
 
 /// Writes `snapshot` into `dir` atomically, keeping the previous one.
 pub fn write(dir: &Path, snapshot: &ReidSnapshot) -> Result<(), SnapshotError> {
-    use std::io::Write;
     std::fs::create_dir_all(dir).map_err(|e| file_err(dir, e))?;
-    let payload = bincode::serde::encode_to_vec(snapshot, bincode::config::standard()).map_err(|e| file_err(dir, e))?;
     let current = dir.join(CURRENT);
-    let tmp = dir.join("snapshot.bin.tmp");
-    let mut f = std::fs::File::create(&tmp).map_err(|e| file_err(&tmp, e))?;
-    f.write_all(MAGIC).map_err(|e| file_err(&tmp, e))?;
-    f.write_all(&(payload.len() as u64).to_le_bytes()).map_err(|e| file_err(&tmp, e))?;
-    f.write_all(&xxhash_rust::xxh3::xxh3_64(&payload).to_le_bytes()).map_err(|e| file_err(&tmp, e))?;
-    f.write_all(&payload).map_err(|e| file_err(&tmp, e))?;
-    f.sync_all().map_err(|e| file_err(&tmp, e))?;
+    let payload = state_file::encode(&current, snapshot)?;
     if current.exists() {
         std::fs::rename(&current, dir.join(PREVIOUS)).map_err(|e| file_err(&current, e))?;
     }
-    std::fs::rename(&tmp, &current).map_err(|e| file_err(&current, e))?;
-    if let Ok(d) = std::fs::File::open(dir) {
-        let _ = d.sync_all();
-    }
-    Ok(())
+    Ok(state_file::write(&current, MAGIC, &payload)?)
 }
 
 /// Reads and verifies one snapshot file.
 pub fn read(path: &Path) -> Result<ReidSnapshot, SnapshotError> {
-    let bytes = std::fs::read(path).map_err(|e| file_err(path, e))?;
-    if bytes.len() < 24 || &bytes[..8] != MAGIC {
-        return Err(file_err(path, "not an rpf reid snapshot (bad magic or too short)"));
-    }
-    let len = u64::from_le_bytes(bytes[8..16].try_into().expect("8 bytes")) as usize;
-    let sum = u64::from_le_bytes(bytes[16..24].try_into().expect("8 bytes"));
-    let payload = &bytes[24..];
-    if payload.len() != len {
-        return Err(file_err(path, format!("truncated: {} of {len} payload bytes", payload.len())));
-    }
-    if xxhash_rust::xxh3::xxh3_64(payload) != sum {
-        return Err(file_err(path, "checksum mismatch"));
-    }
-    let (s, used) = bincode::serde::decode_from_slice::<ReidSnapshot, _>(payload, bincode::config::standard()).map_err(|e| file_err(path, e))?;
-    if used != len {
-        return Err(file_err(path, "trailing bytes after the snapshot"));
-    }
-    Ok(s)
+    let payload = state_file::read(path, MAGIC, "an rpf reid snapshot")?;
+    Ok(state_file::decode(path, &payload)?)
 }
 
 /// The newest readable snapshot in `dir`: the current one, else the previous

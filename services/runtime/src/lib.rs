@@ -5,10 +5,12 @@
 //! - [`config`]: loading one service's section of the service config file;
 //! - [`Service`]: tracing, the zenoh session, the liveliness token
 //!   `rpf/<robot>/alive/<service>/<instance>`, the stats queryable
-//!   `rpf/<robot>/<service>/stats`, and graceful shutdown on SIGINT/SIGTERM.
+//!   `rpf/<robot>/<service>/stats`, and graceful shutdown on SIGINT/SIGTERM;
+//! - [`state_file`]: checksummed, atomically written state files (snapshots, checkpoints).
 
 pub mod config;
 pub mod shutdown;
+pub mod state_file;
 
 use std::path::PathBuf;
 use std::sync::Arc;

@@ -6,9 +6,11 @@
 //! checkpoints and their journals are kept: if the newest is corrupt, the one
 //! before it plus both journals rebuild the same memory.
 //!
-//! File: `RPFCKPT1` · u64 payload length · u64 xxh3 of the payload · payload (bincode).
+//! File: [`rpf_runtime::state_file`] with magic `RPFCKPT1`, bincode payload.
 
 use std::path::{Path, PathBuf};
+
+use rpf_runtime::state_file;
 
 use crate::journal::{self, JournalRecord, JournalWriter};
 use crate::online_trainer::{OnlineTrainer, TrainerState};
@@ -21,6 +23,8 @@ pub enum CheckpointError {
     File { path: String, reason: String },
     #[error(transparent)]
     Journal(#[from] journal::JournalError),
+    #[error(transparent)]
+    StateFile(#[from] state_file::StateFileError),
 }
 
 fn file_err(path: &Path, reason: impl ToString) -> CheckpointError {
@@ -29,44 +33,14 @@ fn file_err(path: &Path, reason: impl ToString) -> CheckpointError {
 
 /// Writes `state` as checkpoint file `path` atomically.
 pub fn write(path: &Path, state: &TrainerState) -> Result<(), CheckpointError> {
-    use std::io::Write;
-    let payload = bincode::serde::encode_to_vec(state, bincode::config::standard()).map_err(|e| file_err(path, e))?;
-    let tmp = path.with_extension("bin.tmp");
-    let mut f = std::fs::File::create(&tmp).map_err(|e| file_err(&tmp, e))?;
-    f.write_all(MAGIC).map_err(|e| file_err(&tmp, e))?;
-    f.write_all(&(payload.len() as u64).to_le_bytes()).map_err(|e| file_err(&tmp, e))?;
-    f.write_all(&xxhash_rust::xxh3::xxh3_64(&payload).to_le_bytes()).map_err(|e| file_err(&tmp, e))?;
-    f.write_all(&payload).map_err(|e| file_err(&tmp, e))?;
-    f.sync_all().map_err(|e| file_err(&tmp, e))?;
-    std::fs::rename(&tmp, path).map_err(|e| file_err(path, e))?;
-    if let Some(dir) = path.parent() {
-        if let Ok(d) = std::fs::File::open(dir) {
-            let _ = d.sync_all();
-        }
-    }
-    Ok(())
+    let payload = state_file::encode(path, state)?;
+    Ok(state_file::write(path, MAGIC, &payload)?)
 }
 
 /// Reads and verifies a checkpoint file.
 pub fn read(path: &Path) -> Result<TrainerState, CheckpointError> {
-    let bytes = std::fs::read(path).map_err(|e| file_err(path, e))?;
-    if bytes.len() < 24 || &bytes[..8] != MAGIC {
-        return Err(file_err(path, "not an rpf trainer checkpoint (bad magic or too short)"));
-    }
-    let len = u64::from_le_bytes(bytes[8..16].try_into().expect("8 bytes")) as usize;
-    let sum = u64::from_le_bytes(bytes[16..24].try_into().expect("8 bytes"));
-    let payload = &bytes[24..];
-    if payload.len() != len {
-        return Err(file_err(path, format!("truncated: {} of {len} payload bytes", payload.len())));
-    }
-    if xxhash_rust::xxh3::xxh3_64(payload) != sum {
-        return Err(file_err(path, "checksum mismatch"));
-    }
-    let (state, used) = bincode::serde::decode_from_slice::<TrainerState, _>(payload, bincode::config::standard()).map_err(|e| file_err(path, e))?;
-    if used != len {
-        return Err(file_err(path, "trailing bytes after the state"));
-    }
-    Ok(state)
+    let payload = state_file::read(path, MAGIC, "an rpf trainer checkpoint")?;
+    Ok(state_file::decode(path, &payload)?)
 }
 
 /// The trainer's state directory: checkpoints, journals, and where resume starts.
