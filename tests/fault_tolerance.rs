@@ -116,7 +116,7 @@ async fn a_killed_reid_continues_on_the_same_target_from_its_snapshot() {
 
     // Frames go on while reid is down; it is restarted at once (what systemd's Restart=always does).
     let restarted = Instant::now();
-    let _reid2 = Guard::spawn(&mut reid(&ep, &robot, &config, &state));
+    let mut reid2 = Guard::spawn(&mut reid(&ep, &robot, &config, &state));
     let mut after = Vec::new();
     let mut seq = 60;
     while after.is_empty() {
@@ -126,7 +126,10 @@ async fn a_killed_reid_continues_on_the_same_target_from_its_snapshot() {
     }
     play(&feed, seq..seq + 25, &targets, &mut after).await;
     let first = &after[0];
-    assert!(first.state.weights_version >= last.weights_version, "the restarted reid answers with the weights it had: v{} → v{}", last.weights_version, first.state.weights_version);
+    // The snapshot's trainer weights (at most one snapshot period older than the
+    // kill), then the trainer's newest as soon as the latched topic answers.
+    assert!(first.state.weights_version > 0, "the restarted reid answers with its snapshot's trainer weights, not the pretrained ones");
+    assert!(after.iter().any(|a| a.state.weights_version >= last.weights_version), "the restarted reid gets the trainer's newest weights again");
     let up = first.at.duration_since(restarted);
     let first_frame = first.state.frame_seq;
     let back = after.iter().find(|a| a.state.state == LifecycleState::Tracking && a.state.target_id == Some(TARGET_ID)).expect("back in tracking on the target");
@@ -144,6 +147,13 @@ async fn a_killed_reid_continues_on_the_same_target_from_its_snapshot() {
     assert!(wrong.is_empty(), "no wrong-target frame after the restart: {wrong:?}");
     let answered: BTreeSet<u64> = after.iter().map(|a| a.state.frame_seq).collect();
     assert_eq!(answered.len() as u64, seq + 25 - first_frame, "every frame from its first answer on is answered");
+    // A clean stop (SIGTERM) writes the snapshot of the last frame answered.
+    nix::sys::signal::kill(nix::unistd::Pid::from_raw(reid2.pid() as i32), nix::sys::signal::Signal::SIGTERM).unwrap();
+    assert!(reid2.wait_timeout(Duration::from_secs(20)).expect("reid stops on SIGTERM").success());
+    let (_, snap) = rpf_reid::snapshot::load(&state).expect("a snapshot after the stop");
+    let last_answer = after.last().unwrap().state.clone();
+    assert_eq!((snap.frame_seq, snap.lifecycle.target, snap.robot.as_str()), (last_answer.frame_seq, last_answer.target_id, robot.as_str()), "the shutdown snapshot is of the last frame");
+    assert!(!snap.memory.is_empty() && snap.weights.is_some(), "it holds the memory and the trainer weights");
     std::fs::remove_dir_all(&tmp).ok();
 }
 
