@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # Idempotent set-up of everything rpf needs on a fresh Debian machine:
-#   - ffmpeg (camera service decodes video and V4L2 through it),
+#   - ffmpeg (camera service decodes video and V4L2 through it) and openssl (TLS certificates),
 #   - a Python venv with the pinned torch and onnxruntime wheels, cached under
 #     ~/.cache/rpf keyed on scripts/requirements.txt and the Python version,
 #   - the .rpf/ links that .cargo/config.toml resolves libtorch and ONNX Runtime through,
@@ -16,13 +16,17 @@ mkdir -p "$cache" "$root/.rpf"
 
 say() { printf '[setup] %s\n' "$*" >&2; }
 
-# --- ffmpeg -------------------------------------------------------------------
-if ! command -v ffmpeg >/dev/null 2>&1 || ! command -v ffprobe >/dev/null 2>&1; then
-    say "installing ffmpeg from Debian"
+# --- ffmpeg, openssl ------------------------------------------------------------
+# ffmpeg: the camera decodes video through it; openssl: deploy/tls/make-certs.sh (and its test).
+missing=""
+{ command -v ffmpeg >/dev/null 2>&1 && command -v ffprobe >/dev/null 2>&1; } || missing="ffmpeg"
+command -v openssl >/dev/null 2>&1 || missing="$missing openssl"
+if [ -n "$missing" ]; then
+    say "installing$missing from Debian"
     sudo=""
     [ "$(id -u)" -eq 0 ] || sudo="sudo"
     $sudo apt-get update -qq
-    DEBIAN_FRONTEND=noninteractive $sudo apt-get install -y -qq --no-install-recommends ffmpeg >/dev/null
+    DEBIAN_FRONTEND=noninteractive $sudo apt-get install -y -qq --no-install-recommends $missing >/dev/null
 fi
 
 # --- Python venv ----------------------------------------------------------------
