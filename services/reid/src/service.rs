@@ -52,10 +52,10 @@ impl ServiceOptions {
     }
 }
 
-/// Applies trainer weights unless they are the version in use already.
+/// Applies trainer weights newer than those in use (or being built).
 fn take_weights(reid: &mut TargetReid, w: &Received<ModelWeights>, weights: &Subscriber<ModelWeights>) {
-    if w.msg.version == reid.weights_version() || Some(w.msg.version) == reid.pending_version() {
-        // The latched topic repeats the newest version to late joiners.
+    if w.msg.version <= reid.weights_version().max(reid.pending_version().unwrap_or(0)) {
+        // The latched topic (and a resync query) repeats versions reid has already.
         return;
     }
     match reid.apply_weights(&w.msg) {
