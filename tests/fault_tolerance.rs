@@ -54,9 +54,14 @@ struct Feed {
 
 impl Feed {
     async fn new(session: &zenoh::Session, keys: &Keys, stats: &StatsRegistry) -> Feed {
+        Self::from(session, session, keys, stats).await
+    }
+
+    /// Frames from `camera`, tracks from `tracker` (two logins where access control applies).
+    async fn from(camera: &zenoh::Session, tracker: &zenoh::Session, keys: &Keys, stats: &StatsRegistry) -> Feed {
         Feed {
-            frames: Publisher::declare_with_qos(session, keys, FRAMES, Qos::Reliable, stats).await.unwrap(),
-            tracks: Publisher::declare_with_qos(session, keys, TRACKS, Qos::Reliable, stats).await.unwrap(),
+            frames: Publisher::declare_with_qos(camera, keys, FRAMES, Qos::Reliable, stats).await.unwrap(),
+            tracks: Publisher::declare_with_qos(tracker, keys, TRACKS, Qos::Reliable, stats).await.unwrap(),
             gt: pets_gt_tracks(),
         }
     }
@@ -205,16 +210,27 @@ async fn a_cut_link_to_the_base_station_loses_no_samples_and_the_weights_converg
     let tmp = temp("link");
     let config = tmp.join("rpf.toml");
     std::fs::write(&config, "[trainer]\npublish_interval_ms = 500\nbatch_size = 32\n[reid]\nsample_buffer = 256\n").unwrap();
-    // The robot's router (reid, the test's camera) and the base station's (the trainer), linked through the relay.
-    let (_robot_router, robot_ep) = router();
-    let link = Link::new(&robot_ep).await;
+    // deploy/'s secured configs: the robot's router (reid, the test's camera and
+    // tracker) and the base station's (the trainer), over mutual TLS through the
+    // relay, every session logged in, access control on.
+    let secrets = Secrets::make("linkcut");
+    let pw = |u: &str| secrets.password(u);
+    let robot_ep = free_endpoint();
+    let tls_port = free_endpoint().rsplit(':').next().unwrap().to_string();
+    let _robot_router = secure_router("robot-router.json5", &[&robot_ep, &format!("tls/localhost:{tls_port}")], &[], &secrets.router_cfg("robot"), None);
+    let link = Link::new(&format!("tcp/127.0.0.1:{tls_port}")).await;
+    let relay_port = link.endpoint.rsplit(':').next().unwrap().to_string();
     let base_ep = free_endpoint();
-    let _base_router = Guard::spawn(Command::new(bin("rpf")).args(["--log", "warn", "router", "--listen", &base_ep, "--connect", &link.endpoint]));
-    wait_for_tcp(&base_ep, Duration::from_secs(10));
+    let _base_router = secure_router("base-station-router.json5", &[&base_ep], &[&format!("tls/localhost:{relay_port}")],
+        &secrets.router_cfg("base-station"), Some(("base-station", &pw("base-station"))));
     let robot = robot("linkcut");
     let keys = Keys::new(&robot).unwrap();
-    let on_robot = client(&robot_ep).await;
-    let on_base = client(&base_ep).await;
+    let as_user = |ep: &str, user: &'static str| {
+        let (ep, password) = (ep.to_string(), pw(user));
+        async move { login(&ep, Some((user, &password))).await.unwrap_or_else(|e| panic!("{user} logs in: {e}")) }
+    };
+    let (camera, tracker) = (as_user(&robot_ep, "camera").await, as_user(&robot_ep, "tracker").await);
+    let (on_robot, on_base) = (as_user(&robot_ep, "monitor").await, as_user(&base_ep, "monitor").await);
     let stats = StatsRegistry::new("test", 5);
     let targets = Subscriber::declare(&on_robot, &keys, TARGET, Delivery::All(2048), &stats).await.unwrap();
     let sent = Subscriber::declare(&on_robot, &keys, SAMPLES, Delivery::All(2048), &stats).await.unwrap();
@@ -230,9 +246,9 @@ async fn a_cut_link_to_the_base_station_loses_no_samples_and_the_weights_converg
         }
     });
     let version_at = |t: Instant| trainer_versions.lock().unwrap().iter().filter(|(at, _)| *at <= t).map(|(_, v)| *v).max().unwrap_or(0);
-    let feed = Feed::new(&on_robot, &keys, &stats).await;
-    let _reid = Guard::spawn(&mut reid(&robot_ep, &robot, &config, &tmp.join("reid-state")));
-    let _trainer = Guard::spawn(&mut trainer(&base_ep, &robot, &config, &tmp.join("trainer-state")));
+    let feed = Feed::from(&camera, &tracker, &keys, &stats).await;
+    let _reid = Guard::spawn(reid(&robot_ep, &robot, &config, &tmp.join("reid-state")).args(["--zenoh-user", "reid"]).env("RPF_ZENOH_PASSWORD", pw("reid")));
+    let _trainer = Guard::spawn(trainer(&base_ep, &robot, &config, &tmp.join("trainer-state")).args(["--zenoh-user", "trainer"]).env("RPF_ZENOH_PASSWORD", pw("trainer")));
     assert!(feed.tracks.wait_for_subscribers(Duration::from_secs(60)).await.unwrap(), "reid never subscribed");
     tokio::time::sleep(Duration::from_millis(2000)).await;
 

@@ -156,3 +156,91 @@ pub fn sigkill(g: &mut Guard) {
     nix::sys::signal::kill(nix::unistd::Pid::from_raw(g.pid() as i32), nix::sys::signal::Signal::SIGKILL).unwrap();
     g.wait_timeout(Duration::from_secs(5)).expect("killed");
 }
+
+// ---- deploy/'s secured configs: certificates, users, routers, logins ----
+
+pub fn repo() -> &'static Path {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+}
+
+pub fn script(name: &str, args: &[&str]) {
+    let out = Command::new("bash").arg(repo().join("deploy").join(name)).args(args).output().unwrap();
+    assert!(out.status.success(), "{name} {args:?}: {}", String::from_utf8_lossy(&out.stderr));
+}
+
+/// Certificates and users in a fresh directory, as deploy/'s scripts make them.
+pub struct Secrets {
+    pub dir: PathBuf,
+}
+
+impl Secrets {
+    pub fn make(tag: &str) -> Secrets {
+        let dir = std::env::temp_dir().join(format!("rpf-security-{tag}-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        script("tls/make-certs.sh", &[dir.join("tls").to_str().unwrap()]);
+        script("make-users.sh", &[dir.to_str().unwrap(), "camera", "perception", "tracker", "reid", "trainer", "follower", "monitor", "base-station"]);
+        Secrets { dir }
+    }
+
+    pub fn tls(&self, file: &str) -> String {
+        self.dir.join("tls").join(file).display().to_string()
+    }
+
+    pub fn password(&self, user: &str) -> String {
+        let env = std::fs::read_to_string(self.dir.join(format!("credentials/{user}.env"))).unwrap();
+        env.lines().find_map(|l| l.strip_prefix("RPF_ZENOH_PASSWORD=")).unwrap().to_string()
+    }
+
+    /// `--zenoh-cfg` arguments pointing a shipped router config at these files.
+    pub fn router_cfg(&self, own: &str) -> Vec<String> {
+        let mut cfg = vec![
+            format!("transport/auth/usrpwd/dictionary_file:{:?}", self.dir.join("zenoh-users.txt").display().to_string()),
+            format!("transport/link/tls/root_ca_certificate:{:?}", self.tls("ca.pem")),
+        ];
+        for side in ["listen", "connect"] {
+            cfg.push(format!("transport/link/tls/{side}_certificate:{:?}", self.tls(&format!("{own}.pem"))));
+            cfg.push(format!("transport/link/tls/{side}_private_key:{:?}", self.tls(&format!("{own}.key"))));
+        }
+        cfg
+    }
+}
+
+impl Drop for Secrets {
+    fn drop(&mut self) {
+        let _ = std::fs::remove_dir_all(&self.dir);
+    }
+}
+
+/// `rpf router` with a shipped config and overrides, logged in as `user` where
+/// it dials another router; waits for its first listen endpoint.
+pub fn secure_router(config: &str, listen: &[&str], connect: &[&str], cfg: &[String], user: Option<(&str, &str)>) -> Guard {
+    let mut c = Command::new(bin("rpf"));
+    c.args(["--log", "warn", "router", "--zenoh-config"]).arg(repo().join("deploy/zenoh").join(config));
+    if let Some((u, p)) = user {
+        c.args(["--zenoh-user", u]).env("RPF_ZENOH_PASSWORD", p);
+    }
+    for l in listen {
+        c.args(["--listen", l]);
+    }
+    for e in connect {
+        c.args(["--connect", e]);
+    }
+    for k in cfg {
+        c.args(["--zenoh-cfg", k]);
+    }
+    let g = Guard::spawn(c.stdout(Stdio::null()));
+    wait_for_tcp(listen[0], Duration::from_secs(10));
+    g
+}
+
+/// A client session of `ep` logged in as `user`; fails (instead of retrying) when it cannot join.
+pub async fn login(ep: &str, user: Option<(&str, &str)>) -> Result<zenoh::Session, String> {
+    let args = rpf_proto::session::ZenohArgs {
+        cfg: vec!["connect/timeout_ms:3000".into(), "connect/exit_on_failure:true".into()],
+        user: user.map(|(u, _)| u.to_string()),
+        password: user.map(|(_, p)| p.to_string()),
+        ..rpf_proto::session::ZenohArgs::client_of(ep)
+    };
+    args.open().await.map_err(|e| e.to_string())
+}
+

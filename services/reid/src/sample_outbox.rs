@@ -28,13 +28,17 @@ pub struct SampleOutbox {
     /// When an acknowledgement last moved forward: while they keep coming
     /// (a trainer working through a backlog) nothing is sent twice.
     progress_at: Option<Instant>,
+    /// How long to wait before the next resend: `resend_after`, doubled after
+    /// every resend without progress (a backlog over a slow link is not sent
+    /// again and again), back to `resend_after` when an acknowledgement moves.
+    wait: Duration,
     dropped: u64,
     resent: u64,
 }
 
 impl SampleOutbox {
     pub fn new(capacity: usize, resend_after: Duration) -> SampleOutbox {
-        SampleOutbox { capacity: capacity.max(1), resend_after, queue: VecDeque::new(), acked: None, progress_at: None, dropped: 0, resent: 0 }
+        SampleOutbox { capacity: capacity.max(1), resend_after, queue: VecDeque::new(), acked: None, progress_at: None, wait: resend_after, dropped: 0, resent: 0 }
     }
 
     /// A learning frame's samples, to be sent.
@@ -50,6 +54,7 @@ impl SampleOutbox {
     pub fn ack(&mut self, frame_seq: u64, now: Instant) {
         if self.acked.is_none_or(|a| frame_seq > a) {
             self.progress_at = Some(now);
+            self.wait = self.resend_after;
         }
         while self.queue.front().is_some_and(|p| p.msg.frame_seq <= frame_seq) {
             self.queue.pop_front();
@@ -59,14 +64,19 @@ impl SampleOutbox {
 
     /// What to publish now, in order, each naming its predecessor. Nothing while
     /// the trainer is unreachable; everything unacknowledged once the oldest has
-    /// waited `resend_after` for its acknowledgement and no acknowledgement has
-    /// moved forward for as long; otherwise what was never sent.
+    /// waited for its acknowledgement and no acknowledgement has moved forward
+    /// for as long (`resend_after`, doubling per fruitless resend); otherwise
+    /// what was never sent.
     pub fn due(&mut self, now: Instant, reachable: bool) -> Vec<TrainingSamples> {
         if !reachable {
             return vec![];
         }
-        let waited = |t: Instant| now.duration_since(t) >= self.resend_after;
+        let wait = self.wait;
+        let waited = |t: Instant| now.duration_since(t) >= wait;
         let stalled = self.queue.front().and_then(|p| p.sent_at).is_some_and(waited) && self.progress_at.is_none_or(waited);
+        if stalled {
+            self.wait = (self.wait * 2).min(self.resend_after * 8);
+        }
         let mut previous = self.acked;
         let mut out = Vec::new();
         for p in self.queue.iter_mut() {
@@ -128,6 +138,14 @@ mod tests {
         // 5 and 8 are never acknowledged: both again, in order, once nothing moved for the resend time.
         assert_eq!(seqs(&o.due(t0 + Duration::from_millis(3600), true)), [(5, Some(3)), (8, Some(5))]);
         assert_eq!(o.resent(), 2);
+        // Still nothing: the next resend waits twice as long (4 s), then 8 s.
+        assert!(o.due(t0 + Duration::from_millis(7000), true).is_empty());
+        assert_eq!(o.due(t0 + Duration::from_millis(7700), true).len(), 2);
+        assert!(o.due(t0 + Duration::from_millis(15000), true).is_empty());
+        assert_eq!(o.due(t0 + Duration::from_millis(15800), true).len(), 2);
+        // Progress resets the wait.
+        o.ack(5, t0 + Duration::from_secs(16));
+        assert_eq!(seqs(&o.due(t0 + Duration::from_secs(18), true)), [(8, Some(5))]);
     }
 
     #[test]
