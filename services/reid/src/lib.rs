@@ -65,7 +65,8 @@ pub struct ReidConfig {
     /// Sample messages kept for the trainer until it acknowledges them (the
     /// bound while it is unreachable; the oldest are dropped, and counted, beyond).
     pub sample_buffer: usize,
-    /// Unacknowledged samples are sent again after this long without an acknowledgement.
+    /// Unacknowledged samples are sent again after this long without an
+    /// acknowledgement (doubling per fruitless resend, up to 8×).
     pub sample_resend_ms: u64,
 }
 
