@@ -27,7 +27,9 @@ pub struct RouterArgs {
 }
 
 pub async fn run(args: RouterArgs) -> anyhow::Result<ExitCode> {
-    let z = rpf_proto::session::ZenohArgs {
+    // The config file (or the built-in router on tcp/127.0.0.1:7447), then the
+    // command line's endpoints, keys and credentials.
+    let config = rpf_proto::session::ZenohArgs {
         config: args.config.clone(),
         mode: Some("router".into()),
         connect: args.connect.clone(),
@@ -35,19 +37,8 @@ pub async fn run(args: RouterArgs) -> anyhow::Result<ExitCode> {
         cfg: args.cfg.clone(),
         user: args.user.clone(),
         password: std::env::var("RPF_ZENOH_PASSWORD").ok(),
-    };
-    let mut config = match &args.config {
-        Some(_) => z.to_config()?,
-        None => {
-            let listen = if args.listen.is_empty() { vec!["tcp/127.0.0.1:7447".to_string()] } else { args.listen.clone() };
-            rpf_proto::session::router_config(&listen, &args.connect)?
-        }
-    };
-    if args.config.is_none() {
-        // The --zenoh-cfg keys and credentials on top of the built-in router config.
-        let extra = rpf_proto::session::ZenohArgs { config: None, mode: None, connect: vec![], listen: vec![], ..z };
-        extra.apply_overrides(&mut config)?;
     }
+    .to_config_over(rpf_proto::session::DEFAULT_ROUTER_CONFIG)?;
     let session = zenoh::open(config)
         .await
         .map_err(|e| anyhow::anyhow!("{e}"))

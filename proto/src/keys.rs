@@ -64,6 +64,11 @@ impl Keys {
         format!("{ROOT}/{}/{ALIVE}/{service}/{instance:016x}", self.robot)
     }
 
+    /// `rpf/<robot>/alive/<service>/*`: every instance of one service.
+    pub fn service_liveliness(&self, service: &str) -> String {
+        format!("{ROOT}/{}/{ALIVE}/{service}/*", self.robot)
+    }
+
     /// `rpf/<robot>/alive/**`.
     pub fn all_liveliness(&self) -> String {
         format!("{ROOT}/{}/{ALIVE}/**", self.robot)
@@ -104,6 +109,7 @@ mod tests {
         assert_eq!(k.topic("camera", "frames"), "rpf/bot-1/camera/frames");
         assert_eq!(k.stats("reid"), "rpf/bot-1/reid/stats");
         assert_eq!(k.liveliness("camera", 0xab), "rpf/bot-1/alive/camera/00000000000000ab");
+        assert_eq!(k.service_liveliness("trainer"), "rpf/bot-1/alive/trainer/*");
         assert_eq!(k.parse_topic("rpf/bot-1/camera/frames"), Some(("camera", "frames")));
         assert_eq!(k.parse_topic("rpf/bot-2/camera/frames"), None);
         assert_eq!(k.parse_topic("rpf/bot-1/alive/camera"), None);

@@ -66,14 +66,19 @@ impl ZenohArgs {
         ZenohArgs { mode: Some("client".into()), connect: vec![endpoint.to_string()], ..Default::default() }
     }
 
-    /// The zenoh config these arguments describe.
+    /// The zenoh config these arguments describe (over the built-in client default).
     pub fn to_config(&self) -> Result<zenoh::Config, SessionError> {
+        self.to_config_over(DEFAULT_CLIENT_CONFIG)
+    }
+
+    /// The config file, or else the JSON5 `default`, with these arguments applied.
+    pub fn to_config_over(&self, default: &str) -> Result<zenoh::Config, SessionError> {
         let mut config = match &self.config {
             Some(path) => zenoh::Config::from_file(path).map_err(|e| SessionError::ConfigFile {
                 path: path.display().to_string(),
                 reason: e.to_string(),
             })?,
-            None => zenoh::Config::from_json5(DEFAULT_CLIENT_CONFIG).expect("built-in config parses"),
+            None => zenoh::Config::from_json5(default).expect("built-in config parses"),
         };
         self.apply_overrides(&mut config)?;
         Ok(config)
@@ -118,17 +123,16 @@ impl ZenohArgs {
     }
 }
 
+/// The built-in router: on loopback's 7447, no multicast.
+pub const DEFAULT_ROUTER_CONFIG: &str = r#"{
+  mode: "router",
+  listen: { endpoints: ["tcp/127.0.0.1:7447"] },
+  scouting: { multicast: { enabled: false }, gossip: { enabled: false } },
+}"#;
+
 /// A router config: listen on `listen`, optionally link to other routers, no multicast.
 pub fn router_config(listen: &[String], connect: &[String]) -> Result<zenoh::Config, SessionError> {
-    let mut config = zenoh::Config::from_json5(
-        r#"{ mode: "router", scouting: { multicast: { enabled: false }, gossip: { enabled: false } } }"#,
-    )
-    .expect("built-in config parses");
-    set(&mut config, "listen/endpoints", json_list(listen))?;
-    if !connect.is_empty() {
-        set(&mut config, "connect/endpoints", json_list(connect))?;
-    }
-    Ok(config)
+    ZenohArgs { listen: listen.to_vec(), connect: connect.to_vec(), ..Default::default() }.to_config_over(DEFAULT_ROUTER_CONFIG)
 }
 
 #[cfg(test)]

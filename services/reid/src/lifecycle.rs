@@ -39,6 +39,12 @@ impl Default for LifecycleParams {
     }
 }
 
+impl From<&crate::ReidConfig> for LifecycleParams {
+    fn from(c: &crate::ReidConfig) -> Self {
+        LifecycleParams { delta_sw: c.delta_sw, delta_reid: c.delta_reid, zeta_reid: c.zeta_reid, initial_training_frames: c.initial_training_frames }
+    }
+}
+
 /// What the lifecycle decided for one frame.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Decision {

@@ -85,13 +85,12 @@ async fn run(args: Args) -> anyhow::Result<()> {
     tracing::info!(backbone = %config.backbone, weights = %config.weights, ?device, "extractor loaded");
     let mut options = rpf_reid::service::ServiceOptions::from_config(&config);
     if let Some(dir) = &args.state_dir {
-        options.snapshot_dir = Some(dir.clone());
+        options.snapshot_dir = dir.clone();
     }
-    let dir = options.snapshot_dir.clone().expect("from the config");
     if args.fresh {
-        snapshot::discard(&dir)?;
+        snapshot::discard(&options.snapshot_dir)?;
     } else {
-        resume(&mut reid, &dir, &args.service.robot, Duration::from_secs(config.snapshot_max_age_s));
+        resume(&mut reid, &options.snapshot_dir, &args.service.robot, Duration::from_secs(config.snapshot_max_age_s));
     }
     let service = Service::start("reid", &args.service).await?;
     let result = rpf_reid::service::run(&service, &mut reid, &options).await;

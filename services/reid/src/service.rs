@@ -34,8 +34,8 @@ pub enum ServiceError {
 /// What the service does besides the frame path.
 #[derive(Debug, Clone)]
 pub struct ServiceOptions {
-    /// Snapshot directory (none: no snapshots).
-    pub snapshot_dir: Option<PathBuf>,
+    /// Snapshot directory.
+    pub snapshot_dir: PathBuf,
     pub snapshot_interval: Duration,
     pub sample_buffer: usize,
     pub sample_resend: Duration,
@@ -44,7 +44,7 @@ pub struct ServiceOptions {
 impl ServiceOptions {
     pub fn from_config(c: &ReidConfig) -> ServiceOptions {
         ServiceOptions {
-            snapshot_dir: Some(PathBuf::from(&c.state_dir)),
+            snapshot_dir: PathBuf::from(&c.state_dir),
             snapshot_interval: Duration::from_millis(c.snapshot_interval_ms),
             sample_buffer: c.sample_buffer,
             sample_resend: Duration::from_millis(c.sample_resend_ms),
@@ -75,7 +75,7 @@ pub async fn run(service: &Service, reid: &mut TargetReid, options: &ServiceOpti
     let acks = Subscriber::declare(s, k, SAMPLES_ACK, Delivery::KeepNewest(16), st).await?;
     let target_pub = Publisher::declare(s, k, TARGET, st).await?;
     let samples_pub = Publisher::declare(s, k, SAMPLES, st).await?;
-    let trainer_alive = k.all_liveliness().replace("/**", "/trainer/*");
+    let trainer_alive = k.service_liveliness("trainer");
     // Live trainers, by liveliness token (history: those alive now count too).
     // Samples go out only while one is reachable; any other subscriber (a
     // monitor) does not make the trainer reachable.
@@ -90,7 +90,7 @@ pub async fn run(service: &Service, reid: &mut TargetReid, options: &ServiceOpti
     let mut outbox = SampleOutbox::new(options.sample_buffer, options.sample_resend);
     let mut live_trainers: std::collections::HashSet<String> = Default::default();
     let mut outbox_dropped = 0;
-    let writer = options.snapshot_dir.clone().map(SnapshotWriter::spawn);
+    let writer = SnapshotWriter::spawn(options.snapshot_dir.clone());
     let mut last_snapshot = Instant::now();
     let mut last_seq = 0;
     let mut tick = tokio::time::interval(Duration::from_millis(500));
@@ -182,20 +182,16 @@ pub async fn run(service: &Service, reid: &mut TargetReid, options: &ServiceOpti
                     tracing::warn!(dropped = outbox.dropped(), bound = options.sample_buffer, "trainer unreachable; oldest samples dropped");
                     outbox_dropped = outbox.dropped();
                 }
-                if let Some(w) = &writer {
-                    if !options.snapshot_interval.is_zero() && last_snapshot.elapsed() >= options.snapshot_interval {
-                        w.offer(reid.snapshot(k.robot(), seq));
-                        last_snapshot = Instant::now();
-                    }
+                if !options.snapshot_interval.is_zero() && last_snapshot.elapsed() >= options.snapshot_interval {
+                    writer.offer(reid.snapshot(k.robot(), seq));
+                    last_snapshot = Instant::now();
                 }
                 service.stats.record_processing(started.elapsed());
             }
         }
     };
-    if let Some(w) = writer {
-        w.finish(reid.snapshot(k.robot(), last_seq));
-        tracing::info!(unacknowledged_samples = outbox.unacknowledged(), "reid state saved");
-    }
+    writer.finish(reid.snapshot(k.robot(), last_seq));
+    tracing::info!(unacknowledged_samples = outbox.unacknowledged(), "reid state saved");
     result
 }
 

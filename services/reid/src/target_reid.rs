@@ -52,10 +52,10 @@ pub struct TargetReid {
     /// The ONNX Runtime frame path, its graph, and a session being built for new weights.
     onnx: Option<OnnxFramePath>,
     onnx_graph: Option<std::sync::Arc<ConvGraph>>,
-    pending: Option<(u64, std::sync::mpsc::Receiver<Result<Rebuilt, FramePathError>>)>,
-    /// The trainer weights in use, and those waiting for their session (kept for the snapshot).
+    /// Weights whose session is being built, with the build's outcome to come.
+    pending: Option<(std::sync::Arc<ModelWeights>, std::sync::mpsc::Receiver<Result<Rebuilt, FramePathError>>)>,
+    /// The trainer weights in use (kept for the snapshot).
     applied: Option<std::sync::Arc<ModelWeights>>,
-    pending_weights: Option<std::sync::Arc<ModelWeights>>,
 }
 
 /// Memory samples re-extracted per batch after a weight update.
@@ -111,16 +111,10 @@ impl TargetReid {
             weights_version: 0,
             memory: ShortTermMemory::new(config.short_term_size),
             classifiers: PartClassifiers::default(),
-            lifecycle: Lifecycle::new(LifecycleParams {
-                delta_sw: config.delta_sw,
-                delta_reid: config.delta_reid,
-                zeta_reid: config.zeta_reid,
-                initial_training_frames: config.initial_training_frames,
-            }),
+            lifecycle: Lifecycle::new(LifecycleParams::from(config)),
             initial,
             next_sample_id: 0,
             applied: None,
-            pending_weights: None,
         })
     }
 
@@ -154,18 +148,9 @@ impl TargetReid {
         }
         // Features from other weights than those now in use are recomputed.
         self.refresh_memory();
-        self.lifecycle = Lifecycle::restore(self.lifecycle_params(), &s.lifecycle);
+        self.lifecycle = Lifecycle::restore(LifecycleParams::from(&self.config), &s.lifecycle);
         self.next_sample_id = s.next_sample_id;
         Ok(())
-    }
-
-    fn lifecycle_params(&self) -> LifecycleParams {
-        LifecycleParams {
-            delta_sw: self.config.delta_sw,
-            delta_reid: self.config.delta_reid,
-            zeta_reid: self.config.zeta_reid,
-            initial_training_frames: self.config.initial_training_frames,
-        }
     }
 
     /// The target's track id, if one is chosen.
@@ -222,13 +207,13 @@ impl TargetReid {
     /// Puts a finished session build in use, with the memory features it computed
     /// (or logs why it failed; the previous one stays). Samples that entered the
     /// memory after the snapshot are re-extracted here; then the classifiers refit.
-    fn install(&mut self, version: u64, built: Result<Rebuilt, FramePathError>) {
-        let weights = self.pending_weights.take();
+    fn install(&mut self, weights: std::sync::Arc<ModelWeights>, built: Result<Rebuilt, FramePathError>) {
+        let version = weights.version;
         match built {
             Ok(Rebuilt { session, features }) => {
                 self.onnx = Some(session);
                 self.weights_version = version;
-                self.applied = weights;
+                self.applied = Some(weights);
                 let by_id: std::collections::HashMap<u64, PartFeatures> = features.into_iter().collect();
                 for s in self.memory.stale_mut(version) {
                     if let Some(f) = by_id.get(&s.id) {
@@ -244,12 +229,11 @@ impl TargetReid {
 
     /// Swaps in an ONNX Runtime session built for newer weights, once it is ready.
     fn take_ready_session(&mut self) {
-        let Some((version, rx)) = &self.pending else { return };
-        let version = *version;
+        let Some((_, rx)) = &self.pending else { return };
         match rx.try_recv() {
             Ok(built) => {
-                self.pending = None;
-                self.install(version, built);
+                let (weights, _) = self.pending.take().expect("checked");
+                self.install(weights, built);
             }
             Err(std::sync::mpsc::TryRecvError::Empty) => {}
             Err(std::sync::mpsc::TryRecvError::Disconnected) => self.pending = None,
@@ -258,14 +242,14 @@ impl TargetReid {
 
     /// The version of weights waiting to take effect (a session being built), if any.
     pub fn pending_version(&self) -> Option<u64> {
-        self.pending.as_ref().map(|(v, _)| *v)
+        self.pending.as_ref().map(|(w, _)| w.version)
     }
 
     /// Waits until weights given to [`TargetReid::apply_weights`] are in use (tests, lock-step evaluation).
     pub fn wait_for_weights(&mut self) {
-        if let Some((version, rx)) = self.pending.take() {
+        if let Some((weights, rx)) = self.pending.take() {
             if let Ok(built) = rx.recv() {
-                self.install(version, built);
+                self.install(weights, built);
             }
         }
     }
@@ -365,8 +349,7 @@ impl TargetReid {
                     let _ = tx.send(built);
                 })
                 .map_err(|e| reject(e.to_string()))?;
-            self.pending = Some((w.version, rx));
-            self.pending_weights = Some(std::sync::Arc::new(w.clone()));
+            self.pending = Some((std::sync::Arc::new(w.clone()), rx));
             return Ok(());
         }
         self.weights_version = w.version;
