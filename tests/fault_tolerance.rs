@@ -91,6 +91,18 @@ async fn play(feed: &Feed, range: std::ops::Range<u64>, targets: &Subscriber<Tar
     }
 }
 
+/// After the last frame: waits (at most 5 s) for the answer to `last`, which a
+/// loaded host may deliver after its frame period.
+async fn await_answer(last: u64, targets: &Subscriber<TargetState>, answers: &mut Vec<Answer>) {
+    let until = Instant::now() + Duration::from_secs(5);
+    while !answers.iter().any(|a| a.state.frame_seq == last) {
+        match targets.recv_timeout(until.saturating_duration_since(Instant::now())).await.unwrap() {
+            Some(r) => answers.push(Answer { state: r.msg, at: Instant::now() }),
+            None => return,
+        }
+    }
+}
+
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn a_killed_reid_continues_on_the_same_target_from_its_snapshot() {
     let _turn = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
@@ -130,6 +142,7 @@ async fn a_killed_reid_continues_on_the_same_target_from_its_snapshot() {
         seq += 1;
     }
     play(&feed, seq..seq + 25, &targets, &mut after).await;
+    await_answer(seq + 24, &targets, &mut after).await;
     let first = &after[0];
     // The snapshot's trainer weights (at most one snapshot period older than the
     // kill), then the trainer's newest as soon as the latched topic answers.
@@ -262,7 +275,9 @@ async fn a_cut_link_to_the_base_station_loses_no_samples_and_the_weights_converg
     println!("link cut for {:.1} s", restored.duration_since(cut_at).as_secs_f64());
     let trainer_version_at_restore = version_at(restored);
     play(&feed, 100..175, &targets, &mut answers).await;
-    // Settle: what is left in the outbox goes out and is acknowledged (resends every 2 s).
+    // Settle: what is left in the outbox goes out and is acknowledged (resends
+    // after 2 s without progress, backing off to 16 s; a trainer still working
+    // through the backlog refuses what its queue cannot take).
     let mut published: BTreeMap<u64, u32> = BTreeMap::new();
     let mut arrived: BTreeSet<u64> = BTreeSet::new();
     let mut last_ack = None;
@@ -277,7 +292,7 @@ async fn a_cut_link_to_the_base_station_loses_no_samples_and_the_weights_converg
         while let Ok(Some(a)) = acks.recv_timeout(Duration::ZERO).await {
             last_ack = Some(a.msg.frame_seq);
         }
-        if last_ack.is_some() && last_ack == published.keys().last().copied() || settle.elapsed() > Duration::from_secs(30) {
+        if last_ack.is_some() && last_ack == published.keys().last().copied() || settle.elapsed() > Duration::from_secs(60) {
             break;
         }
         tokio::time::sleep(Duration::from_millis(200)).await;
@@ -285,6 +300,7 @@ async fn a_cut_link_to_the_base_station_loses_no_samples_and_the_weights_converg
     println!("outbox acknowledged {:.1} s after the last frame", settle.elapsed().as_secs_f64());
     // A few more frames: the weights reid answers with now, against the trainer's a moment ago.
     play(&feed, 175..185, &targets, &mut answers).await;
+    await_answer(184, &targets, &mut answers).await;
     let learning: BTreeSet<u64> = published.keys().copied().collect();
     let lost: Vec<u64> = learning.iter().copied().filter(|s| !arrived.contains(s)).collect();
     let resent = published.values().filter(|n| **n > 1).count();

@@ -14,7 +14,7 @@ use std::time::{Duration, Instant};
 use common::*;
 use rpf_proto::pubsub::{Delivery, Publisher, Subscriber};
 use rpf_proto::stats::StatsRegistry;
-use rpf_proto::topics::{FRAMES, TARGET, TRACKS, TRAINER_STATUS};
+use rpf_proto::topics::{FRAMES, SAMPLES, SAMPLES_ACK, TARGET, TRACKS, TRAINER_STATUS};
 use rpf_proto::{Keys, Qos, TrainerStatus, Tracks};
 
 
@@ -35,6 +35,8 @@ async fn trainer_survives_sigkill_and_resumes_from_its_journal() {
     let stats = StatsRegistry::new("test", 3);
     let targets = Subscriber::declare(&session, &keys, TARGET, Delivery::All(1024), &stats).await.unwrap();
     let status = Subscriber::declare(&session, &keys, TRAINER_STATUS, Delivery::All(64), &stats).await.unwrap();
+    let samples = Subscriber::declare(&session, &keys, SAMPLES, Delivery::All(1024), &stats).await.unwrap();
+    let acks = Subscriber::declare(&session, &keys, SAMPLES_ACK, Delivery::All(1024), &stats).await.unwrap();
     let target_id = gt[&0][0].id.to_string();
     let _reid = Guard::spawn(
         Command::new(bin("rpf-reid"))
@@ -72,10 +74,31 @@ async fn trainer_survives_sigkill_and_resumes_from_its_journal() {
     }
     // Phase 1: learning with the trainer up.
     run_frames!(0..60u64);
-    // No samples for 1.5 s: the journal is flushed (every 200 ms) and L is still.
-    let quiet_until = Instant::now() + Duration::from_millis(1500);
-    while let Some(s) = status.recv_timeout(quiet_until.saturating_duration_since(Instant::now())).await.unwrap() {
-        last_status = Some(s.msg);
+    // Quiet: every samples message reid sent is acknowledged (a trainer with
+    // a full queue refuses some, and reid sends them again later), and then L
+    // stays still for 2 s (the worker takes what it was handed before its next
+    // step; the journal is flushed every 200 ms).
+    let (mut last_sent, mut last_acked) = (None, None);
+    let mut still_since = (None, Instant::now());
+    let quiet_deadline = Instant::now() + Duration::from_secs(60);
+    loop {
+        while let Ok(Some(m)) = samples.recv_timeout(Duration::ZERO).await {
+            last_sent = last_sent.max(Some(m.msg.frame_seq));
+        }
+        while let Ok(Some(a)) = acks.recv_timeout(Duration::ZERO).await {
+            last_acked = Some(a.msg.frame_seq);
+        }
+        while let Ok(Some(s)) = status.recv_timeout(Duration::ZERO).await {
+            if still_since.0 != Some(s.msg.long_term_digest) || last_acked != last_sent {
+                still_since = (Some(s.msg.long_term_digest), Instant::now());
+            }
+            last_status = Some(s.msg);
+        }
+        if last_sent.is_some() && last_acked == last_sent && still_since.1.elapsed() >= Duration::from_secs(2) {
+            break;
+        }
+        assert!(Instant::now() < quiet_deadline, "reid's samples never all acknowledged (sent up to {last_sent:?}, acknowledged {last_acked:?})");
+        tokio::time::sleep(Duration::from_millis(100)).await;
     }
     let before = last_status.clone().expect("the trainer publishes its status");
     println!("before the kill: version {}, {} steps, {:.2} steps/s, keyframe acceptance {:.2}, memory {:?}",

@@ -8,6 +8,7 @@
 //! - [`target_reid`]: one frame, all of the above; [`patch`]: person patches;
 //! - [`snapshot`]: the state a restarted reid continues from;
 //! - [`sample_outbox`]: samples kept until the trainer acknowledges them;
+//! - [`trainer_presence`]: whether a trainer is reachable, from liveliness tokens;
 //! - [`service`]: frames and tracks in, `TargetState` and samples out, weights applied.
 
 pub mod classifier;
@@ -22,6 +23,7 @@ pub mod short_term_memory;
 pub mod snapshot;
 pub mod target_reid;
 pub mod target_selection;
+pub mod trainer_presence;
 
 use serde::{Deserialize, Serialize};
 

@@ -5,7 +5,8 @@
 //! Every samples message names the one sent before it (`previous_frame_seq`);
 //! the trainer takes a message only if it has that one and acknowledges
 //! cumulatively (`SamplesAck`). What is not acknowledged `resend_after` after
-//! it was sent is sent again, in order, once the trainer is reachable. Beyond
+//! it was sent is sent again, in order, once the trainer is reachable, and all
+//! of it at once when a trainer (re)appears (`rewind`). Beyond
 //! `capacity` unacknowledged messages the oldest are dropped and counted; the
 //! chain then restarts from the last acknowledged message, so the trainer
 //! takes what follows instead of waiting for what is gone.
@@ -18,6 +19,7 @@ use rpf_proto::TrainingSamples;
 struct Pending {
     msg: TrainingSamples,
     sent_at: Option<Instant>,
+    sent_before: bool,
 }
 
 pub struct SampleOutbox {
@@ -43,7 +45,7 @@ impl SampleOutbox {
 
     /// A learning frame's samples, to be sent.
     pub fn push(&mut self, msg: TrainingSamples) {
-        self.queue.push_back(Pending { msg, sent_at: None });
+        self.queue.push_back(Pending { msg, sent_at: None, sent_before: false });
         while self.queue.len() > self.capacity {
             self.queue.pop_front();
             self.dropped += 1;
@@ -81,10 +83,11 @@ impl SampleOutbox {
         let mut out = Vec::new();
         for p in self.queue.iter_mut() {
             if stalled || p.sent_at.is_none() {
-                if p.sent_at.is_some() {
+                if p.sent_before {
                     self.resent += 1;
                 }
                 p.sent_at = Some(now);
+                p.sent_before = true;
                 let mut msg = p.msg.clone();
                 msg.previous_frame_seq = previous;
                 out.push(msg);
@@ -92,6 +95,16 @@ impl SampleOutbox {
             previous = Some(p.msg.frame_seq);
         }
         out
+    }
+
+    /// A trainer (re)appeared: what it has not acknowledged may never have
+    /// reached it (sent over a link that was dropping), so all of it goes
+    /// again at the next `due`, and the resend wait starts over.
+    pub fn rewind(&mut self) {
+        for p in self.queue.iter_mut() {
+            p.sent_at = None;
+        }
+        self.wait = self.resend_after;
     }
 
     /// Messages not acknowledged yet.
@@ -164,5 +177,20 @@ mod tests {
         assert_eq!(seqs(&o.due(t0, true)), [(4, Some(1)), (5, Some(4)), (6, Some(5))]);
         o.ack(6, t0);
         assert_eq!(o.unacknowledged(), 0);
+    }
+
+    #[test]
+    fn a_trainer_that_reappears_gets_everything_unacknowledged_at_once() {
+        let t0 = Instant::now();
+        let mut o = SampleOutbox::new(8, Duration::from_secs(2));
+        o.push(msg(1));
+        o.push(msg(2));
+        o.due(t0, true);
+        o.ack(1, t0);
+        o.push(msg(3));
+        assert_eq!(seqs(&o.due(t0, true)), [(3, Some(2))]);
+        o.rewind();
+        assert_eq!(seqs(&o.due(t0 + Duration::from_millis(100), true)), [(2, Some(1)), (3, Some(2))], "no resend wait after a rewind");
+        assert_eq!(o.resent(), 2);
     }
 }

@@ -4,10 +4,10 @@
 //! trainer on learning frames through the [`SampleOutbox`] (kept until
 //! acknowledged); trainer weights are taken between frames and never hold a
 //! frame up (a bad update is logged and the old weights stay). When a trainer
-//! appears (started, restarted, or its link came back) its latest weights are
-//! asked for. The state is snapshot periodically and on shutdown.
+//! appears (started, restarted, or its link came back; see [`TrainerPresence`])
+//! its latest weights are asked for and the unacknowledged samples go again. The state is snapshot periodically and on shutdown.
 
-use std::collections::BTreeMap;
+use std::collections::{BTreeMap, BTreeSet};
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
 
@@ -20,10 +20,15 @@ use crate::patch::RgbView;
 use crate::sample_outbox::SampleOutbox;
 use crate::snapshot::SnapshotWriter;
 use crate::target_reid::TargetReid;
+use crate::trainer_presence::TrainerPresence;
 use crate::ReidConfig;
 
 /// Frames kept waiting for their tracks.
 const FRAME_BUFFER: usize = 32;
+/// How long tracks wait for their frame when it is not here yet: the frame
+/// took another path (the camera's session, not the tracker's) and a loaded
+/// host delays it; the tracks were made from it, so it is on its way.
+const FRAME_WAIT: Duration = Duration::from_millis(250);
 
 #[derive(Debug, thiserror::Error)]
 pub enum ServiceError {
@@ -76,19 +81,20 @@ pub async fn run(service: &Service, reid: &mut TargetReid, options: &ServiceOpti
     let target_pub = Publisher::declare(s, k, TARGET, st).await?;
     let samples_pub = Publisher::declare(s, k, SAMPLES, st).await?;
     let trainer_alive = k.service_liveliness("trainer");
-    // Live trainers, by liveliness token (history: those alive now count too).
-    // Samples go out only while one is reachable; any other subscriber (a
-    // monitor) does not make the trainer reachable.
+    // Live trainers, by liveliness token (history: those alive now count too),
+    // checked by a census after every delete (see `trainer_presence`). Samples
+    // go out only while one is reachable; any other subscriber (a monitor)
+    // does not make the trainer reachable.
     let trainers = s
         .liveliness()
         .declare_subscriber(trainer_alive.clone())
         .history(true)
         .await
         .map_err(|e| PubSubError::Zenoh { key: trainer_alive.clone(), reason: e.to_string() })?;
+    let mut presence = TrainerPresence::new(TRAINER_CENSUS_PERIOD);
+    let (census_tx, mut census) = tokio::sync::mpsc::channel::<Option<BTreeSet<String>>>(2);
     let (resync_tx, mut resync) = tokio::sync::mpsc::channel::<Received<ModelWeights>>(2);
-    let weights_key = WEIGHTS.key(k);
     let mut outbox = SampleOutbox::new(options.sample_buffer, options.sample_resend);
-    let mut live_trainers: std::collections::HashSet<String> = Default::default();
     let mut outbox_dropped = 0;
     let writer = SnapshotWriter::spawn(options.snapshot_dir.clone());
     let mut last_snapshot = Instant::now();
@@ -107,19 +113,24 @@ pub async fn run(service: &Service, reid: &mut TargetReid, options: &ServiceOpti
                 }
             }
             t = trainers.recv_async() => {
-                // A trainer appeared (started, restarted, or its link is back): ask for its latest weights.
                 let Ok(t) = t else { continue };
-                if t.kind() != zenoh::sample::SampleKind::Put {
-                    live_trainers.remove(t.key_expr().as_str());
-                    tracing::info!(trainer = %t.key_expr(), "trainer gone; samples wait in the outbox");
-                } else if live_trainers.insert(t.key_expr().to_string()) {
-                    tracing::info!(trainer = %t.key_expr(), "trainer reachable; asking for its latest weights");
-                    let (session, key, tx, counters) = (s.clone(), weights_key.clone(), resync_tx.clone(), weights.counters_arc());
-                    tokio::spawn(async move {
-                        if let Ok(Some(w)) = query_latest::<ModelWeights>(&session, &key, Duration::from_secs(3), &counters).await {
-                            let _ = tx.send(w).await;
-                        }
-                    });
+                let token = t.key_expr().as_str();
+                if t.kind() == zenoh::sample::SampleKind::Put {
+                    if presence.on_event(token, true) {
+                        trainer_appeared(token, &mut outbox, service, &weights, &resync_tx);
+                    }
+                } else {
+                    presence.on_event(token, false);
+                    tracing::info!(trainer = %token, "trainer token gone; checking which trainers are alive");
+                }
+            }
+            c = census.recv() => {
+                let Some(c) = c else { continue };
+                for token in presence.on_census(c) {
+                    trainer_appeared(&token, &mut outbox, service, &weights, &resync_tx);
+                }
+                if !presence.reachable() {
+                    tracing::debug!(unacknowledged_samples = outbox.unacknowledged(), "no trainer reachable; samples wait in the outbox");
                 }
             }
             w = resync.recv() => {
@@ -128,7 +139,11 @@ pub async fn run(service: &Service, reid: &mut TargetReid, options: &ServiceOpti
                 }
             }
             _ = tick.tick() => {
-                flush_samples(&mut outbox, &samples_pub, !live_trainers.is_empty()).await?;
+                if presence.census_due(Instant::now()) {
+                    let (session, key, tx) = (s.clone(), trainer_alive.clone(), census_tx.clone());
+                    tokio::spawn(async move { let _ = tx.send(trainer_census(&session, &key).await).await; });
+                }
+                flush_samples(&mut outbox, &samples_pub, presence.reachable()).await?;
             }
             f = frames.recv() => {
                 let f = f?;
@@ -148,7 +163,7 @@ pub async fn run(service: &Service, reid: &mut TargetReid, options: &ServiceOpti
                 // Frames published before the tracks may still be in flight.
                 let mut frame = buffer.remove(&seq);
                 if frame.is_none() {
-                    while let Ok(Some(f)) = frames.recv_timeout(std::time::Duration::from_millis(50)).await {
+                    while let Ok(Some(f)) = frames.recv_timeout(FRAME_WAIT).await {
                         let fseq = f.msg.seq;
                         if fseq == seq { frame = Some(f.msg); break; }
                         buffer.insert(fseq, f.msg);
@@ -175,7 +190,7 @@ pub async fn run(service: &Service, reid: &mut TargetReid, options: &ServiceOpti
                 last_seq = seq;
                 if let Some(samples) = result.samples {
                     outbox.push(samples);
-                    flush_samples(&mut outbox, &samples_pub, !live_trainers.is_empty()).await?;
+                    flush_samples(&mut outbox, &samples_pub, presence.reachable()).await?;
                 }
                 if outbox.dropped() > outbox_dropped {
                     samples_pub.counters().count_dropped(outbox.dropped() - outbox_dropped);
@@ -193,6 +208,40 @@ pub async fn run(service: &Service, reid: &mut TargetReid, options: &ServiceOpti
     writer.finish(reid.snapshot(k.robot(), last_seq));
     tracing::info!(unacknowledged_samples = outbox.unacknowledged(), "reid state saved");
     result
+}
+
+/// How often to look for a trainer while none is seen.
+const TRAINER_CENSUS_PERIOD: Duration = Duration::from_secs(2);
+
+/// A trainer appeared (started, restarted, or its link is back): ask for its
+/// latest weights, and send it everything it has not acknowledged.
+fn trainer_appeared(
+    token: &str,
+    outbox: &mut SampleOutbox,
+    service: &Service,
+    weights: &Subscriber<ModelWeights>,
+    resync_tx: &tokio::sync::mpsc::Sender<Received<ModelWeights>>,
+) {
+    tracing::info!(trainer = %token, unacknowledged_samples = outbox.unacknowledged(), "trainer reachable; asking for its latest weights");
+    outbox.rewind();
+    let (session, key, tx, counters) = (service.session.clone(), WEIGHTS.key(&service.keys), resync_tx.clone(), weights.counters_arc());
+    tokio::spawn(async move {
+        if let Ok(Some(w)) = query_latest::<ModelWeights>(&session, &key, Duration::from_secs(3), &counters).await {
+            let _ = tx.send(w).await;
+        }
+    });
+}
+
+/// The trainers' liveliness tokens alive now (`None` if the query failed).
+async fn trainer_census(session: &zenoh::Session, key: &str) -> Option<BTreeSet<String>> {
+    let replies = session.liveliness().get(key).timeout(Duration::from_secs(2)).await.ok()?;
+    let mut alive = BTreeSet::new();
+    while let Ok(reply) = replies.recv_async().await {
+        if let Ok(sample) = reply.result() {
+            alive.insert(sample.key_expr().to_string());
+        }
+    }
+    Some(alive)
 }
 
 /// Publishes what the outbox has due, if a trainer is reachable (its
