@@ -19,6 +19,9 @@
 //!   camera about half the time, never the reverse (measured on the labelled
 //!   PETS09 crops), so a "front" reading must also show a face: skin-coloured
 //!   pixels on at least `min_face_skin` of the head region the landmarks locate.
+//!   Known limits (the labelled crops' misses): the RGB skin rule misses a
+//!   dark-skinned face in this footage's light, and fair or brown hair and a
+//!   neck pass as skin from behind.
 //! - BlazePose also fits a whole body into a box cut off by the image's bottom
 //!   edge (compressing the legs into it), so such a box is checked against the
 //!   shape of a standing person: its visible share of the body is about

@@ -160,9 +160,12 @@ fn parts_and_orientation_agree_with_hand_labels() {
     }
     let (o_acc, v_acc) = (o_ok as f64 / o_n as f64, v_ok as f64 / v_n as f64);
     println!("orientation accuracy {o_acc:.3} on {o_n} front/back crops ({confusion:?}), {h_ok}/{h_n} on the held-out set; part visibility agreement {v_acc:.3} over {v_n}");
-    // Issue #3 asks for 0.90; this rule measures 0.891 (57/64), so the floor guards
-    // against regressions while the gap stays open (see the issue note).
-    assert!(o_acc >= 0.88, "orientation accuracy {o_acc:.3}");
+    // Issue #3's target. Measured 0.903 (56/62) on the twice-labelled set; of the
+    // six misses, two are a dark-skinned person facing the camera whose face the
+    // skin-colour check does not see (parts.rs), four are persons seen from
+    // behind that BlazePose reads as facing the camera and whose head region
+    // holds skin-coloured pixels (fair or brown hair, the neck).
+    assert!(o_acc >= 0.90, "orientation accuracy {o_acc:.3}");
     assert!(v_acc >= 0.9, "part visibility agreement {v_acc:.3}");
 }
 
