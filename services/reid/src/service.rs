@@ -5,7 +5,8 @@
 //! acknowledged); trainer weights are taken between frames and never hold a
 //! frame up (a bad update is logged and the old weights stay). When a trainer
 //! appears (started, restarted, or its link came back; see [`TrainerPresence`])
-//! its latest weights are asked for and the unacknowledged samples go again. The state is snapshot periodically and on shutdown.
+//! its latest weights are asked for and the unacknowledged samples go again.
+//! The state is snapshot periodically and on shutdown.
 
 use std::collections::{BTreeMap, BTreeSet};
 use std::path::PathBuf;
