@@ -9,7 +9,9 @@ use common::*;
 
 #[test]
 fn bench_pipeline_reports_every_stage_with_ocl_running() {
-    let printed = rpf(&["bench", "pipeline", "--frames", "300", "--json"]);
+    // The bench's default 450 frames per source: with fewer, a loaded host's
+    // trainer (nice 10) may not step twice within a run, and steps/s reads 0.
+    let printed = rpf(&["bench", "pipeline", "--json"]);
     println!("{printed}");
     let v: serde_json::Value = serde_json::from_str(printed.lines().last().unwrap()).unwrap();
     for k in ["main_hz", "ocl_steps_per_s", "perception_ms", "tracking_ms", "reid_ms", "ocl_step_ms"] {
