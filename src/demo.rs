@@ -44,7 +44,14 @@ pub struct DemoArgs {
     /// Skip the annotated video.
     #[arg(long)]
     pub no_video: bool,
+    /// The target's labels (OCLReID labels.txt): the run is scored like `rpf eval follow`.
+    /// Default: the demo video's labels in tests/data when the video is the default one.
+    #[arg(long)]
+    pub labels: Option<PathBuf>,
 }
+
+/// The demo video's hand-made labels (see tests/data/demo_zed_following_labels.md).
+pub const DEMO_LABELS: &str = "tests/data/demo_zed_following_labels.txt";
 
 pub async fn run(args: DemoArgs, log: &str) -> anyhow::Result<ExitCode> {
     if !args.video.is_file() {
@@ -94,19 +101,45 @@ pub async fn run(args: DemoArgs, log: &str) -> anyhow::Result<ExitCode> {
 
     std::fs::create_dir_all(&args.out).with_context(|| format!("creating {}", args.out.display()))?;
     // One line per camera frame; a frame reid never answered (dropped under load) says so.
+    let labels_path = args.labels.clone().or_else(|| {
+        (args.video == std::path::Path::new("../shared/data/demo/zed_following.mp4") && std::path::Path::new(DEMO_LABELS).is_file()).then(|| DEMO_LABELS.into())
+    });
+    let labels = labels_path.as_ref().map(|p| rpf_evaluation::target_labels::load(p, None)).transpose()?;
+    let gt = |f: u64| labels.as_ref().and_then(|l| l.get(f as usize));
+    let detected = |f: u64| gt(f).and_then(|g| record.detections.get(&f).map(|d| d.iter().any(|b| b.iou(&g) >= 0.5)));
     let lines: Vec<FrameRecord> = (0..frames)
         .map(|f| match record.targets.get(&f) {
-            Some(t) => FrameRecord { frame: f, gt: None, output: t.bbox, output_track: t.target_id, state: state_name(t.state), confidence: t.confidence, target_detected: None },
-            None => FrameRecord { frame: f, gt: None, output: None, output_track: None, state: "no-output".into(), confidence: 0.0, target_detected: None },
+            Some(t) => FrameRecord {
+                frame: f,
+                gt: gt(f),
+                output: t.bbox,
+                output_track: t.target_id,
+                state: state_name(t.state),
+                confidence: t.confidence,
+                target_detected: detected(f),
+                decision: None,
+            },
+            None => FrameRecord { frame: f, gt: gt(f), output: None, output_track: None, state: "no-output".into(), confidence: 0.0, target_detected: detected(f), decision: None },
         })
         .collect();
+    if let (Some(p), true) = (&labels_path, frames > 0) {
+        let m = rpf_evaluation::following_metrics::score(&lines);
+        let f = &m.failures;
+        println!(
+            "demo: against {}: success {:.3}, wrong target {:.3} ({} target frames of {}); failed frames: id switch {}, wrong re-identification {}, not detected {}, not re-identified {}, output while absent {}",
+            p.display(), m.success_rate, m.wrong_target_rate, m.target_frames, m.frames, f.id_switch, f.wrong_reidentification, f.not_detected, f.not_reidentified, f.output_while_absent
+        );
+        std::fs::create_dir_all(&args.out)?;
+        std::fs::write(args.out.join("summary.json"), serde_json::to_string_pretty(&serde_json::json!({"labels": p, "metrics": m}))? + "\n")?;
+    }
     let mut out = std::io::BufWriter::new(std::fs::File::create(args.out.join("frames.jsonl"))?);
     for (r, f) in lines.iter().zip(0u64..) {
         let t = record.targets.get(&f);
         let line = serde_json::json!({
-            "frame": f, "state": r.state, "target_track": r.output_track, "bbox": r.output, "confidence": r.confidence,
+            "frame": f, "gt": r.gt, "state": r.state, "target_track": r.output_track, "bbox": r.output, "confidence": r.confidence,
             "weights_version": t.map_or(0, |t| t.weights_version), "tracks": record.tracks.get(&f).map_or(0, |t| t.len()),
             "cmd_vel": record.commands.get(&f),
+            "decision": t.map(|t| rpf_evaluation::following_metrics::FrameDecision::from_state(t, record.tracks.get(&f).map_or(&[][..], |v| v.as_slice()))),
         });
         writeln!(out, "{line}")?;
     }
@@ -115,7 +148,15 @@ pub async fn run(args: DemoArgs, log: &str) -> anyhow::Result<ExitCode> {
     rpf_evaluation::plots::confidence_timeline(&lines, &[reid.delta_sw, reid.delta_reid], &args.out.join("confidence.png"))?;
     if !args.no_video && frames > 0 {
         let view = |f: u64| match record.targets.get(&f) {
-            Some(t) => FrameView { target_track: t.target_id, target_box: t.bbox, state: state_name(t.state), confidence: t.confidence, weights_version: t.weights_version, ground_truth: None },
+            Some(t) => FrameView {
+                target_track: t.target_id,
+                target_box: t.bbox,
+                state: state_name(t.state),
+                confidence: t.confidence,
+                weights_version: t.weights_version,
+                ground_truth: gt(f),
+                scores: t.scores.iter().map(|s| (s.track_id, s.score)).collect(),
+            },
             None => FrameView { state: "no-output".into(), ..Default::default() },
         };
         let path = realtime::render_video(&video, &args.out.join("annotated.mp4"), frames, &record.tracks, view)?;
@@ -124,7 +165,12 @@ pub async fn run(args: DemoArgs, log: &str) -> anyhow::Result<ExitCode> {
             still(&path, f, &args.out.join("frame.png"))?;
         }
     }
-    println!("demo: outputs in {} (frames.jsonl, confidence.png{})", args.out.display(), if args.no_video { "" } else { ", annotated.mp4, frame.png" });
+    println!(
+        "demo: outputs in {} (frames.jsonl, confidence.png{}{})",
+        args.out.display(),
+        if labels_path.is_some() { ", summary.json" } else { "" },
+        if args.no_video { "" } else { ", annotated.mp4, frame.png" }
+    );
     Ok(ExitCode::SUCCESS)
 }
 

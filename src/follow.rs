@@ -8,7 +8,7 @@ use std::process::ExitCode;
 
 use anyhow::Context;
 use rpf_camera::source::{open_source, Pixels, SourceSpec};
-use rpf_evaluation::following_metrics::{score, FollowMetrics, FrameRecord};
+use rpf_evaluation::following_metrics::{score, FollowMetrics, FrameDecision, FrameRecord};
 use rpf_evaluation::lockstep::{FollowSetup, LockstepFollower, ReidMode, StageTimes};
 use rpf_evaluation::plots;
 use rpf_evaluation::target_labels::{self, TargetLabels};
@@ -48,6 +48,16 @@ pub struct MethodArgs {
     pub init: String,
     #[arg(long, default_value = "configs/rpf.toml")]
     pub config: PathBuf,
+    /// Re-identification rule: `paper` (Algorithm 1 as published) or `rpf` (default: the config's `[reid] rule`).
+    #[arg(long, value_parser = ["paper", "rpf"])]
+    pub rule: Option<String>,
+    /// Cache of perception, tracks and pretrained features per sequence (default
+    /// `$RPF_EVAL_CACHE`, else `~/.cache/rpf/eval`); keyed on every input, so a change rebuilds it.
+    #[arg(long)]
+    pub cache_dir: Option<PathBuf>,
+    /// Run perception and the extractor on every frame instead of reading the cache.
+    #[arg(long)]
+    pub no_cache: bool,
 }
 
 #[derive(Debug, Clone, clap::Args)]
@@ -112,23 +122,30 @@ fn setup(mode: ReidMode, m: &MethodArgs) -> anyhow::Result<FollowSetup> {
     if let Some(mem) = &m.memory {
         trainer.memory = mem.clone();
     }
+    let mut reid: rpf_reid::ReidConfig = rpf_runtime::load_section(cfg, "reid")?;
+    if let Some(r) = &m.rule {
+        reid.rule = rpf_reid::lifecycle::Rule::parse(r).map_err(anyhow::Error::msg)?;
+    }
+    let cache_dir = (!m.no_cache).then(|| m.cache_dir.clone().unwrap_or_else(rpf_evaluation::sequence_cache::default_dir));
     Ok(FollowSetup {
         mode,
         tracker,
         perception: rpf_runtime::load_section(cfg, "perception")?,
-        reid: rpf_runtime::load_section(cfg, "reid")?,
+        reid,
         trainer,
         steps_per_frame: m.steps_per_frame,
         publish_every: m.publish_every,
+        cache_dir,
     })
 }
 
 fn method_name(mode: ReidMode, s: &FollowSetup, m: &MethodArgs) -> String {
     let det = if m.detections.is_some() { "file detections" } else { "rpf detector" };
+    let rule = s.reid.rule.name();
     match mode {
         ReidMode::None => format!("{} ({}) without ReID, {det}", s.tracker.algorithm, s.tracker.preset),
-        ReidMode::Fixed => format!("{} + RPF-ReID (fixed extractor), {det}", s.tracker.algorithm),
-        ReidMode::Ocl => format!("{} + RPF-ReID + OCL ({}, {} steps/frame), {det}", s.tracker.algorithm, s.trainer.memory, m.steps_per_frame),
+        ReidMode::Fixed => format!("{} + RPF-ReID (fixed extractor, {rule} rule), {det}", s.tracker.algorithm),
+        ReidMode::Ocl => format!("{} + RPF-ReID + OCL ({}, {} steps/frame, {rule} rule), {det}", s.tracker.algorithm, s.trainer.memory, m.steps_per_frame),
     }
 }
 
@@ -177,11 +194,16 @@ pub fn follow_once(source: &str, labels: &TargetLabels, mode: ReidMode, m: &Meth
         Some(p) => Some(DetectionFile::load(p).with_context(|| format!("--detections {}", p.display()))?),
         None => None,
     };
-    let mut follower = LockstepFollower::new(&setup, dets.is_none())?;
+    let spec = SourceSpec::parse(source)?;
+    let info = open_source(&spec, &Default::default()).with_context(|| format!("opening {source}"))?.info().clone();
+    let last_det = dets.as_ref().and_then(|d| d.last_frame()).unwrap_or(0);
+    let total = info.frames.unwrap_or((labels.frames.len() as u64).max(last_det + 1));
+    let total = m.max_frames.map_or(total, |n| total.min(n));
+    let key = sequence_key(source, &setup, m.detections.as_deref(), info.frames.unwrap_or(total))?;
+    let mut follower = LockstepFollower::new(&setup, dets.is_none(), Some((key, total as usize)))?;
     let init_at: BTreeMap<u64, rpf_proto::BBox> = init_boxes(&m.init, labels)?.into_iter().collect();
     let first = *init_at.keys().next().expect("init_boxes is never empty");
     let mut src = if follower.needs_images() || video_out.is_some() {
-        let spec = SourceSpec::parse(source)?;
         Some(open_source(&spec, &Default::default()).with_context(|| format!("opening {source}"))?)
     } else {
         None
@@ -190,12 +212,6 @@ pub fn follow_once(source: &str, labels: &TargetLabels, mode: ReidMode, m: &Meth
         (Some(p), Some(s)) => Some(VideoWriter::create(p, s.info().width, s.info().height, s.info().fps)?),
         _ => None,
     };
-    let last_det = dets.as_ref().and_then(|d| d.last_frame()).unwrap_or(0);
-    let total = match &src {
-        Some(s) => s.info().frames.unwrap_or(labels.frames.len() as u64),
-        None => (labels.frames.len() as u64).max(last_det + 1),
-    };
-    let total = m.max_frames.map_or(total, |n| total.min(n));
     let mut records = Vec::new();
     let mut locked = false;
     for frame in 0..total {
@@ -211,6 +227,7 @@ pub fn follow_once(source: &str, labels: &TargetLabels, mode: ReidMode, m: &Meth
         let out = follower.process(frame, image.as_ref(), boxes, init)?;
         if let (Some(v), Some(img)) = (video.as_mut(), image.as_ref()) {
             let mut data = img.data.clone();
+            let scores: Vec<(u64, f32)> = out.decision.iter().flat_map(|d| d.tracks.iter().map(|t| (t.id, t.confidence))).collect();
             let a = Annotation {
                 frame,
                 tracks: &out.tracks,
@@ -220,6 +237,7 @@ pub fn follow_once(source: &str, labels: &TargetLabels, mode: ReidMode, m: &Meth
                 confidence: out.confidence,
                 weights_version: out.weights_version,
                 ground_truth: labels.get(frame as usize),
+                scores: &scores,
             };
             annotate(&mut data, img.width, img.height, &a);
             v.write(&data)?;
@@ -235,6 +253,7 @@ pub fn follow_once(source: &str, labels: &TargetLabels, mode: ReidMode, m: &Meth
                 state: out.state,
                 confidence: out.confidence,
                 target_detected: gt.map(|g| detected(&out.detections, &g)),
+                decision: out.decision,
             });
         }
         if frame % 25 == 0 || frame + 1 == total {
@@ -245,7 +264,25 @@ pub fn follow_once(source: &str, labels: &TargetLabels, mode: ReidMode, m: &Meth
     if let Some(v) = video {
         eprintln!("annotated video: {}", v.finish()?.display());
     }
+    // Only a run over the whole source leaves a cache other runs can use.
+    if info.frames.is_none_or(|n| n == total) {
+        if let Some(p) = follower.save_cache(total as usize)? {
+            tracing::info!(path = %p.display(), "wrote the sequence cache");
+        }
+    }
     Ok((records, follower.times.clone(), name))
+}
+
+/// The sequence cache's key: everything perception, the tracker and the pretrained features depend on.
+fn sequence_key(source: &str, s: &FollowSetup, detections: Option<&Path>, frames: u64) -> anyhow::Result<u64> {
+    let det = match detections {
+        Some(p) => format!("{:016x}", xxhash_rust::xxh3::xxh3_64(&std::fs::read(p).with_context(|| format!("--detections {}", p.display()))?)),
+        None => "detector".into(),
+    };
+    let src = std::fs::canonicalize(source).map_or(source.to_string(), |p| p.display().to_string());
+    let r = &s.reid;
+    let reid = format!("{} {} {} {} {}x{}", r.backbone, r.weights, r.engine, r.onnx_featuremap, r.patch_width, r.patch_height);
+    Ok(rpf_evaluation::sequence_cache::cache_key(&[&src, &det, &format!("{:?}", s.perception), &format!("{:?}", s.tracker), &reid, &frames.to_string()]))
 }
 
 /// The services over zenoh at the source's frame rate, the trainer asynchronous as deployed.
@@ -329,12 +366,22 @@ pub fn follow_realtime(source: &str, labels: &TargetLabels, mode: ReidMode, m: &
                 state: if locked.is_some() { "locked" } else { "initial" }.into(),
                 confidence: t.map_or(0.0, |_| 1.0),
                 target_detected: None,
+                decision: None,
             }
         } else {
             match record.targets.get(&frame) {
-                Some(s) => FrameRecord { frame, gt, output: s.bbox, output_track: s.target_id, state: state_name(s.state), confidence: s.confidence, target_detected: None },
+                Some(s) => FrameRecord {
+                    frame,
+                    gt,
+                    output: s.bbox,
+                    output_track: s.target_id,
+                    state: state_name(s.state),
+                    confidence: s.confidence,
+                    target_detected: None,
+                    decision: Some(FrameDecision::from_state(s, tracks)),
+                },
                 // Dropped on the way (the frame path was busy): nothing was output for it.
-                None => FrameRecord { frame, gt, output: None, output_track: None, state: "no-output".into(), confidence: 0.0, target_detected: None },
+                None => FrameRecord { frame, gt, output: None, output_track: None, state: "no-output".into(), confidence: 0.0, target_detected: None, decision: None },
             }
         };
         let r = FrameRecord { target_detected: gt.and_then(|g| record.detections.get(&frame).map(|d| detected(d, &g))), ..r };
@@ -342,6 +389,17 @@ pub fn follow_realtime(source: &str, labels: &TargetLabels, mode: ReidMode, m: &
     }
     let dropped = records.iter().filter(|r| r.state == "no-output").count();
     eprintln!("realtime: {} frames scored, {dropped} without a target state (dropped under load)", records.len());
+    // Where frames were lost: each stage's input frames that it published nothing for.
+    let camera: Vec<u64> = (0..total).collect();
+    let lost = |inputs: &mut dyn Iterator<Item = u64>, outputs: &dyn Fn(u64) -> bool| inputs.filter(|f| !outputs(*f)).count();
+    let drops = serde_json::json!({
+        "perception": lost(&mut camera.iter().copied(), &|f| record.detections.contains_key(&f)),
+        "tracker": lost(&mut record.detections.keys().copied(), &|f| record.tracks.contains_key(&f)),
+        "reid": lost(&mut record.tracks.keys().copied(), &|f| record.targets.contains_key(&f)),
+    });
+    eprintln!("realtime: frames dropped per stage (of the frames it was given): {drops}");
+    std::fs::create_dir_all(out)?;
+    std::fs::write(out.join("drops.json"), serde_json::to_string_pretty(&drops)? + "\n")?;
     let stat = |s: &str| record.stats.get(s).map(|st| vec![st.processing_ms_p50]).unwrap_or_default();
     let steps = record.ocl_steps_per_s();
     let times = StageTimes {
@@ -360,6 +418,7 @@ pub fn follow_realtime(source: &str, labels: &TargetLabels, mode: ReidMode, m: &
                 confidence: r.confidence,
                 weights_version: record.targets.get(&f).map_or(0, |t| t.weights_version),
                 ground_truth: r.gt,
+                scores: record.targets.get(&f).map_or(vec![], |t| t.scores.iter().map(|s| (s.track_id, s.score)).collect()),
             },
             None => crate::realtime::FrameView { state: "initial".into(), ..Default::default() },
         })?;
@@ -444,6 +503,11 @@ pub fn run_follow(a: FollowArgs) -> anyhow::Result<ExitCode> {
     write_run(&a.out, &records, &s, &thresholds(&a.method))?;
     println!("{name}: success {:.3} (IoU≥0.5: {:.3}), wrong target {:.3}, {} target frames of {}, {} id switches",
         m.success_rate, m.success_iou50, m.wrong_target_rate, m.target_frames, m.frames, m.id_switches);
+    let f = &m.failures;
+    println!(
+        "failed frames: id switch {}, wrong re-identification {}, target not detected {}, not re-identified {}, output while absent {}",
+        f.id_switch, f.wrong_reidentification, f.not_detected, f.not_reidentified, f.output_while_absent
+    );
     println!("outputs in {}", a.out.display());
     Ok(ExitCode::SUCCESS)
 }

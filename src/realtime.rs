@@ -303,6 +303,8 @@ pub struct FrameView {
     pub confidence: f32,
     pub weights_version: u64,
     pub ground_truth: Option<BBox>,
+    /// Each track's target confidence.
+    pub scores: Vec<(u64, f32)>,
 }
 
 /// The annotated video of a run, drawn afterwards from what was recorded
@@ -338,6 +340,7 @@ pub fn render_video(source: &str, path: &Path, frames: u64, tracks: &BTreeMap<u6
             confidence: v.confidence,
             weights_version: v.weights_version,
             ground_truth: v.ground_truth,
+            scores: &v.scores,
         };
         annotate(&mut img.data, img.width, img.height, &a);
         video.write(&img.data)?;

@@ -131,3 +131,85 @@ fn ocl_floor_and_margin_over_the_fixed_extractor_on_pets09_tasks() {
     assert!(ocl >= fixed && ocl_wrong < fixed_wrong, "ocl {ocl} / {ocl_wrong} against fixed {fixed} / {fixed_wrong}");
     std::fs::remove_dir_all(&out).ok();
 }
+
+#[test]
+fn the_paper_rule_is_kept_exactly_and_rpfs_rule_beats_it_with_the_fixed_extractor() {
+    // Shared detections, fixed extractor: the paper's Algorithm 1 reproduces the
+    // figures measured before rpf's rule existed (0.470 / 0.163, deterministic),
+    // and rpf's rule is better in both success and wrong-target rate.
+    let (paper, out) = pets09("fixed", &["--rule", "paper"]);
+    let (ps, pw) = means(&paper, "fixed");
+    assert!((ps - 0.470).abs() < 0.0005 && (pw - 0.163).abs() < 0.0005, "paper rule: {ps} / {pw}");
+    std::fs::remove_dir_all(&out).ok();
+    let (rpf_rule, out) = pets09("fixed", &["--rule", "rpf"]);
+    let (rs, rw) = means(&rpf_rule, "fixed");
+    assert!(rs > ps + 0.03 && rw < pw, "rpf rule {rs} / {rw} against the paper's {ps} / {pw}");
+    std::fs::remove_dir_all(&out).ok();
+}
+
+#[test]
+fn cached_and_uncached_runs_give_the_same_frames_and_every_decision_is_written() {
+    // 120 frames of task 9 with the fixed extractor: once reading the sequence
+    // cache (perception, tracks, pretrained features), once computing everything.
+    let seq = shared().join("data/pets09_s2l1");
+    let gt = seq.join("gt/gt.txt");
+    let det = seq.join("det/det.txt");
+    let cache = std::env::temp_dir().join(format!("rpf-seqcache-test-{}", std::process::id()));
+    let run = |extra: &[&str], tag: &str| -> Vec<serde_json::Value> {
+        let out = std::env::temp_dir().join(format!("rpf-follow-cache-{}-{tag}", std::process::id()));
+        let mut args = vec!["eval", "follow", "--source", seq.to_str().unwrap(), "--labels", gt.to_str().unwrap(), "--target-id", "9",
+            "--reid", "fixed", "--detections", det.to_str().unwrap(), "--fps", "7", "--max-frames", "120", "--out", out.to_str().unwrap()];
+        args.extend(extra);
+        let printed = rpf(&args);
+        assert!(printed.contains("failed frames: id switch"), "eval follow prints the failure causes: {printed}");
+        let frames = std::fs::read_to_string(out.join("frames.jsonl")).unwrap();
+        std::fs::remove_dir_all(&out).ok();
+        frames.lines().map(|l| serde_json::from_str(l).unwrap()).collect()
+    };
+    let computed = run(&["--no-cache"], "computed");
+    // --max-frames 120 of 795: too short to leave a cache, so build one with a whole run first.
+    let out = std::env::temp_dir().join(format!("rpf-follow-cache-{}-build", std::process::id()));
+    rpf(&["eval", "follow", "--source", seq.to_str().unwrap(), "--labels", gt.to_str().unwrap(), "--target-id", "9", "--reid", "none",
+        "--detections", det.to_str().unwrap(), "--fps", "7", "--cache-dir", cache.to_str().unwrap(), "--out", out.to_str().unwrap()]);
+    std::fs::remove_dir_all(&out).ok();
+    assert!(std::fs::read_dir(&cache).unwrap().count() == 1, "a whole run leaves one cache file");
+    let cached = run(&["--cache-dir", cache.to_str().unwrap()], "cached");
+    std::fs::remove_dir_all(&cache).ok();
+    assert_eq!(computed.len(), cached.len());
+    for (a, b) in computed.iter().zip(&cached) {
+        assert_eq!(a["output_track"], b["output_track"], "frame {}", a["frame"]);
+        assert_eq!(a["state"], b["state"], "frame {}", a["frame"]);
+        let (ca, cb) = (a["confidence"].as_f64().unwrap(), b["confidence"].as_f64().unwrap());
+        assert!((ca - cb).abs() < 1e-4, "frame {}: confidence {ca} vs {cb}", a["frame"]);
+    }
+    // Every frame says how it was decided: the rule, the memory, every track's scores.
+    let tracking = computed.iter().find(|r| r["state"] == "tracking").expect("a tracking frame");
+    let d = &tracking["decision"];
+    assert!(d["reason"].as_str().unwrap().contains("δ_sw"), "{d}");
+    assert!(d["memory"]["targets"].as_u64().unwrap() > 0 && d["memory"]["others"].as_u64().unwrap() > 0, "{d}");
+    let tracks = d["tracks"].as_array().unwrap();
+    assert!(!tracks.is_empty() && tracks.iter().all(|t| t["parts"].as_array().unwrap().len() == 10 && t["bbox"].is_object()), "{d}");
+    assert!(tracks.iter().any(|t| t["parts"].as_array().unwrap().iter().any(|p| p.is_number())), "some part is scored: {d}");
+}
+
+#[test]
+fn the_demo_labels_cover_the_video_and_lock_step_follows_on_them() {
+    // tests/data/demo_zed_following_labels.txt, made by eye (see its .md): every frame of the
+    // 312-frame demo video, the target visible in 206.
+    let labels = repo().join("tests/data/demo_zed_following_labels.txt");
+    let text = std::fs::read_to_string(&labels).unwrap();
+    assert_eq!(text.lines().count(), 312);
+    let present = text.lines().filter(|l| !l.ends_with(" 0 0 0 0")).count();
+    assert_eq!(present, 206);
+    let video = shared().join("data/demo/zed_following.mp4");
+    let out = std::env::temp_dir().join(format!("rpf-follow-demo-{}", std::process::id()));
+    let printed = rpf(&["eval", "follow", "--source", video.to_str().unwrap(), "--labels", labels.to_str().unwrap(), "--reid", "fixed",
+        "--out", out.to_str().unwrap()]);
+    println!("{printed}");
+    let s: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
+    assert_eq!(s["target_frames"], 206);
+    // First measurement (fixed extractor, rpf rule, lock-step): 0.597 success, 0.128 wrong target.
+    let success = s["success_rate"].as_f64().unwrap();
+    assert!(success >= 0.55, "demo success {success}");
+    std::fs::remove_dir_all(&out).ok();
+}

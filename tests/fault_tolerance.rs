@@ -360,6 +360,7 @@ async fn two_robots_on_one_router_do_not_interfere() {
             image_height: 576,
             scores: vec![],
             weights_version: 0,
+            ..Default::default()
         };
         target_a.put_with_seq(&s, seq, rpf_proto::now_ns()).await.unwrap();
         tokio::time::sleep(Duration::from_millis(100)).await;

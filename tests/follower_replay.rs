@@ -70,6 +70,7 @@ fn recorded_target_states_give_commands_within_limits_and_stops_within_the_timeo
                 image_height: 576,
                 scores: vec![],
                 weights_version: 0,
+                ..Default::default()
             };
             let cmd = c.on_target(&s, now);
             let following = matches!(state, LifecycleState::Tracking | LifecycleState::InitialTraining) && s.bbox.is_some();

@@ -193,6 +193,27 @@ pub struct TrackScore {
     pub track_id: u64,
     /// Target confidence of this track (Eq. 3).
     pub score: f32,
+    /// Each part's classifier score, in reid's part order ({front, back} × {head,
+    /// torso, legs, feet, whole}); `None` where the part is not visible or not fitted.
+    pub parts: [Option<f32>; 10],
+    /// The confidence the decision rule used (the paper's rule: `score`; rpf's:
+    /// the track's evidence over its recent frames).
+    pub evidence: f32,
+    /// Highest cosine similarity of its whole-body feature to a target sample's in reid's memory (0: none).
+    pub target_similarity: f32,
+    /// The same to the memory's other people.
+    pub other_similarity: f32,
+}
+
+/// What the classifiers were fit on: the short-term memory's samples by label and orientation.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+pub struct MemoryComposition {
+    pub targets: u32,
+    pub others: u32,
+    pub target_front: u32,
+    pub target_back: u32,
+    pub other_front: u32,
+    pub other_back: u32,
 }
 
 /// The reid service's decision for one frame; published for every frame.
@@ -208,6 +229,12 @@ pub struct TargetState {
     pub scores: Vec<TrackScore>,
     /// Version of the extractor weights that produced the scores (0 = pretrained).
     pub weights_version: u64,
+    /// The rule that decided this frame, in words (e.g. "track 7 above δ_reid 5 of 5 frames").
+    pub decision: String,
+    /// Whether this frame's samples went to memory and training.
+    pub learned: bool,
+    /// The short-term memory the classifiers were fit on.
+    pub memory: MemoryComposition,
 }
 
 /// Label of a training sample.

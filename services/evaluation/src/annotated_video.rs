@@ -36,6 +36,8 @@ pub struct Annotation<'a> {
     pub confidence: f32,
     pub weights_version: u64,
     pub ground_truth: Option<BBox>,
+    /// Each track's target confidence, drawn beside its id (empty: ids only).
+    pub scores: &'a [(u64, f32)],
 }
 
 const WHITE: [u8; 3] = [255, 255, 255];
@@ -92,6 +94,14 @@ impl Canvas<'_> {
     }
 }
 
+/// A track's id, with its confidence when known.
+fn track_label(id: u64, scores: &[(u64, f32)]) -> String {
+    match scores.iter().find(|(t, _)| *t == id) {
+        Some((_, s)) => format!("{id} {s:.2}"),
+        None => id.to_string(),
+    }
+}
+
 /// Draw `a` onto an RGB frame of `width`×`height`.
 pub fn annotate(data: &mut [u8], width: u32, height: u32, a: &Annotation) {
     let mut c = Canvas { width: width as i64, height: height as i64, data };
@@ -104,13 +114,13 @@ pub fn annotate(data: &mut [u8], width: u32, height: u32, a: &Annotation) {
             continue;
         }
         c.rect(b, 1, WHITE);
-        c.text(b.x as i64 + 2, b.y as i64 + 2, &id.to_string(), scale, WHITE);
+        c.text(b.x as i64 + 2, b.y as i64 + 2, &track_label(*id, a.scores), scale, WHITE);
     }
     let colour = state_colour(a.state).0;
     if let Some(b) = a.target_box.or_else(|| a.tracks.iter().find(|(id, _)| Some(*id) == a.target_track).map(|(_, b)| *b)) {
         c.rect(&b, 3, colour);
         let label = match a.target_track {
-            Some(id) => format!("TARGET {id}"),
+            Some(id) => format!("TARGET {}", track_label(id, a.scores)),
             None => "TARGET".into(),
         };
         c.text(b.x as i64 + 4, (b.y as i64 - 10 * scale).max(0), &label, scale, colour);

@@ -33,6 +33,61 @@ pub struct FrameRecord {
     /// the ground truth; `None` when the target is absent or it is not known.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub target_detected: Option<bool>,
+    /// How reid decided this frame (absent for the tracker alone).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub decision: Option<FrameDecision>,
+}
+
+/// Everything reid weighed in one frame: what `frames.jsonl` shows per frame.
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+pub struct FrameDecision {
+    /// The rule that decided, in words.
+    pub reason: String,
+    /// The frame's samples went to memory and training.
+    pub learned: bool,
+    pub weights_version: u64,
+    /// The short-term memory the classifiers were fit on.
+    pub memory: rpf_proto::MemoryComposition,
+    /// Every track: id, box, confidence, per-part scores and the evidence the rule used.
+    pub tracks: Vec<TrackDecision>,
+}
+
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+pub struct TrackDecision {
+    pub id: u64,
+    pub bbox: Option<BBox>,
+    pub confidence: f32,
+    pub evidence: f32,
+    /// Highest whole-body cosine similarity to a target / other sample in reid's memory.
+    pub target_similarity: f32,
+    pub other_similarity: f32,
+    /// {front, back} × {head, torso, legs, feet, whole}; null where not visible or not fitted.
+    pub parts: [Option<f32>; 10],
+}
+
+impl FrameDecision {
+    /// From reid's published state and the frame's track boxes.
+    pub fn from_state(s: &rpf_proto::TargetState, boxes: &[(u64, BBox)]) -> FrameDecision {
+        FrameDecision {
+            reason: s.decision.clone(),
+            learned: s.learned,
+            weights_version: s.weights_version,
+            memory: s.memory,
+            tracks: s
+                .scores
+                .iter()
+                .map(|t| TrackDecision {
+                    id: t.track_id,
+                    bbox: boxes.iter().find(|(id, _)| *id == t.track_id).map(|(_, b)| *b),
+                    confidence: t.score,
+                    evidence: t.evidence,
+                    target_similarity: t.target_similarity,
+                    other_similarity: t.other_similarity,
+                    parts: t.parts,
+                })
+                .collect(),
+        }
+    }
 }
 
 /// Failed frames by cause (each failed frame counted once, in this order of precedence).
@@ -150,7 +205,7 @@ mod tests {
     }
 
     fn rec(frame: u64, gt: Option<BBox>, output: Option<BBox>, track: Option<u64>) -> FrameRecord {
-        FrameRecord { frame, gt, output, output_track: track, state: "tracking".into(), confidence: 0.0, target_detected: None }
+        FrameRecord { frame, gt, output, output_track: track, state: "tracking".into(), confidence: 0.0, target_detected: None, decision: None }
     }
 
     #[test]

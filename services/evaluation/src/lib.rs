@@ -4,6 +4,7 @@
 //! - [`following_metrics`]: success, wrong-target rate, re-acquisition, id switches;
 //! - [`lockstep`]: perception → tracker → reid (→ trainer) in one process, deterministic;
 //! - [`ocl_evaluation`]: the paper's accuracy matrix and r-mEAcc over 8 segments;
+//! - [`sequence_cache`]: perception, tracks and pretrained features per sequence, cached between runs;
 //! - [`plots`]: the pictures;
 //! - [`annotated_video`]: boxes, target and state drawn on the frames, encoded by ffmpeg.
 
@@ -12,4 +13,5 @@ pub mod following_metrics;
 pub mod lockstep;
 pub mod ocl_evaluation;
 pub mod plots;
+pub mod sequence_cache;
 pub mod target_labels;

@@ -10,6 +10,9 @@ use rpf_perception::detector::PersonBox;
 use rpf_perception::image::RgbImage;
 use rpf_perception::{Perception, PerceptionConfig};
 use rpf_proto::{BBox, Detections, LifecycleState, PersonDetection, Tracks};
+
+use crate::following_metrics::FrameDecision;
+use crate::sequence_cache::{CachedFrame, SequenceCache};
 use rpf_reid::patch::RgbView;
 use rpf_reid::target_reid::TargetReid;
 use rpf_reid::target_selection::InitialTarget;
@@ -66,6 +69,8 @@ pub struct FollowSetup {
     pub steps_per_frame: f64,
     /// Frames between handing the trainer's weights to reid.
     pub publish_every: u64,
+    /// Where perception's and the pretrained extractor's per-frame results are cached (`None`: no cache).
+    pub cache_dir: Option<std::path::PathBuf>,
 }
 
 /// What the pipeline says about one frame.
@@ -80,6 +85,8 @@ pub struct FrameOutput {
     pub tracks: Vec<(u64, BBox)>,
     /// Every person box the tracker was given.
     pub detections: Vec<BBox>,
+    /// How reid decided (absent for the tracker alone and before the target is chosen).
+    pub decision: Option<FrameDecision>,
 }
 
 impl FrameOutput {
@@ -93,6 +100,7 @@ impl FrameOutput {
             weights_version: 0,
             tracks: track_boxes(tracks),
             detections: detection_boxes(detections),
+            decision: None,
         }
     }
 }
@@ -125,6 +133,11 @@ pub struct LockstepFollower {
     step_credit: f64,
     stepped_since_publish: bool,
     pub times: StageTimes,
+    /// The sequence's cache: complete tracks for every frame when it was read,
+    /// being built (one frame per `process`) when it was not.
+    cache: SequenceCache,
+    /// The cache was read from disk (tracks for every frame are in it).
+    cache_complete: bool,
 }
 
 /// The lifecycle state as `frames.jsonl` and the plots name it.
@@ -145,9 +158,16 @@ pub fn lock_track(tracks: &Tracks, target: &BBox) -> Option<u64> {
 
 impl LockstepFollower {
     /// `needs_detector`: no detection file, so perception detects too.
-    pub fn new(setup: &FollowSetup, needs_detector: bool) -> Result<LockstepFollower, LockstepError> {
+    /// `cache`: `(key, frames)` of the sequence cache to use (see [`crate::sequence_cache`]), or `None`.
+    pub fn new(setup: &FollowSetup, needs_detector: bool, cache: Option<(u64, usize)>) -> Result<LockstepFollower, LockstepError> {
+        let loaded = match (&setup.cache_dir, cache) {
+            (Some(dir), Some((key, frames))) => SequenceCache::load(dir, key, frames),
+            _ => None,
+        };
+        let cache_complete = loaded.is_some();
+        let cache = loaded.unwrap_or(SequenceCache { key: cache.map_or(0, |c| c.0), frames: vec![], dirty: false });
         let needs_keypoints = setup.mode != ReidMode::None;
-        let perception = (needs_detector || needs_keypoints).then(|| Perception::load(&setup.perception)).transpose()?;
+        let perception = (!cache_complete && (needs_detector || needs_keypoints)).then(|| Perception::load(&setup.perception)).transpose()?;
         let device = rpf_engines::torch::select_device();
         let reid = (setup.mode != ReidMode::None)
             .then(|| TargetReid::new(&setup.reid, InitialTarget::TrackId(u64::MAX), device))
@@ -163,20 +183,45 @@ impl LockstepFollower {
             step_credit: 0.0,
             stepped_since_publish: false,
             times: StageTimes::default(),
+            cache,
+            cache_complete,
         })
     }
 
+    /// Whether `process` needs each frame's pixels: not when the cache holds
+    /// the tracks and, for the fixed extractor, every frame's features.
     pub fn needs_images(&self) -> bool {
-        self.perception.is_some()
+        match (self.cache_complete, self.setup.mode) {
+            (false, _) => self.perception.is_some() || self.reid.is_some(),
+            (true, ReidMode::None) => false,
+            (true, ReidMode::Fixed) => self.cache.frames.iter().any(|f| f.features.is_none() && !f.tracks.tracks.is_empty()),
+            (true, ReidMode::Ocl) => true,
+        }
     }
 
-    /// One frame. `boxes`: detections from a file (else perception detects);
-    /// `init`: the target's labelled box while it is not locked yet.
-    pub fn process(&mut self, frame: u64, image: Option<&RgbImage>, boxes: Option<&[PersonBox]>, init: Option<BBox>) -> Result<FrameOutput, LockstepError> {
+    /// Writes the cache if it was built or extended in this run (the whole sequence must have been run).
+    pub fn save_cache(&mut self, frames: usize) -> Result<Option<std::path::PathBuf>, rpf_runtime::state_file::StateFileError> {
+        let Some(dir) = &self.setup.cache_dir else { return Ok(None) };
+        let built = !self.cache_complete && self.cache.frames.len() >= frames && frames > 0;
+        if !(built || (self.cache_complete && self.cache.dirty)) {
+            return Ok(None);
+        }
+        self.cache.dirty = false;
+        self.cache.save(dir).map(Some)
+    }
+
+    /// The tracker's output for `frame`: from the cache, or perception and the tracker (recorded into the cache being built).
+    fn tracked(&mut self, frame: u64, image: Option<&RgbImage>, boxes: Option<&[PersonBox]>, init: Option<BBox>) -> Result<(Tracks, Vec<BBox>), LockstepError> {
+        if self.cache_complete {
+            let c = self.cache.frames.get(frame as usize).ok_or_else(|| LockstepError::Frame(frame, "beyond the sequence cache".into()))?;
+            return Ok((c.tracks.clone(), c.detections.clone()));
+        }
         let t0 = Instant::now();
         let (w, h) = image.map_or((0, 0), |i| (i.width, i.height));
-        // Keypoints only matter to ReID, and only once there is a target.
-        let describe = self.reid.as_ref().is_some_and(|r| r.state() != LifecycleState::Initial || init.is_some());
+        // Keypoints only matter to ReID, and only once there is a target; when
+        // a cache is being built every frame is described, so it serves any task.
+        let building = self.setup.cache_dir.is_some() && self.cache.frames.len() as u64 == frame;
+        let describe = building || self.reid.as_ref().is_some_and(|r| r.state() != LifecycleState::Initial || init.is_some());
         let detected;
         let boxes = match (boxes, &mut self.perception, image) {
             (None, Some(p), Some(img)) if !describe => {
@@ -212,9 +257,21 @@ impl LockstepFollower {
         };
         let t1 = Instant::now();
         let tracks = self.tracker.process(&detections);
-        let t2 = Instant::now();
         self.times.perception_ms.push((t1 - t0).as_secs_f64() * 1e3);
-        self.times.tracking_ms.push((t2 - t1).as_secs_f64() * 1e3);
+        self.times.tracking_ms.push(t1.elapsed().as_secs_f64() * 1e3);
+        let boxes = detection_boxes(&detections);
+        if building {
+            self.cache.frames.push(CachedFrame { tracks: tracks.clone(), detections: boxes.clone(), features: None });
+        }
+        Ok((tracks, boxes))
+    }
+
+    /// One frame. `boxes`: detections from a file (else perception detects);
+    /// `init`: the target's labelled box while it is not locked yet.
+    pub fn process(&mut self, frame: u64, image: Option<&RgbImage>, boxes: Option<&[PersonBox]>, init: Option<BBox>) -> Result<FrameOutput, LockstepError> {
+        let (tracks, detection_boxes) = self.tracked(frame, image, boxes, init)?;
+        let detections = Detections { frame_seq: frame, image_width: tracks.image_width, image_height: tracks.image_height, persons: vec![] };
+        let t2 = Instant::now();
         let Some(reid) = self.reid.as_mut() else {
             // The tracker alone: lock once, then follow that id.
             if self.locked.is_none() {
@@ -229,17 +286,38 @@ impl LockstepFollower {
                 confidence: t.map_or(0.0, |_| 1.0),
                 weights_version: 0,
                 tracks: track_boxes(&tracks),
-                detections: detection_boxes(&detections),
+                detections: detection_boxes,
+                decision: None,
             });
         };
         if reid.state() == LifecycleState::Initial {
             match init.and_then(|b| lock_track(&tracks, &b)) {
                 Some(id) => reid.set_initial_target(InitialTarget::TrackId(id)),
-                None => return Ok(FrameOutput::untargeted(&tracks, &detections)),
+                None => return Ok(FrameOutput { detections: detection_boxes, ..FrameOutput::untargeted(&tracks, &detections) }),
             }
         }
-        let img = image.ok_or_else(|| LockstepError::Frame(frame, "ReID needs the frame's pixels".into()))?;
-        let result = reid.process(frame, RgbView { width: img.width, height: img.height, data: &img.data }, &tracks.tracks);
+        // The pretrained extractor's features come from the cache when it has them.
+        let cached = self.cache.frames.get_mut(frame as usize);
+        let result = match (cached, reid.weights_version(), image) {
+            (Some(CachedFrame { features: Some(f), .. }), 0, None) => reid.process_features(frame, (tracks.image_width, tracks.image_height), &tracks.tracks, vec![], f.clone()),
+            (cached, version, Some(img)) => {
+                let view = RgbView { width: img.width, height: img.height, data: &img.data };
+                let (patches, feats) = match cached {
+                    Some(CachedFrame { features: Some(f), .. }) if version == 0 && self.setup.mode == ReidMode::Fixed => {
+                        (vec![], f.clone())
+                    }
+                    Some(c) if version == 0 => {
+                        let (p, f) = reid.frame_features(view, &tracks.tracks);
+                        c.features = Some(f.clone());
+                        self.cache.dirty = true;
+                        (p, f)
+                    }
+                    _ => reid.frame_features(view, &tracks.tracks),
+                };
+                reid.process_features(frame, (img.width, img.height), &tracks.tracks, patches, feats)
+            }
+            _ => return Err(LockstepError::Frame(frame, "ReID needs the frame's pixels".into())),
+        };
         let t3 = Instant::now();
         self.times.reid_ms.push((t3 - t2).as_secs_f64() * 1e3);
         if let Some(trainer) = self.trainer.as_mut() {
@@ -270,8 +348,9 @@ impl LockstepFollower {
             state: state_name(s.state),
             confidence: s.confidence,
             weights_version: s.weights_version,
+            decision: Some(FrameDecision::from_state(s, &track_boxes(&tracks))),
             tracks: track_boxes(&tracks),
-            detections: detection_boxes(&detections),
+            detections: detection_boxes,
         })
     }
 }

@@ -135,6 +135,7 @@ mod tests {
             image_height: 360,
             scores: vec![],
             weights_version: 0,
+            ..Default::default()
         }
     }
 

@@ -5,7 +5,7 @@
 
 use rpf_proto::SampleLabel;
 
-use crate::part_features::{PartFeatures, PARTS};
+use crate::part_features::{PartFeatures, PARTS, WHOLE};
 use crate::ridge::Ridge;
 use crate::short_term_memory::ShortTermMemory;
 
@@ -42,13 +42,40 @@ impl PartClassifiers {
 
     /// Eq. 3: mean over the visible, fitted parts; 0.5 when there are none.
     pub fn confidence(&self, f: &PartFeatures) -> f32 {
-        let scores: Vec<f64> = self
-            .parts
-            .iter()
-            .enumerate()
-            .filter(|(p, _)| f.visible[*p])
-            .filter_map(|(p, r)| r.as_ref().map(|r| r.predict(&f.features[p])))
-            .collect();
+        Self::mean(&self.part_scores(f))
+    }
+
+    /// Each part's score: `None` where the part is not visible or has no fit.
+    pub fn part_scores(&self, f: &PartFeatures) -> [Option<f32>; PARTS] {
+        let mut out = [None; PARTS];
+        for (p, r) in self.parts.iter().enumerate() {
+            if f.visible[p] {
+                out[p] = r.as_ref().map(|r| r.predict(&f.features[p]) as f32);
+            }
+        }
+        out
+    }
+
+    /// As [`Self::part_scores`], but a person none of whose visible parts has a
+    /// fit (seen in a view the memory holds no target samples of) is scored by
+    /// the other view's whole-body classifier on its whole-body feature, in
+    /// that view's slot: whole-body appearance changes less between front and
+    /// back than any part, and 0.5 says nothing at all.
+    pub fn part_scores_across_views(&self, f: &PartFeatures) -> [Option<f32>; PARTS] {
+        let mut out = self.part_scores(f);
+        if out.iter().all(Option::is_none) {
+            let own = if f.visible[5 + WHOLE] { 5 + WHOLE } else { WHOLE };
+            let other = if own == WHOLE { 5 + WHOLE } else { WHOLE };
+            if f.visible[own] {
+                out[other] = self.parts.get(other).and_then(Option::as_ref).map(|r| r.predict(&f.features[own]) as f32);
+            }
+        }
+        out
+    }
+
+    /// Eq. 3 from part scores: their mean, 0.5 when there are none.
+    pub fn mean(parts: &[Option<f32>; PARTS]) -> f32 {
+        let scores: Vec<f64> = parts.iter().flatten().map(|s| *s as f64).collect();
         if scores.is_empty() {
             0.5
         } else {
@@ -94,5 +121,30 @@ mod tests {
         let mut head_only = [false; PARTS];
         head_only[0] = true;
         assert_eq!(c.confidence(&features(1.0, head_only)), 0.5);
+    }
+
+    #[test]
+    fn a_view_without_target_samples_is_scored_by_the_other_views_whole_body_classifier() {
+        let mut whole_back = [false; PARTS];
+        whole_back[5 + WHOLE] = true;
+        let mut whole_front = [false; PARTS];
+        whole_front[WHOLE] = true;
+        let mut m = ShortTermMemory::new(64);
+        for _ in 0..6 {
+            m.push(sample(SampleLabel::Target, features(1.0, whole_back)));
+            m.push(sample(SampleLabel::Other, features(0.0, whole_back)));
+        }
+        let c = PartClassifiers::fit(&m, 1.0, 5);
+        // Seen from the front: no front classifier is fitted.
+        let front_target = features(1.0, whole_front);
+        assert!(c.part_scores(&front_target).iter().all(Option::is_none));
+        assert_eq!(c.confidence(&front_target), 0.5);
+        let across = c.part_scores_across_views(&front_target);
+        let s = across[5 + WHOLE].expect("the back whole-body classifier scores it");
+        assert!(s > 0.5, "{s}");
+        let other = PartClassifiers::mean(&c.part_scores_across_views(&features(0.0, whole_front)));
+        assert!(other < 0.5, "{other}");
+        // Nothing fitted at all: still nothing.
+        assert!(PartClassifiers::default().part_scores_across_views(&front_target).iter().all(Option::is_none));
     }
 }

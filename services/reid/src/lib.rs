@@ -3,7 +3,7 @@
 //! - [`model`]: the feature extractor (OSNet x0_25, ResNet18), shared with the trainer;
 //! - [`part_features`]: part features from the feature map;
 //! - [`ridge`]: the per-part ridge classifier;
-//! - [`lifecycle`]: Algorithm 1's state machine; [`target_selection`]: the initial target;
+//! - [`lifecycle`]: Algorithm 1's state machine (the paper's rule and rpf's); [`track_evidence`]: what rpf's rule adds; [`target_selection`]: the initial target;
 //! - [`short_term_memory`]: the samples the classifiers are fit on; [`classifier`]: Eq. 3;
 //! - [`target_reid`]: one frame, all of the above; [`patch`]: person patches;
 //! - [`snapshot`]: the state a restarted reid continues from;
@@ -23,6 +23,7 @@ pub mod short_term_memory;
 pub mod snapshot;
 pub mod target_reid;
 pub mod target_selection;
+pub mod track_evidence;
 pub mod trainer_presence;
 
 use serde::{Deserialize, Serialize};
@@ -58,6 +59,19 @@ pub struct ReidConfig {
     pub zeta_reid: u32,
     /// Frames of initial training after the target is chosen.
     pub initial_training_frames: u32,
+    /// Re-identification rule: `paper` (Algorithm 1 as published) or `rpf`
+    /// (plus the occlusion guard, calibrated re-identification and track evidence; see `track_evidence`).
+    pub rule: crate::lifecycle::Rule,
+    /// `rpf`: a target box covered beyond this share by another track is not learned from.
+    pub overlap_guard: f32,
+    /// `rpf`: re-identification asks for a quantile of the others' out-of-sample
+    /// scores (while it lies below the target's) instead of δ_reid. Off by
+    /// default: with the fixed extractor it doubled the wrong-target rate (README).
+    pub calibrated_reid: bool,
+    /// The quantile…
+    pub calibration_quantile: f32,
+    /// …but never less than this (the score of a classifier that knows nothing).
+    pub calibration_floor: f32,
     /// Where the service keeps its snapshot (memory, classifier inputs, lifecycle).
     pub state_dir: String,
     /// Snapshot period while running (0: only on shutdown).
@@ -90,6 +104,11 @@ impl Default for ReidConfig {
             delta_reid: 0.7,
             zeta_reid: 5,
             initial_training_frames: 10,
+            rule: crate::lifecycle::Rule::default(),
+            overlap_guard: 0.2,
+            calibrated_reid: false,
+            calibration_quantile: 0.95,
+            calibration_floor: 0.5,
             state_dir: ".rpf/state/reid".into(),
             snapshot_interval_ms: 1000,
             snapshot_max_age_s: 30,

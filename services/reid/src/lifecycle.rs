@@ -16,13 +16,56 @@
 //! ≤ δ_sw drops the id (Algorithm 1's `id = -1`).
 //! Learning (memory update, classifier refit, extractor training) happens only
 //! in InitialTraining and in Tracking above δ_sw; never while re-identifying.
+//!
+//! Two rules are selectable ([`Rule`]): `paper` is Algorithm 1 exactly;
+//! `rpf` keeps its states and thresholds and adds the evidence Algorithm 1
+//! throws away (see [`crate::track_evidence`] for the why of each):
+//! - a frame whose target box is overlapped by another track is not learned
+//!   (the crop mixes two people, and that is where trackers swap ids), nor
+//!   one where another track outscores the target (it may be the wrong person);
+//! - a candidate is judged on its recent history, not on one frame: the mean
+//!   of its last ζ_reid scores must exceed δ_reid and beat every other track's.
 
 use std::collections::HashMap;
 
+use rpf_proto::BBox;
+use serde::{Deserialize, Serialize};
+
+use crate::track_evidence::{overlap_by_others, ScoreCalibration, TrackEvidence};
+
 pub use rpf_proto::LifecycleState;
+
+/// Which re-identification rule runs (`[reid] rule`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Rule {
+    /// Algorithm 1 of the paper, as published.
+    Paper,
+    /// Algorithm 1 plus the occlusion guard, view-keeping memory and track evidence.
+    #[default]
+    Rpf,
+}
+
+impl Rule {
+    pub fn parse(s: &str) -> Result<Rule, String> {
+        match s {
+            "paper" => Ok(Rule::Paper),
+            "rpf" => Ok(Rule::Rpf),
+            o => Err(format!("unknown rule {o:?}: expected paper or rpf")),
+        }
+    }
+
+    pub fn name(self) -> &'static str {
+        match self {
+            Rule::Paper => "paper",
+            Rule::Rpf => "rpf",
+        }
+    }
+}
 
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct LifecycleParams {
+    pub rule: Rule,
     /// δ_sw: while tracking, at or below this the id switch is suspected.
     pub delta_sw: f32,
     /// δ_reid: a candidate must score above this…
@@ -31,27 +74,62 @@ pub struct LifecycleParams {
     pub zeta_reid: u32,
     /// Frames of InitialTraining before the classifier is trusted.
     pub initial_training_frames: u32,
+    /// `rpf`: a target box covered by another track's box beyond this share is not learned from.
+    pub overlap_guard: f32,
+    /// `rpf`: re-identify above the others' calibrated scores instead of δ_reid (see [`ScoreCalibration`]).
+    pub calibrated_reid: bool,
+    /// `rpf`: re-identification asks for this quantile of the others' scores…
+    pub calibration_quantile: f32,
+    /// …but never less than this.
+    pub calibration_floor: f32,
 }
 
 impl Default for LifecycleParams {
     fn default() -> Self {
-        LifecycleParams { delta_sw: 0.35, delta_reid: 0.7, zeta_reid: 5, initial_training_frames: 10 }
+        LifecycleParams { rule: Rule::Paper, delta_sw: 0.35, delta_reid: 0.7, zeta_reid: 5, initial_training_frames: 10, overlap_guard: 0.2, calibrated_reid: false, calibration_quantile: 0.95, calibration_floor: 0.5 }
     }
 }
 
 impl From<&crate::ReidConfig> for LifecycleParams {
     fn from(c: &crate::ReidConfig) -> Self {
-        LifecycleParams { delta_sw: c.delta_sw, delta_reid: c.delta_reid, zeta_reid: c.zeta_reid, initial_training_frames: c.initial_training_frames }
+        LifecycleParams {
+            rule: c.rule,
+            delta_sw: c.delta_sw,
+            delta_reid: c.delta_reid,
+            zeta_reid: c.zeta_reid,
+            initial_training_frames: c.initial_training_frames,
+            overlap_guard: c.overlap_guard,
+            calibrated_reid: c.calibrated_reid,
+            calibration_quantile: c.calibration_quantile,
+            calibration_floor: c.calibration_floor,
+        }
     }
 }
 
-/// What the lifecycle decided for one frame.
+/// One track in one frame, as the lifecycle sees it.
 #[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Observation {
+    pub id: u64,
+    /// Target confidence (Eq. 3).
+    pub score: f32,
+    pub bbox: BBox,
+}
+
+/// What the lifecycle decided for one frame.
+#[derive(Debug, Clone, PartialEq)]
 pub struct Decision {
     pub state: LifecycleState,
     pub target_id: Option<u64>,
     /// This frame's samples go to memory and the extractor trains on them.
     pub learn: bool,
+    /// Tracks whose samples may be labelled "other" this frame (all but the
+    /// target under `paper`; `rpf` leaves out those overlapping the target).
+    pub negatives: Vec<u64>,
+    /// The rule that decided, in words.
+    pub reason: String,
+    /// Per track, the confidence the decision used (its score under `paper`,
+    /// its evidence under `rpf` while re-identifying).
+    pub evidence: Vec<(u64, f32)>,
 }
 
 #[derive(Debug, Clone)]
@@ -62,8 +140,12 @@ pub struct Lifecycle {
     training_frames: u32,
     /// The target's track id while it is absent from the frame: it is the target again if it comes back.
     absent: Option<u64>,
-    /// Consecutive frames above δ_reid, per candidate track, while re-identifying.
+    /// Consecutive frames above δ_reid, per candidate track, while re-identifying (`paper`).
     streaks: HashMap<u64, u32>,
+    /// `rpf`: recent scores per track while re-identifying.
+    evidence: TrackEvidence,
+    /// `rpf`: how high non-targets score with this recording's classifier.
+    calibration: ScoreCalibration,
 }
 
 /// The lifecycle's state without its parameters: what a reid snapshot keeps
@@ -81,7 +163,13 @@ impl Lifecycle {
     pub fn snapshot(&self) -> LifecycleSnapshot {
         let mut streaks: Vec<(u64, u32)> = self.streaks.iter().map(|(k, v)| (*k, *v)).collect();
         streaks.sort_unstable();
-        LifecycleSnapshot { state: self.state, target: self.target, training_frames: self.training_frames, absent: self.absent, streaks }
+        LifecycleSnapshot {
+            state: self.state,
+            target: self.target,
+            training_frames: self.training_frames,
+            absent: self.absent,
+            streaks,
+        }
     }
 
     pub fn restore(params: LifecycleParams, s: &LifecycleSnapshot) -> Lifecycle {
@@ -92,11 +180,26 @@ impl Lifecycle {
             training_frames: s.training_frames,
             absent: s.absent,
             streaks: s.streaks.iter().copied().collect(),
+            evidence: TrackEvidence::new(params.zeta_reid as usize),
+            calibration: ScoreCalibration::default(),
         }
     }
 
     pub fn new(params: LifecycleParams) -> Self {
-        Lifecycle { params, state: LifecycleState::Initial, target: None, training_frames: 0, absent: None, streaks: HashMap::new() }
+        Lifecycle {
+            params,
+            state: LifecycleState::Initial,
+            target: None,
+            training_frames: 0,
+            absent: None,
+            streaks: HashMap::new(),
+            evidence: TrackEvidence::new(params.zeta_reid as usize),
+            calibration: ScoreCalibration::default(),
+        }
+    }
+
+    pub fn params(&self) -> &LifecycleParams {
+        &self.params
     }
 
     pub fn state(&self) -> LifecycleState {
@@ -114,6 +217,8 @@ impl Lifecycle {
         self.training_frames = 0;
         self.absent = None;
         self.streaks.clear();
+        self.evidence.clear();
+        self.calibration.clear();
     }
 
     /// The target's id is not in this frame: re-identify, but take the id back if it returns.
@@ -121,6 +226,7 @@ impl Lifecycle {
         self.absent = self.target.take();
         self.state = LifecycleState::Reidentifying;
         self.streaks.clear();
+        self.evidence.clear();
     }
 
     /// Confidence ≤ δ_sw: an id switch is suspected, the id is dropped.
@@ -129,10 +235,11 @@ impl Lifecycle {
         self.absent = None;
         self.state = LifecycleState::Reidentifying;
         self.streaks.clear();
+        self.evidence.clear();
     }
 
-    /// A frame in which the target's id is present with confidence `s`.
-    fn target_present(&mut self, s: f32) -> bool {
+    /// A frame in which the target's id is present with confidence `s`: (learn, reason).
+    fn target_present(&mut self, id: u64, s: f32) -> (bool, String) {
         let p = self.params;
         if self.training_frames < p.initial_training_frames {
             // Still training the classifier: its confidence is not trusted yet.
@@ -141,57 +248,104 @@ impl Lifecycle {
             if self.training_frames >= p.initial_training_frames {
                 self.state = LifecycleState::Tracking;
             }
-            return true;
+            return (true, format!("initial training {}/{}: target id {id}", self.training_frames, p.initial_training_frames));
         }
         if s > p.delta_sw {
             self.state = LifecycleState::Tracking;
-            true
+            (true, format!("target id {id} at {s:.2} > δ_sw"))
         } else {
             self.drop_target();
-            false
+            (false, format!("target id {id} at {s:.2} ≤ δ_sw: dropped"))
         }
     }
 
-    /// One frame: `scores` holds every present track's target confidence.
+    /// One frame with scores only (no boxes): the `paper` rule needs nothing else.
     pub fn step(&mut self, scores: &[(u64, f32)]) -> Decision {
-        let score_of = |id: u64| scores.iter().find(|(t, _)| *t == id).map(|(_, s)| *s);
-        let learn = match self.state {
-            LifecycleState::Initial => false,
-            LifecycleState::InitialTraining | LifecycleState::Tracking => match self.target.and_then(score_of) {
-                Some(s) => self.target_present(s),
-                None => {
+        let obs: Vec<Observation> = scores.iter().map(|&(id, score)| Observation { id, score, bbox: BBox::default() }).collect();
+        self.step_observed(&obs)
+    }
+
+    /// One frame: every present track's target confidence and box.
+    pub fn step_observed(&mut self, obs: &[Observation]) -> Decision {
+        let score_of = |id: u64| obs.iter().find(|o| o.id == id).map(|o| o.score);
+        let rpf = self.params.rule == Rule::Rpf;
+        let (learn, reason) = match self.state {
+            LifecycleState::Initial => (false, "no target chosen".to_string()),
+            LifecycleState::InitialTraining | LifecycleState::Tracking => match self.target {
+                Some(id) if score_of(id).is_some() => self.target_present(id, score_of(id).expect("checked")),
+                Some(id) => {
                     self.target_absent();
-                    false
+                    (false, format!("target id {id} absent: kept, re-identifying"))
                 }
+                None => (false, "no target".into()),
             },
             LifecycleState::Reidentifying if self.absent.and_then(score_of).is_some() => {
                 // The tracker brought the target's id back.
                 let id = self.absent.take().expect("checked");
                 self.target = Some(id);
-                let learn = self.target_present(score_of(id).expect("checked"));
+                let (learn, r) = self.target_present(id, score_of(id).expect("checked"));
                 if self.state == LifecycleState::Reidentifying {
                     // Back but ≤ δ_sw: dropped; the other tracks are candidates from this frame on.
-                    self.step_reidentifying(scores);
+                    let r2 = self.step_reidentifying(obs);
+                    (learn, format!("back: {r}; {r2}"))
+                } else {
+                    (learn, format!("back: {r}"))
                 }
-                learn
             }
-            LifecycleState::Reidentifying => {
-                self.step_reidentifying(scores);
-                false
-            }
+            LifecycleState::Reidentifying => (false, self.step_reidentifying(obs)),
         };
-        Decision { state: self.state, target_id: self.target, learn }
+        let mut learn = learn;
+        let mut reason = reason;
+        let mut negatives: Vec<u64> = obs.iter().map(|o| o.id).filter(|id| Some(*id) != self.target).collect();
+        if let (true, Some(target)) = (rpf, self.target.and_then(|id| obs.iter().find(|o| o.id == id))) {
+            let overlaps = overlap_by_others(target, obs);
+            // A track overlapping the target shares its crop: not a clean negative.
+            negatives.retain(|id| overlaps.iter().all(|(o, share)| o != id || *share <= 0.0));
+            if learn && self.state == LifecycleState::Tracking {
+                if let Some((other, share)) = overlaps.iter().copied().max_by(|a, b| a.1.total_cmp(&b.1)).filter(|(_, s)| *s > self.params.overlap_guard) {
+                    learn = false;
+                    reason = format!("{reason}; overlapped {share:.2} by track {other}: not learned");
+                }
+            }
+            if learn && self.state == LifecycleState::Tracking {
+                self.calibration.push_target(target.score);
+                for o in obs.iter().filter(|o| negatives.contains(&o.id)) {
+                    self.calibration.push_other(o.score);
+                }
+            }
+            if learn && self.state == LifecycleState::Tracking {
+                // A target the classifier ranks below someone else may be the wrong person: its crops would teach that.
+                if let Some(rival) = obs.iter().filter(|o| o.id != target.id).max_by(|a, b| a.score.total_cmp(&b.score)).filter(|o| o.score > target.score) {
+                    learn = false;
+                    reason = format!("{reason}; track {} outscores it ({:.2}): not learned", rival.id, rival.score);
+                }
+            }
+        }
+        let evidence = if rpf && self.state == LifecycleState::Reidentifying {
+            obs.iter().map(|o| (o.id, self.evidence.mean(o.id).unwrap_or(o.score))).collect()
+        } else {
+            obs.iter().map(|o| (o.id, o.score)).collect()
+        };
+        Decision { state: self.state, target_id: self.target, learn, negatives, reason, evidence }
     }
 
-    /// Re-identification among all tracks: > δ_reid for ζ_reid consecutive frames.
-    fn step_reidentifying(&mut self, scores: &[(u64, f32)]) {
-        let score_of = |id: u64| scores.iter().find(|(t, _)| *t == id).map(|(_, s)| *s);
+    /// Re-identification among all tracks; returns the reason.
+    fn step_reidentifying(&mut self, obs: &[Observation]) -> String {
+        match self.params.rule {
+            Rule::Paper => self.reidentify_by_streak(obs),
+            Rule::Rpf => self.reidentify_by_evidence(obs),
+        }
+    }
+
+    /// `paper`: > δ_reid for ζ_reid consecutive frames.
+    fn reidentify_by_streak(&mut self, obs: &[Observation]) -> String {
+        let score_of = |id: u64| obs.iter().find(|o| o.id == id).map(|o| o.score);
         let p = self.params;
         // Streaks survive only for tracks above δ_reid in this very frame.
         let mut next = HashMap::new();
-        for &(id, s) in scores {
-            if s > p.delta_reid {
-                next.insert(id, self.streaks.get(&id).copied().unwrap_or(0) + 1);
+        for o in obs {
+            if o.score > p.delta_reid {
+                next.insert(o.id, self.streaks.get(&o.id).copied().unwrap_or(0) + 1);
             }
         }
         self.streaks = next;
@@ -209,6 +363,49 @@ impl Lifecycle {
             self.absent = None;
             self.state = LifecycleState::Tracking;
             self.streaks.clear();
+            return format!("track {id} above δ_reid {0} of {0} frames: re-identified", p.zeta_reid);
+        }
+        match self.streaks.iter().max_by(|a, b| a.1.cmp(b.1).then(b.0.cmp(a.0))) {
+            Some((id, n)) => format!("re-identifying: track {id} above δ_reid {n} of {} frames", p.zeta_reid),
+            None => "re-identifying: no track above δ_reid".into(),
+        }
+    }
+
+    /// `rpf`: the mean of a track's last ζ_reid scores above δ_reid, the best
+    /// of all tracks present.
+    fn reidentify_by_evidence(&mut self, obs: &[Observation]) -> String {
+        let p = self.params;
+        for o in obs {
+            self.evidence.push(o.id, o.score);
+        }
+        self.evidence.retain(|id| obs.iter().any(|o| o.id == id));
+        let mut ranked: Vec<(u64, f32, usize)> = obs
+            .iter()
+            .filter_map(|o| self.evidence.mean(o.id).map(|m| (o.id, m, self.evidence.len(o.id))))
+            .collect();
+        ranked.sort_by(|a, b| b.1.total_cmp(&a.1).then(a.0.cmp(&b.0)));
+        let Some(&(id, mean, n)) = ranked.first() else {
+            return "re-identifying: no candidate".into();
+        };
+        let (threshold, which) = self.reid_threshold();
+        if n >= p.zeta_reid as usize && mean > threshold {
+            self.target = Some(id);
+            self.absent = None;
+            self.state = LifecycleState::Tracking;
+            self.evidence.clear();
+            return format!("track {id}: mean of its last {n} scores {mean:.2} > {which} {threshold:.2}, best of {}: re-identified", ranked.len());
+        }
+        format!("re-identifying: best track {id} at {mean:.2} over {n} frames ({which} {threshold:.2})")
+    }
+
+    /// `rpf`: what a candidate's evidence must exceed: the others' high
+    /// quantile while it separates them from the target, within
+    /// [calibration_floor, δ_reid]; δ_reid otherwise.
+    fn reid_threshold(&self) -> (f32, &'static str) {
+        let p = self.params;
+        match self.calibration.separating_threshold(p.calibration_quantile).filter(|_| p.calibrated_reid) {
+            Some(q) => (q.clamp(p.calibration_floor, p.delta_reid), "calibrated δ_reid"),
+            None => (p.delta_reid, "δ_reid"),
         }
     }
 }
@@ -240,7 +437,8 @@ mod tests {
     #[test]
     fn initial_waits_for_a_target_then_trains_then_tracks() {
         let mut l = Lifecycle::new(LifecycleParams { initial_training_frames: 2, ..Default::default() });
-        assert_eq!(l.step(&[(1, 0.9)]), Decision { state: Initial, target_id: None, learn: false });
+        let d = l.step(&[(1, 0.9)]);
+        assert_eq!((d.state, d.target_id, d.learn), (Initial, None, false));
         l.choose_target(1);
         run(l, &[(&[(1, 0.1)], InitialTraining, Some(1), true), (&[(1, 0.1)], Tracking, Some(1), true)]);
     }
@@ -326,6 +524,52 @@ mod tests {
             let d = l.step(&[(2, 0.5), (3, 0.1)]);
             assert!(!d.learn);
             assert_eq!(d.state, Reidentifying);
+        }
+    }
+
+    fn rpf_tracking(target: u64, others: &[Observation]) -> Lifecycle {
+        let mut l = Lifecycle::new(LifecycleParams { rule: Rule::Rpf, initial_training_frames: 2, ..Default::default() });
+        l.choose_target(target);
+        let mut frame = vec![at(target, 0.9, 0.0)];
+        frame.extend_from_slice(others);
+        l.step_observed(&frame);
+        l.step_observed(&frame);
+        assert_eq!(l.state(), Tracking);
+        l
+    }
+
+    /// A track at x (boxes 10 wide), scoring `s`.
+    fn at(id: u64, s: f32, x: f32) -> Observation {
+        Observation { id, score: s, bbox: BBox { x, y: 0.0, w: 10.0, h: 20.0 } }
+    }
+
+    #[test]
+    fn rpf_does_not_learn_from_an_overlapped_target_nor_label_the_overlapping_track_other() {
+        let mut l = rpf_tracking(1, &[at(2, 0.1, 100.0)]);
+        let d = l.step_observed(&[at(1, 0.9, 0.0), at(2, 0.1, 5.0), at(3, 0.1, 200.0)]);
+        assert_eq!((d.state, d.target_id, d.learn), (Tracking, Some(1), false), "{}", d.reason);
+        assert!(d.reason.contains("overlapped 0.50 by track 2"), "{}", d.reason);
+        assert_eq!(d.negatives, vec![3]);
+        let d = l.step_observed(&[at(1, 0.9, 0.0), at(2, 0.1, 100.0)]);
+        assert!(d.learn && d.negatives == vec![2]);
+    }
+
+    #[test]
+    fn rpf_judges_the_mean_of_the_last_zeta_scores_so_one_dip_does_not_reset() {
+        let mut l = rpf_tracking(1, &[]);
+        l.step_observed(&[]);
+        for (i, s) in [0.9, 0.9, 0.6, 0.9].into_iter().enumerate() {
+            let d = l.step_observed(&[at(7, s, 50.0)]);
+            assert_eq!(d.state, Reidentifying, "frame {i}: {}", d.reason);
+        }
+        // 5th frame: mean (0.9+0.9+0.6+0.9+0.9)/5 = 0.84 > δ_reid although one frame was below.
+        let d = l.step_observed(&[at(7, 0.9, 50.0)]);
+        assert_eq!((d.state, d.target_id), (Tracking, Some(7)), "{}", d.reason);
+        // The paper's rule would still wait: the dip reset its streak.
+        let mut p = tracking(1);
+        p.step(&[]);
+        for s in [0.9, 0.9, 0.6, 0.9, 0.9] {
+            assert_eq!(p.step(&[(7, s)]).state, Reidentifying);
         }
     }
 }

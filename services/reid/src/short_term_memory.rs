@@ -2,6 +2,12 @@
 //! samples, class-balanced (at most |S|/2 targets and |S|/2 others, FIFO each),
 //! with their part features cached per extractor version so a weight update
 //! recomputes them before the next fit.
+//!
+//! With `keep_views` (the `rpf` rule) a full class drops the oldest sample of
+//! its most common orientation instead of its oldest sample: the front and the
+//! back half of the part classifiers are fit on different samples, and a plain
+//! FIFO forgets the view not seen for 32 frames, after which that half scores
+//! nothing (0.5) for the returning target.
 
 use std::collections::VecDeque;
 
@@ -22,16 +28,28 @@ pub struct MemorySample {
     pub version: u64,
 }
 
+/// The whole-body feature of whichever view the person was seen in.
+fn whole_body(f: &PartFeatures) -> Option<&[f32]> {
+    use crate::part_features::WHOLE;
+    [WHOLE, 5 + WHOLE].into_iter().find(|&i| f.visible[i] && i < f.features.len()).map(|i| f.features[i].as_slice())
+}
+
 #[derive(Debug, Clone)]
 pub struct ShortTermMemory {
     capacity: usize,
+    keep_views: bool,
     targets: VecDeque<MemorySample>,
     others: VecDeque<MemorySample>,
 }
 
 impl ShortTermMemory {
     pub fn new(capacity: usize) -> Self {
-        ShortTermMemory { capacity, targets: VecDeque::new(), others: VecDeque::new() }
+        ShortTermMemory { capacity, keep_views: false, targets: VecDeque::new(), others: VecDeque::new() }
+    }
+
+    /// A memory that keeps both views when a class is full (see the module doc).
+    pub fn keeping_views(capacity: usize) -> Self {
+        ShortTermMemory { keep_views: true, ..Self::new(capacity) }
     }
 
     pub fn push(&mut self, s: MemorySample) {
@@ -42,7 +60,14 @@ impl ShortTermMemory {
         };
         q.push_back(s);
         while q.len() > half {
-            q.pop_front();
+            if self.keep_views {
+                let front = q.iter().filter(|s| s.orientation != Orientation::Back).count();
+                let drop_back = q.len() - front > front;
+                let i = q.iter().position(|s| (s.orientation == Orientation::Back) == drop_back).unwrap_or(0);
+                q.remove(i);
+            } else {
+                q.pop_front();
+            }
         }
     }
 
@@ -56,6 +81,33 @@ impl ShortTermMemory {
 
     pub fn counts(&self) -> (usize, usize) {
         (self.targets.len(), self.others.len())
+    }
+
+    /// Samples by label and orientation (what `frames.jsonl` and the wire report).
+    pub fn composition(&self) -> rpf_proto::MemoryComposition {
+        let count = |q: &VecDeque<MemorySample>, o: Orientation| q.iter().filter(|s| s.orientation == o).count() as u32;
+        rpf_proto::MemoryComposition {
+            targets: self.targets.len() as u32,
+            others: self.others.len() as u32,
+            target_front: count(&self.targets, Orientation::Front),
+            target_back: count(&self.targets, Orientation::Back),
+            other_front: count(&self.others, Orientation::Front),
+            other_back: count(&self.others, Orientation::Back),
+        }
+    }
+
+    /// Highest cosine similarity of `f`'s whole-body feature to the whole-body
+    /// feature of a sample with `label` (either view; features are unit length). 0 when none.
+    pub fn nearest_similarity(&self, f: &PartFeatures, label: SampleLabel) -> f32 {
+        let Some(x) = whole_body(f) else { return 0.0 };
+        let q = match label {
+            SampleLabel::Target => &self.targets,
+            SampleLabel::Other => &self.others,
+        };
+        q.iter()
+            .filter_map(|s| whole_body(&s.features))
+            .map(|y| x.iter().zip(y).map(|(a, b)| a * b).sum::<f32>())
+            .fold(0.0, f32::max)
     }
 
     pub fn iter(&self) -> impl Iterator<Item = &MemorySample> {
@@ -101,5 +153,20 @@ mod tests {
         let tags: Vec<u8> = m.iter().map(|s| s.patch[0]).collect();
         assert_eq!(tags, [3, 4, 9]);
         assert_eq!(m.stale_mut(1).count(), 3);
+    }
+
+    #[test]
+    fn keeping_views_drops_the_oldest_of_the_most_common_orientation() {
+        let mut m = ShortTermMemory::keeping_views(6);
+        let mut back = sample(SampleLabel::Target, 0);
+        back.orientation = Orientation::Back;
+        m.push(back);
+        for t in 1..6 {
+            m.push(sample(SampleLabel::Target, t));
+        }
+        // Three targets fit: the only back view stays, the oldest fronts go.
+        let tags: Vec<u8> = m.iter().map(|s| s.patch[0]).collect();
+        assert_eq!(tags, [0, 4, 5]);
+        assert_eq!(m.composition().target_back, 1);
     }
 }

@@ -10,7 +10,7 @@ use rpf_proto::{LifecycleState, ModelWeights, Patch, SampleLabel, TargetState, T
 use tch::Device;
 
 use crate::classifier::PartClassifiers;
-use crate::lifecycle::{Lifecycle, LifecycleParams};
+use crate::lifecycle::{Lifecycle, LifecycleParams, Observation};
 use crate::model::onnx_frame_path::{patched_model, read_graph, ConvGraph, FramePathError, OnnxFramePath};
 use crate::model::{preprocess, Architecture, Extractor, ModelError};
 use crate::part_features::{part_features, PartFeatures};
@@ -109,7 +109,10 @@ impl TargetReid {
             config: config.clone(),
             extractor,
             weights_version: 0,
-            memory: ShortTermMemory::new(config.short_term_size),
+            memory: match config.rule {
+                crate::lifecycle::Rule::Paper => ShortTermMemory::new(config.short_term_size),
+                crate::lifecycle::Rule::Rpf => ShortTermMemory::keeping_views(config.short_term_size),
+            },
             classifiers: PartClassifiers::default(),
             lifecycle: Lifecycle::new(LifecycleParams::from(config)),
             initial,
@@ -257,25 +260,61 @@ impl TargetReid {
     /// One frame: the frame's pixels and its tracks.
     pub fn process(&mut self, frame_seq: u64, image: RgbView<'_>, tracks: &[Track]) -> FrameResult {
         self.take_ready_session();
+        let (patches, feats) = self.frame_features(image, tracks);
+        self.decide(frame_seq, (image.width, image.height), tracks, patches, feats)
+    }
+
+    /// Patches and part features of every track, with the weights in use.
+    pub fn frame_features(&mut self, image: RgbView<'_>, tracks: &[Track]) -> (Vec<Vec<u8>>, Vec<PartFeatures>) {
         let (w, h) = self.patch_size();
         let patches: Vec<Vec<u8>> = tracks.iter().map(|t| crop_resize(image, &t.bbox, w, h)).collect();
         let refs: Vec<&[u8]> = patches.iter().map(|p| p.as_slice()).collect();
         let meta: Vec<_> = tracks.iter().map(|t| (t.detection.parts, t.detection.orientation)).collect();
         let feats = self.features(&refs, &meta);
-        let scores: Vec<(u64, f32)> = tracks.iter().zip(&feats).map(|(t, f)| (t.id, self.classifiers.confidence(f))).collect();
+        (patches, feats)
+    }
+
+    /// One frame from features computed before (lock-step replay of the fixed
+    /// extractor: features depend only on the frame, the track and the weights).
+    /// `patches` may be empty when nothing will train on them.
+    pub fn process_features(&mut self, frame_seq: u64, image_size: (u32, u32), tracks: &[Track], patches: Vec<Vec<u8>>, feats: Vec<PartFeatures>) -> FrameResult {
+        self.take_ready_session();
+        self.decide(frame_seq, image_size, tracks, patches, feats)
+    }
+
+    fn decide(&mut self, frame_seq: u64, (width, height): (u32, u32), tracks: &[Track], patches: Vec<Vec<u8>>, feats: Vec<PartFeatures>) -> FrameResult {
+        let (w, h) = self.patch_size();
+        let across_views = self.config.rule == crate::lifecycle::Rule::Rpf;
+        let part_scores: Vec<[Option<f32>; crate::part_features::PARTS]> = feats
+            .iter()
+            .map(|f| if across_views { self.classifiers.part_scores_across_views(f) } else { self.classifiers.part_scores(f) })
+            .collect();
+        let obs: Vec<Observation> = tracks
+            .iter()
+            .zip(&part_scores)
+            .map(|(t, p)| Observation { id: t.id, score: PartClassifiers::mean(p), bbox: t.bbox })
+            .collect();
 
         if self.lifecycle.state() == LifecycleState::Initial {
-            if let Some(id) = self.initial.choose(frame_seq, tracks, (image.width, image.height)) {
+            if let Some(id) = self.initial.choose(frame_seq, tracks, (width, height)) {
                 self.lifecycle.choose_target(id);
             }
         }
-        let decision = self.lifecycle.step(&scores);
+        let decision = self.lifecycle.step_observed(&obs);
         let mut samples = None;
         if decision.learn {
             let target = decision.target_id;
             let mut out = Vec::new();
-            for ((t, f), patch) in tracks.iter().zip(feats.iter()).zip(patches) {
-                let label = if Some(t.id) == target { SampleLabel::Target } else { SampleLabel::Other };
+            let mut patches = patches.into_iter();
+            for (t, f) in tracks.iter().zip(feats.iter()) {
+                let patch = patches.next().unwrap_or_default();
+                let label = if Some(t.id) == target {
+                    SampleLabel::Target
+                } else if decision.negatives.contains(&t.id) {
+                    SampleLabel::Other
+                } else {
+                    continue;
+                };
                 self.memory.push(MemorySample {
                     id: self.next_sample_id,
                     patch: patch.clone(),
@@ -305,11 +344,26 @@ impl TargetReid {
             state: decision.state,
             target_id: target.map(|t| t.id),
             bbox: target.map(|t| t.bbox),
-            confidence: target.and_then(|t| scores.iter().find(|(id, _)| *id == t.id)).map_or(0.0, |(_, s)| *s),
-            image_width: image.width,
-            image_height: image.height,
-            scores: scores.iter().map(|(id, s)| TrackScore { track_id: *id, score: *s }).collect(),
+            confidence: target.and_then(|t| obs.iter().find(|o| o.id == t.id)).map_or(0.0, |o| o.score),
+            image_width: width,
+            image_height: height,
+            scores: obs
+                .iter()
+                .zip(&part_scores)
+                .zip(&feats)
+                .map(|((o, p), f)| TrackScore {
+                    track_id: o.id,
+                    score: o.score,
+                    parts: *p,
+                    evidence: decision.evidence.iter().find(|(id, _)| *id == o.id).map_or(o.score, |(_, e)| *e),
+                    target_similarity: self.memory.nearest_similarity(f, SampleLabel::Target),
+                    other_similarity: self.memory.nearest_similarity(f, SampleLabel::Other),
+                })
+                .collect(),
             weights_version: self.weights_version,
+            decision: decision.reason,
+            learned: decision.learn,
+            memory: self.memory.composition(),
         };
         FrameResult { state, samples }
     }

@@ -1,0 +1,186 @@
+//! Evidence that Algorithm 1 throws away, kept for the `rpf` rule
+//! ([`crate::lifecycle::Rule::Rpf`]):
+//!
+//! - [`TrackEvidence`]: a track's recent scores. A returning target's score
+//!   wavers around δ_reid (pose, blur, partial occlusion); requiring ζ_reid
+//!   *consecutive* frames above it resets on every dip, so the mean of the
+//!   last ζ_reid scores is judged instead.
+//! - [`overlap_by_others`]: how much of the target's box other tracks cover;
+//!   an overlapped crop mixes two people, and is not learned from.
+
+use std::collections::{HashMap, VecDeque};
+
+use rpf_proto::BBox;
+
+use crate::lifecycle::Observation;
+
+/// The last `window` scores of each track.
+#[derive(Debug, Clone, Default)]
+pub struct TrackEvidence {
+    window: usize,
+    scores: HashMap<u64, VecDeque<f32>>,
+}
+
+impl TrackEvidence {
+    pub fn new(window: usize) -> Self {
+        TrackEvidence { window: window.max(1), scores: HashMap::new() }
+    }
+
+    pub fn push(&mut self, id: u64, score: f32) {
+        let q = self.scores.entry(id).or_default();
+        q.push_back(score);
+        while q.len() > self.window {
+            q.pop_front();
+        }
+    }
+
+    /// Mean of the track's recent scores (`None` before its first).
+    pub fn mean(&self, id: u64) -> Option<f32> {
+        let q = self.scores.get(&id).filter(|q| !q.is_empty())?;
+        Some(q.iter().sum::<f32>() / q.len() as f32)
+    }
+
+    /// Scores held for the track (at most the window).
+    pub fn len(&self, id: u64) -> usize {
+        self.scores.get(&id).map_or(0, |q| q.len())
+    }
+
+    /// Keeps only the tracks `keep` says yes to (the tracker's present ones).
+    pub fn retain(&mut self, keep: impl Fn(u64) -> bool) {
+        self.scores.retain(|id, _| keep(*id));
+    }
+
+    pub fn clear(&mut self) {
+        self.scores.clear();
+    }
+}
+
+/// Out-of-sample scores of the target and of people known not to be the
+/// target: the tracks of learning frames, scored before that frame's refit.
+/// The others' high quantile says how high a non-target scores with *this*
+/// recording's classifier, so re-identification can ask for that instead of a
+/// fixed δ_reid that means something else for every memory, λ and extractor.
+/// It is trusted only while the classifier separates the two (the others'
+/// high quantile below the target's low one); otherwise δ_reid stands.
+#[derive(Debug, Clone, Default)]
+pub struct ScoreCalibration {
+    others: VecDeque<f32>,
+    target: VecDeque<f32>,
+}
+
+/// Scores kept (about 30 learning frames of a crowd).
+const CALIBRATION_WINDOW: usize = 256;
+/// Fewer scores than this: not calibrated yet.
+const CALIBRATION_MIN: usize = 32;
+
+impl ScoreCalibration {
+    pub fn push_other(&mut self, score: f32) {
+        push_bounded(&mut self.others, score, CALIBRATION_WINDOW);
+    }
+
+    pub fn push_target(&mut self, score: f32) {
+        push_bounded(&mut self.target, score, CALIBRATION_WINDOW / 4);
+    }
+
+    /// The `q` quantile of the others' scores, once there are enough.
+    pub fn others_quantile(&self, q: f32) -> Option<f32> {
+        quantile(&self.others, q, CALIBRATION_MIN)
+    }
+
+    /// The `q` quantile of the target's scores, once there are enough.
+    pub fn target_quantile(&self, q: f32) -> Option<f32> {
+        quantile(&self.target, q, CALIBRATION_MIN / 4)
+    }
+
+    /// The others' `q` quantile, if it lies below the target's `1 − q` quantile (the classifier separates them).
+    pub fn separating_threshold(&self, q: f32) -> Option<f32> {
+        let (o, t) = (self.others_quantile(q)?, self.target_quantile(1.0 - q)?);
+        (o < t).then_some(o)
+    }
+
+    pub fn clear(&mut self) {
+        self.others.clear();
+        self.target.clear();
+    }
+}
+
+fn push_bounded(q: &mut VecDeque<f32>, v: f32, cap: usize) {
+    q.push_back(v);
+    while q.len() > cap {
+        q.pop_front();
+    }
+}
+
+fn quantile(q: &VecDeque<f32>, p: f32, min: usize) -> Option<f32> {
+    if q.len() < min.max(1) {
+        return None;
+    }
+    let mut v: Vec<f32> = q.iter().copied().collect();
+    v.sort_by(f32::total_cmp);
+    Some(v[((v.len() - 1) as f32 * p).round() as usize])
+}
+
+/// Share of `target`'s box area covered by each other track's box (0 when disjoint).
+pub fn overlap_by_others(target: &Observation, obs: &[Observation]) -> Vec<(u64, f32)> {
+    let area = target.bbox.w * target.bbox.h;
+    obs.iter()
+        .filter(|o| o.id != target.id)
+        .map(|o| (o.id, if area > 0.0 { intersection(&target.bbox, &o.bbox) / area } else { 0.0 }))
+        .collect()
+}
+
+fn intersection(a: &BBox, b: &BBox) -> f32 {
+    let w = (a.x + a.w).min(b.x + b.w) - a.x.max(b.x);
+    let h = (a.y + a.h).min(b.y + b.h) - a.y.max(b.y);
+    w.max(0.0) * h.max(0.0)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn evidence_is_the_mean_of_the_last_window_scores() {
+        let mut e = TrackEvidence::new(3);
+        assert_eq!(e.mean(1), None);
+        for s in [0.0, 0.9, 0.6, 0.9] {
+            e.push(1, s);
+        }
+        assert_eq!(e.len(1), 3);
+        assert!((e.mean(1).unwrap() - 0.8).abs() < 1e-6);
+        e.retain(|id| id != 1);
+        assert_eq!(e.len(1), 0);
+    }
+
+    #[test]
+    fn calibration_needs_enough_scores_then_gives_their_quantile() {
+        let mut c = ScoreCalibration::default();
+        for i in 0..31 {
+            c.push_other(i as f32 / 100.0);
+        }
+        assert_eq!(c.others_quantile(0.95), None);
+        c.push_other(0.31);
+        // 0.00 … 0.31: the 95 % quantile is the 30th of 32 (index round(31 × 0.95) = 29).
+        assert_eq!(c.others_quantile(0.95), Some(0.29));
+        for _ in 0..CALIBRATION_WINDOW {
+            c.push_other(0.9);
+        }
+        assert_eq!(c.others_quantile(0.0), Some(0.9), "old scores leave the window");
+        // Trusted only while the target scores above the others.
+        for _ in 0..8 {
+            c.push_target(0.8);
+        }
+        assert_eq!(c.separating_threshold(0.95), None, "others at 0.9, target at 0.8: not separated");
+        for _ in 0..CALIBRATION_WINDOW {
+            c.push_other(0.1);
+        }
+        assert_eq!(c.separating_threshold(0.95), Some(0.1));
+    }
+
+    #[test]
+    fn overlap_is_the_share_of_the_target_box_covered() {
+        let o = |id, x| Observation { id, score: 0.0, bbox: BBox { x, y: 0.0, w: 10.0, h: 20.0 } };
+        let v = overlap_by_others(&o(1, 0.0), &[o(1, 0.0), o(2, 5.0), o(3, 40.0)]);
+        assert_eq!(v, vec![(2, 0.5), (3, 0.0)]);
+    }
+}
