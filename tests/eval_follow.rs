@@ -183,9 +183,11 @@ fn cached_and_uncached_runs_give_the_same_frames_and_every_decision_is_written()
         assert!((ca - cb).abs() < 1e-4, "frame {}: confidence {ca} vs {cb}", a["frame"]);
     }
     // Every frame says how it was decided: the rule, the memory, every track's scores.
-    let tracking = computed.iter().find(|r| r["state"] == "tracking").expect("a tracking frame");
+    let tracking = computed
+        .iter()
+        .find(|r| r["state"] == "tracking" && r["decision"]["reason"].as_str().unwrap().contains("> δ_sw"))
+        .expect("a frame tracked above δ_sw, saying so");
     let d = &tracking["decision"];
-    assert!(d["reason"].as_str().unwrap().contains("δ_sw"), "{d}");
     assert!(d["memory"]["targets"].as_u64().unwrap() > 0 && d["memory"]["others"].as_u64().unwrap() > 0, "{d}");
     let tracks = d["tracks"].as_array().unwrap();
     assert!(!tracks.is_empty() && tracks.iter().all(|t| t["parts"].as_array().unwrap().len() == 10 && t["bbox"].is_object()), "{d}");

@@ -167,7 +167,9 @@ impl LockstepFollower {
         let cache_complete = loaded.is_some();
         let cache = loaded.unwrap_or(SequenceCache { key: cache.map_or(0, |c| c.0), frames: vec![], dirty: false });
         let needs_keypoints = setup.mode != ReidMode::None;
-        let perception = (!cache_complete && (needs_detector || needs_keypoints)).then(|| Perception::load(&setup.perception)).transpose()?;
+        // A cache being built describes every frame (keypoints, parts, orientation), so it serves every method.
+        let building = !cache_complete && setup.cache_dir.is_some() && cache.key != 0;
+        let perception = (!cache_complete && (needs_detector || needs_keypoints || building)).then(|| Perception::load(&setup.perception)).transpose()?;
         let device = rpf_engines::torch::select_device();
         let reid = (setup.mode != ReidMode::None)
             .then(|| TargetReid::new(&setup.reid, InitialTarget::TrackId(u64::MAX), device))
