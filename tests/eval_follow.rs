@@ -125,10 +125,12 @@ fn ocl_floor_and_margin_over_the_fixed_extractor_on_pets09_tasks() {
     let (summary, out) = pets09("fixed,ocl", &["--tasks", "5,6"]);
     let (ocl, ocl_wrong) = means(&summary, "ocl");
     let (fixed, fixed_wrong) = means(&summary, "fixed");
-    // First honest measurement on these tasks: ocl 0.657 success / 0.025 wrong target, fixed 0.634 / 0.132.
-    assert!(ocl >= 0.62, "ocl mean success {ocl}");
-    assert!(ocl_wrong <= 0.05, "ocl mean wrong-target rate {ocl_wrong}");
-    assert!(ocl >= fixed && ocl_wrong < fixed_wrong, "ocl {ocl} / {ocl_wrong} against fixed {fixed} / {fixed_wrong}");
+    // Paper rule (earlier session): ocl 0.657 success / 0.025 wrong target, fixed 0.634 / 0.132.
+    // rpf's rule (the default; this session): ocl 0.714 / 0.000, fixed 0.465 / 0.000.
+    assert!(ocl >= 0.68, "ocl mean success {ocl}");
+    assert!(ocl_wrong <= 0.02, "ocl mean wrong-target rate {ocl_wrong}");
+    // The goal: the online learning earns its place — more success, no more wrong-target frames.
+    assert!(ocl >= fixed + 0.05 && ocl_wrong <= fixed_wrong, "ocl {ocl} / {ocl_wrong} against fixed {fixed} / {fixed_wrong}");
     std::fs::remove_dir_all(&out).ok();
 }
 
