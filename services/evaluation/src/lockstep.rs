@@ -91,7 +91,7 @@ pub struct FrameOutput {
 
 impl FrameOutput {
     /// No target in this frame (not chosen yet).
-    fn untargeted(tracks: &Tracks, detections: &Detections) -> FrameOutput {
+    fn untargeted(tracks: &Tracks, detections: Vec<BBox>) -> FrameOutput {
         FrameOutput {
             target_track: None,
             bbox: None,
@@ -99,7 +99,7 @@ impl FrameOutput {
             confidence: 0.0,
             weights_version: 0,
             tracks: track_boxes(tracks),
-            detections: detection_boxes(detections),
+            detections,
             decision: None,
         }
     }
@@ -272,14 +272,13 @@ impl LockstepFollower {
     /// `init`: the target's labelled box while it is not locked yet.
     pub fn process(&mut self, frame: u64, image: Option<&RgbImage>, boxes: Option<&[PersonBox]>, init: Option<BBox>) -> Result<FrameOutput, LockstepError> {
         let (tracks, detection_boxes) = self.tracked(frame, image, boxes, init)?;
-        let detections = Detections { frame_seq: frame, image_width: tracks.image_width, image_height: tracks.image_height, persons: vec![] };
         let t2 = Instant::now();
         let Some(reid) = self.reid.as_mut() else {
             // The tracker alone: lock once, then follow that id.
             if self.locked.is_none() {
                 self.locked = init.and_then(|b| lock_track(&tracks, &b));
             }
-            let Some(locked) = self.locked else { return Ok(FrameOutput::untargeted(&tracks, &detections)) };
+            let Some(locked) = self.locked else { return Ok(FrameOutput::untargeted(&tracks, detection_boxes)) };
             let t = tracks.tracks.iter().find(|t| t.id == locked);
             return Ok(FrameOutput {
                 target_track: t.map(|t| t.id),
@@ -295,7 +294,7 @@ impl LockstepFollower {
         if reid.state() == LifecycleState::Initial {
             match init.and_then(|b| lock_track(&tracks, &b)) {
                 Some(id) => reid.set_initial_target(InitialTarget::TrackId(id)),
-                None => return Ok(FrameOutput { detections: detection_boxes, ..FrameOutput::untargeted(&tracks, &detections) }),
+                None => return Ok(FrameOutput::untargeted(&tracks, detection_boxes)),
             }
         }
         // The pretrained extractor's features come from the cache when it has them.

@@ -24,7 +24,12 @@
 //!   (the crop mixes two people, and that is where trackers swap ids), nor
 //!   one where another track outscores the target (it may be the wrong person);
 //! - a candidate is judged on its recent history, not on one frame: the mean
-//!   of its last ζ_reid scores must exceed δ_reid and beat every other track's.
+//!   of its last ζ_reid scores must exceed δ_reid and beat every other track's;
+//! - optionally (`calibrated_reid`), δ_reid is replaced by how high this
+//!   recording's non-targets score ([`crate::track_evidence::ScoreCalibration`]).
+//!
+//! The rpf rule's memory keeps both views and its classifier scores a view
+//! without fits across views (`short_term_memory`, `classifier`; chosen in `target_reid`).
 
 use std::collections::HashMap;
 

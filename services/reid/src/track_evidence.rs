@@ -7,6 +7,8 @@
 //!   last ζ_reid scores is judged instead.
 //! - [`overlap_by_others`]: how much of the target's box other tracks cover;
 //!   an overlapped crop mixes two people, and is not learned from.
+//! - [`ScoreCalibration`]: how high non-targets score with this recording's
+//!   classifier (optional; see its doc for what it measured).
 
 use std::collections::{HashMap, VecDeque};
 
