@@ -343,14 +343,15 @@ impl LockstepFollower {
             }
         }
         let s = &result.state;
+        let boxes = track_boxes(&tracks);
         Ok(FrameOutput {
             target_track: s.target_id,
             bbox: s.bbox,
             state: state_name(s.state),
             confidence: s.confidence,
             weights_version: s.weights_version,
-            decision: Some(FrameDecision::from_state(s, &track_boxes(&tracks))),
-            tracks: track_boxes(&tracks),
+            decision: Some(FrameDecision::from_state(s, &boxes)),
+            tracks: boxes,
             detections: detection_boxes,
         })
     }

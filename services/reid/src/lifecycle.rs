@@ -203,10 +203,6 @@ impl Lifecycle {
         }
     }
 
-    pub fn params(&self) -> &LifecycleParams {
-        &self.params
-    }
-
     pub fn state(&self) -> LifecycleState {
         self.state
     }
