@@ -18,7 +18,7 @@ pub struct DoctorArgs {
 /// The model files rpf's defaults use.
 const MODELS: [&str; 5] = [
     "yolox_nano_416x416.onnx",
-    "blazepose_landmark_lite.onnx",
+    "blazepose_landmark_full_world.onnx",
     "osnet_x0_25_market1501.safetensors",
     "osnet_x0_25_market1501.onnx",
     "osnet_x0_25_market1501_featuremap.onnx",

@@ -58,6 +58,9 @@ pub struct MethodArgs {
     /// Run perception and the extractor on every frame instead of reading the cache.
     #[arg(long)]
     pub no_cache: bool,
+    /// BlazePose model instead of the config's `[perception] keypoint_model` (lite against full).
+    #[arg(long)]
+    pub keypoint_model: Option<PathBuf>,
 }
 
 #[derive(Debug, Clone, clap::Args)]
@@ -106,8 +109,12 @@ pub struct Pets09Args {
     pub out: PathBuf,
 }
 
-fn setup(mode: ReidMode, m: &MethodArgs) -> anyhow::Result<FollowSetup> {
+pub fn setup(mode: ReidMode, m: &MethodArgs) -> anyhow::Result<FollowSetup> {
     let cfg = Some(m.config.as_path());
+    let mut perception: rpf_perception::PerceptionConfig = rpf_runtime::load_section(cfg, "perception")?;
+    if let Some(k) = &m.keypoint_model {
+        perception.keypoint_model = k.display().to_string();
+    }
     let mut tracker: rpf_tracker::TrackerConfig = rpf_runtime::load_section(cfg, "tracker")?;
     if let Some(t) = &m.tracker {
         tracker.algorithm = t.clone();
@@ -130,7 +137,7 @@ fn setup(mode: ReidMode, m: &MethodArgs) -> anyhow::Result<FollowSetup> {
     Ok(FollowSetup {
         mode,
         tracker,
-        perception: rpf_runtime::load_section(cfg, "perception")?,
+        perception,
         reid,
         trainer,
         steps_per_frame: m.steps_per_frame,
@@ -154,7 +161,7 @@ fn detected(boxes: &[rpf_proto::BBox], gt: &rpf_proto::BBox) -> bool {
     boxes.iter().any(|b| b.iou(gt) >= 0.5)
 }
 
-fn rgb(p: Pixels) -> anyhow::Result<RgbImage> {
+pub fn rgb(p: Pixels) -> anyhow::Result<RgbImage> {
     Ok(match p {
         Pixels::Rgb { width, height, data } => RgbImage { width, height, data },
         Pixels::Jpeg { data, .. } => {
@@ -254,6 +261,7 @@ pub fn follow_once(source: &str, labels: &TargetLabels, mode: ReidMode, m: &Meth
                 confidence: out.confidence,
                 target_detected: gt.map(|g| detected(&out.detections, &g)),
                 decision: out.decision,
+                ignored: labels.is_ignored(frame as usize),
             });
         }
         if frame % 25 == 0 || frame + 1 == total {
@@ -274,7 +282,7 @@ pub fn follow_once(source: &str, labels: &TargetLabels, mode: ReidMode, m: &Meth
 }
 
 /// The sequence cache's key: everything perception, the tracker and the pretrained features depend on.
-fn sequence_key(source: &str, s: &FollowSetup, detections: Option<&Path>, frames: u64) -> anyhow::Result<u64> {
+pub fn sequence_key(source: &str, s: &FollowSetup, detections: Option<&Path>, frames: u64) -> anyhow::Result<u64> {
     let det = match detections {
         Some(p) => format!("{:016x}", xxhash_rust::xxh3::xxh3_64(&std::fs::read(p).with_context(|| format!("--detections {}", p.display()))?)),
         None => "detector".into(),
@@ -282,7 +290,9 @@ fn sequence_key(source: &str, s: &FollowSetup, detections: Option<&Path>, frames
     let src = std::fs::canonicalize(source).map_or(source.to_string(), |p| p.display().to_string());
     let r = &s.reid;
     let reid = format!("{} {} {} {} {}x{}", r.backbone, r.weights, r.engine, r.onnx_featuremap, r.patch_width, r.patch_height);
-    Ok(rpf_evaluation::sequence_cache::cache_key(&[&src, &det, &format!("{:?}", s.perception), &format!("{:?}", s.tracker), &reid, &frames.to_string()]))
+    // Tracks read from the cache get their orientation afresh (`LockstepFollower`): its settings are not part of the key.
+    let tracker = rpf_tracker::TrackerConfig { orientation: Default::default(), ..s.tracker.clone() };
+    Ok(rpf_evaluation::sequence_cache::cache_key(&[&src, &det, &format!("{:?}", s.perception), &format!("{:?}", tracker), &reid, &frames.to_string()]))
 }
 
 /// The services over zenoh at the source's frame rate, the trainer asynchronous as deployed.
@@ -367,6 +377,7 @@ pub fn follow_realtime(source: &str, labels: &TargetLabels, mode: ReidMode, m: &
                 confidence: t.map_or(0.0, |_| 1.0),
                 target_detected: None,
                 decision: None,
+                ignored: false,
             }
         } else {
             match record.targets.get(&frame) {
@@ -379,12 +390,13 @@ pub fn follow_realtime(source: &str, labels: &TargetLabels, mode: ReidMode, m: &
                     confidence: s.confidence,
                     target_detected: None,
                     decision: Some(FrameDecision::from_state(s, tracks)),
+                    ignored: false,
                 },
                 // Dropped on the way (the frame path was busy): nothing was output for it.
-                None => FrameRecord { frame, gt, output: None, output_track: None, state: "no-output".into(), confidence: 0.0, target_detected: None, decision: None },
+                None => FrameRecord { frame, gt, output: None, output_track: None, state: "no-output".into(), confidence: 0.0, target_detected: None, decision: None, ignored: false },
             }
         };
-        let r = FrameRecord { target_detected: gt.and_then(|g| record.detections.get(&frame).map(|d| detected(d, &g))), ..r };
+        let r = FrameRecord { target_detected: gt.and_then(|g| record.detections.get(&frame).map(|d| detected(d, &g))), ignored: labels.is_ignored(frame as usize), ..r };
         records.push(r);
     }
     let dropped = records.iter().filter(|r| r.state == "no-output").count();
@@ -436,8 +448,9 @@ fn read_json(path: &Path) -> anyhow::Result<serde_json::Value> {
     serde_json::from_str(&text).with_context(|| format!("parsing {}", path.display()))
 }
 
-/// An earlier run's records, with `target_detected` filled from a detection file where missing.
-fn rescored(dir: &Path, boxes: Option<&DetectionFile>) -> anyhow::Result<(Vec<FrameRecord>, StageTimes, String)> {
+/// An earlier run's records, with `target_detected` filled from a detection file where missing
+/// and the labels' ignored frames marked again (runs older than that field have none).
+fn rescored(dir: &Path, boxes: Option<&DetectionFile>, labels: &TargetLabels) -> anyhow::Result<(Vec<FrameRecord>, StageTimes, String)> {
     let path = dir.join("frames.jsonl");
     let text = std::fs::read_to_string(&path).with_context(|| format!("reading {} (run without --rescore first)", path.display()))?;
     let mut records = Vec::new();
@@ -447,6 +460,7 @@ fn rescored(dir: &Path, boxes: Option<&DetectionFile>) -> anyhow::Result<(Vec<Fr
             let persons: Vec<rpf_proto::BBox> = b.boxes(r.frame).iter().map(|p| rpf_proto::BBox { x: p.x1, y: p.y1, w: p.x2 - p.x1, h: p.y2 - p.y1 }).collect();
             r.target_detected = Some(detected(&persons, &g));
         }
+        r.ignored = labels.is_ignored(r.frame as usize);
         records.push(r);
     }
     let name = read_json(&dir.join("summary.json"))?["method"].as_str().unwrap_or_default().to_string();
@@ -537,7 +551,7 @@ pub fn run_pets09(a: Pets09Args) -> anyhow::Result<ExitCode> {
             let labels = target_labels::mot_gt(&gt, *id)?;
             let dir = a.out.join(reid).join(format!("task{id:02}"));
             let (records, times, name) = if a.rescore {
-                rescored(&dir, file_boxes.as_ref())?
+                rescored(&dir, file_boxes.as_ref(), &labels)?
             } else {
                 follow_once(&source, &labels, mode, &a.method, &format!("{reid} task {id}"), None)?
             };
@@ -610,7 +624,7 @@ mod tests {
     #[test]
     fn init_picks_the_first_labelled_frame_a_given_frame_or_a_given_box() {
         let b = |x: f32| Some(BBox { x, y: 0.0, w: 10.0, h: 20.0 });
-        let labels = TargetLabels { frames: vec![None, None, b(1.0), None, b(2.0), b(3.0)] };
+        let labels = TargetLabels { frames: vec![None, None, b(1.0), None, b(2.0), b(3.0)], ignored: Default::default() };
         let frames = |v: Vec<(u64, BBox)>| v.iter().map(|(f, _)| *f).collect::<Vec<_>>();
         assert_eq!(frames(init_boxes("first", &labels).unwrap()), vec![2, 4, 5]);
         assert_eq!(frames(init_boxes("3", &labels).unwrap()), vec![4, 5]);

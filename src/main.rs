@@ -7,6 +7,7 @@ mod doctor;
 mod eval;
 mod follow;
 mod ocl;
+mod orientation;
 mod realtime;
 mod launch;
 mod monitor;

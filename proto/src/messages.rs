@@ -160,6 +160,11 @@ pub struct Track {
     pub age: u32,
     /// The detection matched to the track in this frame, with keypoints and parts.
     pub detection: PersonDetection,
+    /// The track's orientation: the detections' pose readings, the track's
+    /// motion and time together (`rpf_tracker::track_orientation`). What reid
+    /// files a sample under and scores it with.
+    pub orientation: Orientation,
+    pub orientation_confidence: f32,
 }
 
 #[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]

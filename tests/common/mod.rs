@@ -109,7 +109,7 @@ pub fn pets_gt_tracks() -> std::collections::BTreeMap<u64, Vec<rpf_proto::Track>
         if f[6] == 1.0 {
             let b = rpf_proto::BBox { x: f[2], y: f[3], w: f[4], h: f[5] };
             let det = rpf_proto::PersonDetection { bbox: b, score: 1.0, parts: full_body(), ..Default::default() };
-            gt.entry(f[0] as u64 - 1).or_default().push(rpf_proto::Track { id: f[1] as u64, bbox: b, age: 10, detection: det });
+            gt.entry(f[0] as u64 - 1).or_default().push(rpf_proto::Track { id: f[1] as u64, bbox: b, age: 10, detection: det, ..Default::default() });
         }
     }
     gt

@@ -36,6 +36,9 @@ pub struct FrameRecord {
     /// How reid decided this frame (absent for the tracker alone).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub decision: Option<FrameDecision>,
+    /// Left out of every score: the labels mark this frame "do not count" (MOTChallenge flag 0).
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub ignored: bool,
 }
 
 /// Everything reid weighed in one frame: what `frames.jsonl` shows per frame.
@@ -127,7 +130,7 @@ pub struct FollowMetrics {
     pub failures: FailureBreakdown,
 }
 
-fn failures(records: &[FrameRecord]) -> FailureBreakdown {
+fn failures(records: &[&FrameRecord]) -> FailureBreakdown {
     let mut f = FailureBreakdown::default();
     let mut was_target = std::collections::HashSet::new();
     for r in records {
@@ -162,6 +165,8 @@ pub fn is_success(output: Option<&BBox>, gt: Option<&BBox>) -> bool {
 }
 
 pub fn score(records: &[FrameRecord]) -> FollowMetrics {
+    let records: Vec<&FrameRecord> = records.iter().filter(|r| !r.ignored).collect();
+    let records = records.as_slice();
     let target_frames = records.iter().filter(|r| r.gt.is_some()).count();
     let success = records.iter().filter(|r| is_success(r.output.as_ref(), r.gt.as_ref())).count();
     let iou50 = records.iter().filter(|r| matches!((&r.output, &r.gt), (Some(o), Some(g)) if o.iou(g) >= 0.5)).count();
@@ -205,7 +210,7 @@ mod tests {
     }
 
     fn rec(frame: u64, gt: Option<BBox>, output: Option<BBox>, track: Option<u64>) -> FrameRecord {
-        FrameRecord { frame, gt, output, output_track: track, state: "tracking".into(), confidence: 0.0, target_detected: None, decision: None }
+        FrameRecord { frame, gt, output, output_track: track, state: "tracking".into(), confidence: 0.0, target_detected: None, decision: None, ignored: false }
     }
 
     #[test]
@@ -258,5 +263,23 @@ mod tests {
         assert_eq!(m.id_switches, 2, "1 → 2 → 3");
         let never = score(&records[..6]);
         assert_eq!(never.reacquisitions[0].frames, None);
+    }
+
+    #[test]
+    fn ignored_frames_count_neither_way() {
+        let g = b(100.0, 100.0);
+        let other = b(400.0, 100.0);
+        let mut records = vec![
+            rec(0, Some(g), Some(g), Some(1)),
+            rec(1, None, Some(g), Some(1)), // flag 0: the target is there but "do not count"
+            rec(2, Some(g), Some(other), Some(1)),
+        ];
+        let all = score(&records);
+        assert_eq!((all.frames, all.wrong_target_frames, all.failures.output_while_absent), (3, 2, 1));
+        records[1].ignored = true;
+        let m = score(&records);
+        assert_eq!((m.frames, m.target_frames, m.wrong_target_frames), (2, 2, 1));
+        assert_eq!(m.failures.output_while_absent, 0);
+        assert!(m.reacquisitions.is_empty(), "an ignored frame is not an absence");
     }
 }

@@ -4,6 +4,7 @@
 //! - [`following_metrics`]: success, wrong-target rate, re-acquisition, id switches;
 //! - [`lockstep`]: perception → tracker → reid (→ trainer) in one process, deterministic;
 //! - [`ocl_evaluation`]: the paper's accuracy matrix and r-mEAcc over 8 segments;
+//! - [`orientation_eval`]: front/back at hand-labelled crops, as tracks and poses read them;
 //! - [`sequence_cache`]: perception, tracks and pretrained features per sequence, cached between runs;
 //! - [`plots`]: the pictures;
 //! - [`annotated_video`]: boxes, target and state drawn on the frames, encoded by ffmpeg.
@@ -12,6 +13,7 @@ pub mod annotated_video;
 pub mod following_metrics;
 pub mod lockstep;
 pub mod ocl_evaluation;
+pub mod orientation_eval;
 pub mod plots;
 pub mod sequence_cache;
 pub mod target_labels;

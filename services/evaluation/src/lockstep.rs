@@ -18,6 +18,7 @@ use rpf_reid::target_reid::TargetReid;
 use rpf_reid::target_selection::InitialTarget;
 use rpf_reid::ReidConfig;
 use rpf_tracker::service::TrackerNode;
+use rpf_reid::part_features::PartFeatures;
 use rpf_tracker::TrackerConfig;
 use rpf_trainer::online_trainer::OnlineTrainer;
 use rpf_trainer::TrainerConfig;
@@ -138,6 +139,11 @@ pub struct LockstepFollower {
     cache: SequenceCache,
     /// The cache was read from disk (tracks for every frame are in it).
     cache_complete: bool,
+    /// Describe (keypoints, parts, orientation) every person of every frame, target or not.
+    describe_all: bool,
+    /// Tracks read from the cache get their orientation here, so that the
+    /// cache need not change with the orientation's settings.
+    orientation: rpf_tracker::track_orientation::TrackOrientation,
 }
 
 /// The lifecycle state as `frames.jsonl` and the plots name it.
@@ -187,7 +193,24 @@ impl LockstepFollower {
             times: StageTimes::default(),
             cache,
             cache_complete,
+            describe_all: false,
+            orientation: rpf_tracker::track_orientation::TrackOrientation::new(setup.tracker.orientation, setup.tracker.fps as f32),
         })
+    }
+
+    /// Every frame's persons get keypoints, parts and orientation (what an
+    /// evaluation of those needs), not only once a target is chosen.
+    pub fn describe_every_frame(&mut self) -> Result<(), LockstepError> {
+        if self.perception.is_none() && !self.cache_complete {
+            self.perception = Some(Perception::load(&self.setup.perception)?);
+        }
+        self.describe_all = true;
+        Ok(())
+    }
+
+    /// The tracker's output for `frame` (cached or computed), nothing else.
+    pub fn tracks(&mut self, frame: u64, image: Option<&RgbImage>, boxes: Option<&[PersonBox]>) -> Result<(Tracks, Vec<BBox>), LockstepError> {
+        self.tracked(frame, image, boxes, None)
     }
 
     /// Whether `process` needs each frame's pixels: not when the cache holds
@@ -216,14 +239,16 @@ impl LockstepFollower {
     fn tracked(&mut self, frame: u64, image: Option<&RgbImage>, boxes: Option<&[PersonBox]>, init: Option<BBox>) -> Result<(Tracks, Vec<BBox>), LockstepError> {
         if self.cache_complete {
             let c = self.cache.frames.get(frame as usize).ok_or_else(|| LockstepError::Frame(frame, "beyond the sequence cache".into()))?;
-            return Ok((c.tracks.clone(), c.detections.clone()));
+            let mut tracks = c.tracks.clone();
+            self.orientation.apply(&mut tracks);
+            return Ok((tracks, c.detections.clone()));
         }
         let t0 = Instant::now();
         let (w, h) = image.map_or((0, 0), |i| (i.width, i.height));
         // Keypoints only matter to ReID, and only once there is a target; when
         // a cache is being built every frame is described, so it serves any task.
         let building = self.setup.cache_dir.is_some() && self.cache.frames.len() as u64 == frame;
-        let describe = building || self.reid.as_ref().is_some_and(|r| r.state() != LifecycleState::Initial || init.is_some());
+        let describe = building || self.describe_all || self.reid.as_ref().is_some_and(|r| r.state() != LifecycleState::Initial || init.is_some());
         let detected;
         let boxes = match (boxes, &mut self.perception, image) {
             (None, Some(p), Some(img)) if !describe => {
@@ -298,20 +323,25 @@ impl LockstepFollower {
             }
         }
         // The pretrained extractor's features come from the cache when it has them.
+        // Cached features are computed as for an unknown orientation (both halves) and
+        // given this run's track orientations here, so they serve any orientation setting.
+        let oriented = |f: &[PartFeatures]| -> Vec<PartFeatures> { f.iter().zip(&tracks.tracks).map(|(f, t)| f.for_orientation(t.orientation)).collect() };
         let cached = self.cache.frames.get_mut(frame as usize);
         let result = match (cached, reid.weights_version(), image) {
-            (Some(CachedFrame { features: Some(f), .. }), 0, None) => reid.process_features(frame, (tracks.image_width, tracks.image_height), &tracks.tracks, vec![], f.clone()),
+            (Some(CachedFrame { features: Some(f), .. }), 0, None) => reid.process_features(frame, (tracks.image_width, tracks.image_height), &tracks.tracks, vec![], oriented(f)),
             (cached, version, Some(img)) => {
                 let view = RgbView { width: img.width, height: img.height, data: &img.data };
                 let (patches, feats) = match cached {
                     Some(CachedFrame { features: Some(f), .. }) if version == 0 && self.setup.mode == ReidMode::Fixed => {
-                        (vec![], f.clone())
+                        (vec![], oriented(f))
                     }
                     Some(c) if version == 0 => {
-                        let (p, f) = reid.frame_features(view, &tracks.tracks);
-                        c.features = Some(f.clone());
+                        let unknown: Vec<rpf_proto::Track> = tracks.tracks.iter().map(|t| rpf_proto::Track { orientation: rpf_proto::Orientation::Unknown, ..t.clone() }).collect();
+                        let (p, f) = reid.frame_features(view, &unknown);
+                        let feats = oriented(&f);
+                        c.features = Some(f);
                         self.cache.dirty = true;
-                        (p, f)
+                        (p, feats)
                     }
                     _ => reid.frame_features(view, &tracks.tracks),
                 };

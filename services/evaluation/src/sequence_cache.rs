@@ -19,7 +19,7 @@ use rpf_reid::part_features::PartFeatures;
 use serde::{Deserialize, Serialize};
 
 /// Bump when code changes what perception, the tracker or the extractor produce.
-pub const CACHE_FORMAT: u32 = 2;
+pub const CACHE_FORMAT: u32 = 3;
 const MAGIC: &[u8; 8] = b"RPFSEQC1";
 
 /// One frame as the tracker gave it, with the pretrained features once computed.

@@ -1,6 +1,6 @@
 //! The followed person's ground truth, per 0-based frame, from any of three formats:
 //!
-//! - MOTChallenge `gt.txt` plus a target id (`frame,id,x,y,w,h,flag,…`, 1-based frames, flag 0 ignored);
+//! - MOTChallenge `gt.txt` plus a target id (`frame,id,x,y,w,h,flag,…`, 1-based frames; flag 0 rows are ignored: not scored as present nor as absent);
 //! - the OCLReID dataset's `labels.txt`: `frame x1 y1 w h` per line, 0-based frames, pixels, `0 0 0 0` = absent;
 //! - TPT-Bench JSON: `{timestamp: {"is_exist": bool, "bbox": [x, y, w, h]}}`, frames in timestamp order.
 
@@ -20,6 +20,9 @@ pub enum LabelError {
 #[derive(Debug, Clone, PartialEq)]
 pub struct TargetLabels {
     pub frames: Vec<Option<BBox>>,
+    /// Frames not scored either way: MOTChallenge rows of the target with flag 0
+    /// (annotated, but marked "do not count": the person is there, barely visible).
+    pub ignored: std::collections::BTreeSet<usize>,
 }
 
 impl TargetLabels {
@@ -29,6 +32,11 @@ impl TargetLabels {
 
     pub fn get(&self, frame: usize) -> Option<BBox> {
         self.frames.get(frame).copied().flatten()
+    }
+
+    /// Whether this frame is left out of the scores (see [`TargetLabels::ignored`]).
+    pub fn is_ignored(&self, frame: usize) -> bool {
+        self.ignored.contains(&frame)
     }
 
     fn set(&mut self, frame: usize, b: Option<BBox>) {
@@ -46,11 +54,16 @@ fn read(path: &Path) -> Result<String, LabelError> {
 /// MOTChallenge ground truth of one identity.
 pub fn mot_gt(path: &Path, target_id: u64) -> Result<TargetLabels, LabelError> {
     let rows = rpf_motchallenge::read_mot_file(path).map_err(|e| LabelError::File { path: path.display().to_string(), reason: e.to_string() })?;
-    let mut labels = TargetLabels { frames: Vec::new() };
+    let mut labels = TargetLabels { frames: Vec::new(), ignored: Default::default() };
     let last = rows.iter().map(|r| r.frame).max().unwrap_or(0) as usize;
     labels.frames.resize(last, None);
     let mut found = false;
-    for r in rows.iter().filter(|r| r.id == target_id as i64 && r.score != 0.0) {
+    for r in rows.iter().filter(|r| r.id == target_id as i64) {
+        if r.score == 0.0 {
+            // Flag 0: neither present nor absent for scoring.
+            labels.ignored.insert(r.frame as usize - 1);
+            continue;
+        }
         found = true;
         labels.set(r.frame as usize - 1, Some(BBox { x: r.x as f32, y: r.y as f32, w: r.w as f32, h: r.h as f32 }));
     }
@@ -66,7 +79,7 @@ pub fn oclreid(path: &Path) -> Result<TargetLabels, LabelError> {
 }
 
 pub fn parse_oclreid(text: &str, origin: &str) -> Result<TargetLabels, LabelError> {
-    let mut labels = TargetLabels { frames: Vec::new() };
+    let mut labels = TargetLabels { frames: Vec::new(), ignored: Default::default() };
     for (i, line) in text.lines().enumerate() {
         let line = line.trim();
         if line.is_empty() || line.starts_with('#') {
@@ -105,7 +118,7 @@ pub fn parse_tpt_json(text: &str, origin: &str) -> Result<TargetLabels, LabelErr
         entries.push((t, e, k));
     }
     entries.sort_by(|a, b| a.0.total_cmp(&b.0));
-    let mut labels = TargetLabels { frames: Vec::with_capacity(entries.len()) };
+    let mut labels = TargetLabels { frames: Vec::with_capacity(entries.len()), ignored: Default::default() };
     for (_, e, k) in entries {
         let exists = e["is_exist"].as_bool().ok_or_else(|| err(format!("timestamp {k}: is_exist missing or not a bool")))?;
         let b = if exists {
@@ -165,6 +178,7 @@ mod tests {
         assert_eq!(m.get(0), None);
         assert_eq!(m.get(1), Some(BBox { x: 5.0, y: 6.0, w: 7.0, h: 8.0 }));
         assert_eq!(m.get(2), None, "flag 0 rows are not counted");
+        assert!(m.is_ignored(2) && !m.is_ignored(0) && !m.is_ignored(1), "flag 0 rows are ignored, not absent");
         assert!(load(&data("tpt.json"), None).is_ok() && load(&data("gt.txt"), Some(2)).is_ok());
         let e = mot_gt(&data("gt.txt"), 9).unwrap_err().to_string();
         assert!(e.contains("gt.txt") && e.contains("id 9"), "{e}");

@@ -3,7 +3,8 @@
 //!
 //! - [`detector`]: YOLOX person detection (any YOLOX-format ONNX);
 //! - [`keypoints`]: BlazePose landmarks per person box;
-//! - [`parts`]: landmarks → part visibility, part extents and orientation;
+//! - [`parts`]: landmarks → part visibility and part extents;
+//! - [`orientation`]: landmarks → front or back, from the pose alone;
 //! - [`image`]: frame decoding and OpenCV-compatible resampling;
 //! - [`service`]: `Frame` in, `Detections` out, over zenoh.
 
@@ -11,6 +12,7 @@ pub mod detection_file;
 pub mod detector;
 pub mod image;
 pub mod keypoints;
+pub mod orientation;
 pub mod parts;
 pub mod service;
 
@@ -55,7 +57,7 @@ impl Default for PerceptionConfig {
     fn default() -> Self {
         PerceptionConfig {
             detector_model: "../shared/models/yolox_nano_416x416.onnx".into(),
-            keypoint_model: "../shared/models/blazepose_landmark_lite.onnx".into(),
+            keypoint_model: "../shared/models/blazepose_landmark_full_world.onnx".into(),
             score_floor: 0.1,
             high_score: 0.5,
             nms_iou: 0.45,
@@ -107,10 +109,10 @@ impl Perception {
             p.keypoint_status = KeypointStatus::TooSmall;
             return Ok(p);
         }
-        let (lm, _present) = self.keypoints.landmarks(img, b)?;
-        let est = self.rules.estimate(&lm, b, img);
+        let pose = self.keypoints.landmarks(img, b)?;
+        let est = self.rules.estimate(&pose, b, (img.width, img.height));
         p.keypoint_status = KeypointStatus::Computed;
-        p.keypoints = lm.iter().map(|l| Keypoint { x: l.x, y: l.y, confidence: l.visibility }).collect();
+        p.keypoints = pose.landmarks.iter().map(|l| Keypoint { x: l.x, y: l.y, confidence: l.visibility }).collect();
         p.parts = est.parts;
         p.orientation = est.orientation;
         p.orientation_confidence = est.orientation_confidence;

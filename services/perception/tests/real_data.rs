@@ -22,7 +22,7 @@ fn config() -> PerceptionConfig {
     let models = shared().join("models");
     PerceptionConfig {
         detector_model: models.join("yolox_nano_416x416.onnx").display().to_string(),
-        keypoint_model: models.join("blazepose_landmark_lite.onnx").display().to_string(),
+        keypoint_model: models.join("blazepose_landmark_full_world.onnx").display().to_string(),
         ..PerceptionConfig::default()
     }
 }
@@ -90,32 +90,55 @@ fn detector_reproduces_the_reference_recall_and_precision_on_pets09() {
 
 struct Label {
     crop: String,
-    /// Labelled after the orientation rule was designed (held out).
-    held_out: bool,
+    /// 1: the set the first orientation rule was designed on; 2: labelled after
+    /// it (held out); 3: more crops of the groups the fairness check compares (issue #15).
+    set: u8,
     orientation: Option<Orientation>,
-    visible: [bool; 4],
+    /// `None` where visibility was not labelled (the third set).
+    visible: Option<[bool; 4]>,
+}
+
+impl Label {
+    /// The identity, from the crop's folder.
+    fn person(&self) -> &str {
+        self.crop.split('/').next().unwrap_or_default()
+    }
 }
 
 fn labels() -> Vec<Label> {
     let text = std::fs::read_to_string(root().join("tests/data/pets09_crop_labels.csv")).unwrap();
-    let mut held_out = false;
+    let mut set = 1;
     let mut out = Vec::new();
     for l in text.lines() {
-        held_out |= l.starts_with("# second set");
+        if l.starts_with("# second set") {
+            set = 2;
+        }
+        if l.starts_with("# third set") {
+            set = 3;
+        }
         if l.starts_with('#') || l.starts_with("crop,") {
             continue;
         }
-        out.push((held_out, l));
+        let f: Vec<&str> = l.split(',').collect();
+        let orientation = match f[1] {
+            "front" => Some(Orientation::Front),
+            "back" => Some(Orientation::Back),
+            _ => None,
+        };
+        let visible = (f[2] != "-").then(|| [f[2] == "1", f[3] == "1", f[4] == "1", f[5] == "1"]);
+        out.push(Label { crop: f[0].into(), set, orientation, visible });
     }
-    out.into_iter()
-        .map(|(held_out, l)| {
+    out
+}
+
+/// Identity → (skin, hair), from `tests/data/pets09_person_groups.csv`.
+fn groups() -> BTreeMap<String, (String, String)> {
+    let text = std::fs::read_to_string(root().join("tests/data/pets09_person_groups.csv")).unwrap();
+    text.lines()
+        .filter(|l| !l.starts_with('#') && !l.starts_with("id,"))
+        .map(|l| {
             let f: Vec<&str> = l.split(',').collect();
-            let orientation = match f[1] {
-                "front" => Some(Orientation::Front),
-                "back" => Some(Orientation::Back),
-                _ => None,
-            };
-            Label { crop: f[0].into(), held_out, orientation, visible: [f[2] == "1", f[3] == "1", f[4] == "1", f[5] == "1"] }
+            (f[0].to_string(), (f[1].to_string(), f[2].to_string()))
         })
         .collect()
 }
@@ -130,43 +153,121 @@ fn top_part(img: &RgbImage, keep: f32) -> RgbImage {
     RgbImage { width: img.width, height: h, data: img.data[..(img.width * h * 3) as usize].to_vec() }
 }
 
-#[test]
-fn parts_and_orientation_agree_with_hand_labels() {
+/// Each labelled crop's orientation as perception reads it, with the model `keypoint_model`.
+fn read_orientations(keypoint_model: &str) -> Vec<(Label, Orientation, rpf_proto::BodyParts)> {
     let crops = shared().join("data/pets09_s2l1/reid_crops");
     let mut cfg = config();
     cfg.keypoint_min_height = 0.0;
+    cfg.keypoint_model = shared().join("models").join(keypoint_model).display().to_string();
     let mut p = Perception::load(&cfg).unwrap();
-    let labels = labels();
-    assert!(labels.len() >= 40);
-    let (mut o_ok, mut o_n, mut v_ok, mut v_n) = (0, 0, 0, 0);
-    let (mut h_ok, mut h_n) = (0, 0);
-    let mut confusion: BTreeMap<(String, String), usize> = BTreeMap::new();
-    for l in &labels {
-        let img = RgbImage::open(&crops.join(&l.crop)).unwrap();
-        let d = p.describe(&img, &whole(&img)).unwrap();
-        for k in 0..4 {
-            v_n += 1;
-            v_ok += usize::from(d.parts.visible[k] == l.visible[k]);
-        }
+    labels()
+        .into_iter()
+        .map(|l| {
+            let img = RgbImage::open(&crops.join(&l.crop)).unwrap();
+            let d = p.describe(&img, &whole(&img)).unwrap();
+            (l, d.orientation, d.parts)
+        })
+        .collect()
+}
+
+fn accuracy<'a>(rows: impl Iterator<Item = &'a (Label, Orientation, rpf_proto::BodyParts)>) -> (usize, usize) {
+    let mut n = (0, 0);
+    for (l, got, _) in rows {
         if let Some(want) = l.orientation {
-            o_n += 1;
-            o_ok += usize::from(d.orientation == want);
-            if l.held_out {
-                h_n += 1;
-                h_ok += usize::from(d.orientation == want);
-            }
-            *confusion.entry((format!("{want:?}"), format!("{:?}", d.orientation))).or_default() += 1;
+            n.1 += 1;
+            n.0 += usize::from(*got == want);
         }
     }
-    let (o_acc, v_acc) = (o_ok as f64 / o_n as f64, v_ok as f64 / v_n as f64);
-    println!("orientation accuracy {o_acc:.3} on {o_n} front/back crops ({confusion:?}), {h_ok}/{h_n} on the held-out set; part visibility agreement {v_acc:.3} over {v_n}");
-    // Issue #3's target. Measured 0.903 (56/62) on the twice-labelled set; of the
-    // six misses, two are a dark-skinned person facing the camera whose face the
-    // skin-colour check does not see (parts.rs), four are persons seen from
-    // behind that BlazePose reads as facing the camera and whose head region
-    // holds skin-coloured pixels (fair or brown hair, the neck).
-    assert!(o_acc >= 0.90, "orientation accuracy {o_acc:.3}");
-    assert!(v_acc >= 0.9, "part visibility agreement {v_acc:.3}");
+    n
+}
+
+#[test]
+fn parts_and_orientation_agree_with_hand_labels() {
+    let read = read_orientations("blazepose_landmark_full_world.onnx");
+    assert!(read.len() >= 100);
+    let mut confusion: BTreeMap<(String, String), usize> = BTreeMap::new();
+    for (l, got, _) in &read {
+        if let Some(want) = l.orientation {
+            *confusion.entry((format!("{want:?}"), format!("{got:?}"))).or_default() += 1;
+        }
+    }
+    for (l, got, _) in &read {
+        if l.orientation.is_some_and(|w| w != *got) {
+            println!("orientation miss: {} labelled {:?}, read {got:?}", l.crop, l.orientation.unwrap());
+        }
+    }
+    let (ok12, n12) = accuracy(read.iter().filter(|r| r.0.set <= 2));
+    let (ok2, n2) = accuracy(read.iter().filter(|r| r.0.set == 2));
+    let (ok3, n3) = accuracy(read.iter().filter(|r| r.0.set == 3));
+    let (mut v_ok, mut v_n) = (0, 0);
+    for (l, _, parts) in &read {
+        if let Some(v) = l.visible {
+            for k in 0..4 {
+                v_n += 1;
+                v_ok += usize::from(parts.visible[k] == v[k]);
+                if parts.visible[k] != v[k] {
+                    println!("visibility miss: {} part {k}: labelled {}, read {}", l.crop, v[k], parts.visible[k]);
+                }
+            }
+        }
+    }
+    let o_acc = ok12 as f64 / n12 as f64;
+    let v_acc = v_ok as f64 / v_n as f64;
+    println!(
+        "BlazePose full, pose cues only: orientation {ok12}/{n12} = {o_acc:.3} on the first two sets ({ok2}/{n2} on the held-out second), \
+         {ok3}/{n3} on the third; confusion {confusion:?}; part visibility agreement {v_acc:.3} over {v_n}"
+    );
+    // Issue #15: ≥ 0.93 with no skin-colour cue. Measured 58/62 (0.935); the misses are persons seen
+    // from behind that BlazePose reads as facing the camera (the track's motion corrects them in sequences).
+    assert!(o_acc >= 0.93, "orientation accuracy {o_acc:.3}");
+    // The one dark-skinned person's front crops, which the former skin-colour rule read as backs.
+    for crop in ["017/000211.jpg", "017/000246.jpg"] {
+        let (_, got, _) = read.iter().find(|r| r.0.crop == crop).unwrap();
+        assert_eq!(*got, Orientation::Front, "{crop}");
+    }
+    assert!(v_acc >= 0.99, "part visibility agreement {v_acc:.3} over {v_n}");
+}
+
+#[test]
+fn orientation_is_as_good_for_every_group_of_people() {
+    let read = read_orientations("blazepose_landmark_full_world.onnx");
+    let groups = groups();
+    let (ok, n) = accuracy(read.iter());
+    let mean = ok as f64 / n as f64;
+    // (view, attribute, value) → (right, crops)
+    let mut by: BTreeMap<(String, &str, String), (usize, usize)> = BTreeMap::new();
+    for (l, got, _) in &read {
+        let Some(want) = l.orientation else { continue };
+        let (skin, hair) = groups.get(l.person()).unwrap_or_else(|| panic!("{} has no group in pets09_person_groups.csv", l.person()));
+        // Skin shows from the front, hair from behind.
+        let (attr, value) = if want == Orientation::Front { ("skin", skin.clone()) } else { ("hair", hair.clone()) };
+        let e = by.entry((format!("{want:?}"), attr, value)).or_default();
+        e.0 += usize::from(*got == want);
+        e.1 += 1;
+    }
+    println!("orientation accuracy {mean:.3} over {n} labelled crops; by group:");
+    for ((view, attr, value), (ok, n)) in &by {
+        println!("  {view:5} {attr} {value:5}: {ok}/{n} = {:.3}", *ok as f64 / *n as f64);
+    }
+    // The labelling noise: the two blind passes disagreed on 18 of the first 97 crops (front/back/side);
+    // a group is held to the mean within 0.10 — where it has at least 10 crops to tell.
+    for ((view, attr, value), (ok, n)) in &by {
+        if *n >= 10 && value != "?" {
+            let acc = *ok as f64 / *n as f64;
+            assert!(acc >= mean - 0.10, "{view} crops with {attr} {value}: {ok}/{n} = {acc:.3} against the mean {mean:.3}");
+        }
+    }
+    let dark = by.get(&("Front".to_string(), "skin", "dark".to_string())).copied().unwrap_or_default();
+    assert!(dark.1 >= 10, "too few dark-skinned front crops to tell ({})", dark.1);
+}
+
+#[test]
+fn full_reads_orientation_better_than_lite() {
+    // Issue #15 asks for lite against full; the figures go to the README ("Orientation").
+    let full = accuracy(read_orientations("blazepose_landmark_full_world.onnx").iter());
+    let lite = accuracy(read_orientations("blazepose_landmark_lite_world.onnx").iter());
+    println!("orientation, pose cues only, all labelled crops: full {}/{} = {:.3}, lite {}/{} = {:.3}", full.0, full.1, full.0 as f64 / full.1 as f64, lite.0, lite.1, lite.0 as f64 / lite.1 as f64);
+    assert!(full.0 > lite.0, "full {full:?} lite {lite:?}");
 }
 
 #[test]
@@ -176,7 +277,7 @@ fn a_crop_without_its_lower_body_has_no_legs_or_feet() {
     cfg.keypoint_min_height = 0.0;
     let mut p = Perception::load(&cfg).unwrap();
     let (mut ok, mut n) = (0, 0);
-    for l in labels().iter().filter(|l| l.visible.iter().all(|v| *v)) {
+    for l in labels().iter().filter(|l| l.visible.is_some_and(|v| v.iter().all(|v| *v))) {
         let img = top_part(&RgbImage::open(&crops.join(&l.crop)).unwrap(), 0.45);
         let d = p.describe(&img, &whole(&img)).unwrap();
         n += 1;

@@ -64,6 +64,9 @@ pub struct ReidConfig {
     pub rule: crate::lifecycle::Rule,
     /// `rpf`: a target box covered beyond this share by another track is not learned from.
     pub overlap_guard: f32,
+    /// `rpf`: learn only after ζ_reid consecutive certain frames (above δ_reid,
+    /// not overlapped, not outscored), not from every frame above δ_sw.
+    pub learn_when_certain: bool,
     /// `rpf`: re-identification asks for a quantile of the others' out-of-sample
     /// scores (while it lies below the target's) instead of δ_reid. Off by
     /// default: with the fixed extractor it doubled the wrong-target rate (README).
@@ -106,6 +109,7 @@ impl Default for ReidConfig {
             initial_training_frames: 10,
             rule: crate::lifecycle::Rule::default(),
             overlap_guard: 0.2,
+            learn_when_certain: false,
             calibrated_reid: false,
             calibration_quantile: 0.95,
             calibration_floor: 0.5,

@@ -81,6 +81,8 @@ pub struct LifecycleParams {
     pub initial_training_frames: u32,
     /// `rpf`: a target box covered by another track's box beyond this share is not learned from.
     pub overlap_guard: f32,
+    /// `rpf`: learn only from a target certain for ζ_reid frames (see [`Lifecycle::certain_frames`]).
+    pub learn_when_certain: bool,
     /// `rpf`: re-identify above the others' calibrated scores instead of δ_reid (see [`ScoreCalibration`]).
     pub calibrated_reid: bool,
     /// `rpf`: re-identification asks for this quantile of the others' scores…
@@ -91,7 +93,7 @@ pub struct LifecycleParams {
 
 impl Default for LifecycleParams {
     fn default() -> Self {
-        LifecycleParams { rule: Rule::Paper, delta_sw: 0.35, delta_reid: 0.7, zeta_reid: 5, initial_training_frames: 10, overlap_guard: 0.2, calibrated_reid: false, calibration_quantile: 0.95, calibration_floor: 0.5 }
+        LifecycleParams { rule: Rule::Paper, delta_sw: 0.35, delta_reid: 0.7, zeta_reid: 5, initial_training_frames: 10, overlap_guard: 0.2, learn_when_certain: false, calibrated_reid: false, calibration_quantile: 0.95, calibration_floor: 0.5 }
     }
 }
 
@@ -104,6 +106,7 @@ impl From<&crate::ReidConfig> for LifecycleParams {
             zeta_reid: c.zeta_reid,
             initial_training_frames: c.initial_training_frames,
             overlap_guard: c.overlap_guard,
+            learn_when_certain: c.learn_when_certain,
             calibrated_reid: c.calibrated_reid,
             calibration_quantile: c.calibration_quantile,
             calibration_floor: c.calibration_floor,
@@ -151,6 +154,8 @@ pub struct Lifecycle {
     evidence: TrackEvidence,
     /// `rpf`: how high non-targets score with this recording's classifier.
     calibration: ScoreCalibration,
+    /// `rpf`: consecutive frames the target has been certain (see [`Lifecycle::certain_frames`]).
+    certain: u32,
 }
 
 /// The lifecycle's state without its parameters: what a reid snapshot keeps
@@ -187,6 +192,8 @@ impl Lifecycle {
             streaks: s.streaks.iter().copied().collect(),
             evidence: TrackEvidence::new(params.zeta_reid as usize),
             calibration: ScoreCalibration::default(),
+            // Not persisted: after a restart the target must be certain again before it is learned.
+            certain: 0,
         }
     }
 
@@ -200,7 +207,16 @@ impl Lifecycle {
             streaks: HashMap::new(),
             evidence: TrackEvidence::new(params.zeta_reid as usize),
             calibration: ScoreCalibration::default(),
+            certain: 0,
         }
+    }
+
+    /// `rpf`: consecutive frames, up to now, in which the target was certain:
+    /// scored above δ_reid, not overlapped, not outscored. Learning waits for
+    /// ζ_reid of them, so a frame right after an overlap, a return or a
+    /// re-identification (where trackers swap ids) is never learned from.
+    pub fn certain_frames(&self) -> u32 {
+        self.certain
     }
 
     pub fn state(&self) -> LifecycleState {
@@ -220,6 +236,7 @@ impl Lifecycle {
         self.streaks.clear();
         self.evidence.clear();
         self.calibration.clear();
+        self.certain = 0;
     }
 
     /// The target's id is not in this frame: re-identify, but take the id back if it returns.
@@ -270,6 +287,7 @@ impl Lifecycle {
     pub fn step_observed(&mut self, obs: &[Observation]) -> Decision {
         let score_of = |id: u64| obs.iter().find(|o| o.id == id).map(|o| o.score);
         let rpf = self.params.rule == Rule::Rpf;
+        let was_training = self.state == LifecycleState::InitialTraining;
         let (learn, reason) = match self.state {
             LifecycleState::Initial => (false, "no target chosen".to_string()),
             LifecycleState::InitialTraining | LifecycleState::Tracking => match self.target {
@@ -321,6 +339,22 @@ impl Lifecycle {
                     reason = format!("{reason}; track {} outscores it ({:.2}): not learned", rival.id, rival.score);
                 }
             }
+            match self.state {
+                // The chosen box vouches for the target while the classifier is trained.
+                _ if was_training && learn => self.certain = self.certain.saturating_add(1),
+                LifecycleState::Tracking => {
+                    let p = self.params;
+                    // A guard that fired above turned `learn` off: that frame is not certain either.
+                    self.certain = if learn && target.score > p.delta_reid { self.certain.saturating_add(1) } else { 0 };
+                    if p.learn_when_certain && learn && self.certain < p.zeta_reid {
+                        learn = false;
+                        reason = format!("{reason}; certain {} of {} frames: not learned yet", self.certain, p.zeta_reid);
+                    }
+                }
+                _ => self.certain = 0,
+            }
+        } else if rpf {
+            self.certain = 0;
         }
         let evidence = if rpf && self.state == LifecycleState::Reidentifying {
             obs.iter().map(|o| (o.id, self.evidence.mean(o.id).unwrap_or(o.score))).collect()
@@ -572,5 +606,27 @@ mod tests {
         for s in [0.9, 0.9, 0.6, 0.9, 0.9] {
             assert_eq!(p.step(&[(7, s)]).state, Reidentifying);
         }
+    }
+
+    #[test]
+    fn learn_when_certain_waits_zeta_certain_frames_after_an_overlap() {
+        let mut l = Lifecycle::new(LifecycleParams { rule: Rule::Rpf, initial_training_frames: 5, learn_when_certain: true, ..Default::default() });
+        l.choose_target(1);
+        for _ in 0..5 {
+            assert!(l.step_observed(&[at(1, 0.9, 0.0)]).learn, "initial training learns");
+        }
+        // Certain since the initial training: learning goes on.
+        assert!(l.step_observed(&[at(1, 0.9, 0.0)]).learn);
+        // An overlap: not learned, and the count starts again.
+        assert!(!l.step_observed(&[at(1, 0.9, 0.0), at(2, 0.1, 5.0)]).learn);
+        assert_eq!(l.certain_frames(), 0);
+        for i in 1..5 {
+            let d = l.step_observed(&[at(1, 0.9, 0.0)]);
+            assert!(!d.learn && d.reason.contains(&format!("certain {i} of 5")), "{}", d.reason);
+        }
+        assert!(l.step_observed(&[at(1, 0.9, 0.0)]).learn, "the 5th certain frame is learned");
+        // Above δ_sw but not above δ_reid: tracked, not certain, not learned.
+        let d = l.step_observed(&[at(1, 0.5, 0.0)]);
+        assert_eq!((d.state, d.learn, l.certain_frames()), (Tracking, false, 0));
     }
 }

@@ -3,7 +3,9 @@
 //! placed in the front or the back half of the 10 parts by orientation.
 //!
 //! Index of a part feature: `orientation_half * 5 + part`, part in
-//! head, torso, legs, feet, whole; an unknown orientation fills the front half.
+//! head, torso, legs, feet, whole. An unknown orientation fills both halves:
+//! the sample could be either view, so it trains and is scored by both rather
+//! than being filed under front without saying so.
 
 use rpf_proto::{BodyParts, Orientation};
 use tch::{Kind, Tensor};
@@ -17,6 +19,21 @@ pub struct PartFeatures {
     /// `PARTS` vectors of the feature-map channel count (zeros where not visible).
     pub features: Vec<Vec<f32>>,
     pub visible: [bool; PARTS],
+}
+
+impl PartFeatures {
+    /// These features, computed for an unknown orientation (both halves filled),
+    /// as they are for orientation `o`: the other half emptied. What a cache of
+    /// features that must not depend on orientation gives back.
+    pub fn for_orientation(&self, o: Orientation) -> PartFeatures {
+        let keep: fn(usize) -> bool = match o {
+            Orientation::Front => |k| k < PARTS / 2,
+            Orientation::Back => |k| k >= PARTS / 2,
+            Orientation::Unknown => |_| true,
+        };
+        let features = self.features.iter().enumerate().map(|(k, f)| if keep(k) { f.clone() } else { vec![0.0; f.len()] }).collect();
+        PartFeatures { features, visible: std::array::from_fn(|k| self.visible[k] && keep(k)) }
+    }
 }
 
 /// Rows `[top, bottom)` of an `h`-row grid covering the extent (at least one row).
@@ -33,7 +50,11 @@ pub fn part_masks(parts: &[BodyParts], orientations: &[Orientation], h: i64, dev
     let mut weights = vec![0.0f32; b * PARTS * h as usize];
     let mut visible = vec![0.0f32; b * PARTS];
     for (i, (p, o)) in parts.iter().zip(orientations).enumerate() {
-        let half = if *o == Orientation::Back { 5 } else { 0 };
+        let halves: &[usize] = match o {
+            Orientation::Front => &[0],
+            Orientation::Back => &[5],
+            Orientation::Unknown => &[0, 5],
+        };
         let mut put = |slot: usize, (t, bt): (i64, i64)| {
             let base = (i * PARTS + slot) * h as usize;
             for r in t..bt {
@@ -41,12 +62,14 @@ pub fn part_masks(parts: &[BodyParts], orientations: &[Orientation], h: i64, dev
             }
             visible[i * PARTS + slot] = 1.0;
         };
-        for k in 0..4 {
-            if p.visible[k] {
-                put(half + k, rows_of(p.extents[k].top, p.extents[k].bottom, h));
+        for &half in halves {
+            for k in 0..4 {
+                if p.visible[k] {
+                    put(half + k, rows_of(p.extents[k].top, p.extents[k].bottom, h));
+                }
             }
+            put(half + WHOLE, (0, h));
         }
-        put(half + WHOLE, (0, h));
     }
     let w = Tensor::from_slice(&weights).view([b as i64, PARTS as i64, h]).to_device(device);
     let v = Tensor::from_slice(&visible).view([b as i64, PARTS as i64]).to_device(device);

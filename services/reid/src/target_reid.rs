@@ -269,7 +269,7 @@ impl TargetReid {
         let (w, h) = self.patch_size();
         let patches: Vec<Vec<u8>> = tracks.iter().map(|t| crop_resize(image, &t.bbox, w, h)).collect();
         let refs: Vec<&[u8]> = patches.iter().map(|p| p.as_slice()).collect();
-        let meta: Vec<_> = tracks.iter().map(|t| (t.detection.parts, t.detection.orientation)).collect();
+        let meta: Vec<_> = tracks.iter().map(|t| (t.detection.parts, t.orientation)).collect();
         let feats = self.features(&refs, &meta);
         (patches, feats)
     }
@@ -319,7 +319,7 @@ impl TargetReid {
                     id: self.next_sample_id,
                     patch: patch.clone(),
                     parts: t.detection.parts,
-                    orientation: t.detection.orientation,
+                    orientation: t.orientation,
                     label,
                     features: f.clone(),
                     version: self.weights_version,
@@ -329,7 +329,7 @@ impl TargetReid {
                     frame_seq,
                     track_id: t.id,
                     label,
-                    orientation: t.detection.orientation,
+                    orientation: t.orientation,
                     parts: t.detection.parts,
                     patch: Patch { width: w as u32, height: h as u32, rgb: patch },
                 });

@@ -49,7 +49,7 @@ fn locks_on_learns_notices_the_loss_and_never_takes_another_person() {
             .filter(|(id, _)| !(*id == target && (hide_from..hide_to).contains(&f)))
             .map(|(id, b)| {
                 let id = if *id == target && f >= hide_to { 1000 + target } else { *id };
-                Track { id, bbox: *b, age: 10, detection: PersonDetection { bbox: *b, score: 1.0, parts: full_body(), ..Default::default() } }
+                Track { id, bbox: *b, age: 10, detection: PersonDetection { bbox: *b, score: 1.0, parts: full_body(), ..Default::default() }, ..Default::default() }
             })
             .collect();
         let view = RgbView { width: img.width(), height: img.height(), data: img.as_raw() };

@@ -3,6 +3,7 @@
 //! - [`bytetrack`]: ByteTrack, faithful to the reference implementation;
 //! - [`sort`]: SORT; [`ocsort`]: OC-SORT (the paper compares all three);
 //! - [`kalman`]: their Kalman filters; [`geometry`]: boxes and IoU;
+//! - [`track_orientation`]: a track's front/back from its pose, its motion and time;
 //! - [`service`]: `Detections` in, `Tracks` out, over zenoh.
 
 pub mod bytetrack;
@@ -11,6 +12,7 @@ pub mod kalman;
 pub mod ocsort;
 pub mod service;
 pub mod sort;
+pub mod track_orientation;
 
 use serde::{Deserialize, Serialize};
 
@@ -86,6 +88,8 @@ pub struct TrackerConfig {
     pub bytetrack: ByteTrackOverrides,
     pub sort: SortParams,
     pub ocsort: OcSortParams,
+    /// `[tracker.orientation]`: how a track's orientation is smoothed and what motion adds.
+    pub orientation: track_orientation::OrientationParams,
 }
 
 impl Default for TrackerConfig {
@@ -97,6 +101,7 @@ impl Default for TrackerConfig {
             bytetrack: ByteTrackOverrides::default(),
             sort: SortParams::default(),
             ocsort: OcSortParams::default(),
+            orientation: track_orientation::OrientationParams::default(),
         }
     }
 }

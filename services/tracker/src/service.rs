@@ -9,6 +9,7 @@ use rpf_proto::topics::{DETECTIONS, TRACKS};
 use rpf_proto::{BBox, Detections, Track, Tracks};
 use rpf_runtime::Service;
 
+use crate::track_orientation::TrackOrientation;
 use crate::{Detection, MultiTracker, TrackedObject, TrackerConfig, TrackerError};
 
 /// Turns one frame's detections into tracker input.
@@ -28,14 +29,20 @@ pub fn tracker_input(d: &Detections) -> Vec<Detection> {
 pub struct TrackerNode {
     tracker: MultiTracker,
     first_seen: HashMap<u64, u64>,
+    orientation: TrackOrientation,
 }
 
 impl TrackerNode {
     pub fn new(config: &TrackerConfig) -> Result<Self, TrackerError> {
-        Ok(TrackerNode { tracker: MultiTracker::from_config(config)?, first_seen: HashMap::new() })
+        Ok(TrackerNode {
+            tracker: MultiTracker::from_config(config)?,
+            first_seen: HashMap::new(),
+            orientation: TrackOrientation::new(config.orientation, config.fps as f32),
+        })
     }
 
-    /// Tracks of one frame, each with the detection (keypoints, parts, orientation) it matched.
+    /// Tracks of one frame, each with the detection (keypoints, parts, orientation) it matched
+    /// and the track's own orientation.
     pub fn process(&mut self, d: &Detections) -> Tracks {
         let out: Vec<TrackedObject> = self.tracker.update(&tracker_input(d));
         let tracks = out
@@ -47,10 +54,13 @@ impl TrackerNode {
                     bbox: BBox { x: t.tlwh[0] as f32, y: t.tlwh[1] as f32, w: t.tlwh[2] as f32, h: t.tlwh[3] as f32 },
                     age: (d.frame_seq - first) as u32,
                     detection: t.detection.and_then(|i| d.persons.get(i).cloned()).unwrap_or_default(),
+                    ..Default::default()
                 }
             })
             .collect();
-        Tracks { frame_seq: d.frame_seq, image_width: d.image_width, image_height: d.image_height, tracks }
+        let mut tracks = Tracks { frame_seq: d.frame_seq, image_width: d.image_width, image_height: d.image_height, tracks };
+        self.orientation.apply(&mut tracks);
+        tracks
     }
 }
 

@@ -88,8 +88,10 @@ fn orientation_ce(front: &Tensor, back_logits: &Tensor, back: &Tensor, labels: &
 /// halves folded (only one half of a sample is ever filled).
 pub fn semantic_parts(parts: &Tensor, visible: &Tensor) -> (Tensor, Tensor) {
     let half = (PARTS / 2) as i64;
-    let p = parts.narrow(1, 0, half) + parts.narrow(1, half, half);
-    let v = (visible.narrow(1, 0, half) + visible.narrow(1, half, half)).clamp_max(1.0);
+    let n: Tensor = visible.narrow(1, 0, half) + visible.narrow(1, half, half);
+    // An unknown orientation fills both halves with the same feature: their mean is that feature.
+    let p = (parts.narrow(1, 0, half) + parts.narrow(1, half, half)) / n.clamp_min(1.0).unsqueeze(-1);
+    let v = n.clamp_max(1.0);
     (p, v)
 }
 
