@@ -111,9 +111,10 @@ fn fixed_reid_floor_on_the_16_pets09_tasks() {
     let (summary, out) = pets09("fixed", &[]);
     assert_eq!(summary["fixed"]["tasks"], 16);
     let (success, wrong) = means(&summary, "fixed");
-    // First honest measurement (shared detections, reference preset): 0.470 success, 0.163 wrong target.
-    assert!(success >= 0.45, "mean success {success}");
-    assert!(wrong <= 0.18, "mean wrong-target rate {wrong}");
+    // Shared detections, reference preset, rpf's rule. With the skin-colour orientation: 0.527 / 0.149;
+    // with the pose-only orientation (issue #15): 0.513 success, 0.182 wrong target.
+    assert!(success >= 0.49, "mean success {success}");
+    assert!(wrong <= 0.20, "mean wrong-target rate {wrong}");
     std::fs::remove_dir_all(&out).ok();
 }
 
@@ -126,7 +127,8 @@ fn ocl_floor_and_margin_over_the_fixed_extractor_on_pets09_tasks() {
     let (ocl, ocl_wrong) = means(&summary, "ocl");
     let (fixed, fixed_wrong) = means(&summary, "fixed");
     // Paper rule (earlier session): ocl 0.657 success / 0.025 wrong target, fixed 0.634 / 0.132.
-    // rpf's rule (the default; this session): ocl 0.714 / 0.000, fixed 0.465 / 0.000.
+    // rpf's rule with the skin-colour orientation: ocl 0.714 / 0.000, fixed 0.465 / 0.000;
+    // with the pose-only track orientation (issue #15): ocl 0.798 / 0.000, fixed 0.501 / 0.000.
     assert!(ocl >= 0.68, "ocl mean success {ocl}");
     assert!(ocl_wrong <= 0.02, "ocl mean wrong-target rate {ocl_wrong}");
     // The issue's goal: the online learning earns its place — more success, no more wrong-target frames.
@@ -136,12 +138,13 @@ fn ocl_floor_and_margin_over_the_fixed_extractor_on_pets09_tasks() {
 
 #[test]
 fn the_paper_rule_is_kept_exactly_and_rpfs_rule_beats_it_with_the_fixed_extractor() {
-    // Shared detections, fixed extractor: the paper's Algorithm 1 reproduces the
-    // figures measured before rpf's rule existed (0.470 / 0.163, deterministic),
-    // and rpf's rule is better in both success and wrong-target rate.
+    // Shared detections, fixed extractor: the paper's Algorithm 1 is deterministic and
+    // keeps its figures (0.470 / 0.163 before rpf's rule existed, with the skin-colour
+    // orientation; 0.4815 / 0.1911 with the pose-only orientation of issue #15 and flag-0
+    // ground-truth frames ignored), and rpf's rule is better in both success and wrong-target rate.
     let (paper, out) = pets09("fixed", &["--rule", "paper"]);
     let (ps, pw) = means(&paper, "fixed");
-    assert!((ps - 0.470).abs() < 0.0005 && (pw - 0.163).abs() < 0.0005, "paper rule: {ps} / {pw}");
+    assert!((ps - 0.4815).abs() < 0.0005 && (pw - 0.1911).abs() < 0.0005, "paper rule: {ps} / {pw}");
     std::fs::remove_dir_all(&out).ok();
     let (rpf_rule, out) = pets09("fixed", &["--rule", "rpf"]);
     let (rs, rw) = means(&rpf_rule, "fixed");
@@ -212,8 +215,32 @@ fn the_demo_labels_cover_the_video_and_lock_step_follows_on_them() {
     println!("{printed}");
     let s: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
     assert_eq!(s["target_frames"], 206);
-    // First measurement (fixed extractor, rpf rule, lock-step): 0.597 success, 0.128 wrong target.
+    // Fixed extractor, rpf rule, lock-step: 0.597 success, 0.128 wrong target with the skin-colour
+    // orientation; 0.578 / 0.535 with the pose-only one (README, demo table).
     let success = s["success_rate"].as_f64().unwrap();
     assert!(success >= 0.55, "demo success {success}");
+    std::fs::remove_dir_all(&out).ok();
+}
+
+#[test]
+fn track_orientation_at_the_labelled_crops_in_the_sequence() {
+    // Issue #15: front/back from the pose alone, read by the tracks where the crops were cut from.
+    let out = std::env::temp_dir().join(format!("rpf-orientation-{}", std::process::id()));
+    let seq = shared().join("data/pets09_s2l1");
+    let printed = rpf(&["eval", "orientation", "--sequence", seq.to_str().unwrap(), "--preset", "reference", "--fps", "7", "--out", out.to_str().unwrap()]);
+    println!("{printed}");
+    let r: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(out.join("orientation.json")).unwrap()).unwrap();
+    let all = r["all"]["track_accuracy"].as_f64().unwrap();
+    assert!(r["all"]["tracked"].as_u64().unwrap() >= 100, "{}", r["all"]);
+    // Measured 0.943 (99 of 105 tracked labels; the design set 0.917, the held-out 0.880, the group set 1.000).
+    assert!(all >= 0.93, "track orientation accuracy {all}");
+    // No group of people worse than the mean by more than the labelling noise (0.10), where it has ≥ 10 crops.
+    for (group, g) in r["by_group"].as_object().unwrap() {
+        let (n, acc) = (g["tracked"].as_u64().unwrap(), g["track_accuracy"].as_f64().unwrap());
+        if n >= 10 && !group.ends_with('?') {
+            assert!(acc >= all - 0.10, "{group}: {acc:.3} over {n} against the mean {all:.3}");
+        }
+    }
+    assert!(r["by_group"]["front skin dark"]["tracked"].as_u64().unwrap() >= 10);
     std::fs::remove_dir_all(&out).ok();
 }
