@@ -8,6 +8,15 @@ use std::time::Duration;
 
 use common::*;
 
+/// Each test here runs the whole stack (router and six services); three at once on a
+/// 2-core machine starve the realtime path (the demo test dropped below 15 of 30
+/// frames with a target once perception moved to BlazePose full), so they take turns.
+static WHOLE_STACK: std::sync::Mutex<()> = std::sync::Mutex::new(());
+
+fn whole_stack() -> std::sync::MutexGuard<'static, ()> {
+    WHOLE_STACK.lock().unwrap_or_else(|e| e.into_inner())
+}
+
 /// One `rpf monitor --json` snapshot of `robot` taken over `secs` seconds.
 fn monitor(ep: &str, robot: &str, secs: f64) -> serde_json::Value {
     let out = Command::new(bin("rpf"))
@@ -45,6 +54,7 @@ fn alive(pid: u64) -> bool {
 
 #[test]
 fn a_killed_camera_is_restarted_as_a_new_instance() {
+    let _turn = whole_stack();
     let ep = free_endpoint();
     let robot = robot("launch");
     let pets = shared().join("data/pets09_s2l1");
@@ -89,6 +99,7 @@ fn a_killed_camera_is_restarted_as_a_new_instance() {
 
 #[test]
 fn the_demo_runs_every_service_and_writes_its_outputs() {
+    let _turn = whole_stack();
     let ep = free_endpoint();
     let video = shared().join("data/demo/zed_following.mp4");
     let dir = std::env::temp_dir().join(format!("rpf-demo-{}", std::process::id()));
@@ -134,6 +145,7 @@ fn rate(snap: &serde_json::Value, suffix: &str) -> f64 {
 
 #[test]
 fn every_service_survives_the_restart_of_any_other() {
+    let _turn = whole_stack();
     let ep = free_endpoint();
     let robot = robot("restarts");
     let pets = shared().join("data/pets09_s2l1");

@@ -19,6 +19,13 @@ pub struct PerceptionBenchArgs {
     /// ONNX Runtime intra-op threads.
     #[arg(long, default_value_t = 2)]
     pub threads: usize,
+    /// A second BlazePose model timed on the same persons, right after the default
+    /// one (issue #15: lite against full), with the ratio.
+    #[arg(long, default_value = "../shared/models/blazepose_landmark_lite_world.onnx")]
+    pub peer_keypoint_model: String,
+    /// Time the default keypoint model alone.
+    #[arg(long)]
+    pub no_peer: bool,
     #[arg(long)]
     pub json: bool,
 }
@@ -28,12 +35,13 @@ struct Row {
     size: (u32, u32),
     detect: Vec<f64>,
     keypoints: Vec<f64>,
+    peer: Vec<f64>,
 }
 
-fn measure(p: &mut Perception, source: &str, frames: usize) -> anyhow::Result<Row> {
+fn measure(p: &mut Perception, mut peer: Option<&mut rpf_perception::BlazePose>, source: &str, frames: usize) -> anyhow::Result<Row> {
     let mut src = rpf_camera::open_configured_source(&CameraConfig { source: source.into(), ..CameraConfig::default() })?;
     let size = (src.info().width, src.info().height);
-    let (mut detect, mut keypoints) = (Vec::new(), Vec::new());
+    let (mut detect, mut keypoints, mut peer_ms) = (Vec::new(), Vec::new(), Vec::new());
     // One warm-up frame, then the measured ones.
     for i in 0..=frames {
         let Some(px) = src.next_frame()? else { break };
@@ -41,24 +49,35 @@ fn measure(p: &mut Perception, source: &str, frames: usize) -> anyhow::Result<Ro
         let t = Instant::now();
         let boxes = p.detector.detect(&img)?;
         let d = t.elapsed().as_secs_f64() * 1e3;
-        let mut per_person = Vec::new();
+        let (mut per_person, mut per_person_peer) = (Vec::new(), Vec::new());
         for b in boxes.iter().filter(|b| b.score >= p.config.keypoint_min_score && b.y2 - b.y1 >= p.config.keypoint_min_height) {
             let t = Instant::now();
             p.keypoints.landmarks(&img, b)?;
             per_person.push(t.elapsed().as_secs_f64() * 1e3);
+            if let Some(q) = peer.as_deref_mut() {
+                let t = Instant::now();
+                q.landmarks(&img, b)?;
+                per_person_peer.push(t.elapsed().as_secs_f64() * 1e3);
+            }
         }
         if i > 0 {
             detect.push(d);
             keypoints.extend(per_person);
+            peer_ms.extend(per_person_peer);
         }
     }
-    Ok(Row { source: source.into(), size, detect, keypoints })
+    Ok(Row { source: source.into(), size, detect, keypoints, peer: peer_ms })
 }
 
 pub fn run(args: PerceptionBenchArgs) -> anyhow::Result<ExitCode> {
-    let mut p = Perception::load(&PerceptionConfig { intra_threads: args.threads, ..PerceptionConfig::default() })?;
-    let rows = [measure(&mut p, &args.video, args.frames)?, measure(&mut p, &args.mot, args.frames)?];
-    println!("perception, {} intra-op threads, {} frames per source", args.threads, args.frames);
+    let config = PerceptionConfig { intra_threads: args.threads, ..PerceptionConfig::default() };
+    let mut p = Perception::load(&config)?;
+    let mut peer = (!args.no_peer).then(|| rpf_perception::BlazePose::load(std::path::Path::new(&args.peer_keypoint_model), args.threads)).transpose()?;
+    if let Some(q) = peer.as_mut() {
+        q.margin = config.keypoint_margin;
+    }
+    let rows = [measure(&mut p, peer.as_mut(), &args.video, args.frames)?, measure(&mut p, peer.as_mut(), &args.mot, args.frames)?];
+    println!("perception, {} intra-op threads, {} frames per source, keypoints {}", args.threads, args.frames, config.keypoint_model);
     println!("{:<44} {:>9} {:>11} {:>11} {:>9} {:>13} {:>13}", "SOURCE", "SIZE", "DET p50 ms", "DET p99 ms", "PERSONS", "KP p50 ms/p", "KP p99 ms/p");
     for r in &rows {
         println!(
@@ -72,6 +91,18 @@ pub fn run(args: PerceptionBenchArgs) -> anyhow::Result<ExitCode> {
             percentile(r.keypoints.clone(), 99.0)
         );
     }
+    let all_peer: Vec<f64> = rows.iter().flat_map(|r| r.peer.clone()).collect();
+    if !all_peer.is_empty() {
+        let all_kp: Vec<f64> = rows.iter().flat_map(|r| r.keypoints.clone()).collect();
+        let ratios: Vec<f64> = all_kp.iter().zip(&all_peer).map(|(a, b)| a / b).collect();
+        println!(
+            "peer keypoints {}: p50 {:.1} ms per person (default {:.1}); default / peer per person, median {:.2}",
+            args.peer_keypoint_model,
+            percentile(all_peer.clone(), 50.0),
+            percentile(all_kp, 50.0),
+            percentile(ratios, 50.0)
+        );
+    }
     if args.json {
         let all_kp: Vec<f64> = rows.iter().flat_map(|r| r.keypoints.clone()).collect();
         let all_det: Vec<f64> = rows.iter().flat_map(|r| r.detect.clone()).collect();
@@ -83,6 +114,7 @@ pub fn run(args: PerceptionBenchArgs) -> anyhow::Result<ExitCode> {
             "detect_ms_p50_640x360": percentile(rows[0].detect.clone(), 50.0),
             "detect_ms_p50_768x576": percentile(rows[1].detect.clone(), 50.0),
             "threads": args.threads,
+            "peer_keypoints_ms_per_person_p50": (!all_peer.is_empty()).then(|| percentile(all_peer.clone(), 50.0)),
         });
         println!("{v}");
     }
