@@ -88,6 +88,10 @@ impl Perception {
         )?;
         let mut keypoints = BlazePose::load(Path::new(&config.keypoint_model), config.intra_threads)?;
         keypoints.margin = config.keypoint_margin;
+        if !keypoints.has_world_landmarks() {
+            // Orientation then rests on the shoulder order alone (no face-depth cue).
+            tracing::warn!(model = %config.keypoint_model, "keypoint model has no world landmarks (output Identity_4): orientation uses the shoulder order only");
+        }
         let rules = PartRules { min_visibility: config.min_visibility, ..PartRules::default() };
         Ok(Perception { detector, keypoints, rules, config: config.clone() })
     }
