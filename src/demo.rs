@@ -120,7 +120,17 @@ pub async fn run(args: DemoArgs, log: &str) -> anyhow::Result<ExitCode> {
                 decision: None,
                 ignored: labels.as_ref().is_some_and(|l| l.is_ignored(f as usize)),
             },
-            None => FrameRecord { frame: f, gt: gt(f), output: None, output_track: None, state: "no-output".into(), confidence: 0.0, target_detected: detected(f), decision: None, ignored: labels.as_ref().is_some_and(|l| l.is_ignored(f as usize)) },
+            None => FrameRecord {
+                frame: f,
+                gt: gt(f),
+                output: None,
+                output_track: None,
+                state: "no-output".into(),
+                confidence: 0.0,
+                target_detected: detected(f),
+                decision: None,
+                ignored: labels.as_ref().is_some_and(|l| l.is_ignored(f as usize)),
+            },
         })
         .collect();
     if let (Some(p), true) = (&labels_path, frames > 0) {

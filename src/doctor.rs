@@ -46,10 +46,7 @@ fn tool_version(tool: &str) -> Result<String, String> {
 
 pub fn run(args: DoctorArgs) -> anyhow::Result<ExitCode> {
     let mut checks = vec![
-        check(
-            "onnxruntime",
-            rpf_engines::init_onnx_runtime().map(|i| i.dylib.display().to_string()).map_err(|e| e.to_string()),
-        ),
+        check("onnxruntime", rpf_engines::init_onnx_runtime().map(|i| i.dylib.display().to_string()).map_err(|e| e.to_string())),
         check(
             "onnx-model",
             rpf_engines::onnx::load_session(&args.models.join("yolox_nano_416x416.onnx"), 1)

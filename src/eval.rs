@@ -44,7 +44,10 @@ pub fn run(which: EvalCommand) -> anyhow::Result<ExitCode> {
             if a.json {
                 println!("{}", serde_json::to_string(&m)?);
             } else {
-                println!("{:>8} {:>8} {:>8} {:>8} {:>8} {:>6} {:>6} {:>6} {:>5} {:>4} {:>4} {:>4}", "MOTA", "MOTP", "IDF1", "IDP", "IDR", "FP", "FN", "IDSW", "FRAG", "MT", "PT", "ML");
+                println!(
+                    "{:>8} {:>8} {:>8} {:>8} {:>8} {:>6} {:>6} {:>6} {:>5} {:>4} {:>4} {:>4}",
+                    "MOTA", "MOTP", "IDF1", "IDP", "IDR", "FP", "FN", "IDSW", "FRAG", "MT", "PT", "ML"
+                );
                 println!(
                     "{:>8.4} {:>8.4} {:>8.4} {:>8.4} {:>8.4} {:>6} {:>6} {:>6} {:>5} {:>4} {:>4} {:>4}",
                     m.mota, m.motp, m.idf1, m.idp, m.idr, m.fp, m.fn_, m.idsw, m.num_fragmentations, m.mostly_tracked, m.partially_tracked, m.mostly_lost

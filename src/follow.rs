@@ -8,11 +8,11 @@ use std::process::ExitCode;
 
 use anyhow::Context;
 use rpf_camera::source::{open_source, Pixels, SourceSpec};
+use rpf_evaluation::annotated_video::{annotate, Annotation, VideoWriter};
 use rpf_evaluation::following_metrics::{score, FollowMetrics, FrameDecision, FrameRecord};
 use rpf_evaluation::lockstep::{FollowSetup, LockstepFollower, ReidMode, StageTimes};
 use rpf_evaluation::plots;
 use rpf_evaluation::target_labels::{self, TargetLabels};
-use rpf_evaluation::annotated_video::{annotate, Annotation, VideoWriter};
 use rpf_perception::detection_file::DetectionFile;
 use rpf_perception::image::RgbImage;
 
@@ -134,16 +134,7 @@ pub fn setup(mode: ReidMode, m: &MethodArgs) -> anyhow::Result<FollowSetup> {
         reid.rule = rpf_reid::lifecycle::Rule::parse(r).map_err(anyhow::Error::msg)?;
     }
     let cache_dir = (!m.no_cache).then(|| m.cache_dir.clone().unwrap_or_else(rpf_evaluation::sequence_cache::default_dir));
-    Ok(FollowSetup {
-        mode,
-        tracker,
-        perception,
-        reid,
-        trainer,
-        steps_per_frame: m.steps_per_frame,
-        publish_every: m.publish_every,
-        cache_dir,
-    })
+    Ok(FollowSetup { mode, tracker, perception, reid, trainer, steps_per_frame: m.steps_per_frame, publish_every: m.publish_every, cache_dir })
 }
 
 fn method_name(mode: ReidMode, s: &FollowSetup, m: &MethodArgs) -> String {
@@ -175,9 +166,8 @@ pub fn rgb(p: Pixels) -> anyhow::Result<RgbImage> {
 /// order until one matches a track (the tracker may not have confirmed the
 /// person yet in the first).
 fn init_boxes(init: &str, labels: &TargetLabels) -> anyhow::Result<Vec<(u64, rpf_proto::BBox)>> {
-    let from_labels = |start: u64| -> Vec<(u64, rpf_proto::BBox)> {
-        (start as usize..labels.frames.len()).filter_map(|f| labels.get(f).map(|b| (f as u64, b))).collect()
-    };
+    let from_labels =
+        |start: u64| -> Vec<(u64, rpf_proto::BBox)> { (start as usize..labels.frames.len()).filter_map(|f| labels.get(f).map(|b| (f as u64, b))).collect() };
     let v: Vec<&str> = init.split(',').map(str::trim).collect();
     let boxes = match v.as_slice() {
         ["first"] => from_labels(labels.first_present().context("the labels never show the target")? as u64),
@@ -194,7 +184,14 @@ fn init_boxes(init: &str, labels: &TargetLabels) -> anyhow::Result<Vec<(u64, rpf
 
 /// One run: every frame from the start (the tracker needs the history), scored from the target's first labelled frame.
 /// `video_out`: also write the annotated video there.
-pub fn follow_once(source: &str, labels: &TargetLabels, mode: ReidMode, m: &MethodArgs, tag: &str, video_out: Option<&Path>) -> anyhow::Result<(Vec<FrameRecord>, StageTimes, String)> {
+pub fn follow_once(
+    source: &str,
+    labels: &TargetLabels,
+    mode: ReidMode,
+    m: &MethodArgs,
+    tag: &str,
+    video_out: Option<&Path>,
+) -> anyhow::Result<(Vec<FrameRecord>, StageTimes, String)> {
     let setup = setup(mode, m)?;
     let name = method_name(mode, &setup, m);
     let dets = match &m.detections {
@@ -296,12 +293,23 @@ pub fn sequence_key(source: &str, s: &FollowSetup, detections: Option<&Path>, fr
 }
 
 /// The services over zenoh at the source's frame rate, the trainer asynchronous as deployed.
-pub fn follow_realtime(source: &str, labels: &TargetLabels, mode: ReidMode, m: &MethodArgs, video_out: Option<&Path>, out: &Path) -> anyhow::Result<(Vec<FrameRecord>, StageTimes, String)> {
+pub fn follow_realtime(
+    source: &str,
+    labels: &TargetLabels,
+    mode: ReidMode,
+    m: &MethodArgs,
+    video_out: Option<&Path>,
+    out: &Path,
+) -> anyhow::Result<(Vec<FrameRecord>, StageTimes, String)> {
     let setup = setup(mode, m)?;
     let name = match mode {
         // Asynchronous as deployed: no steps-per-frame setting applies.
-        ReidMode::Ocl => format!("{} + RPF-ReID + OCL ({}, trainer asynchronous), {} (realtime)", setup.tracker.algorithm, setup.trainer.memory,
-            if m.detections.is_some() { "file detections" } else { "rpf detector" }),
+        ReidMode::Ocl => format!(
+            "{} + RPF-ReID + OCL ({}, trainer asynchronous), {} (realtime)",
+            setup.tracker.algorithm,
+            setup.trainer.memory,
+            if m.detections.is_some() { "file detections" } else { "rpf detector" }
+        ),
         _ => format!("{} (realtime)", method_name(mode, &setup, m)),
     };
     let spec = SourceSpec::parse(source)?;
@@ -349,11 +357,21 @@ pub fn follow_realtime(source: &str, labels: &TargetLabels, mode: ReidMode, m: &
         config: config.clone(),
         services,
         extra,
-        camera: vec!["--source".into(), source.into(), "--pace".into(), "realtime".into(), "--fps".into(), fps.to_string(), "--max-frames".into(), total.to_string()],
+        camera: vec![
+            "--source".into(),
+            source.into(),
+            "--pace".into(),
+            "realtime".into(),
+            "--fps".into(),
+            fps.to_string(),
+            "--max-frames".into(),
+            total.to_string(),
+        ],
         log: "warn".into(),
         monitor_every: None,
     };
-    let record = tokio::task::block_in_place(|| tokio::runtime::Handle::current().block_on(crate::realtime::run(&run_spec, std::time::Duration::from_secs(20))))?;
+    let record =
+        tokio::task::block_in_place(|| tokio::runtime::Handle::current().block_on(crate::realtime::run(&run_spec, std::time::Duration::from_secs(20))))?;
     anyhow::ensure!(record.missing.is_empty(), "could not run: {}", record.missing.join(", "));
     let mut records = Vec::new();
     let mut locked: Option<u64> = None;
@@ -393,10 +411,24 @@ pub fn follow_realtime(source: &str, labels: &TargetLabels, mode: ReidMode, m: &
                     ignored: false,
                 },
                 // Dropped on the way (the frame path was busy): nothing was output for it.
-                None => FrameRecord { frame, gt, output: None, output_track: None, state: "no-output".into(), confidence: 0.0, target_detected: None, decision: None, ignored: false },
+                None => FrameRecord {
+                    frame,
+                    gt,
+                    output: None,
+                    output_track: None,
+                    state: "no-output".into(),
+                    confidence: 0.0,
+                    target_detected: None,
+                    decision: None,
+                    ignored: false,
+                },
             }
         };
-        let r = FrameRecord { target_detected: gt.and_then(|g| record.detections.get(&frame).map(|d| detected(d, &g))), ignored: labels.is_ignored(frame as usize), ..r };
+        let r = FrameRecord {
+            target_detected: gt.and_then(|g| record.detections.get(&frame).map(|d| detected(d, &g))),
+            ignored: labels.is_ignored(frame as usize),
+            ..r
+        };
         records.push(r);
     }
     let dropped = records.iter().filter(|r| r.state == "no-output").count();
@@ -515,8 +547,10 @@ pub fn run_follow(a: FollowArgs) -> anyhow::Result<ExitCode> {
     let m = score(&records);
     let s = summary(&m, &name, &times);
     write_run(&a.out, &records, &s, &thresholds(&a.method))?;
-    println!("{name}: success {:.3} (IoU≥0.5: {:.3}), wrong target {:.3}, {} target frames of {}, {} id switches",
-        m.success_rate, m.success_iou50, m.wrong_target_rate, m.target_frames, m.frames, m.id_switches);
+    println!(
+        "{name}: success {:.3} (IoU≥0.5: {:.3}), wrong target {:.3}, {} target frames of {}, {} id switches",
+        m.success_rate, m.success_iou50, m.wrong_target_rate, m.target_frames, m.frames, m.id_switches
+    );
     let f = &m.failures;
     println!(
         "failed frames: id switch {}, wrong re-identification {}, target not detected {}, not re-identified {}, output while absent {}",
@@ -566,8 +600,18 @@ pub fn run_pets09(a: Pets09Args) -> anyhow::Result<ExitCode> {
             let f = &m.failures;
             csv += &format!(
                 "{reid},{id},{},{},{:.4},{:.4},{:.4},{},{},{never},{},{},{},{},{}\n",
-                m.frames, m.target_frames, m.success_rate, m.success_iou50, m.wrong_target_rate, m.id_switches, m.reacquisitions.len(),
-                f.id_switch, f.wrong_reidentification, f.not_detected, f.not_reidentified, f.output_while_absent
+                m.frames,
+                m.target_frames,
+                m.success_rate,
+                m.success_iou50,
+                m.wrong_target_rate,
+                m.id_switches,
+                m.reacquisitions.len(),
+                f.id_switch,
+                f.wrong_reidentification,
+                f.not_detected,
+                f.not_reidentified,
+                f.output_while_absent
             );
             bars.push((format!("{id}"), m.success_rate, m.wrong_target_rate));
             if !methods.iter().any(|(r, _)| r == reid) {
@@ -581,7 +625,13 @@ pub fn run_pets09(a: Pets09Args) -> anyhow::Result<ExitCode> {
     std::fs::write(a.out.join("tasks.csv"), &csv)?;
     println!("{:<6} {}", "task", methods.iter().map(|(r, _)| format!("{:>22}", format!("{r} success/wrong"))).collect::<String>());
     for (i, id) in tasks.iter().enumerate() {
-        let cells: String = methods.iter().map(|(r, _)| { let m = &table[r][i].1; format!("{:>22}", format!("{:.3} / {:.3}", m.success_rate, m.wrong_target_rate)) }).collect();
+        let cells: String = methods
+            .iter()
+            .map(|(r, _)| {
+                let m = &table[r][i].1;
+                format!("{:>22}", format!("{:.3} / {:.3}", m.success_rate, m.wrong_target_rate))
+            })
+            .collect();
         println!("{id:<6} {cells}");
     }
     let mut means = serde_json::Map::new();
@@ -599,7 +649,10 @@ pub fn run_pets09(a: Pets09Args) -> anyhow::Result<ExitCode> {
                 f.not_reidentified += m.failures.not_reidentified;
                 f.output_while_absent += m.failures.output_while_absent;
             }
-            means.insert(r.clone(), serde_json::json!({"method": name, "mean_success_rate": s, "mean_wrong_target_rate": w, "tasks": rows.len(), "failed_frames": f}));
+            means.insert(
+                r.clone(),
+                serde_json::json!({"method": name, "mean_success_rate": s, "mean_wrong_target_rate": w, "tasks": rows.len(), "failed_frames": f}),
+            );
             format!("{:>22}", format!("{s:.3} / {w:.3}"))
         })
         .collect();

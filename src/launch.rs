@@ -201,16 +201,8 @@ pub fn plan(args: &LaunchArgs, log: &str) -> anyhow::Result<Vec<ChildSpec>> {
     }
     for service in &args.services {
         anyhow::ensure!(SERVICES.contains(&service.as_str()), "unknown service {service:?} (known: {SERVICES:?})");
-        let mut a = vec![
-            "--robot".into(),
-            args.robot.clone(),
-            "--mode".into(),
-            "client".into(),
-            "--connect".into(),
-            args.router.clone(),
-            "--log".into(),
-            log.into(),
-        ];
+        let mut a =
+            vec!["--robot".into(), args.robot.clone(), "--mode".into(), "client".into(), "--connect".into(), args.router.clone(), "--log".into(), log.into()];
         if args.config.as_os_str() != "" {
             a.extend(["--config".into(), args.config.display().to_string()]);
         }
@@ -230,11 +222,7 @@ pub struct Report {
 
 impl Report {
     pub fn missing(&self) -> Vec<&str> {
-        self.outcomes
-            .iter()
-            .filter(|(_, o)| matches!(o, Outcome::NotImplemented | Outcome::Unavailable(_)))
-            .map(|(n, _)| n.as_str())
-            .collect()
+        self.outcomes.iter().filter(|(_, o)| matches!(o, Outcome::NotImplemented | Outcome::Unavailable(_))).map(|(n, _)| n.as_str()).collect()
     }
 }
 

@@ -6,11 +6,11 @@ mod detect;
 mod doctor;
 mod eval;
 mod follow;
+mod launch;
+mod monitor;
 mod ocl;
 mod orientation;
 mod realtime;
-mod launch;
-mod monitor;
 mod router;
 mod track;
 

@@ -216,20 +216,13 @@ pub fn render(s: &Snapshot) -> String {
     out += &format!("{:<12} {:<18} {:<6} {:>8} {:>10} {:>10}\n", "SERVICE", "INSTANCE", "STATE", "PID", "P50 ms", "DEC.ERR");
     for sv in &s.services {
         let (pid, p50, errs) = match &sv.stats {
-            Some(st) => (
-                st.pid.to_string(),
-                format!("{:.2}", st.processing_ms_p50),
-                st.topics.iter().map(|t| t.decode_errors).sum::<u64>().to_string(),
-            ),
+            Some(st) => (st.pid.to_string(), format!("{:.2}", st.processing_ms_p50), st.topics.iter().map(|t| t.decode_errors).sum::<u64>().to_string()),
             None => ("-".into(), "-".into(), "-".into()),
         };
         let state = if sv.alive { "alive" } else { "gone" };
         out += &format!("{:<12} {:<18} {:<6} {:>8} {:>10} {:>10}\n", sv.service, sv.instance, state, pid, p50, errs);
     }
-    out += &format!(
-        "{:<34} {:<16} {:>9} {:>8} {:>12} {:>9} {:>9} {:>8}\n",
-        "TOPIC", "TYPE", "MSGS", "HZ", "BANDWIDTH", "LAT p50", "LAT p99", "DEC.ERR"
-    );
+    out += &format!("{:<34} {:<16} {:>9} {:>8} {:>12} {:>9} {:>9} {:>8}\n", "TOPIC", "TYPE", "MSGS", "HZ", "BANDWIDTH", "LAT p50", "LAT p99", "DEC.ERR");
     for t in &s.topics {
         out += &format!(
             "{:<34} {:<16} {:>9} {:>8.1} {:>12} {:>7.1}ms {:>7.1}ms {:>8}\n",
@@ -248,11 +241,8 @@ pub fn render(s: &Snapshot) -> String {
 
 async fn echo(session: &zenoh::Session, keys: &Keys, topic: &str, count: Option<u64>, deadline: Option<Instant>) -> anyhow::Result<()> {
     let key = if topic.starts_with(rpf_proto::keys::ROOT) { topic.to_string() } else { format!("rpf/{}/{topic}", keys.robot()) };
-    let sub = session
-        .declare_subscriber(key.clone())
-        .with(zenoh::handlers::FifoChannel::new(256))
-        .await
-        .map_err(|e| anyhow::anyhow!("subscribing to {key}: {e}"))?;
+    let sub =
+        session.declare_subscriber(key.clone()).with(zenoh::handlers::FifoChannel::new(256)).await.map_err(|e| anyhow::anyhow!("subscribing to {key}: {e}"))?;
     let mut printed = 0u64;
     while count.is_none_or(|c| printed < c) {
         let left = deadline.map(|d| d.saturating_duration_since(Instant::now())).unwrap_or(Duration::from_secs(3600));

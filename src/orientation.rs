@@ -62,11 +62,10 @@ fn read_groups(path: &std::path::Path) -> anyhow::Result<BTreeMap<u64, (String, 
 pub fn measure(a: &OrientationArgs) -> anyhow::Result<OrientationReport> {
     let labels = read_labels(&a.labels)?;
     let groups = read_groups(&a.groups)?;
-    let gt_rows = rpf_motchallenge::read_mot_file(&a.sequence.join("gt/gt.txt")).with_context(|| format!("reading {}", a.sequence.join("gt/gt.txt").display()))?;
-    let gt: BTreeMap<(u64, u64), BBox> = gt_rows
-        .iter()
-        .map(|r| ((r.id as u64, r.frame as u64 - 1), BBox { x: r.x as f32, y: r.y as f32, w: r.w as f32, h: r.h as f32 }))
-        .collect();
+    let gt_rows =
+        rpf_motchallenge::read_mot_file(&a.sequence.join("gt/gt.txt")).with_context(|| format!("reading {}", a.sequence.join("gt/gt.txt").display()))?;
+    let gt: BTreeMap<(u64, u64), BBox> =
+        gt_rows.iter().map(|r| ((r.id as u64, r.frame as u64 - 1), BBox { x: r.x as f32, y: r.y as f32, w: r.w as f32, h: r.h as f32 })).collect();
     let source = a.sequence.display().to_string();
     let setup = crate::follow::setup(ReidMode::None, &a.method)?;
     let dets = match &a.method.detections {
@@ -135,7 +134,11 @@ fn line(name: &str, s: &OrientationScore) -> String {
 
 pub fn run(a: OrientationArgs) -> anyhow::Result<ExitCode> {
     let r = measure(&a)?;
-    println!("orientation at the labelled crops ({}), keypoint model {}", a.labels.display(), crate::follow::setup(ReidMode::None, &a.method)?.perception.keypoint_model);
+    println!(
+        "orientation at the labelled crops ({}), keypoint model {}",
+        a.labels.display(),
+        crate::follow::setup(ReidMode::None, &a.method)?.perception.keypoint_model
+    );
     println!("{}", line("all", &r.all));
     for (set, s) in &r.by_set {
         println!("{}", line(&format!("set {set}"), s));

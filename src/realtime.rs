@@ -271,11 +271,7 @@ async fn collect(
     drop(monitor);
     let _ = session.close().await;
     let mut record = std::mem::take(&mut *record.lock().expect("record lock"));
-    record.frames_published = record
-        .stats
-        .get("camera")
-        .and_then(|st| st.topics.iter().find(|t| t.key.ends_with("/camera/frames")))
-        .map_or(0, |t| t.messages);
+    record.frames_published = record.stats.get("camera").and_then(|st| st.topics.iter().find(|t| t.key.ends_with("/camera/frames"))).map_or(0, |t| t.messages);
     Ok(record)
 }
 
@@ -310,7 +306,13 @@ pub struct FrameView {
 /// The annotated video of a run, drawn afterwards from what was recorded
 /// (so drawing and encoding never compete with the pipeline while it runs).
 /// A source shorter than `frames` is replayed, as the camera's `--loop` does.
-pub fn render_video(source: &str, path: &Path, frames: u64, tracks: &BTreeMap<u64, Vec<(u64, BBox)>>, view: impl Fn(u64) -> FrameView) -> anyhow::Result<PathBuf> {
+pub fn render_video(
+    source: &str,
+    path: &Path,
+    frames: u64,
+    tracks: &BTreeMap<u64, Vec<(u64, BBox)>>,
+    view: impl Fn(u64) -> FrameView,
+) -> anyhow::Result<PathBuf> {
     use rpf_camera::source::{open_source, SourceSpec};
     use rpf_evaluation::annotated_video::{annotate, Annotation, VideoWriter};
     let spec = SourceSpec::parse(source)?;

@@ -1,7 +1,7 @@
 //! `rpf router`: a zenoh router in this process (what zenohd would be, without plugins).
 
-use std::process::ExitCode;
 use std::path::PathBuf;
+use std::process::ExitCode;
 
 use anyhow::Context;
 
@@ -39,10 +39,7 @@ pub async fn run(args: RouterArgs) -> anyhow::Result<ExitCode> {
         password: std::env::var("RPF_ZENOH_PASSWORD").ok(),
     }
     .to_config_over(rpf_proto::session::DEFAULT_ROUTER_CONFIG)?;
-    let session = zenoh::open(config)
-        .await
-        .map_err(|e| anyhow::anyhow!("{e}"))
-        .with_context(|| format!("cannot start the router on {:?}", args.listen))?;
+    let session = zenoh::open(config).await.map_err(|e| anyhow::anyhow!("{e}")).with_context(|| format!("cannot start the router on {:?}", args.listen))?;
     tracing::info!(listen = ?args.listen, connect = ?args.connect, zid = %session.zid(), "router running");
     let mut shutdown = rpf_runtime::Shutdown::install();
     shutdown.wait().await;

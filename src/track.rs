@@ -80,11 +80,16 @@ fn write_to(path: &Path, rows: &[MotRow]) -> anyhow::Result<()> {
 pub fn run(args: TrackArgs) -> anyhow::Result<ExitCode> {
     let rows = track_file(&args)?;
     write_to(&args.out, &rows)?;
-    eprintln!("rpf track: {} boxes of {} tracks written to {}", rows.len(), {
-        let mut ids: Vec<i64> = rows.iter().map(|r| r.id).collect();
-        ids.sort_unstable();
-        ids.dedup();
-        ids.len()
-    }, args.out.display());
+    eprintln!(
+        "rpf track: {} boxes of {} tracks written to {}",
+        rows.len(),
+        {
+            let mut ids: Vec<i64> = rows.iter().map(|r| r.id).collect();
+            ids.sort_unstable();
+            ids.dedup();
+            ids.len()
+        },
+        args.out.display()
+    );
     Ok(ExitCode::SUCCESS)
 }

@@ -18,17 +18,9 @@ async fn receive_all_in_order(source: &str, encoding: &str, expected: u64, size:
     let session = client(&ep).await;
     let stats = StatsRegistry::new("test", 1);
     let sub = Subscriber::declare(&session, &Keys::new(&robot).unwrap(), FRAMES, Delivery::All(4), &stats).await.unwrap();
-    let mut cam = Guard::spawn(&mut camera(
-        &ep,
-        &robot,
-        &["--source", source, "--pace", "max", "--wait-for-subscribers", "20", "--encoding", encoding],
-    ));
+    let mut cam = Guard::spawn(&mut camera(&ep, &robot, &["--source", source, "--pace", "max", "--wait-for-subscribers", "20", "--encoding", encoding]));
     for want in 0..expected {
-        let r = sub
-            .recv_timeout(Duration::from_secs(20))
-            .await
-            .unwrap()
-            .unwrap_or_else(|| panic!("frame {want} of {expected} never came"));
+        let r = sub.recv_timeout(Duration::from_secs(20)).await.unwrap().unwrap_or_else(|| panic!("frame {want} of {expected} never came"));
         assert_eq!((r.msg.seq, r.header.seq, r.msg.source_index), (want, want, want));
         assert_eq!((r.msg.width, r.msg.height), size);
         match r.msg.encoding {
@@ -68,11 +60,8 @@ async fn a_slow_keep_newest_subscriber_gets_only_the_newest_frames() {
     let sub = Subscriber::declare(&session, &Keys::new(&robot).unwrap(), FRAMES, Delivery::KeepNewest(1), &stats).await.unwrap();
     let src = shared().join("data/pets09_s2l1");
     // 200 frames at 100 fps = 2 s; the subscriber takes one every 100 ms.
-    let mut cam = Guard::spawn(&mut camera(
-        &ep,
-        &robot,
-        &["--source", src.to_str().unwrap(), "--fps", "100", "--max-frames", "200", "--wait-for-subscribers", "20"],
-    ));
+    let mut cam =
+        Guard::spawn(&mut camera(&ep, &robot, &["--source", src.to_str().unwrap(), "--fps", "100", "--max-frames", "200", "--wait-for-subscribers", "20"]));
     let mut seqs = Vec::new();
     while let Some(r) = sub.recv_timeout(Duration::from_secs(3)).await.unwrap() {
         seqs.push(r.msg.seq);

@@ -92,8 +92,13 @@ fn each_recipe_installs_units_that_restart_their_service_after_the_router() {
         assert_eq!(users.lines().any(|l| l.starts_with("base-station:")), role == "robot", "{role}: the base station's login is on the robot");
         // Running it again keeps what is there (passwords, edited configs).
         let before = std::fs::read_to_string(dest.join("etc/rpf/zenoh-users.txt")).unwrap();
-        let again = Command::new("bash").arg(concat!(env!("CARGO_MANIFEST_DIR"), "/deploy/install.sh")).arg(role).env("DESTDIR", &dest)
-            .env("RPF_BIN", bin("rpf").parent().unwrap()).output().unwrap();
+        let again = Command::new("bash")
+            .arg(concat!(env!("CARGO_MANIFEST_DIR"), "/deploy/install.sh"))
+            .arg(role)
+            .env("DESTDIR", &dest)
+            .env("RPF_BIN", bin("rpf").parent().unwrap())
+            .output()
+            .unwrap();
         assert!(again.status.success());
         assert_eq!(std::fs::read_to_string(dest.join("etc/rpf/zenoh-users.txt")).unwrap(), before, "{role}: passwords kept");
         std::fs::remove_dir_all(&dest).ok();

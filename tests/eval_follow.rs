@@ -15,8 +15,22 @@ fn pets09(methods: &str, extra: &[&str]) -> (serde_json::Value, PathBuf) {
     let out = std::env::temp_dir().join(format!("rpf-pets09-{}-{}", methods.replace(',', "-"), std::process::id()));
     let seq = shared().join("data/pets09_s2l1");
     let det = seq.join("det/det.txt");
-    let mut args = vec!["eval", "pets09", "--reid", methods, "--detections", det.to_str().unwrap(), "--preset", "reference", "--fps", "7",
-        "--sequence", seq.to_str().unwrap(), "--out", out.to_str().unwrap()];
+    let mut args = vec![
+        "eval",
+        "pets09",
+        "--reid",
+        methods,
+        "--detections",
+        det.to_str().unwrap(),
+        "--preset",
+        "reference",
+        "--fps",
+        "7",
+        "--sequence",
+        seq.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+    ];
     args.extend(extra);
     let table = rpf(&args);
     println!("{table}");
@@ -53,9 +67,26 @@ fn lockstep_ocl_runs_are_identical() {
             let out = std::env::temp_dir().join(format!("rpf-follow-det-{}-{i}", std::process::id()));
             let video = out.join("annotated.mp4");
             let det = seq.join("det/det.txt");
-            let mut args = vec!["eval", "follow", "--source", seq.to_str().unwrap(), "--labels", gt.to_str().unwrap(), "--target-id", "9",
-                "--reid", "ocl", "--detections", det.to_str().unwrap(), "--fps", "7", "--max-frames", "90",
-                "--out", out.to_str().unwrap()];
+            let mut args = vec![
+                "eval",
+                "follow",
+                "--source",
+                seq.to_str().unwrap(),
+                "--labels",
+                gt.to_str().unwrap(),
+                "--target-id",
+                "9",
+                "--reid",
+                "ocl",
+                "--detections",
+                det.to_str().unwrap(),
+                "--fps",
+                "7",
+                "--max-frames",
+                "90",
+                "--out",
+                out.to_str().unwrap(),
+            ];
             // The annotated video is an output only: the second run writes it, and must still match the first.
             if i == 1 {
                 args.extend(["--video-out", video.to_str().unwrap()]);
@@ -81,8 +112,20 @@ fn lockstep_ocl_runs_are_identical() {
 fn ocl_evaluation_gives_the_accuracy_matrix_and_learning_beats_the_fixed_extractor() {
     let out = std::env::temp_dir().join(format!("rpf-eval-ocl-{}", std::process::id()));
     let seq = shared().join("data/pets09_s2l1");
-    let printed = rpf(&["eval", "ocl", "--sequence", seq.to_str().unwrap(), "--target-id", "9", "--every", "6",
-        "--memory", "reservoir,none,fixed", "--out", out.to_str().unwrap()]);
+    let printed = rpf(&[
+        "eval",
+        "ocl",
+        "--sequence",
+        seq.to_str().unwrap(),
+        "--target-id",
+        "9",
+        "--every",
+        "6",
+        "--memory",
+        "reservoir,none,fixed",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
     println!("{printed}");
     let v: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(out.join("ocl.json")).unwrap()).unwrap();
     for m in ["reservoir", "none", "fixed"] {
@@ -162,8 +205,26 @@ fn cached_and_uncached_runs_give_the_same_frames_and_every_decision_is_written()
     let cache = std::env::temp_dir().join(format!("rpf-seqcache-test-{}", std::process::id()));
     let run = |extra: &[&str], tag: &str| -> Vec<serde_json::Value> {
         let out = std::env::temp_dir().join(format!("rpf-follow-cache-{}-{tag}", std::process::id()));
-        let mut args = vec!["eval", "follow", "--source", seq.to_str().unwrap(), "--labels", gt.to_str().unwrap(), "--target-id", "9",
-            "--reid", "fixed", "--detections", det.to_str().unwrap(), "--fps", "7", "--max-frames", "120", "--out", out.to_str().unwrap()];
+        let mut args = vec![
+            "eval",
+            "follow",
+            "--source",
+            seq.to_str().unwrap(),
+            "--labels",
+            gt.to_str().unwrap(),
+            "--target-id",
+            "9",
+            "--reid",
+            "fixed",
+            "--detections",
+            det.to_str().unwrap(),
+            "--fps",
+            "7",
+            "--max-frames",
+            "120",
+            "--out",
+            out.to_str().unwrap(),
+        ];
         args.extend(extra);
         let printed = rpf(&args);
         assert!(printed.contains("failed frames: id switch"), "eval follow prints the failure causes: {printed}");
@@ -174,8 +235,26 @@ fn cached_and_uncached_runs_give_the_same_frames_and_every_decision_is_written()
     let computed = run(&["--no-cache"], "computed");
     // --max-frames 120 of 795: too short to leave a cache, so build one with a whole run first.
     let out = std::env::temp_dir().join(format!("rpf-follow-cache-{}-build", std::process::id()));
-    rpf(&["eval", "follow", "--source", seq.to_str().unwrap(), "--labels", gt.to_str().unwrap(), "--target-id", "9", "--reid", "none",
-        "--detections", det.to_str().unwrap(), "--fps", "7", "--cache-dir", cache.to_str().unwrap(), "--out", out.to_str().unwrap()]);
+    rpf(&[
+        "eval",
+        "follow",
+        "--source",
+        seq.to_str().unwrap(),
+        "--labels",
+        gt.to_str().unwrap(),
+        "--target-id",
+        "9",
+        "--reid",
+        "none",
+        "--detections",
+        det.to_str().unwrap(),
+        "--fps",
+        "7",
+        "--cache-dir",
+        cache.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+    ]);
     std::fs::remove_dir_all(&out).ok();
     assert!(std::fs::read_dir(&cache).unwrap().count() == 1, "a whole run leaves one cache file");
     let cached = run(&["--cache-dir", cache.to_str().unwrap()], "cached");
@@ -210,8 +289,8 @@ fn the_demo_labels_cover_the_video_and_lock_step_follows_on_them() {
     assert_eq!(present, 206);
     let video = shared().join("data/demo/zed_following.mp4");
     let out = std::env::temp_dir().join(format!("rpf-follow-demo-{}", std::process::id()));
-    let printed = rpf(&["eval", "follow", "--source", video.to_str().unwrap(), "--labels", labels.to_str().unwrap(), "--reid", "fixed",
-        "--out", out.to_str().unwrap()]);
+    let printed =
+        rpf(&["eval", "follow", "--source", video.to_str().unwrap(), "--labels", labels.to_str().unwrap(), "--reid", "fixed", "--out", out.to_str().unwrap()]);
     println!("{printed}");
     let s: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
     assert_eq!(s["target_frames"], 206);

@@ -43,8 +43,6 @@ fn reid(ep: &str, robot: &str, config: &std::path::Path, state: &std::path::Path
     c
 }
 
-
-
 /// The test's camera and tracker: PETS09 frames with their ground-truth tracks.
 struct Feed {
     frames: Publisher<rpf_proto::Frame>,
@@ -150,15 +148,19 @@ async fn a_killed_reid_continues_on_the_same_target_from_its_snapshot() {
     assert!(after.iter().any(|a| a.state.weights_version >= last.weights_version), "the restarted reid gets the trainer's newest weights again");
     let up = first.at.duration_since(restarted);
     let first_frame = first.state.frame_seq;
-    let back = after.iter().find(|a| a.state.state == LifecycleState::Tracking && a.state.target_id == Some(TARGET_ID)).expect("back in tracking on the target");
+    let back =
+        after.iter().find(|a| a.state.state == LifecycleState::Tracking && a.state.target_id == Some(TARGET_ID)).expect("back in tracking on the target");
     let frames_to_tracking = back.state.frame_seq - first_frame;
     println!(
         "reid killed at v{} weights; restarted {:.2} s later answered frame {first_frame} ({}, target {:?}, v{}); tracking the target again at frame {} = {} frames = {:.1} s of frames after its first answer; down {:.2} s in all",
         last.weights_version, up.as_secs_f64(), rpf_evaluation::lockstep::state_name(first.state.state), first.state.target_id, first.state.weights_version,
         back.state.frame_seq, frames_to_tracking, frames_to_tracking as f64 * FRAME_PERIOD.as_secs_f64(), back.at.duration_since(killed).as_secs_f64()
     );
-    assert_eq!((first.state.state, first.state.target_id), (LifecycleState::Tracking, Some(TARGET_ID)),
-        "the restarted reid continues from its snapshot (a new session would start in initial training)");
+    assert_eq!(
+        (first.state.state, first.state.target_id),
+        (LifecycleState::Tracking, Some(TARGET_ID)),
+        "the restarted reid continues from its snapshot (a new session would start in initial training)"
+    );
     assert!(frames_to_tracking as f64 * FRAME_PERIOD.as_secs_f64() <= 1.0, "back in tracking within 1 s of frames: {frames_to_tracking} frames");
     let wrong: Vec<(u64, Option<u64>)> =
         after.iter().filter(|a| a.state.target_id.is_some_and(|t| t != TARGET_ID)).map(|a| (a.state.frame_seq, a.state.target_id)).collect();
@@ -170,7 +172,11 @@ async fn a_killed_reid_continues_on_the_same_target_from_its_snapshot() {
     assert!(reid2.wait_timeout(Duration::from_secs(20)).expect("reid stops on SIGTERM").success());
     let (_, snap) = rpf_reid::snapshot::load(&state).expect("a snapshot after the stop");
     let last_answer = after.last().unwrap().state.clone();
-    assert_eq!((snap.frame_seq, snap.lifecycle.target, snap.robot.as_str()), (last_answer.frame_seq, last_answer.target_id, robot.as_str()), "the shutdown snapshot is of the last frame");
+    assert_eq!(
+        (snap.frame_seq, snap.lifecycle.target, snap.robot.as_str()),
+        (last_answer.frame_seq, last_answer.target_id, robot.as_str()),
+        "the shutdown snapshot is of the last frame"
+    );
     assert!(!snap.memory.is_empty() && snap.weights.is_some(), "it holds the memory and the trainer weights");
     std::fs::remove_dir_all(&tmp).ok();
 }
@@ -234,8 +240,13 @@ async fn a_cut_link_to_the_base_station_loses_no_samples_and_the_weights_converg
     let link = Link::new(&format!("tcp/127.0.0.1:{tls_port}")).await;
     let relay_port = link.endpoint.rsplit(':').next().unwrap().to_string();
     let base_ep = free_endpoint();
-    let _base_router = secure_router("base-station-router.json5", &[&base_ep], &[&format!("tls/localhost:{relay_port}")],
-        &secrets.router_cfg("base-station"), Some(("base-station", &pw("base-station"))));
+    let _base_router = secure_router(
+        "base-station-router.json5",
+        &[&base_ep],
+        &[&format!("tls/localhost:{relay_port}")],
+        &secrets.router_cfg("base-station"),
+        Some(("base-station", &pw("base-station"))),
+    );
     let robot = robot("linkcut");
     let keys = Keys::new(&robot).unwrap();
     let as_user = |ep: &str, user: &'static str| {
@@ -261,7 +272,8 @@ async fn a_cut_link_to_the_base_station_loses_no_samples_and_the_weights_converg
     let version_at = |t: Instant| trainer_versions.lock().unwrap().iter().filter(|(at, _)| *at <= t).map(|(_, v)| *v).max().unwrap_or(0);
     let feed = Feed::from(&camera, &tracker, &keys, &stats).await;
     let _reid = Guard::spawn(reid(&robot_ep, &robot, &config, &tmp.join("reid-state")).args(["--zenoh-user", "reid"]).env("RPF_ZENOH_PASSWORD", pw("reid")));
-    let _trainer = Guard::spawn(trainer(&base_ep, &robot, &config, &tmp.join("trainer-state")).args(["--zenoh-user", "trainer"]).env("RPF_ZENOH_PASSWORD", pw("trainer")));
+    let _trainer =
+        Guard::spawn(trainer(&base_ep, &robot, &config, &tmp.join("trainer-state")).args(["--zenoh-user", "trainer"]).env("RPF_ZENOH_PASSWORD", pw("trainer")));
     assert!(feed.tracks.wait_for_subscribers(Duration::from_secs(60)).await.unwrap(), "reid never subscribed");
     tokio::time::sleep(Duration::from_millis(2000)).await;
 
@@ -338,9 +350,7 @@ async fn two_robots_on_one_router_do_not_interfere() {
     let (ka, kb) = (Keys::new(&a).unwrap(), Keys::new(&b).unwrap());
     let session = client(&ep).await;
     let stats = StatsRegistry::new("test", 6);
-    let follower = |robot: &str| {
-        Guard::spawn(Command::new(bin("rpf-follower")).args(["--robot", robot, "--connect", &ep, "--log", "warn"]))
-    };
+    let follower = |robot: &str| Guard::spawn(Command::new(bin("rpf-follower")).args(["--robot", robot, "--connect", &ep, "--log", "warn"]));
     let (_fa, _fb) = (follower(&a), follower(&b));
     let cmd_a = Subscriber::declare(&session, &ka, CMD_VEL, Delivery::All(1024), &stats).await.unwrap();
     let cmd_b = Subscriber::declare(&session, &kb, CMD_VEL, Delivery::All(1024), &stats).await.unwrap();

@@ -27,19 +27,40 @@ fn state_of(name: &str) -> Option<LifecycleState> {
 }
 
 fn bbox(v: &serde_json::Value) -> Option<BBox> {
-    v.is_object().then(|| BBox { x: v["x"].as_f64().unwrap() as f32, y: v["y"].as_f64().unwrap() as f32, w: v["w"].as_f64().unwrap() as f32, h: v["h"].as_f64().unwrap() as f32 })
+    v.is_object().then(|| BBox {
+        x: v["x"].as_f64().unwrap() as f32,
+        y: v["y"].as_f64().unwrap() as f32,
+        w: v["w"].as_f64().unwrap() as f32,
+        h: v["h"].as_f64().unwrap() as f32,
+    })
 }
 
 #[test]
 fn recorded_target_states_give_commands_within_limits_and_stops_within_the_timeout() {
     let out = std::env::temp_dir().join(format!("rpf-follower-replay-{}", std::process::id()));
     let seq = shared().join("data/pets09_s2l1");
-    rpf(&["eval", "follow", "--source", seq.to_str().unwrap(), "--labels", seq.join("gt/gt.txt").to_str().unwrap(), "--target-id", "9",
-        "--reid", "fixed", "--detections", seq.join("det/det.txt").to_str().unwrap(), "--max-frames", "300", "--out", out.to_str().unwrap()]);
-    let lines: Vec<serde_json::Value> =
-        std::fs::read_to_string(out.join("frames.jsonl")).unwrap().lines().map(|l| serde_json::from_str(l).unwrap()).collect();
+    rpf(&[
+        "eval",
+        "follow",
+        "--source",
+        seq.to_str().unwrap(),
+        "--labels",
+        seq.join("gt/gt.txt").to_str().unwrap(),
+        "--target-id",
+        "9",
+        "--reid",
+        "fixed",
+        "--detections",
+        seq.join("det/det.txt").to_str().unwrap(),
+        "--max-frames",
+        "300",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    let lines: Vec<serde_json::Value> = std::fs::read_to_string(out.join("frames.jsonl")).unwrap().lines().map(|l| serde_json::from_str(l).unwrap()).collect();
     assert_eq!(lines.len(), 300);
-    let config: FollowerConfig = rpf_runtime::load_section(Some(std::path::Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/configs/rpf.toml"))), "follower").unwrap();
+    let config: FollowerConfig =
+        rpf_runtime::load_section(Some(std::path::Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/configs/rpf.toml"))), "follower").unwrap();
     let mut c = FollowController::new(config.clone());
     let gap = 100..110u64; // the stream goes quiet here (1.4 s)
 

@@ -31,12 +31,7 @@ fn monitor(ep: &str, robot: &str, secs: f64) -> serde_json::Value {
 
 /// (instance, pid) of the live camera, and the frame rate the monitor saw.
 fn live_camera(snap: &serde_json::Value) -> (String, u64, f64) {
-    let cams: Vec<_> = snap["services"]
-        .as_array()
-        .unwrap()
-        .iter()
-        .filter(|s| s["service"] == "camera" && s["alive"] == true)
-        .collect();
+    let cams: Vec<_> = snap["services"].as_array().unwrap().iter().filter(|s| s["service"] == "camera" && s["alive"] == true).collect();
     assert_eq!(cams.len(), 1, "one live camera expected: {snap}");
     let pid = cams[0]["stats"]["pid"].as_u64().expect("the camera answered its stats query");
     let rate = snap["topics"]
@@ -114,8 +109,7 @@ fn the_demo_runs_every_service_and_writes_its_outputs() {
     assert!(stdout.contains("demo: 30 frames of"), "{stdout}");
     assert!(!stdout.contains("not implemented yet"), "{stdout}");
     // One line per frame; the person in front of the camera is picked and tracked.
-    let lines: Vec<serde_json::Value> =
-        std::fs::read_to_string(dir.join("frames.jsonl")).unwrap().lines().map(|l| serde_json::from_str(l).unwrap()).collect();
+    let lines: Vec<serde_json::Value> = std::fs::read_to_string(dir.join("frames.jsonl")).unwrap().lines().map(|l| serde_json::from_str(l).unwrap()).collect();
     assert_eq!(lines.len(), 30);
     let tracking = lines.iter().filter(|l| l["state"] == "tracking" || l["state"] == "initial-training").count();
     assert!(tracking >= 15, "{tracking} of 30 frames with a target");
@@ -205,7 +199,9 @@ fn every_service_survives_the_restart_of_any_other() {
         let Ok(out) = Command::new(bin("rpf"))
             .args(["--log", "error", "monitor", "--robot", &robot, "--mode", "client", "--connect", &ep, "--json", "--duration", "1", "--interval", "1"])
             .output()
-        else { continue };
+        else {
+            continue;
+        };
         let Some(line) = String::from_utf8_lossy(&out.stdout).lines().last().map(String::from) else { continue };
         let Ok(snap) = serde_json::from_str::<serde_json::Value>(&line) else { continue };
         if rate(&snap, "/follower/cmd_vel") > 0.0 && live_services(&snap).len() == all.len() {

@@ -36,15 +36,7 @@ async fn malformed_payloads_are_counted_and_dropped() {
     let mut version = valid.clone();
     version[4] = 9;
     let wrong_type = rpf_proto::encode(&rpf_proto::Detections::default(), 2, 0, 0).unwrap();
-    let garbage: Vec<Vec<u8>> = vec![
-        vec![],
-        b"not an rpf message at all".to_vec(),
-        valid[..valid.len() - 3].to_vec(),
-        trailing,
-        flipped,
-        version,
-        wrong_type,
-    ];
+    let garbage: Vec<Vec<u8>> = vec![vec![], b"not an rpf message at all".to_vec(), valid[..valid.len() - 3].to_vec(), trailing, flipped, version, wrong_type];
     for seq in 0..5u64 {
         for g in &garbage {
             tx_session.put(key.clone(), g.clone()).await.unwrap();

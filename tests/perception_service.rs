@@ -30,7 +30,8 @@ async fn a_bad_frame_is_counted_and_skipped_and_good_ones_are_detected() {
     assert!(publ.wait_for_subscribers(Duration::from_secs(30)).await.unwrap(), "perception never subscribed");
     tokio::time::sleep(Duration::from_millis(500)).await;
     let jpeg = std::fs::read(shared().join("data/pets09_s2l1/img1/000001.jpg")).unwrap();
-    let frame = |seq: u64, width: u32, data: Vec<u8>| Frame { seq, source_index: seq, source: "t".into(), width, height: 576, encoding: PixelEncoding::Jpeg, data };
+    let frame =
+        |seq: u64, width: u32, data: Vec<u8>| Frame { seq, source_index: seq, source: "t".into(), width, height: 576, encoding: PixelEncoding::Jpeg, data };
     // Wrong stated size, then not a JPEG at all, then a good frame; spaced out,
     // since the keep-newest subscriber would rightly skip a frame a newer one replaces.
     publ.put_with_seq(&frame(0, 640, jpeg.clone()), 0, rpf_proto::now_ns()).await.unwrap();

@@ -62,7 +62,10 @@ fn monitor_echo_prints_decoded_frames_as_json() {
         .spawn()
         .unwrap();
     let src = shared().join("data/pets09_s2l1");
-    let mut cam = Guard::spawn(camera(&ep, &robot, &["--source", src.to_str().unwrap(), "--pace", "max", "--wait-for-subscribers", "20", "--max-frames", "5"]).stdout(std::process::Stdio::null()));
+    let mut cam = Guard::spawn(
+        camera(&ep, &robot, &["--source", src.to_str().unwrap(), "--pace", "max", "--wait-for-subscribers", "20", "--max-frames", "5"])
+            .stdout(std::process::Stdio::null()),
+    );
     let out = echo.wait_with_output().unwrap();
     assert!(cam.wait_timeout(Duration::from_secs(20)).is_some());
     let lines: Vec<serde_json::Value> = String::from_utf8(out.stdout).unwrap().lines().map(|l| serde_json::from_str(l).unwrap()).collect();

@@ -40,10 +40,7 @@ fn bytetrack_reference_preset_reproduces_the_reference_output() {
     let data = shared().join("data");
     let ours = rows(&track(&data.join("pets09_s2l1/det/det.txt"), "7", "bytetrack", "reference"));
     let reference = rows(&std::fs::read_to_string(data.join("reference/bytetrack_ref_pets09_s2l1.txt")).unwrap());
-    let same = reference
-        .iter()
-        .filter(|(k, b)| ours.get(k).is_some_and(|o| o.iter().zip(b.iter()).all(|(x, y)| (x - y).abs() <= 0.01 + 1e-9)))
-        .count();
+    let same = reference.iter().filter(|(k, b)| ours.get(k).is_some_and(|o| o.iter().zip(b.iter()).all(|(x, y)| (x - y).abs() <= 0.01 + 1e-9))).count();
     let agreement = same as f64 / reference.len().max(ours.len()) as f64;
     println!("ByteTrack parity: {same} of {} reference rows identical (ours {} rows): {:.4}", reference.len(), ours.len(), agreement);
     assert!(agreement >= 0.995, "agreement {agreement:.4}");

@@ -44,9 +44,8 @@ async fn the_service_tracks_every_frame_like_the_offline_tracker() {
     let stats = StatsRegistry::new("test", 1);
     let keys = Keys::new(&robot).unwrap();
     let sub = Subscriber::declare(&session, &keys, TRACKS, Delivery::All(1024), &stats).await.unwrap();
-    let _tracker = Guard::spawn(Command::new(bin("rpf-tracker")).args([
-        "--robot", &robot, "--connect", &ep, "--config", cfg.to_str().unwrap(), "--log", "warn",
-    ]));
+    let _tracker =
+        Guard::spawn(Command::new(bin("rpf-tracker")).args(["--robot", &robot, "--connect", &ep, "--config", cfg.to_str().unwrap(), "--log", "warn"]));
     let publ = Publisher::declare_with_qos(&session, &keys, DETECTIONS, Qos::Reliable, &stats).await.unwrap();
     assert!(publ.wait_for_subscribers(Duration::from_secs(20)).await.unwrap(), "tracker never subscribed");
     // Its tracks publisher must be declared too before the first frame goes out.

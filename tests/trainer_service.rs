@@ -15,8 +15,7 @@ use common::*;
 use rpf_proto::pubsub::{Delivery, Publisher, Subscriber};
 use rpf_proto::stats::StatsRegistry;
 use rpf_proto::topics::{FRAMES, SAMPLES, SAMPLES_ACK, TARGET, TRACKS, TRAINER_STATUS};
-use rpf_proto::{Keys, Qos, TrainerStatus, Tracks};
-
+use rpf_proto::{Keys, Qos, Tracks, TrainerStatus};
 
 #[tokio::test(flavor = "multi_thread")]
 async fn trainer_survives_sigkill_and_resumes_from_its_journal() {
@@ -101,9 +100,14 @@ async fn trainer_survives_sigkill_and_resumes_from_its_journal() {
         tokio::time::sleep(Duration::from_millis(100)).await;
     }
     let before = last_status.clone().expect("the trainer publishes its status");
-    println!("before the kill: version {}, {} steps, {:.2} steps/s, keyframe acceptance {:.2}, memory {:?}",
-        before.weights_version, before.steps, before.steps_per_s, before.keyframe_acceptance,
-        before.memory.iter().map(|b| format!("{} {}/{}", b.name, b.len, b.capacity)).collect::<Vec<_>>());
+    println!(
+        "before the kill: version {}, {} steps, {:.2} steps/s, keyframe acceptance {:.2}, memory {:?}",
+        before.weights_version,
+        before.steps,
+        before.steps_per_s,
+        before.keyframe_acceptance,
+        before.memory.iter().map(|b| format!("{} {}/{}", b.name, b.len, b.capacity)).collect::<Vec<_>>()
+    );
     assert!(before.steps > 0 && before.weights_version > 0, "trained and published: {before:?}");
     let reid_version_before = *versions.values().max().unwrap();
     assert!(reid_version_before > 0, "reid applied trainer weights");
@@ -146,7 +150,13 @@ async fn trainer_survives_sigkill_and_resumes_from_its_journal() {
         last_status = Some(s.msg);
     }
     let after = last_status.unwrap();
-    println!("after the restart ({:.1} s after the kill): {}; version {}, {} steps", killed_at.elapsed().as_secs_f64(), after.resumed_from, after.weights_version, after.steps);
+    println!(
+        "after the restart ({:.1} s after the kill): {}; version {}, {} steps",
+        killed_at.elapsed().as_secs_f64(),
+        after.resumed_from,
+        after.weights_version,
+        after.steps
+    );
     let missing: Vec<u64> = (0..130).filter(|s| !versions.contains_key(s)).collect();
     assert!(missing.is_empty(), "a target state for every frame, also while the trainer was down: missing {missing:?}");
     assert!(after.resumed_from.contains("checkpoint") && after.resumed_from.contains("journal"), "{}", after.resumed_from);

@@ -137,8 +137,7 @@ pub fn encode<M: Message>(msg: &M, producer: u64, seq: u64, capture_ns: u64) -> 
     out.extend_from_slice(&capture_ns.to_le_bytes());
     out.extend_from_slice(&crate::now_ns().to_le_bytes());
     out.extend_from_slice(&[0; 8]);
-    bincode::serde::encode_into_std_write(msg, &mut out, config())
-        .map_err(|e| EncodeError { kind: M::KIND, reason: e.to_string() })?;
+    bincode::serde::encode_into_std_write(msg, &mut out, config()).map_err(|e| EncodeError { kind: M::KIND, reason: e.to_string() })?;
     seal(&mut out);
     Ok(out)
 }
@@ -180,14 +179,7 @@ pub fn decode_header(bytes: &[u8]) -> Result<Header, DecodeError> {
     if stated != computed {
         return Err(DecodeError::ChecksumMismatch { stated, computed });
     }
-    Ok(Header {
-        version,
-        kind,
-        producer: u64_at(bytes, 8),
-        seq: u64_at(bytes, 16),
-        capture_ns: u64_at(bytes, 24),
-        publish_ns: u64_at(bytes, 32),
-    })
+    Ok(Header { version, kind, producer: u64_at(bytes, 8), seq: u64_at(bytes, 16), capture_ns: u64_at(bytes, 24), publish_ns: u64_at(bytes, 32) })
 }
 
 /// Decodes a whole envelope of the expected message type.
@@ -197,8 +189,8 @@ pub fn decode<M: Message>(bytes: &[u8]) -> Result<(Header, M), DecodeError> {
         return Err(DecodeError::WrongKind { expected: M::KIND, found: header.kind });
     }
     let payload = &bytes[HEADER_LEN..];
-    let (msg, used): (M, usize) = bincode::serde::decode_from_slice(payload, config())
-        .map_err(|e| DecodeError::Payload { kind: M::KIND, reason: e.to_string() })?;
+    let (msg, used): (M, usize) =
+        bincode::serde::decode_from_slice(payload, config()).map_err(|e| DecodeError::Payload { kind: M::KIND, reason: e.to_string() })?;
     if used != payload.len() {
         return Err(DecodeError::TrailingBytes { kind: M::KIND, extra: payload.len() - used });
     }
@@ -252,15 +244,7 @@ mod tests {
     use proptest::prelude::*;
 
     fn sample_frame() -> Frame {
-        Frame {
-            seq: 7,
-            source_index: 7,
-            source: "test".into(),
-            width: 4,
-            height: 4,
-            encoding: PixelEncoding::Rgb8,
-            data: (0..48).collect(),
-        }
+        Frame { seq: 7, source_index: 7, source: "test".into(), width: 4, height: 4, encoding: PixelEncoding::Rgb8, data: (0..48).collect() }
     }
 
     fn sample_detections() -> Detections {

@@ -18,9 +18,7 @@ pub enum KeyError {
 }
 
 fn check_chunk(what: &'static str, value: &str) -> Result<(), KeyError> {
-    let ok = !value.is_empty()
-        && value != ALIVE
-        && value.chars().all(|c| c.is_ascii_alphanumeric() || c == '-' || c == '_');
+    let ok = !value.is_empty() && value != ALIVE && value.chars().all(|c| c.is_ascii_alphanumeric() || c == '-' || c == '_');
     if ok {
         Ok(())
     } else {

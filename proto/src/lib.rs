@@ -23,10 +23,7 @@ pub use topics::{Qos, Topic};
 
 /// Nanoseconds since the Unix epoch: the clock every header's times use.
 pub fn now_ns() -> u64 {
-    std::time::SystemTime::now()
-        .duration_since(std::time::UNIX_EPOCH)
-        .map(|d| d.as_nanos() as u64)
-        .unwrap_or(0)
+    std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map(|d| d.as_nanos() as u64).unwrap_or(0)
 }
 
 /// A random 64-bit id for one run of one service: a restart is a new instance.

@@ -47,31 +47,18 @@ pub struct Publisher<M: Message> {
 
 impl<M: Message> Publisher<M> {
     /// Declares a publisher with the topic's own QoS.
-    pub async fn declare(
-        session: &zenoh::Session,
-        keys: &Keys,
-        topic: Topic<M>,
-        stats: &StatsRegistry,
-    ) -> Result<Self, PubSubError> {
+    pub async fn declare(session: &zenoh::Session, keys: &Keys, topic: Topic<M>, stats: &StatsRegistry) -> Result<Self, PubSubError> {
         Self::declare_with_qos(session, keys, topic, topic.qos, stats).await
     }
 
     /// Declares a publisher with an explicit QoS (e.g. a camera that paces itself
     /// by its subscribers publishes frames `Reliable`).
-    pub async fn declare_with_qos(
-        session: &zenoh::Session,
-        keys: &Keys,
-        topic: Topic<M>,
-        qos: Qos,
-        stats: &StatsRegistry,
-    ) -> Result<Self, PubSubError> {
+    pub async fn declare_with_qos(session: &zenoh::Session, keys: &Keys, topic: Topic<M>, qos: Qos, stats: &StatsRegistry) -> Result<Self, PubSubError> {
         let key = topic.key(keys);
         let builder = session.declare_publisher(key.clone());
         let builder = match qos {
             Qos::Realtime => builder.congestion_control(CongestionControl::Drop).priority(Priority::DataHigh).express(true),
-            Qos::Reliable | Qos::Latched => {
-                builder.congestion_control(CongestionControl::Block).priority(Priority::Background)
-            }
+            Qos::Reliable | Qos::Latched => builder.congestion_control(CongestionControl::Block).priority(Priority::Background),
         };
         let inner = builder.await.map_err(|e| zerr(&key, e))?;
         let (latest, latch) = if qos == Qos::Latched {
@@ -123,8 +110,7 @@ impl<M: Message> Publisher<M> {
 
     /// Publishes with a sequence number the caller owns (a frame's seq).
     pub async fn put_with_seq(&self, msg: &M, seq: u64, capture_ns: u64) -> Result<(), PubSubError> {
-        let bytes = envelope::encode(msg, self.producer, seq, capture_ns)
-            .map_err(|source| PubSubError::Encode { key: self.key.clone(), source })?;
+        let bytes = envelope::encode(msg, self.producer, seq, capture_ns).map_err(|source| PubSubError::Encode { key: self.key.clone(), source })?;
         let len = bytes.len();
         if let Some(latest) = &self.latest {
             *latest.lock().expect("latch lock") = Some(bytes.clone());
@@ -217,29 +203,15 @@ pub struct Subscriber<M: Message> {
 }
 
 impl<M: Message> Subscriber<M> {
-    pub async fn declare(
-        session: &zenoh::Session,
-        keys: &Keys,
-        topic: Topic<M>,
-        delivery: Delivery,
-        stats: &StatsRegistry,
-    ) -> Result<Self, PubSubError> {
+    pub async fn declare(session: &zenoh::Session, keys: &Keys, topic: Topic<M>, delivery: Delivery, stats: &StatsRegistry) -> Result<Self, PubSubError> {
         Self::declare_key(session, &topic.key(keys), topic.qos, delivery, stats).await
     }
 
     /// As [`Subscriber::declare`], on an explicit key (which may be a wildcard).
-    pub async fn declare_key(
-        session: &zenoh::Session,
-        key: &str,
-        qos: Qos,
-        delivery: Delivery,
-        stats: &StatsRegistry,
-    ) -> Result<Self, PubSubError> {
+    pub async fn declare_key(session: &zenoh::Session, key: &str, qos: Qos, delivery: Delivery, stats: &StatsRegistry) -> Result<Self, PubSubError> {
         let declare = session.declare_subscriber(key.to_string());
         let inner = match delivery {
-            Delivery::KeepNewest(n) => {
-                Inner::Ring(declare.with(RingChannel::new(n.max(1))).await.map_err(|e| zerr(key, e))?)
-            }
+            Delivery::KeepNewest(n) => Inner::Ring(declare.with(RingChannel::new(n.max(1))).await.map_err(|e| zerr(key, e))?),
             Delivery::All(n) => Inner::Fifo(declare.with(FifoChannel::new(n.max(1))).await.map_err(|e| zerr(key, e))?),
         };
         let mut initial = VecDeque::new();
@@ -251,13 +223,7 @@ impl<M: Message> Subscriber<M> {
                 }
             }
         }
-        Ok(Subscriber {
-            inner,
-            key: key.to_string(),
-            counters: stats.topic(key, Direction::In),
-            initial: Mutex::new(initial),
-            _message: PhantomData,
-        })
+        Ok(Subscriber { inner, key: key.to_string(), counters: stats.topic(key, Direction::In), initial: Mutex::new(initial), _message: PhantomData })
     }
 
     pub fn key(&self) -> &str {

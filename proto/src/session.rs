@@ -51,9 +51,7 @@ pub const DEFAULT_CLIENT_CONFIG: &str = r#"{
 }"#;
 
 fn set(config: &mut zenoh::Config, key: &str, value: String) -> Result<(), SessionError> {
-    config
-        .insert_json5(key, &value)
-        .map_err(|e| SessionError::ConfigKey { key: key.to_string(), reason: e.to_string() })
+    config.insert_json5(key, &value).map_err(|e| SessionError::ConfigKey { key: key.to_string(), reason: e.to_string() })
 }
 
 fn json_list(items: &[String]) -> String {
@@ -74,10 +72,7 @@ impl ZenohArgs {
     /// The config file, or else the JSON5 `default`, with these arguments applied.
     pub fn to_config_over(&self, default: &str) -> Result<zenoh::Config, SessionError> {
         let mut config = match &self.config {
-            Some(path) => zenoh::Config::from_file(path).map_err(|e| SessionError::ConfigFile {
-                path: path.display().to_string(),
-                reason: e.to_string(),
-            })?,
+            Some(path) => zenoh::Config::from_file(path).map_err(|e| SessionError::ConfigFile { path: path.display().to_string(), reason: e.to_string() })?,
             None => zenoh::Config::from_json5(default).expect("built-in config parses"),
         };
         self.apply_overrides(&mut config)?;
@@ -114,12 +109,7 @@ impl ZenohArgs {
         let connect = config.get_json("connect/endpoints").unwrap_or_default();
         let listen = config.get_json("listen/endpoints").unwrap_or_default();
         tracing::debug!(%mode, %connect, %listen, "opening zenoh session");
-        zenoh::open(config).await.map_err(|e| SessionError::Open {
-            mode,
-            connect: vec![connect],
-            listen: vec![listen],
-            reason: e.to_string(),
-        })
+        zenoh::open(config).await.map_err(|e| SessionError::Open { mode, connect: vec![connect], listen: vec![listen], reason: e.to_string() })
     }
 }
 

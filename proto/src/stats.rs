@@ -21,14 +21,7 @@ pub struct TopicCounters {
 
 impl TopicCounters {
     pub fn new(key: String, direction: Direction) -> Self {
-        TopicCounters {
-            key,
-            direction,
-            messages: AtomicU64::new(0),
-            bytes: AtomicU64::new(0),
-            decode_errors: AtomicU64::new(0),
-            dropped: AtomicU64::new(0),
-        }
+        TopicCounters { key, direction, messages: AtomicU64::new(0), bytes: AtomicU64::new(0), decode_errors: AtomicU64::new(0), dropped: AtomicU64::new(0) }
     }
 
     pub fn count_message(&self, bytes: usize) {
@@ -147,9 +140,7 @@ impl StatsRegistry {
 }
 
 fn hostname() -> String {
-    std::fs::read_to_string("/proc/sys/kernel/hostname")
-        .map(|s| s.trim().to_string())
-        .unwrap_or_default()
+    std::fs::read_to_string("/proc/sys/kernel/hostname").map(|s| s.trim().to_string()).unwrap_or_default()
 }
 
 #[cfg(test)]

@@ -85,7 +85,10 @@ pub async fn run(a: PipelineBenchArgs) -> anyhow::Result<ExitCode> {
         std::fs::remove_dir_all(&state).ok();
         rows.push(figures(source, &record, a.frames));
     }
-    println!("{:<44} {:>8} {:>11} {:>9} {:>8} {:>9} {:>9} {:>26}", "source", "main Hz", "percept ms", "track ms", "reid ms", "OCL st/s", "OCL ms", "peak MiB perc/trk/reid/trn");
+    println!(
+        "{:<44} {:>8} {:>11} {:>9} {:>8} {:>9} {:>9} {:>26}",
+        "source", "main Hz", "percept ms", "track ms", "reid ms", "OCL st/s", "OCL ms", "peak MiB perc/trk/reid/trn"
+    );
     for r in &rows {
         let m = &r["peak_rss_mib"];
         println!(
@@ -97,7 +100,13 @@ pub async fn run(a: PipelineBenchArgs) -> anyhow::Result<ExitCode> {
             r["reid_ms"].as_f64().unwrap_or(f64::NAN),
             r["ocl_steps_per_s"].as_f64().unwrap_or(f64::NAN),
             r["ocl_step_ms"].as_f64().unwrap_or(f64::NAN),
-            format!("{:.0}/{:.0}/{:.0}/{:.0}", m["perception"].as_f64().unwrap_or(f64::NAN), m["tracker"].as_f64().unwrap_or(f64::NAN), m["reid"].as_f64().unwrap_or(f64::NAN), m["trainer"].as_f64().unwrap_or(f64::NAN)),
+            format!(
+                "{:.0}/{:.0}/{:.0}/{:.0}",
+                m["perception"].as_f64().unwrap_or(f64::NAN),
+                m["tracker"].as_f64().unwrap_or(f64::NAN),
+                m["reid"].as_f64().unwrap_or(f64::NAN),
+                m["trainer"].as_f64().unwrap_or(f64::NAN)
+            ),
         );
     }
     if a.json {

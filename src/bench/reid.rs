@@ -33,11 +33,15 @@ const BATCHES: [i64; 3] = [1, 4, 8];
 
 fn time_ms(repeats: usize, mut f: impl FnMut()) -> f64 {
     f();
-    median((0..repeats).map(|_| {
-        let t = Instant::now();
-        f();
-        t.elapsed().as_secs_f64() * 1e3
-    }).collect())
+    median(
+        (0..repeats)
+            .map(|_| {
+                let t = Instant::now();
+                f();
+                t.elapsed().as_secs_f64() * 1e3
+            })
+            .collect(),
+    )
 }
 
 /// torchreid's osnet.py from its PyPI sdist, downloaded into the cache once.
@@ -129,7 +133,8 @@ pub fn run(args: ReidBenchArgs) -> anyhow::Result<ExitCode> {
         for s in &refs {
             std::hint::black_box(r.predict(s));
         }
-    }) * 1e3 / refs.len() as f64;
+    }) * 1e3
+        / refs.len() as f64;
     let peer = if args.no_peer { None } else { Some(peer(args.threads, args.repeats)) };
 
     println!("OSNet x0_25 feature maps at 256×128, {} threads, median of {} runs (ms per batch)", args.threads, args.repeats);

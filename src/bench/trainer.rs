@@ -47,7 +47,9 @@ fn crops(shared: &std::path::Path, n: usize) -> anyhow::Result<Vec<Vec<u8>>> {
         .iter()
         .step_by((files.len() / n).max(1))
         .take(n)
-        .map(|f| Ok(image::open(f).with_context(|| f.display().to_string())?.resize_exact(128, 256, image::imageops::FilterType::Triangle).into_rgb8().into_raw()))
+        .map(|f| {
+            Ok(image::open(f).with_context(|| f.display().to_string())?.resize_exact(128, 256, image::imageops::FilterType::Triangle).into_rgb8().into_raw())
+        })
         .collect()
 }
 

@@ -72,12 +72,7 @@ async fn link() -> anyhow::Result<Link> {
     let endpoint = free_tcp_endpoint()?;
     let router = zenoh::open(rpf_proto::session::router_config(std::slice::from_ref(&endpoint), &[])?).await.map_err(|e| anyhow::anyhow!("{e}"))?;
     let client = rpf_proto::session::ZenohArgs::client_of(&endpoint);
-    Ok(Link {
-        _router: router,
-        publisher_session: client.open().await?,
-        subscriber_session: client.open().await?,
-        stats: StatsRegistry::new("bench", 1),
-    })
+    Ok(Link { _router: router, publisher_session: client.open().await?, subscriber_session: client.open().await?, stats: StatsRegistry::new("bench", 1) })
 }
 
 /// Frames/s with the publisher blocking on a subscriber that takes everything.

@@ -16,9 +16,7 @@ pub fn bin(name: &str) -> PathBuf {
 
 /// `../shared` beside the repo (or `RPF_SHARED`); the tests need its real data.
 pub fn shared() -> PathBuf {
-    let p = std::env::var_os("RPF_SHARED")
-        .map(PathBuf::from)
-        .unwrap_or_else(|| Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared"));
+    let p = std::env::var_os("RPF_SHARED").map(PathBuf::from).unwrap_or_else(|| Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared"));
     assert!(p.join("data").is_dir(), "shared data not found at {}: put ../shared beside the repo or set RPF_SHARED", p.display());
     p
 }
@@ -243,4 +241,3 @@ pub async fn login(ep: &str, user: Option<(&str, &str)>) -> Result<zenoh::Sessio
     };
     args.open().await.map_err(|e| e.to_string())
 }
-

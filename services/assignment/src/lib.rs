@@ -141,11 +141,7 @@ pub fn assign_finite(cost: &[f64], rows: usize, cols: usize) -> Vec<(usize, usiz
     // Costlier than any assignment of finite pairs: using one fewer finite pair never pays.
     let big = (hi - lo + 1.0) * (rows.min(cols) as f64 + 1.0) + hi.abs() + 1.0;
     let filled: Vec<f64> = cost.iter().map(|c| if c.is_finite() { *c } else { big }).collect();
-    solve(&filled, rows, cols)
-        .into_iter()
-        .enumerate()
-        .filter_map(|(i, j)| j.filter(|j| cost[i * cols + j].is_finite()).map(|j| (i, j)))
-        .collect()
+    solve(&filled, rows, cols).into_iter().enumerate().filter_map(|(i, j)| j.filter(|j| cost[i * cols + j].is_finite()).map(|j| (i, j))).collect()
 }
 
 #[cfg(test)]

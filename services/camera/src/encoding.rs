@@ -13,18 +13,13 @@ use crate::CameraError;
 pub fn encode_jpeg(width: u32, height: u32, rgb: &[u8], quality: u8) -> Result<Vec<u8>, String> {
     let mut out = Vec::with_capacity(rgb.len() / 8);
     let (w, h) = (u16::try_from(width).map_err(|_| "too wide")?, u16::try_from(height).map_err(|_| "too tall")?);
-    jpeg_encoder::Encoder::new(&mut out, quality)
-        .encode(rgb, w, h, jpeg_encoder::ColorType::Rgb)
-        .map_err(|e| e.to_string())?;
+    jpeg_encoder::Encoder::new(&mut out, quality).encode(rgb, w, h, jpeg_encoder::ColorType::Rgb).map_err(|e| e.to_string())?;
     Ok(out)
 }
 
 /// Decodes a JPEG to packed RGB.
 pub fn decode_jpeg(bytes: &[u8]) -> Result<(u32, u32, Vec<u8>), String> {
-    let img = image::ImageReader::with_format(Cursor::new(bytes), image::ImageFormat::Jpeg)
-        .decode()
-        .map_err(|e| e.to_string())?
-        .into_rgb8();
+    let img = image::ImageReader::with_format(Cursor::new(bytes), image::ImageFormat::Jpeg).decode().map_err(|e| e.to_string())?.into_rgb8();
     Ok((img.width(), img.height(), img.into_raw()))
 }
 
@@ -73,8 +68,7 @@ mod tests {
         let jpeg = encode_jpeg(w, h, &rgb, 95).unwrap();
         let (w2, h2, back) = decode_jpeg(&jpeg).unwrap();
         assert_eq!((w2, h2), (w, h));
-        let mean_err: f64 =
-            rgb.iter().zip(&back).map(|(a, b)| (*a as f64 - *b as f64).abs()).sum::<f64>() / rgb.len() as f64;
+        let mean_err: f64 = rgb.iter().zip(&back).map(|(a, b)| (*a as f64 - *b as f64).abs()).sum::<f64>() / rgb.len() as f64;
         assert!(mean_err < 8.0, "mean abs error {mean_err}");
     }
 }

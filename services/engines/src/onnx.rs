@@ -18,9 +18,7 @@ static ENVIRONMENT: OnceLock<Result<ort::environment::Environment, String>> = On
 
 /// The library to load: `ORT_DYLIB_PATH` when a user points elsewhere, else the built-in one.
 pub fn dylib_path() -> PathBuf {
-    std::env::var_os("ORT_DYLIB_PATH")
-        .map(PathBuf::from)
-        .unwrap_or_else(|| PathBuf::from(BUILT_IN_DYLIB))
+    std::env::var_os("ORT_DYLIB_PATH").map(PathBuf::from).unwrap_or_else(|| PathBuf::from(BUILT_IN_DYLIB))
 }
 
 /// The process-wide environment, created on first use.
@@ -34,8 +32,7 @@ pub fn environment() -> Result<&'static ort::environment::Environment, EngineErr
         tracing::info!(dylib = %path.display(), "ONNX Runtime loaded");
         Ok(env)
     });
-    env.as_ref()
-        .map_err(|reason| EngineError::OnnxRuntimeLoad { path: path.display().to_string(), reason: reason.clone() })
+    env.as_ref().map_err(|reason| EngineError::OnnxRuntimeLoad { path: path.display().to_string(), reason: reason.clone() })
 }
 
 /// Loads ONNX Runtime (once per process) and says from where.

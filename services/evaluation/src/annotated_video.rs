@@ -197,7 +197,10 @@ mod tests {
         let tracks = [(3u64, BBox { x: 20.0, y: 40.0, w: 30.0, h: 60.0 }), (7, BBox { x: 120.0, y: 40.0, w: 30.0, h: 60.0 })];
         let a = Annotation { frame: 5, tracks: &tracks, target_track: Some(7), state: "tracking", confidence: 0.8, ..Default::default() };
         annotate(&mut data, w, h, &a);
-        let px = |x: u32, y: u32| -> [u8; 3] { let i = ((y * w + x) * 3) as usize; [data[i], data[i + 1], data[i + 2]] };
+        let px = |x: u32, y: u32| -> [u8; 3] {
+            let i = ((y * w + x) * 3) as usize;
+            [data[i], data[i + 1], data[i + 2]]
+        };
         // Target box: thick, tracking green; other track: thin white; inside untouched.
         assert_eq!(px(121, 99), state_colour("tracking").0);
         assert_eq!(px(20, 70), WHITE);

@@ -178,10 +178,7 @@ pub fn score(records: &[FrameRecord]) -> FollowMetrics {
             was_absent = true;
         } else if was_absent {
             was_absent = false;
-            let frames = records[i..]
-                .iter()
-                .position(|x| is_success(x.output.as_ref(), x.gt.as_ref()))
-                .map(|n| n as u64);
+            let frames = records[i..].iter().position(|x| is_success(x.output.as_ref(), x.gt.as_ref())).map(|n| n as u64);
             reacquisitions.push(Reacquisition { returned_at: r.frame, frames });
         }
     }
@@ -245,13 +242,13 @@ mod tests {
         let g = b(100.0, 100.0);
         let other = b(400.0, 100.0);
         let records = vec![
-            rec(0, Some(g), Some(g), Some(1)),          // success
+            rec(0, Some(g), Some(g), Some(1)),               // success
             rec(1, Some(g), Some(b(110.0, 100.0)), Some(1)), // success, IoU 0.6
-            rec(2, None, None, None),                   // absent, no output: fine
-            rec(3, None, Some(other), Some(2)),         // absent, output: wrong target
-            rec(4, Some(g), Some(other), Some(2)),      // back, wrong person: wrong target
-            rec(5, Some(g), None, None),                // no output: miss, not wrong
-            rec(6, Some(g), Some(g), Some(3)),          // re-acquired 2 frames after the return
+            rec(2, None, None, None),                        // absent, no output: fine
+            rec(3, None, Some(other), Some(2)),              // absent, output: wrong target
+            rec(4, Some(g), Some(other), Some(2)),           // back, wrong person: wrong target
+            rec(5, Some(g), None, None),                     // no output: miss, not wrong
+            rec(6, Some(g), Some(g), Some(3)),               // re-acquired 2 frames after the return
         ];
         let m = score(&records);
         assert_eq!((m.frames, m.target_frames), (7, 5));

@@ -13,12 +13,12 @@ use rpf_proto::{BBox, Detections, LifecycleState, PersonDetection, Tracks};
 
 use crate::following_metrics::FrameDecision;
 use crate::sequence_cache::{CachedFrame, SequenceCache};
+use rpf_reid::part_features::PartFeatures;
 use rpf_reid::patch::RgbView;
 use rpf_reid::target_reid::TargetReid;
 use rpf_reid::target_selection::InitialTarget;
 use rpf_reid::ReidConfig;
 use rpf_tracker::service::TrackerNode;
-use rpf_reid::part_features::PartFeatures;
 use rpf_tracker::TrackerConfig;
 use rpf_trainer::online_trainer::OnlineTrainer;
 use rpf_trainer::TrainerConfig;
@@ -177,9 +177,7 @@ impl LockstepFollower {
         let building = !cache_complete && setup.cache_dir.is_some() && cache.key != 0;
         let perception = (!cache_complete && (needs_detector || needs_keypoints || building)).then(|| Perception::load(&setup.perception)).transpose()?;
         let device = rpf_engines::torch::select_device();
-        let reid = (setup.mode != ReidMode::None)
-            .then(|| TargetReid::new(&setup.reid, InitialTarget::TrackId(u64::MAX), device))
-            .transpose()?;
+        let reid = (setup.mode != ReidMode::None).then(|| TargetReid::new(&setup.reid, InitialTarget::TrackId(u64::MAX), device)).transpose()?;
         let trainer = (setup.mode == ReidMode::Ocl).then(|| OnlineTrainer::new(&setup.trainer, &setup.reid, device)).transpose()?;
         Ok(LockstepFollower {
             setup: setup.clone(),
@@ -259,12 +257,9 @@ impl LockstepFollower {
         };
         let perception = if describe { self.perception.as_mut() } else { None };
         let detections = match (boxes, perception, image) {
-            (Some(b), Some(p), Some(img)) => Detections {
-                frame_seq: frame,
-                image_width: w,
-                image_height: h,
-                persons: b.iter().map(|b| p.describe(img, b)).collect::<Result<_, _>>()?,
-            },
+            (Some(b), Some(p), Some(img)) => {
+                Detections { frame_seq: frame, image_width: w, image_height: h, persons: b.iter().map(|b| p.describe(img, b)).collect::<Result<_, _>>()? }
+            }
             (Some(b), _, _) => Detections {
                 frame_seq: frame,
                 image_width: w,
@@ -328,15 +323,16 @@ impl LockstepFollower {
         let oriented = |f: &[PartFeatures]| -> Vec<PartFeatures> { f.iter().zip(&tracks.tracks).map(|(f, t)| f.for_orientation(t.orientation)).collect() };
         let cached = self.cache.frames.get_mut(frame as usize);
         let result = match (cached, reid.weights_version(), image) {
-            (Some(CachedFrame { features: Some(f), .. }), 0, None) => reid.process_features(frame, (tracks.image_width, tracks.image_height), &tracks.tracks, vec![], oriented(f)),
+            (Some(CachedFrame { features: Some(f), .. }), 0, None) => {
+                reid.process_features(frame, (tracks.image_width, tracks.image_height), &tracks.tracks, vec![], oriented(f))
+            }
             (cached, version, Some(img)) => {
                 let view = RgbView { width: img.width, height: img.height, data: &img.data };
                 let (patches, feats) = match cached {
-                    Some(CachedFrame { features: Some(f), .. }) if version == 0 && self.setup.mode == ReidMode::Fixed => {
-                        (vec![], oriented(f))
-                    }
+                    Some(CachedFrame { features: Some(f), .. }) if version == 0 && self.setup.mode == ReidMode::Fixed => (vec![], oriented(f)),
                     Some(c) if version == 0 => {
-                        let unknown: Vec<rpf_proto::Track> = tracks.tracks.iter().map(|t| rpf_proto::Track { orientation: rpf_proto::Orientation::Unknown, ..t.clone() }).collect();
+                        let unknown: Vec<rpf_proto::Track> =
+                            tracks.tracks.iter().map(|t| rpf_proto::Track { orientation: rpf_proto::Orientation::Unknown, ..t.clone() }).collect();
                         let (p, f) = reid.frame_features(view, &unknown);
                         let feats = oriented(&f);
                         c.features = Some(f);

@@ -51,7 +51,14 @@ pub struct LabelledFrame {
 }
 
 /// Samples from a MOTChallenge folder's gt for `target_id`, every `every`-th frame where the target is present.
-pub fn collect(seq: &Path, target_id: u64, every: usize, perception: &mut Perception, reid: &ReidConfig, mut progress: impl FnMut(usize, usize)) -> Result<Vec<LabelledFrame>, OclEvalError> {
+pub fn collect(
+    seq: &Path,
+    target_id: u64,
+    every: usize,
+    perception: &mut Perception,
+    reid: &ReidConfig,
+    mut progress: impl FnMut(usize, usize),
+) -> Result<Vec<LabelledFrame>, OclEvalError> {
     let gt = seq.join("gt/gt.txt");
     let rows = rpf_motchallenge::read_mot_file(&gt).map_err(|e| OclEvalError::Input(e.to_string()))?;
     let mut frames: std::collections::BTreeMap<u32, Vec<&rpf_motchallenge::MotRow>> = Default::default();
@@ -161,7 +168,11 @@ pub fn evaluate(
             let is_t = seen[k].label == SampleLabel::Target;
             if (is_t && nt < half) || (!is_t && no < half) {
                 recent.push(k);
-                if is_t { nt += 1 } else { no += 1 }
+                if is_t {
+                    nt += 1
+                } else {
+                    no += 1
+                }
             }
             if nt >= half && no >= half {
                 break;
@@ -170,7 +181,15 @@ pub fn evaluate(
         let mut memory = ShortTermMemory::new(reid.short_term_size);
         for k in recent.into_iter().rev() {
             let s = seen[k];
-            memory.push(MemorySample { id: k as u64, patch: vec![], parts: s.parts, orientation: s.orientation, label: s.label, features: feats[k].clone(), version: 0 });
+            memory.push(MemorySample {
+                id: k as u64,
+                patch: vec![],
+                parts: s.parts,
+                orientation: s.orientation,
+                label: s.label,
+                features: feats[k].clone(),
+                version: 0,
+            });
         }
         let classifiers = PartClassifiers::fit(&memory, reid.ridge_lambda, reid.min_positive_samples);
         let mut row = Vec::new();
@@ -180,7 +199,13 @@ pub fn evaluate(
             let (mut tp, mut p, mut tn, mut neg) = (0.0, 0.0, 0.0, 0.0);
             for k in at..at + n {
                 let says_target = classifiers.confidence(&feats[k]) > 0.5;
-                if seen[k].label == SampleLabel::Target { p += 1.0; tp += says_target as u8 as f64 } else { neg += 1.0; tn += !says_target as u8 as f64 }
+                if seen[k].label == SampleLabel::Target {
+                    p += 1.0;
+                    tp += says_target as u8 as f64
+                } else {
+                    neg += 1.0;
+                    tn += !says_target as u8 as f64
+                }
             }
             at += n;
             let recall = |a: f64, b: f64| if b == 0.0 { 1.0 } else { a / b };

@@ -87,11 +87,7 @@ pub fn readings_of_frame(labels: &[OrientationLabel], frame: u64, tracks: &Track
             let matched = gt.get(&(l.person, frame)).and_then(|g| {
                 tracks.tracks.iter().map(|t| (t, t.bbox.iou(g))).filter(|(_, iou)| *iou >= 0.5).max_by(|a, b| a.1.total_cmp(&b.1)).map(|(t, _)| t)
             });
-            OrientationReading {
-                label: l.clone(),
-                track: matched.map(|t| t.orientation),
-                detection: matched.map(|t| t.detection.orientation),
-            }
+            OrientationReading { label: l.clone(), track: matched.map(|t| t.orientation), detection: matched.map(|t| t.detection.orientation) }
         })
         .collect()
 }
@@ -142,7 +138,11 @@ mod tests {
         let dir = std::env::temp_dir().join(format!("rpf-orientation-{}", std::process::id()));
         std::fs::create_dir_all(&dir).unwrap();
         let p = dir.join("labels.csv");
-        std::fs::write(&p, "crop,orientation,head,torso,legs,feet\n017/000211.jpg,front,1,1,1,1\n003/000676.jpg,side,1,1,1,1\n# second set\n012/000046.jpg,back,-,-,-,-\n").unwrap();
+        std::fs::write(
+            &p,
+            "crop,orientation,head,torso,legs,feet\n017/000211.jpg,front,1,1,1,1\n003/000676.jpg,side,1,1,1,1\n# second set\n012/000046.jpg,back,-,-,-,-\n",
+        )
+        .unwrap();
         let l = read_labels(&p).unwrap();
         assert_eq!(l.len(), 2, "side views are not front/back labels");
         assert_eq!((l[0].person, l[0].frame, l[0].orientation, l[0].set), (17, 210, Orientation::Front, 1));

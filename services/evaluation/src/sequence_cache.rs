@@ -63,8 +63,8 @@ impl SequenceCache {
         if !path.exists() {
             return None;
         }
-        let read = rpf_runtime::state_file::read(&path, MAGIC, "an rpf sequence cache")
-            .and_then(|p| rpf_runtime::state_file::decode::<SequenceCache>(&path, &p));
+        let read =
+            rpf_runtime::state_file::read(&path, MAGIC, "an rpf sequence cache").and_then(|p| rpf_runtime::state_file::decode::<SequenceCache>(&path, &p));
         match read {
             Ok(c) if c.key == key && c.frames.len() >= frames => Some(c),
             Ok(_) => None,

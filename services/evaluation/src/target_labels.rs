@@ -123,7 +123,11 @@ pub fn parse_tpt_json(text: &str, origin: &str) -> Result<TargetLabels, LabelErr
         let exists = e["is_exist"].as_bool().ok_or_else(|| err(format!("timestamp {k}: is_exist missing or not a bool")))?;
         let b = if exists {
             let bb = e["bbox"].as_array().filter(|a| a.len() == 4).ok_or_else(|| err(format!("timestamp {k}: bbox must be [x, y, w, h]")))?;
-            let n: Vec<f32> = bb.iter().map(|x| x.as_f64().map(|x| x as f32)).collect::<Option<_>>().ok_or_else(|| err(format!("timestamp {k}: bbox values must be numbers")))?;
+            let n: Vec<f32> = bb
+                .iter()
+                .map(|x| x.as_f64().map(|x| x as f32))
+                .collect::<Option<_>>()
+                .ok_or_else(|| err(format!("timestamp {k}: bbox values must be numbers")))?;
             Some(BBox { x: n[0], y: n[1], w: n[2], h: n[3] })
         } else {
             None

@@ -15,9 +15,7 @@ pub fn link_libtorch() {
         panic!("LIBTORCH is not set: run scripts/setup.sh (it makes .rpf/torch, which .cargo/config.toml points LIBTORCH at)");
     };
     let lib = PathBuf::from(libtorch).join("lib");
-    let lib = lib.canonicalize().unwrap_or_else(|e| {
-        panic!("libtorch lib dir {} not found ({e}): run scripts/setup.sh", lib.display())
-    });
+    let lib = lib.canonicalize().unwrap_or_else(|e| panic!("libtorch lib dir {} not found ({e}): run scripts/setup.sh", lib.display()));
     println!("cargo:rustc-link-arg=-Wl,-rpath,{}", lib.display());
     println!("cargo:rustc-link-arg=-L{}", lib.display());
     println!("cargo:rustc-link-arg=-Wl,--no-as-needed");

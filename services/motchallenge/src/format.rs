@@ -45,11 +45,7 @@ pub fn parse_mot(text: &str, origin: &str) -> Result<Vec<MotRow>, MotError> {
             return Err(bad(format!("{} fields, expected at least 6 (frame,id,x,y,w,h[,score,…])", fields.len())));
         }
         let num = |k: usize, name: &str| -> Result<f64, MotError> {
-            fields[k]
-                .parse::<f64>()
-                .ok()
-                .filter(|v| v.is_finite())
-                .ok_or_else(|| bad(format!("{name} {:?} is not a number", fields[k])))
+            fields[k].parse::<f64>().ok().filter(|v| v.is_finite()).ok_or_else(|| bad(format!("{name} {:?} is not a number", fields[k])))
         };
         let frame = num(0, "frame")?;
         if frame < 1.0 || frame.fract() != 0.0 {
@@ -73,8 +69,7 @@ pub fn parse_mot(text: &str, origin: &str) -> Result<Vec<MotRow>, MotError> {
 }
 
 pub fn read_mot_file(path: &Path) -> Result<Vec<MotRow>, MotError> {
-    let text = std::fs::read_to_string(path)
-        .map_err(|e| MotError::Io { path: path.display().to_string(), reason: e.to_string() })?;
+    let text = std::fs::read_to_string(path).map_err(|e| MotError::Io { path: path.display().to_string(), reason: e.to_string() })?;
     parse_mot(&text, &path.display().to_string())
 }
 
@@ -88,7 +83,11 @@ pub fn write_mot_rows(rows: &[MotRow], out: &mut impl Write) -> std::io::Result<
 }
 
 fn fmt_score(s: f64) -> String {
-    if s.fract() == 0.0 { format!("{}", s as i64) } else { format!("{s:.2}") }
+    if s.fract() == 0.0 {
+        format!("{}", s as i64)
+    } else {
+        format!("{s:.2}")
+    }
 }
 
 #[cfg(test)]

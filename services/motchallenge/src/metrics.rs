@@ -52,7 +52,11 @@ pub fn iou(a: &MotRow, b: &MotRow) -> f64 {
     }
     let inter = iw * ih;
     let union = a.w * a.h + b.w * b.h - inter;
-    if union > 0.0 { inter / union } else { 0.0 }
+    if union > 0.0 {
+        inter / union
+    } else {
+        0.0
+    }
 }
 
 #[derive(Clone, Copy, PartialEq, Eq)]
@@ -177,11 +181,7 @@ pub fn evaluate(gt: &[MotRow], res: &[MotRow], iou_threshold: f64) -> MotMetrics
     // Global identity assignment maximising overlapping frames.
     let oids: Vec<i64> = obj_count.keys().copied().collect();
     let hids: Vec<i64> = hyp_count.keys().copied().collect();
-    let cost: Vec<f64> = oids
-        .iter()
-        .flat_map(|o| hids.iter().map(move |h| (*o, *h)))
-        .map(|k| -(pair_tp.get(&k).copied().unwrap_or(0) as f64))
-        .collect();
+    let cost: Vec<f64> = oids.iter().flat_map(|o| hids.iter().map(move |h| (*o, *h))).map(|k| -(pair_tp.get(&k).copied().unwrap_or(0) as f64)).collect();
     let idtp: usize = rpf_assignment::solve(&cost, oids.len(), hids.len())
         .iter()
         .enumerate()
@@ -245,7 +245,7 @@ mod tests {
     fn misses_false_positives_fragmentation_and_flag_zero() {
         let mut gt: Vec<MotRow> = (1..=5).map(|f| b(f, 1, 0.0)).collect();
         gt.push(MotRow { score: 0.0, ..b(3, 9, 200.0) }); // not counted
-        // Frame 3 missed, frame 4 boxed far away (an FP and a miss).
+                                                          // Frame 3 missed, frame 4 boxed far away (an FP and a miss).
         let res: Vec<MotRow> = (1..=5).filter(|f| *f != 3).map(|f| b(f, 5, if f == 4 { 100.0 } else { 0.0 })).collect();
         let m = evaluate(&gt, &res, 0.5);
         assert_eq!((m.num_objects, m.fn_, m.fp, m.idsw, m.num_fragmentations), (5, 2, 1, 0, 1));

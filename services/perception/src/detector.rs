@@ -30,7 +30,11 @@ impl PersonBox {
         let ih = (self.y2.min(o.y2) - self.y1.max(o.y1)).max(0.0);
         let inter = iw * ih;
         let a = (self.x2 - self.x1) * (self.y2 - self.y1) + (o.x2 - o.x1) * (o.y2 - o.y1) - inter;
-        if a > 0.0 { inter / a } else { 0.0 }
+        if a > 0.0 {
+            inter / a
+        } else {
+            0.0
+        }
     }
 }
 
@@ -118,13 +122,7 @@ impl YoloxDetector {
             }
             let (cx, cy) = ((row[0] + gx) * s, (row[1] + gy) * s);
             let (bw, bh) = (row[2].exp() * s, row[3].exp() * s);
-            boxes.push(PersonBox {
-                x1: (cx - bw / 2.0) / r,
-                y1: (cy - bh / 2.0) / r,
-                x2: (cx + bw / 2.0) / r,
-                y2: (cy + bh / 2.0) / r,
-                score,
-            });
+            boxes.push(PersonBox { x1: (cx - bw / 2.0) / r, y1: (cy - bh / 2.0) / r, x2: (cx + bw / 2.0) / r, y2: (cy + bh / 2.0) / r, score });
         }
         Ok(nms(boxes, self.nms_iou))
     }

@@ -55,10 +55,7 @@ fn sigmoid(x: f32) -> f32 {
 impl BlazePose {
     pub fn load(path: &Path, intra_threads: usize) -> Result<Self, EngineError> {
         let session = rpf_engines::onnx::load_session(path, intra_threads)?;
-        let input = session.inputs().first().ok_or_else(|| EngineError::Model {
-            path: path.display().to_string(),
-            reason: "the model has no input".into(),
-        })?;
+        let input = session.inputs().first().ok_or_else(|| EngineError::Model { path: path.display().to_string(), reason: "the model has no input".into() })?;
         let shape: Vec<i64> = input.dtype().tensor_shape().map(|s| s.to_vec()).unwrap_or_default();
         if shape.len() != 4 || shape[1] != SIZE as i64 || shape[2] != SIZE as i64 || shape[3] != 3 {
             return Err(EngineError::Model {
@@ -111,7 +108,10 @@ impl BlazePose {
             Some(i) => {
                 let (_, w) = outputs[i].try_extract_tensor::<f32>().map_err(err)?;
                 if w.len() < LANDMARKS * 3 {
-                    return Err(EngineError::Model { path: "blazepose".into(), reason: format!("{} world landmark values, expected ≥ {}", w.len(), LANDMARKS * 3) });
+                    return Err(EngineError::Model {
+                        path: "blazepose".into(),
+                        reason: format!("{} world landmark values, expected ≥ {}", w.len(), LANDMARKS * 3),
+                    });
                 }
                 Some((0..LANDMARKS).map(|k| [w[k * 3], w[k * 3 + 1], w[k * 3 + 2]]).collect())
             }

@@ -80,12 +80,7 @@ pub struct Perception {
 
 impl Perception {
     pub fn load(config: &PerceptionConfig) -> Result<Perception, EngineError> {
-        let detector = YoloxDetector::load(
-            Path::new(&config.detector_model),
-            config.intra_threads,
-            config.score_floor,
-            config.nms_iou,
-        )?;
+        let detector = YoloxDetector::load(Path::new(&config.detector_model), config.intra_threads, config.score_floor, config.nms_iou)?;
         let mut keypoints = BlazePose::load(Path::new(&config.keypoint_model), config.intra_threads)?;
         keypoints.margin = config.keypoint_margin;
         if !keypoints.has_world_landmarks() {

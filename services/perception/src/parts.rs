@@ -65,10 +65,8 @@ impl PartRules {
     fn confident(&self, l: &Landmark, b: &PersonBox, image: (u32, u32)) -> bool {
         let (w, h) = (b.x2 - b.x1, b.y2 - b.y1);
         let in_image = l.x >= 0.0 && l.y >= 0.0 && l.x < image.0 as f32 && l.y < image.1 as f32;
-        let in_box = l.x >= b.x1 - self.box_slack * w
-            && l.x <= b.x2 + self.box_slack * w
-            && l.y >= b.y1 - self.box_slack * h
-            && l.y <= b.y2 + self.box_slack * h;
+        let in_box =
+            l.x >= b.x1 - self.box_slack * w && l.x <= b.x2 + self.box_slack * w && l.y >= b.y1 - self.box_slack * h && l.y <= b.y2 + self.box_slack * h;
         l.visibility >= self.min_visibility && in_image && in_box
     }
 

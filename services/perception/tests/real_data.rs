@@ -39,8 +39,7 @@ fn iou(a: [f32; 4], b: [f32; 4]) -> f32 {
 
 /// Greedy one-to-one matches at IoU ≥ 0.5, highest IoU first.
 fn greedy_matches(gt: &[[f32; 4]], det: &[[f32; 4]]) -> usize {
-    let mut pairs: Vec<(f32, usize, usize)> =
-        gt.iter().enumerate().flat_map(|(i, g)| det.iter().enumerate().map(move |(j, d)| (iou(*g, *d), i, j))).collect();
+    let mut pairs: Vec<(f32, usize, usize)> = gt.iter().enumerate().flat_map(|(i, g)| det.iter().enumerate().map(move |(j, d)| (iou(*g, *d), i, j))).collect();
     pairs.sort_by(|a, b| b.0.total_cmp(&a.0));
     let (mut ug, mut ud) = (vec![false; gt.len()], vec![false; det.len()]);
     let mut n = 0;
@@ -75,8 +74,7 @@ fn detector_reproduces_the_reference_recall_and_precision_on_pets09() {
         let (mut tp, mut n_gt, mut n_det) = (0, 0, 0);
         for f in 1..=795u32 {
             let g = gt_by_frame.get(&f).cloned().unwrap_or_default();
-            let d: Vec<[f32; 4]> =
-                dets[&f].iter().filter(|b| b.score > threshold).map(|b| [b.x1, b.y1, b.x2 - b.x1, b.y2 - b.y1]).collect();
+            let d: Vec<[f32; 4]> = dets[&f].iter().filter(|b| b.score > threshold).map(|b| [b.x1, b.y1, b.x2 - b.x1, b.y2 - b.y1]).collect();
             tp += greedy_matches(&g, &d);
             n_gt += g.len();
             n_det += d.len();
@@ -269,7 +267,15 @@ fn full_reads_orientation_better_than_lite() {
     // Issue #15 asks for lite against full; the figures go to the README ("Orientation").
     let full = accuracy(read_orientations("blazepose_landmark_full_world.onnx").iter());
     let lite = accuracy(read_orientations("blazepose_landmark_lite_world.onnx").iter());
-    println!("orientation, pose cues only, all labelled crops: full {}/{} = {:.3}, lite {}/{} = {:.3}", full.0, full.1, full.0 as f64 / full.1 as f64, lite.0, lite.1, lite.0 as f64 / lite.1 as f64);
+    println!(
+        "orientation, pose cues only, all labelled crops: full {}/{} = {:.3}, lite {}/{} = {:.3}",
+        full.0,
+        full.1,
+        full.0 as f64 / full.1 as f64,
+        lite.0,
+        lite.1,
+        lite.0 as f64 / lite.1 as f64
+    );
     assert!(full.0 > lite.0, "full {full:?} lite {lite:?}");
 }
 

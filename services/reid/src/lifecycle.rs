@@ -93,7 +93,18 @@ pub struct LifecycleParams {
 
 impl Default for LifecycleParams {
     fn default() -> Self {
-        LifecycleParams { rule: Rule::Paper, delta_sw: 0.35, delta_reid: 0.7, zeta_reid: 5, initial_training_frames: 10, overlap_guard: 0.2, learn_when_certain: false, calibrated_reid: false, calibration_quantile: 0.95, calibration_floor: 0.5 }
+        LifecycleParams {
+            rule: Rule::Paper,
+            delta_sw: 0.35,
+            delta_reid: 0.7,
+            zeta_reid: 5,
+            initial_training_frames: 10,
+            overlap_guard: 0.2,
+            learn_when_certain: false,
+            calibrated_reid: false,
+            calibration_quantile: 0.95,
+            calibration_floor: 0.5,
+        }
     }
 }
 
@@ -173,13 +184,7 @@ impl Lifecycle {
     pub fn snapshot(&self) -> LifecycleSnapshot {
         let mut streaks: Vec<(u64, u32)> = self.streaks.iter().map(|(k, v)| (*k, *v)).collect();
         streaks.sort_unstable();
-        LifecycleSnapshot {
-            state: self.state,
-            target: self.target,
-            training_frames: self.training_frames,
-            absent: self.absent,
-            streaks,
-        }
+        LifecycleSnapshot { state: self.state, target: self.target, training_frames: self.training_frames, absent: self.absent, streaks }
     }
 
     pub fn restore(params: LifecycleParams, s: &LifecycleSnapshot) -> Lifecycle {
@@ -414,10 +419,7 @@ impl Lifecycle {
             self.evidence.push(o.id, o.score);
         }
         self.evidence.retain(|id| obs.iter().any(|o| o.id == id));
-        let mut ranked: Vec<(u64, f32, usize)> = obs
-            .iter()
-            .filter_map(|o| self.evidence.mean(o.id).map(|m| (o.id, m, self.evidence.len(o.id))))
-            .collect();
+        let mut ranked: Vec<(u64, f32, usize)> = obs.iter().filter_map(|o| self.evidence.mean(o.id).map(|m| (o.id, m, self.evidence.len(o.id)))).collect();
         ranked.sort_by(|a, b| b.1.total_cmp(&a.1).then(a.0.cmp(&b.0)));
         let Some(&(id, mean, n)) = ranked.first() else {
             return "re-identifying: no candidate".into();

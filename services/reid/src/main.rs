@@ -41,7 +41,10 @@ fn initial_target(a: &Args) -> anyhow::Result<InitialTarget> {
             .target_box
             .iter()
             .map(|b| {
-                let v: Vec<f64> = b.split(',').map(|x| x.trim().parse()).collect::<Result<_, _>>()
+                let v: Vec<f64> = b
+                    .split(',')
+                    .map(|x| x.trim().parse())
+                    .collect::<Result<_, _>>()
                     .map_err(|_| anyhow::anyhow!("--target-box {b:?}: expected SEQ,X,Y,W,H"))?;
                 anyhow::ensure!(v.len() == 5, "--target-box {b:?}: expected SEQ,X,Y,W,H");
                 Ok((v[0] as u64, BBox { x: v[1] as f32, y: v[2] as f32, w: v[3] as f32, h: v[4] as f32 }))

@@ -95,11 +95,7 @@ pub fn part_features(fmap: &Tensor, parts: &[BodyParts], orientations: &[Orienta
     let pooled = pooled_parts(&fmap, &weights, &visible);
     let pooled: Vec<Vec<Vec<f32>>> = Vec::<Vec<Vec<f32>>>::try_from(pooled).expect("f32 part features");
     let visible: Vec<Vec<f32>> = Vec::<Vec<f32>>::try_from(visible).expect("visibility");
-    pooled
-        .into_iter()
-        .zip(visible)
-        .map(|(features, v)| PartFeatures { features, visible: std::array::from_fn(|k| v[k] > 0.5) })
-        .collect()
+    pooled.into_iter().zip(visible).map(|(features, v)| PartFeatures { features, visible: std::array::from_fn(|k| v[k] > 0.5) }).collect()
 }
 
 #[cfg(test)]

@@ -40,7 +40,16 @@ pub struct SampleOutbox {
 
 impl SampleOutbox {
     pub fn new(capacity: usize, resend_after: Duration) -> SampleOutbox {
-        SampleOutbox { capacity: capacity.max(1), resend_after, queue: VecDeque::new(), acked: None, progress_at: None, wait: resend_after, dropped: 0, resent: 0 }
+        SampleOutbox {
+            capacity: capacity.max(1),
+            resend_after,
+            queue: VecDeque::new(),
+            acked: None,
+            progress_at: None,
+            wait: resend_after,
+            dropped: 0,
+            resent: 0,
+        }
     }
 
     /// A learning frame's samples, to be sent.

@@ -104,10 +104,7 @@ impl ShortTermMemory {
             SampleLabel::Target => &self.targets,
             SampleLabel::Other => &self.others,
         };
-        q.iter()
-            .filter_map(|s| whole_body(&s.features))
-            .map(|y| x.iter().zip(y).map(|(a, b)| a * b).sum::<f32>())
-            .fold(0.0, f32::max)
+        q.iter().filter_map(|s| whole_body(&s.features)).map(|y| x.iter().zip(y).map(|(a, b)| a * b).sum::<f32>()).fold(0.0, f32::max)
     }
 
     pub fn iter(&self) -> impl Iterator<Item = &MemorySample> {

@@ -180,7 +180,11 @@ impl TargetReid {
 
     /// Which engine computes the frame path's feature maps.
     pub fn engine(&self) -> &'static str {
-        if self.onnx.is_some() { "onnxruntime" } else { "libtorch" }
+        if self.onnx.is_some() {
+            "onnxruntime"
+        } else {
+            "libtorch"
+        }
     }
 
     /// Part features of patches, in one batch.
@@ -277,7 +281,14 @@ impl TargetReid {
     /// One frame from features computed before (lock-step replay of the fixed
     /// extractor: features depend only on the frame, the track and the weights).
     /// `patches` may be empty when nothing will train on them.
-    pub fn process_features(&mut self, frame_seq: u64, image_size: (u32, u32), tracks: &[Track], patches: Vec<Vec<u8>>, feats: Vec<PartFeatures>) -> FrameResult {
+    pub fn process_features(
+        &mut self,
+        frame_seq: u64,
+        image_size: (u32, u32),
+        tracks: &[Track],
+        patches: Vec<Vec<u8>>,
+        feats: Vec<PartFeatures>,
+    ) -> FrameResult {
         self.take_ready_session();
         self.decide(frame_seq, image_size, tracks, patches, feats)
     }
@@ -285,15 +296,10 @@ impl TargetReid {
     fn decide(&mut self, frame_seq: u64, (width, height): (u32, u32), tracks: &[Track], patches: Vec<Vec<u8>>, feats: Vec<PartFeatures>) -> FrameResult {
         let (w, h) = self.patch_size();
         let across_views = self.config.rule == crate::lifecycle::Rule::Rpf;
-        let part_scores: Vec<[Option<f32>; crate::part_features::PARTS]> = feats
-            .iter()
-            .map(|f| if across_views { self.classifiers.part_scores_across_views(f) } else { self.classifiers.part_scores(f) })
-            .collect();
-        let obs: Vec<Observation> = tracks
-            .iter()
-            .zip(&part_scores)
-            .map(|(t, p)| Observation { id: t.id, score: PartClassifiers::mean(p), bbox: t.bbox })
-            .collect();
+        let part_scores: Vec<[Option<f32>; crate::part_features::PARTS]> =
+            feats.iter().map(|f| if across_views { self.classifiers.part_scores_across_views(f) } else { self.classifiers.part_scores(f) }).collect();
+        let obs: Vec<Observation> =
+            tracks.iter().zip(&part_scores).map(|(t, p)| Observation { id: t.id, score: PartClassifiers::mean(p), bbox: t.bbox }).collect();
 
         if self.lifecycle.state() == LifecycleState::Initial {
             if let Some(id) = self.initial.choose(frame_seq, tracks, (width, height)) {
@@ -420,12 +426,8 @@ impl TargetReid {
     fn refresh_memory(&mut self) {
         let version = self.weights_version;
         loop {
-            let stale: Vec<(Vec<u8>, rpf_proto::BodyParts, rpf_proto::Orientation)> = self
-                .memory
-                .stale_mut(version)
-                .take(REFRESH_BATCH)
-                .map(|s| (s.patch.clone(), s.parts, s.orientation))
-                .collect();
+            let stale: Vec<(Vec<u8>, rpf_proto::BodyParts, rpf_proto::Orientation)> =
+                self.memory.stale_mut(version).take(REFRESH_BATCH).map(|s| (s.patch.clone(), s.parts, s.orientation)).collect();
             if stale.is_empty() {
                 break;
             }

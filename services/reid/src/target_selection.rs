@@ -13,12 +13,7 @@ pub const LOCK_ON_IOU: f32 = 0.5;
 /// least [`LOCK_ON_IOU`] (the one rule for locking a labelled box onto a track,
 /// in the service, the lock-step evaluation and the tracker-only baseline).
 pub fn best_overlap<'a>(candidates: impl IntoIterator<Item = (u64, &'a BBox)>, target: &BBox) -> Option<u64> {
-    candidates
-        .into_iter()
-        .map(|(id, b)| (b.iou(target), id))
-        .filter(|(v, _)| *v >= LOCK_ON_IOU)
-        .max_by(|a, b| a.0.total_cmp(&b.0))
-        .map(|(_, id)| id)
+    candidates.into_iter().map(|(id, b)| (b.iou(target), id)).filter(|(v, _)| *v >= LOCK_ON_IOU).max_by(|a, b| a.0.total_cmp(&b.0)).map(|(_, id)| id)
 }
 
 #[derive(Debug, Clone, PartialEq)]
@@ -26,7 +21,9 @@ pub enum InitialTarget {
     TrackId(u64),
     /// (frame seq, box) pairs, e.g. the labelled target in its first frames.
     BoxesAt(Vec<(u64, BBox)>),
-    NearestCentre { min_age: u32 },
+    NearestCentre {
+        min_age: u32,
+    },
 }
 
 impl InitialTarget {
@@ -34,10 +31,9 @@ impl InitialTarget {
     pub fn choose(&self, frame_seq: u64, tracks: &[Track], image: (u32, u32)) -> Option<u64> {
         match self {
             InitialTarget::TrackId(id) => tracks.iter().any(|t| t.id == *id).then_some(*id),
-            InitialTarget::BoxesAt(boxes) => boxes
-                .iter()
-                .filter(|(f, _)| *f == frame_seq)
-                .find_map(|(_, bbox)| best_overlap(tracks.iter().map(|t| (t.id, &t.bbox)), bbox)),
+            InitialTarget::BoxesAt(boxes) => {
+                boxes.iter().filter(|(f, _)| *f == frame_seq).find_map(|(_, bbox)| best_overlap(tracks.iter().map(|t| (t.id, &t.bbox)), bbox))
+            }
             InitialTarget::NearestCentre { min_age } => {
                 let (cx, cy) = (image.0 as f32 / 2.0, image.1 as f32 / 2.0);
                 tracks

@@ -125,10 +125,7 @@ fn quantile(q: &VecDeque<f32>, p: f32, min: usize) -> Option<f32> {
 /// Share of `target`'s box area covered by each other track's box (0 when disjoint).
 pub fn overlap_by_others(target: &Observation, obs: &[Observation]) -> Vec<(u64, f32)> {
     let area = target.bbox.w * target.bbox.h;
-    obs.iter()
-        .filter(|o| o.id != target.id)
-        .map(|o| (o.id, if area > 0.0 { intersection(&target.bbox, &o.bbox) / area } else { 0.0 }))
-        .collect()
+    obs.iter().filter(|o| o.id != target.id).map(|o| (o.id, if area > 0.0 { intersection(&target.bbox, &o.bbox) / area } else { 0.0 })).collect()
 }
 
 fn intersection(a: &BBox, b: &BBox) -> f32 {

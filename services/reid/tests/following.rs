@@ -49,14 +49,22 @@ fn locks_on_learns_notices_the_loss_and_never_takes_another_person() {
             .filter(|(id, _)| !(*id == target && (hide_from..hide_to).contains(&f)))
             .map(|(id, b)| {
                 let id = if *id == target && f >= hide_to { 1000 + target } else { *id };
-                Track { id, bbox: *b, age: 10, detection: PersonDetection { bbox: *b, score: 1.0, parts: full_body(), ..Default::default() }, ..Default::default() }
+                Track {
+                    id,
+                    bbox: *b,
+                    age: 10,
+                    detection: PersonDetection { bbox: *b, score: 1.0, parts: full_body(), ..Default::default() },
+                    ..Default::default()
+                }
             })
             .collect();
         let view = RgbView { width: img.width(), height: img.height(), data: img.as_raw() };
         let r = reid.process(f as u64, view, &tracks);
         let tscore = r.state.scores.iter().find(|s| s.track_id == target || s.track_id == 1000 + target).map(|s| s.score);
         let best_other = r.state.scores.iter().filter(|s| s.track_id != target && s.track_id != 1000 + target).map(|s| s.score).fold(f32::NAN, f32::max);
-        if f % 3 == 0 { println!("DBG {f} target {tscore:?} best other {best_other:.2} n {}", tracks.len()); }
+        if f % 3 == 0 {
+            println!("DBG {f} target {tscore:?} best other {best_other:.2} n {}", tracks.len());
+        }
         states.push((f, r.state.state, r.state.target_id, r.state.confidence));
     }
     let at = |f: u32| *states.iter().find(|s| s.0 == f).unwrap();
@@ -78,5 +86,8 @@ fn locks_on_learns_notices_the_loss_and_never_takes_another_person() {
 }
 
 fn full_body() -> rpf_proto::BodyParts {
-    rpf_proto::BodyParts { visible: [true; 4], extents: [(0.0, 0.18), (0.18, 0.55), (0.5, 0.9), (0.85, 1.0)].map(|(top, bottom)| rpf_proto::PartExtent { top, bottom }) }
+    rpf_proto::BodyParts {
+        visible: [true; 4],
+        extents: [(0.0, 0.18), (0.18, 0.55), (0.5, 0.9), (0.85, 1.0)].map(|(top, bottom)| rpf_proto::PartExtent { top, bottom }),
+    }
 }

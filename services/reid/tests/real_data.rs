@@ -7,9 +7,7 @@ use rpf_reid::model::{preprocess, Architecture, Extractor};
 use tch::{Device, Kind, Tensor};
 
 fn shared() -> PathBuf {
-    let p = std::env::var_os("RPF_SHARED")
-        .map(PathBuf::from)
-        .unwrap_or_else(|| Path::new(env!("CARGO_MANIFEST_DIR")).join("../../../shared"));
+    let p = std::env::var_os("RPF_SHARED").map(PathBuf::from).unwrap_or_else(|| Path::new(env!("CARGO_MANIFEST_DIR")).join("../../../shared"));
     assert!(p.join("models").is_dir(), "shared models not found at {}", p.display());
     p
 }
@@ -78,12 +76,16 @@ fn retrieval(ids: &[u32], frames: &[u32], feats: &Tensor) -> (f64, f64, f64, f64
     let (mut r1, mut ap_sum, mut nq) = (0.0, 0.0, 0.0);
     let (mut same, mut ns, mut diff, mut nd) = (0.0, 0.0, 0.0, 0.0);
     for q in 0..ids.len() {
-        let mut cand: Vec<(f32, bool)> = (0..ids.len())
-            .filter(|&g| g != q && !(ids[g] == ids[q] && frames[g].abs_diff(frames[q]) <= 10))
-            .map(|g| (sim[q][g], ids[g] == ids[q]))
-            .collect();
+        let mut cand: Vec<(f32, bool)> =
+            (0..ids.len()).filter(|&g| g != q && !(ids[g] == ids[q] && frames[g].abs_diff(frames[q]) <= 10)).map(|g| (sim[q][g], ids[g] == ids[q])).collect();
         for (s, m) in &cand {
-            if *m { same += *s as f64; ns += 1.0 } else { diff += *s as f64; nd += 1.0 }
+            if *m {
+                same += *s as f64;
+                ns += 1.0
+            } else {
+                diff += *s as f64;
+                nd += 1.0
+            }
         }
         if !cand.iter().any(|c| c.1) {
             continue;

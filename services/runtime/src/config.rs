@@ -19,15 +19,13 @@ pub fn load_section<T: DeserializeOwned + Default>(path: Option<&Path>, section:
     let Some(path) = path else {
         return Ok(T::default());
     };
-    let text = std::fs::read_to_string(path)
-        .map_err(|e| ConfigError::Read { path: path.display().to_string(), reason: e.to_string() })?;
+    let text = std::fs::read_to_string(path).map_err(|e| ConfigError::Read { path: path.display().to_string(), reason: e.to_string() })?;
     parse_section(&text, &path.display().to_string(), section)
 }
 
 /// As [`load_section`], from text; `origin` names it in errors.
 pub fn parse_section<T: DeserializeOwned + Default>(text: &str, origin: &str, section: &str) -> Result<T, ConfigError> {
-    let table: toml::Table =
-        toml::from_str(text).map_err(|e| ConfigError::Read { path: origin.to_string(), reason: e.to_string() })?;
+    let table: toml::Table = toml::from_str(text).map_err(|e| ConfigError::Read { path: origin.to_string(), reason: e.to_string() })?;
     match table.get(section) {
         None => Ok(T::default()),
         Some(value) => value.clone().try_into().map_err(|e: toml::de::Error| ConfigError::Section {

@@ -106,8 +106,10 @@ impl Service {
         let stats = StatsRegistry::new(name, instance);
 
         let live_key = keys.liveliness(name, instance);
-        let liveliness = session.liveliness().declare_token(live_key.clone()).await.map_err(|e| {
-            RuntimeError::Declare { what: "liveliness token", key: live_key.clone(), reason: e.to_string() }
+        let liveliness = session.liveliness().declare_token(live_key.clone()).await.map_err(|e| RuntimeError::Declare {
+            what: "liveliness token",
+            key: live_key.clone(),
+            reason: e.to_string(),
         })?;
 
         let stats_key = keys.stats(name);

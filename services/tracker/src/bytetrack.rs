@@ -196,11 +196,9 @@ impl ByteTrack {
             t.detection = None;
         }
         let high: Vec<&Detection> = detections.iter().filter(|d| d.score > p.track_thresh).collect();
-        let second: Vec<&Detection> =
-            detections.iter().filter(|d| d.score > p.low_thresh && d.score < p.track_thresh).collect();
+        let second: Vec<&Detection> = detections.iter().filter(|d| d.score > p.low_thresh && d.score < p.track_thresh).collect();
 
-        let (unconfirmed, confirmed): (Vec<usize>, Vec<usize>) =
-            self.tracked.iter().partition(|t| !self.tracks[**t].is_activated);
+        let (unconfirmed, confirmed): (Vec<usize>, Vec<usize>) = self.tracked.iter().partition(|t| !self.tracks[**t].is_activated);
 
         // Step 2: first association, high-score detections, all predicted tracks.
         let pool = joint(&confirmed, &self.lost);
@@ -222,8 +220,7 @@ impl ByteTrack {
         }
 
         // Step 3: second association, low-score detections, still-tracked leftovers.
-        let r_tracked: Vec<usize> =
-            first.unmatched_rows.iter().map(|i| pool[*i]).filter(|t| self.tracks[*t].state == State::Tracked).collect();
+        let r_tracked: Vec<usize> = first.unmatched_rows.iter().map(|i| pool[*i]).filter(|t| self.tracks[*t].state == State::Tracked).collect();
         let second_boxes: Vec<[f64; 4]> = second.iter().map(|d| tlwh_to_tlbr(d.tlwh)).collect();
         let cost = self.cost(&r_tracked, &second_boxes, None);
         let second_round = assign_with_limit(&cost, r_tracked.len(), second.len(), p.second_match_thresh);
@@ -319,9 +316,8 @@ impl ByteTrack {
                 }
             }
         }
-        let keep = |list: &[usize], dups: &HashSet<usize>| -> Vec<usize> {
-            list.iter().enumerate().filter(|(i, _)| !dups.contains(i)).map(|(_, t)| *t).collect()
-        };
+        let keep =
+            |list: &[usize], dups: &HashSet<usize>| -> Vec<usize> { list.iter().enumerate().filter(|(i, _)| !dups.contains(i)).map(|(_, t)| *t).collect() };
         self.tracked = keep(&self.tracked, &dup_tracked);
         self.lost = keep(&self.lost, &dup_lost);
     }

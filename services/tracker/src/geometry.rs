@@ -26,7 +26,11 @@ pub fn iou(a: [f64; 4], b: [f64; 4], plus_one: bool) -> f64 {
     let area = |r: [f64; 4]| (r[2] - r[0] + e) * (r[3] - r[1] + e);
     let inter = iw * ih;
     let union = area(a) + area(b) - inter;
-    if union > 0.0 { inter / union } else { 0.0 }
+    if union > 0.0 {
+        inter / union
+    } else {
+        0.0
+    }
 }
 
 /// Row-major `a.len() × b.len()` matrix of IoUs.

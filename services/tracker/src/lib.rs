@@ -137,10 +137,7 @@ impl TrackerConfig {
         p.max_time_lost = o.max_time_lost.unwrap_or(p.max_time_lost);
         p.fuse_score = o.fuse_score.unwrap_or(p.fuse_score);
         if p.low_thresh >= p.track_thresh {
-            return Err(TrackerError::Config(format!(
-                "low_thresh {} must be below track_thresh {}",
-                p.low_thresh, p.track_thresh
-            )));
+            return Err(TrackerError::Config(format!("low_thresh {} must be below track_thresh {}", p.low_thresh, p.track_thresh)));
         }
         Ok(p)
     }

@@ -132,11 +132,7 @@ fn direction(a: &[f64], b: &[f64]) -> [f64; 2] {
 impl OcTrack {
     fn observe(&mut self, det: [f64; 5], delta_t: u32, index: usize) {
         if let Some(last) = self.last_observation {
-            let previous = (1..=delta_t)
-                .rev()
-                .find_map(|dt| self.age.checked_sub(dt).and_then(|a| self.observations.get(&a)))
-                .copied()
-                .unwrap_or(last);
+            let previous = (1..=delta_t).rev().find_map(|dt| self.age.checked_sub(dt).and_then(|a| self.observations.get(&a))).copied().unwrap_or(last);
             self.velocity = Some(direction(&previous, &det));
         }
         self.last_observation = Some(det);

@@ -17,11 +17,7 @@ pub fn tracker_input(d: &Detections) -> Vec<Detection> {
     d.persons
         .iter()
         .enumerate()
-        .map(|(i, p)| Detection {
-            tlwh: [p.bbox.x as f64, p.bbox.y as f64, p.bbox.w as f64, p.bbox.h as f64],
-            score: p.score as f64,
-            index: i,
-        })
+        .map(|(i, p)| Detection { tlwh: [p.bbox.x as f64, p.bbox.y as f64, p.bbox.w as f64, p.bbox.h as f64], score: p.score as f64, index: i })
         .collect()
 }
 

@@ -18,7 +18,10 @@ pub enum JournalRecord {
     Memory(MemoryOp),
     /// A weights version went out after `steps` training steps; a restart
     /// continues above both, even when it falls back to an older checkpoint.
-    Published { version: u64, steps: u64 },
+    Published {
+        version: u64,
+        steps: u64,
+    },
 }
 
 #[derive(Debug, thiserror::Error)]
@@ -83,9 +86,7 @@ pub struct JournalRead {
 /// Reads every valid record; stops at the first torn or corrupt one.
 pub fn read(path: &Path) -> Result<JournalRead, JournalError> {
     let mut bytes = Vec::new();
-    File::open(path)
-        .and_then(|mut f| f.read_to_end(&mut bytes))
-        .map_err(|source| JournalError::Io { path: path.display().to_string(), source })?;
+    File::open(path).and_then(|mut f| f.read_to_end(&mut bytes)).map_err(|source| JournalError::Io { path: path.display().to_string(), source })?;
     let mut out = JournalRead::default();
     let mut at = 0;
     while at < bytes.len() {

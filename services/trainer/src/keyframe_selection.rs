@@ -44,7 +44,11 @@ impl KeyframeSelector {
     }
 
     pub fn acceptance_rate(&self) -> f32 {
-        if self.evaluated == 0 { 0.0 } else { self.accepted as f32 / self.evaluated as f32 }
+        if self.evaluated == 0 {
+            0.0
+        } else {
+            self.accepted as f32 / self.evaluated as f32
+        }
     }
 }
 

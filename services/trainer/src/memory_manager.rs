@@ -127,8 +127,7 @@ impl MemoryManager {
         let half = size / 2;
         let pending: Vec<Arc<Sample>> = self.pending.drain(..).collect();
         let pending_ids: HashSet<u64> = pending.iter().map(|s| s.id).collect();
-        let mut targets: Vec<Arc<Sample>> =
-            self.short_iter().filter(|s| s.is_target() && !pending_ids.contains(&s.id)).cloned().collect();
+        let mut targets: Vec<Arc<Sample>> = self.short_iter().filter(|s| s.is_target() && !pending_ids.contains(&s.id)).cloned().collect();
         targets.shuffle(&mut self.rng);
         let mut others: Vec<Arc<Sample>> = self.short_iter().filter(|s| !s.is_target()).cloned().collect();
         others.shuffle(&mut self.rng);

@@ -215,7 +215,11 @@ impl OnlineTrainer {
         }
         let parts: Vec<Tensor> = samples.iter().map(|s| self.frozen[&s.id].shallow_clone()).collect();
         let x = Tensor::stack(&parts, 0);
-        if self.device == Device::Cpu { channels_last(&x) } else { x }
+        if self.device == Device::Cpu {
+            channels_last(&x)
+        } else {
+            x
+        }
     }
 
     /// The trainable stages on cached frozen outputs → (global, parts, visible).

@@ -6,9 +6,7 @@ use rpf_proto::{BodyParts, Orientation, PartExtent, SampleLabel};
 use rpf_trainer::sample::Sample;
 
 pub fn shared() -> PathBuf {
-    let p = std::env::var_os("RPF_SHARED")
-        .map(PathBuf::from)
-        .unwrap_or_else(|| Path::new(env!("CARGO_MANIFEST_DIR")).join("../../../shared"));
+    let p = std::env::var_os("RPF_SHARED").map(PathBuf::from).unwrap_or_else(|| Path::new(env!("CARGO_MANIFEST_DIR")).join("../../../shared"));
     assert!(p.join("models").is_dir(), "shared models not found at {}", p.display());
     p
 }
@@ -23,10 +21,7 @@ pub fn crops(id: u32) -> Vec<Vec<u8>> {
     let dir = shared().join(format!("data/pets09_s2l1/reid_crops/{id:03}"));
     let mut files: Vec<_> = std::fs::read_dir(&dir).unwrap_or_else(|e| panic!("{}: {e}", dir.display())).flatten().map(|e| e.path()).collect();
     files.sort();
-    files
-        .iter()
-        .map(|f| image::open(f).unwrap().resize_exact(128, 256, image::imageops::FilterType::Triangle).into_rgb8().into_raw())
-        .collect()
+    files.iter().map(|f| image::open(f).unwrap().resize_exact(128, 256, image::imageops::FilterType::Triangle).into_rgb8().into_raw()).collect()
 }
 
 pub fn sample(rgb: Vec<u8>, label: SampleLabel) -> Sample {

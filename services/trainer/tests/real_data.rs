@@ -21,7 +21,11 @@ fn split(id: u32) -> (Vec<Vec<u8>>, Vec<Vec<u8>>) {
     let all = crops(id);
     let (mut train, mut held) = (Vec::new(), Vec::new());
     for (i, c) in all.into_iter().enumerate() {
-        if i % 2 == 0 { train.push(c) } else { held.push(c) }
+        if i % 2 == 0 {
+            train.push(c)
+        } else {
+            held.push(c)
+        }
     }
     (train, held)
 }
@@ -45,7 +49,13 @@ fn ridge_accuracy(t: &OnlineTrainer, train: &[(Vec<u8>, bool)], held: &[(Vec<u8>
     let (mut tp, mut pos, mut tn, mut neg) = (0.0, 0.0, 0.0, 0.0);
     for (f, (_, l)) in fheld.iter().zip(held) {
         let yes = r.predict(f) > 0.5;
-        if *l { pos += 1.0; tp += yes as u8 as f64 } else { neg += 1.0; tn += !yes as u8 as f64 }
+        if *l {
+            pos += 1.0;
+            tp += yes as u8 as f64
+        } else {
+            neg += 1.0;
+            tn += !yes as u8 as f64
+        }
     }
     (tp / pos + tn / neg) / 2.0
 }
@@ -86,7 +96,10 @@ fn fifty_steps_on_a_real_batch_lower_the_loss_and_help_the_classifier() {
     let acc_after = ridge_accuracy(&t, &train, &held);
     let first = losses[..5].iter().sum::<f32>() / 5.0;
     let last = losses[45..].iter().sum::<f32>() / 5.0;
-    println!("loss: first 5 steps {first:.4}, last 5 {last:.4}; held-out ridge balanced accuracy {acc_before:.4} → {acc_after:.4} ({} held-out crops)", held.len());
+    println!(
+        "loss: first 5 steps {first:.4}, last 5 {last:.4}; held-out ridge balanced accuracy {acc_before:.4} → {acc_after:.4} ({} held-out crops)",
+        held.len()
+    );
     assert!(last < first * 0.7, "loss {first} → {last}");
     assert!(acc_after > acc_before, "held-out accuracy {acc_before} → {acc_after}");
     for ((name, before), (_, after)) in frozen_before.iter().zip(frozen_snapshot(&t)) {

@@ -34,28 +34,18 @@ impl FileList {
 }
 
 fn is_image(p: &Path) -> bool {
-    matches!(
-        p.extension().and_then(|e| e.to_str()).map(|e| e.to_ascii_lowercase()).as_deref(),
-        Some("jpg" | "jpeg" | "png")
-    )
+    matches!(p.extension().and_then(|e| e.to_str()).map(|e| e.to_ascii_lowercase()).as_deref(), Some("jpg" | "jpeg" | "png"))
 }
 
 /// Reads one image: JPEG files stay JPEG (their size read from the header), others are decoded.
 pub(crate) fn read_image(path: &Path, index: u64) -> Result<Pixels, SourceError> {
     let bytes = std::fs::read(path).map_err(|e| SourceError::read(path.display(), index, e))?;
-    let reader = image::ImageReader::new(Cursor::new(&bytes))
-        .with_guessed_format()
-        .map_err(|e| SourceError::read(path.display(), index, e))?;
+    let reader = image::ImageReader::new(Cursor::new(&bytes)).with_guessed_format().map_err(|e| SourceError::read(path.display(), index, e))?;
     if reader.format() == Some(image::ImageFormat::Jpeg) {
-        let (width, height) = reader
-            .into_dimensions()
-            .map_err(|e| SourceError::read(path.display(), index, format!("not a readable JPEG: {e}")))?;
+        let (width, height) = reader.into_dimensions().map_err(|e| SourceError::read(path.display(), index, format!("not a readable JPEG: {e}")))?;
         return Ok(Pixels::Jpeg { width, height, data: bytes });
     }
-    let img = reader
-        .decode()
-        .map_err(|e| SourceError::read(path.display(), index, format!("not a readable image: {e}")))?
-        .into_rgb8();
+    let img = reader.decode().map_err(|e| SourceError::read(path.display(), index, format!("not a readable image: {e}")))?.into_rgb8();
     Ok(Pixels::Rgb { width: img.width(), height: img.height(), data: img.into_raw() })
 }
 
@@ -71,14 +61,7 @@ impl ImageFolderSource {
             Pixels::Jpeg { width, height, .. } | Pixels::Rgb { width, height, .. } => (width, height),
         };
         Ok(ImageFolderSource {
-            info: SourceInfo {
-                description: dir.display().to_string(),
-                width,
-                height,
-                fps,
-                frames: Some(files.len() as u64),
-                live: false,
-            },
+            info: SourceInfo { description: dir.display().to_string(), width, height, fps, frames: Some(files.len() as u64), live: false },
             files: FileList::new(files),
         })
     }

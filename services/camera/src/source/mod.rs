@@ -108,12 +108,7 @@ pub fn open_source(spec: &SourceSpec, config: &CameraConfig) -> Result<Box<dyn F
         SourceSpec::Video(p) => Box::new(VideoSource::open(p)?),
         SourceSpec::Mot(p) => Box::new(MotSource::open(p)?),
         SourceSpec::ImageFolder(p) => Box::new(ImageFolderSource::open(p, config.fps.unwrap_or(10.0))?),
-        SourceSpec::V4l2(p) => Box::new(V4l2Source::open(
-            p,
-            config.v4l2_width,
-            config.v4l2_height,
-            config.fps.unwrap_or(30.0),
-        )?),
+        SourceSpec::V4l2(p) => Box::new(V4l2Source::open(p, config.v4l2_width, config.v4l2_height, config.fps.unwrap_or(30.0))?),
     })
 }
 

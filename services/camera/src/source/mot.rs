@@ -50,14 +50,9 @@ impl SeqInfo {
 impl MotSource {
     pub fn open(dir: &Path) -> Result<MotSource, SourceError> {
         let seq = SeqInfo::read(&dir.join("seqinfo.ini"))?;
-        let files: Vec<PathBuf> = (1..=seq.seq_length)
-            .map(|i| dir.join(&seq.im_dir).join(format!("{i:06}{}", seq.im_ext)))
-            .collect();
+        let files: Vec<PathBuf> = (1..=seq.seq_length).map(|i| dir.join(&seq.im_dir).join(format!("{i:06}{}", seq.im_ext))).collect();
         if let Some(missing) = files.iter().find(|f| !f.is_file()) {
-            return Err(SourceError::open(
-                dir.display(),
-                format!("seqinfo.ini lists {} frames but {} is missing", seq.seq_length, missing.display()),
-            ));
+            return Err(SourceError::open(dir.display(), format!("seqinfo.ini lists {} frames but {} is missing", seq.seq_length, missing.display())));
         }
         Ok(MotSource {
             info: SourceInfo {

@@ -22,15 +22,7 @@ pub(crate) struct FfmpegPipe {
 impl FfmpegPipe {
     /// `input_args` go before the output options (`-f rawvideo -pix_fmt rgb24 pipe:1`).
     pub(crate) fn new(description: String, input_args: Vec<String>, width: u32, height: u32) -> Self {
-        FfmpegPipe {
-            args: input_args,
-            description,
-            frame_bytes: width as usize * height as usize * 3,
-            width,
-            height,
-            child: None,
-            read: 0,
-        }
+        FfmpegPipe { args: input_args, description, frame_bytes: width as usize * height as usize * 3, width, height, child: None, read: 0 }
     }
 
     pub(crate) fn start(&mut self) -> Result<(), SourceError> {
@@ -42,9 +34,7 @@ impl FfmpegPipe {
             .stdin(Stdio::null())
             .stdout(Stdio::piped())
             .stderr(Stdio::piped());
-        let mut child = cmd.spawn().map_err(|e| {
-            SourceError::open(&self.description, format!("cannot run ffmpeg ({e}); scripts/setup.sh installs it"))
-        })?;
+        let mut child = cmd.spawn().map_err(|e| SourceError::open(&self.description, format!("cannot run ffmpeg ({e}); scripts/setup.sh installs it")))?;
         let stdout = child.stdout.take().expect("piped stdout");
         self.child = Some((child, stdout));
         self.read = 0;
@@ -99,11 +89,7 @@ impl FfmpegPipe {
         }
         if filled < data.len() {
             let reason = self.finish().err().unwrap_or_default();
-            return Err(SourceError::read(
-                &self.description,
-                index,
-                format!("truncated frame ({filled} of {} bytes) {reason}", data.len()),
-            ));
+            return Err(SourceError::read(&self.description, index, format!("truncated frame ({filled} of {} bytes) {reason}", data.len())));
         }
         self.read += 1;
         Ok(Some(Pixels::Rgb { width: self.width, height: self.height, data }))
@@ -153,17 +139,10 @@ impl VideoSource {
             .output()
             .map_err(|e| SourceError::open(&desc, format!("cannot run ffprobe ({e}); scripts/setup.sh installs it")))?;
         if !out.status.success() {
-            return Err(SourceError::open(
-                &desc,
-                format!("not a readable video: {}", String::from_utf8_lossy(&out.stderr).trim()),
-            ));
+            return Err(SourceError::open(&desc, format!("not a readable video: {}", String::from_utf8_lossy(&out.stderr).trim())));
         }
-        let probe: Probe = serde_json::from_slice(&out.stdout)
-            .map_err(|e| SourceError::open(&desc, format!("unexpected ffprobe output: {e}")))?;
-        let s = probe
-            .streams
-            .first()
-            .ok_or_else(|| SourceError::open(&desc, "no video stream"))?;
+        let probe: Probe = serde_json::from_slice(&out.stdout).map_err(|e| SourceError::open(&desc, format!("unexpected ffprobe output: {e}")))?;
+        let s = probe.streams.first().ok_or_else(|| SourceError::open(&desc, "no video stream"))?;
         let (Some(width), Some(height)) = (s.width, s.height) else {
             return Err(SourceError::open(&desc, "video stream without a frame size"));
         };

@@ -166,8 +166,7 @@ impl Extractor {
             Architecture::ResNet18 if start == 0 => prefixes.push("bn1"),
             Architecture::ResNet18 => {}
         }
-        let mut names: Vec<String> =
-            self.vs.variables().into_keys().filter(|n| n.split('.').next().is_some_and(|p| prefixes.contains(&p))).collect();
+        let mut names: Vec<String> = self.vs.variables().into_keys().filter(|n| n.split('.').next().is_some_and(|p| prefixes.contains(&p))).collect();
         names.sort();
         names
     }

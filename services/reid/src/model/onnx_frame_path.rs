@@ -163,11 +163,7 @@ pub fn read_graph(path: &Path) -> Result<ConvGraph, FramePathError> {
     let convs = nodes
         .into_iter()
         .filter(|(op, _)| op == "Conv")
-        .map(|(_, inputs)| ConvNode {
-            weight_dims: dims.get(&inputs[1]).cloned().unwrap_or_default(),
-            weight: inputs[1].clone(),
-            bias: inputs.get(2).cloned(),
-        })
+        .map(|(_, inputs)| ConvNode { weight_dims: dims.get(&inputs[1]).cloned().unwrap_or_default(), weight: inputs[1].clone(), bias: inputs.get(2).cloned() })
         .collect();
     Ok(ConvGraph { bytes, convs, raw_data })
 }
@@ -229,44 +225,44 @@ pub struct OnnxFramePath {
 /// optimisation of the session then sees them. Fast (a few ms); the session
 /// itself is made by [`OnnxFramePath::from_bytes`].
 pub fn patched_model(model: &Path, graph: &ConvGraph, extractor: &Extractor) -> Result<Vec<u8>, FramePathError> {
-        let model_err = |reason: String| FramePathError::Model { path: model.display().to_string(), reason };
-        let mapping = map_convs(&graph.convs, extractor, "m.").map_err(model_err)?;
-        let mut bytes = graph.bytes.clone();
-        let vars = extractor.vs.variables();
-        let mut values: Vec<(String, Tensor)> = Vec::new();
-        tch::no_grad(|| {
-            for (node, source) in &mapping {
-                match source {
-                    ConvSource::Named { weight, bias } => {
-                        values.push((node.weight.clone(), vars[weight].shallow_clone()));
-                        if let (Some(name), Some(b)) = (&node.bias, bias) {
-                            values.push((name.clone(), vars[b].shallow_clone()));
-                        }
+    let model_err = |reason: String| FramePathError::Model { path: model.display().to_string(), reason };
+    let mapping = map_convs(&graph.convs, extractor, "m.").map_err(model_err)?;
+    let mut bytes = graph.bytes.clone();
+    let vars = extractor.vs.variables();
+    let mut values: Vec<(String, Tensor)> = Vec::new();
+    tch::no_grad(|| {
+        for (node, source) in &mapping {
+            match source {
+                ConvSource::Named { weight, bias } => {
+                    values.push((node.weight.clone(), vars[weight].shallow_clone()));
+                    if let (Some(name), Some(b)) = (&node.bias, bias) {
+                        values.push((name.clone(), vars[b].shallow_clone()));
                     }
-                    ConvSource::Folded { conv, bn } => {
-                        let g = |s: &str| vars[&format!("{bn}.{s}")].shallow_clone();
-                        let (w, b) = fold(&vars[&format!("{conv}.weight")], &g("weight"), &g("bias"), &g("running_mean"), &g("running_var"), 1e-5);
-                        values.push((node.weight.clone(), w));
-                        if let Some(name) = &node.bias {
-                            values.push((name.clone(), b));
-                        }
+                }
+                ConvSource::Folded { conv, bn } => {
+                    let g = |s: &str| vars[&format!("{bn}.{s}")].shallow_clone();
+                    let (w, b) = fold(&vars[&format!("{conv}.weight")], &g("weight"), &g("bias"), &g("running_mean"), &g("running_var"), 1e-5);
+                    values.push((node.weight.clone(), w));
+                    if let Some(name) = &node.bias {
+                        values.push((name.clone(), b));
                     }
                 }
             }
-        });
-        // The new values go straight into the model's bytes (same shapes, so the
-        // same lengths): every graph optimisation then sees them.
-        for (name, t) in &values {
-            let range = graph.raw_data.get(name).ok_or_else(|| model_err(format!("initializer {name} has no raw data")))?;
-            let t = t.detach().to_kind(Kind::Float).to_device(tch::Device::Cpu).contiguous();
-            let data: Vec<f32> = Vec::<f32>::try_from(t.flatten(0, -1)).map_err(|e| FramePathError::Runtime(e.to_string()))?;
-            if data.len() * 4 != range.len() {
-                return Err(model_err(format!("initializer {name} holds {} bytes, the network's tensor {}", range.len(), data.len() * 4)));
-            }
-            for (dst, v) in bytes[range.clone()].chunks_exact_mut(4).zip(&data) {
-                dst.copy_from_slice(&v.to_le_bytes());
-            }
         }
+    });
+    // The new values go straight into the model's bytes (same shapes, so the
+    // same lengths): every graph optimisation then sees them.
+    for (name, t) in &values {
+        let range = graph.raw_data.get(name).ok_or_else(|| model_err(format!("initializer {name} has no raw data")))?;
+        let t = t.detach().to_kind(Kind::Float).to_device(tch::Device::Cpu).contiguous();
+        let data: Vec<f32> = Vec::<f32>::try_from(t.flatten(0, -1)).map_err(|e| FramePathError::Runtime(e.to_string()))?;
+        if data.len() * 4 != range.len() {
+            return Err(model_err(format!("initializer {name} holds {} bytes, the network's tensor {}", range.len(), data.len() * 4)));
+        }
+        for (dst, v) in bytes[range.clone()].chunks_exact_mut(4).zip(&data) {
+            dst.copy_from_slice(&v.to_le_bytes());
+        }
+    }
     Ok(bytes)
 }
 

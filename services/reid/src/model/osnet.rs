@@ -20,16 +20,16 @@ struct ConvBn {
 
 impl ConvBn {
     fn new(p: &nn::Path, cin: i64, cout: i64, k: i64, stride: i64, padding: i64, relu: bool) -> Self {
-        ConvBn {
-            conv: conv(p / "conv", cin, cout, k, stride, padding, 1, false),
-            bn: nn::batch_norm2d(p / "bn", cout, Default::default()),
-            relu,
-        }
+        ConvBn { conv: conv(p / "conv", cin, cout, k, stride, padding, 1, false), bn: nn::batch_norm2d(p / "bn", cout, Default::default()), relu }
     }
 
     fn forward_t(&self, x: &Tensor, train: bool) -> Tensor {
         let y = self.bn.forward_t(&self.conv.forward(x), train);
-        if self.relu { y.relu() } else { y }
+        if self.relu {
+            y.relu()
+        } else {
+            y
+        }
     }
 }
 

@@ -17,8 +17,7 @@ fn distance2(a: &[f32], b: &[f32]) -> f32 {
 
 /// Slot of the entry to remove from `b` plus a candidate (the candidate is slot `b.len()`).
 fn most_redundant(b: &Buffer, candidate: Option<&[f32]>) -> usize {
-    let mut items: Vec<(usize, &[f32])> =
-        b.entries().iter().enumerate().filter_map(|(i, e)| e.embedding.as_deref().map(|v| (i, v))).collect();
+    let mut items: Vec<(usize, &[f32])> = b.entries().iter().enumerate().filter_map(|(i, e)| e.embedding.as_deref().map(|v| (i, v))).collect();
     if let Some(c) = candidate {
         items.push((b.len(), c));
     }

@@ -62,11 +62,24 @@ pub struct Entry {
 /// One change of L, in the order it happened.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub enum MemoryOp {
-    Push { buffer: BufferKey, sample: Arc<Sample> },
-    Set { buffer: BufferKey, slot: u32, sample: Arc<Sample> },
-    RemoveAt { buffer: BufferKey, slot: u32 },
+    Push {
+        buffer: BufferKey,
+        sample: Arc<Sample>,
+    },
+    Set {
+        buffer: BufferKey,
+        slot: u32,
+        sample: Arc<Sample>,
+    },
+    RemoveAt {
+        buffer: BufferKey,
+        slot: u32,
+    },
     /// Samples offered to the buffer so far (reservoir's n).
-    Seen { buffer: BufferKey, seen: u64 },
+    Seen {
+        buffer: BufferKey,
+        seen: u64,
+    },
 }
 
 /// One class-and-orientation buffer.
