@@ -1,11 +1,24 @@
 #!/usr/bin/env bash
-# The whole test suite, from a fresh machine: set-up, build every binary, run every test.
+# The test suite, from a fresh machine: set-up, formatting, build every binary, run the tests.
 # Tests read real models and recordings from ../shared (override with RPF_SHARED).
+#
+#   scripts/test.sh            the default tier (what CI runs: .ci/run calls it)
+#   scripts/test.sh --slow     also the slow tier: the accuracy floors that need whole
+#                              PETS09 tables or OCL runs (tests marked `#[ignore = "slow tier…"]`);
+#                              run it before resolving an issue that changes accuracy
+# Further arguments go to `cargo test` (e.g. `scripts/test.sh -p rpf-reid`).
 set -euo pipefail
 root=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
 cd "$root"
+slow=()
+args=()
+for a in "$@"; do
+  if [[ $a == --slow ]]; then slow=(-- --include-ignored); else args+=("$a"); fi
+done
 scripts/setup.sh
+# Formatting first: it takes a second and names the files that differ (rustfmt.toml).
+cargo fmt --all --check
 # Multi-process tests spawn the service binaries, so they are built first.
 # --all-targets builds the bins with the same feature set as the tests, so nothing builds twice.
 cargo build --release --workspace --all-targets
-cargo test --release --workspace --no-fail-fast "$@"
+cargo test --release --workspace --no-fail-fast "${args[@]}" "${slow[@]}"

@@ -11,10 +11,8 @@ use common::*;
 /// Each test here runs the whole stack (router and six services); three at once on a
 /// 2-core machine starve the realtime path (the demo test dropped below 15 of 30
 /// frames with a target once perception moved to BlazePose full), so they take turns.
-static WHOLE_STACK: std::sync::Mutex<()> = std::sync::Mutex::new(());
-
 fn whole_stack() -> std::sync::MutexGuard<'static, ()> {
-    WHOLE_STACK.lock().unwrap_or_else(|e| e.into_inner())
+    one_at_a_time()
 }
 
 /// One `rpf monitor --json` snapshot of `robot` taken over `secs` seconds.

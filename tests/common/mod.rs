@@ -241,3 +241,13 @@ pub async fn login(ep: &str, user: Option<(&str, &str)>) -> Result<zenoh::Sessio
     };
     args.open().await.map_err(|e| e.to_string())
 }
+
+/// Tests in one binary run in parallel; a heavy one (the whole stack of services,
+/// a libtorch evaluation) takes this turn first so that two never share the 2
+/// cores: two libtorch processes slow each other down by far more than 2×, and a
+/// starved realtime path drops frames. The guard survives a panicking holder.
+#[allow(dead_code)]
+pub fn one_at_a_time() -> std::sync::MutexGuard<'static, ()> {
+    static TURN: std::sync::Mutex<()> = std::sync::Mutex::new(());
+    TURN.lock().unwrap_or_else(|e| e.into_inner())
+}
