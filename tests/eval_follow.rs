@@ -40,6 +40,7 @@ fn pets09(methods: &str, extra: &[&str]) -> (serde_json::Value, PathBuf) {
 
 #[test]
 fn tracker_only_following_reproduces_the_040_floor_on_the_16_pets09_tasks() {
+    let _turn = one_at_a_time();
     let (summary, out) = pets09("none", &[]);
     let mean = summary["none"]["mean_success_rate"].as_f64().unwrap();
     assert_eq!(summary["none"]["tasks"], 16);
@@ -59,6 +60,7 @@ fn tracker_only_following_reproduces_the_040_floor_on_the_16_pets09_tasks() {
 
 #[test]
 fn lockstep_ocl_runs_are_identical() {
+    let _turn = one_at_a_time();
     // Task 9 is present from the first frame; 90 frames of OCL, twice.
     let seq = shared().join("data/pets09_s2l1");
     let gt = seq.join("gt/gt.txt");
@@ -110,6 +112,7 @@ fn lockstep_ocl_runs_are_identical() {
 
 #[test]
 fn ocl_evaluation_gives_the_accuracy_matrix_and_learning_beats_the_fixed_extractor() {
+    let _turn = one_at_a_time();
     let out = std::env::temp_dir().join(format!("rpf-eval-ocl-{}", std::process::id()));
     let seq = shared().join("data/pets09_s2l1");
     let printed = rpf(&[
@@ -151,6 +154,7 @@ fn means(summary: &serde_json::Value, method: &str) -> (f64, f64) {
 
 #[test]
 fn fixed_reid_floor_on_the_16_pets09_tasks() {
+    let _turn = one_at_a_time();
     let (summary, out) = pets09("fixed", &[]);
     assert_eq!(summary["fixed"]["tasks"], 16);
     let (success, wrong) = means(&summary, "fixed");
@@ -163,6 +167,7 @@ fn fixed_reid_floor_on_the_16_pets09_tasks() {
 
 #[test]
 fn ocl_floor_and_margin_over_the_fixed_extractor_on_pets09_tasks() {
+    let _turn = one_at_a_time();
     // Two short tasks (220 and 185 target frames): the whole 16-task OCL table
     // takes about 40 minutes here, too long for every CI run; it is a command
     // (`rpf eval pets09 --reid ocl`) and its figures are in the README.
@@ -181,6 +186,7 @@ fn ocl_floor_and_margin_over_the_fixed_extractor_on_pets09_tasks() {
 
 #[test]
 fn the_paper_rule_is_kept_exactly_and_rpfs_rule_beats_it_with_the_fixed_extractor() {
+    let _turn = one_at_a_time();
     // Shared detections, fixed extractor: the paper's Algorithm 1 is deterministic and
     // keeps its figures (0.470 / 0.163 before rpf's rule existed, with the skin-colour
     // orientation; 0.4815 / 0.1911 with the pose-only orientation of issue #15 and flag-0
@@ -197,6 +203,7 @@ fn the_paper_rule_is_kept_exactly_and_rpfs_rule_beats_it_with_the_fixed_extracto
 
 #[test]
 fn cached_and_uncached_runs_give_the_same_frames_and_every_decision_is_written() {
+    let _turn = one_at_a_time();
     // 120 frames of task 9 with the fixed extractor: once reading the sequence
     // cache (perception, tracks, pretrained features), once computing everything.
     let seq = shared().join("data/pets09_s2l1");
@@ -280,6 +287,7 @@ fn cached_and_uncached_runs_give_the_same_frames_and_every_decision_is_written()
 
 #[test]
 fn the_demo_labels_cover_the_video_and_lock_step_follows_on_them() {
+    let _turn = one_at_a_time();
     // tests/data/demo_zed_following_labels.txt, made by eye (see its .md): every frame of the
     // 312-frame demo video, the target visible in 206.
     let labels = repo().join("tests/data/demo_zed_following_labels.txt");
@@ -303,6 +311,7 @@ fn the_demo_labels_cover_the_video_and_lock_step_follows_on_them() {
 
 #[test]
 fn track_orientation_at_the_labelled_crops_in_the_sequence() {
+    let _turn = one_at_a_time();
     // Issue #15: front/back from the pose alone, read by the tracks where the crops were cut from.
     let out = std::env::temp_dir().join(format!("rpf-orientation-{}", std::process::id()));
     let seq = shared().join("data/pets09_s2l1");
@@ -321,5 +330,39 @@ fn track_orientation_at_the_labelled_crops_in_the_sequence() {
         }
     }
     assert!(r["by_group"]["front skin dark"]["tracked"].as_u64().unwrap() >= 10);
+    std::fs::remove_dir_all(&out).ok();
+}
+
+#[test]
+#[ignore = "slow tier (about 90 minutes on 2 cores): scripts/test.sh --slow"]
+fn slow_ocl_beats_the_fixed_extractor_on_the_16_pets09_tasks_with_rpfs_detector() {
+    // Issue #14's goal on the whole table: the online learning more successful than the
+    // fixed extractor, with no more wrong-target frames. rpf's own detector, reference
+    // preset, 7 fps, rpf's rule. Last measured (README, pose-only orientation, flag 0
+    // ignored): fixed 0.688 / 0.172; OCL with the skin-colour orientation 0.789 / 0.244,
+    // i.e. this goal was not met then.
+    let _turn = one_at_a_time();
+    let out = std::env::temp_dir().join(format!("rpf-pets09-slow-{}", std::process::id()));
+    let seq = shared().join("data/pets09_s2l1");
+    let table = rpf(&[
+        "eval",
+        "pets09",
+        "--reid",
+        "fixed,ocl",
+        "--preset",
+        "reference",
+        "--fps",
+        "7",
+        "--sequence",
+        seq.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    println!("{table}");
+    let summary: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
+    assert_eq!(summary["ocl"]["tasks"], 16);
+    let (ocl, ocl_wrong) = means(&summary, "ocl");
+    let (fixed, fixed_wrong) = means(&summary, "fixed");
+    assert!(ocl > fixed && ocl_wrong <= fixed_wrong, "ocl {ocl:.3} / {ocl_wrong:.3} against fixed {fixed:.3} / {fixed_wrong:.3}");
     std::fs::remove_dir_all(&out).ok();
 }
