@@ -328,6 +328,11 @@ impl LockstepFollower {
             }
             (cached, version, Some(img)) => {
                 let view = RgbView { width: img.width, height: img.height, data: &img.data };
+                // The pretrained features double as the anchor's once trainer weights are in use.
+                let anchor = match &cached {
+                    Some(CachedFrame { features: Some(f), .. }) if version > 0 => Some(oriented(f)),
+                    _ => None,
+                };
                 let (patches, feats) = match cached {
                     Some(CachedFrame { features: Some(f), .. }) if version == 0 && self.setup.mode == ReidMode::Fixed => (vec![], oriented(f)),
                     Some(c) if version == 0 => {
@@ -341,7 +346,7 @@ impl LockstepFollower {
                     }
                     _ => reid.frame_features(view, &tracks.tracks),
                 };
-                reid.process_features(frame, (img.width, img.height), &tracks.tracks, patches, feats)
+                reid.process_features_with_anchor(frame, (img.width, img.height), &tracks.tracks, patches, feats, anchor)
             }
             _ => return Err(LockstepError::Frame(frame, "ReID needs the frame's pixels".into())),
         };

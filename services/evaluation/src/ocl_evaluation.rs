@@ -188,6 +188,7 @@ pub fn evaluate(
                 orientation: s.orientation,
                 label: s.label,
                 features: feats[k].clone(),
+                anchor: None,
                 version: 0,
             });
         }

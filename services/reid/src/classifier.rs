@@ -7,7 +7,7 @@ use rpf_proto::SampleLabel;
 
 use crate::part_features::{PartFeatures, PARTS, WHOLE};
 use crate::ridge::Ridge;
-use crate::short_term_memory::ShortTermMemory;
+use crate::short_term_memory::{MemorySample, ShortTermMemory};
 
 #[derive(Debug, Clone, Default)]
 pub struct PartClassifiers {
@@ -17,12 +17,24 @@ pub struct PartClassifiers {
 impl PartClassifiers {
     /// Fits every part that has enough positives in `memory`.
     pub fn fit(memory: &ShortTermMemory, lambda: f64, min_positive_samples: usize) -> PartClassifiers {
+        Self::fit_on(memory, lambda, min_positive_samples, |s| Some(&s.features))
+    }
+
+    /// As [`Self::fit`], on the features `features` picks from each sample
+    /// (the pretrained anchor's, see [`crate::anchor`]); samples without them are left out.
+    pub fn fit_on(
+        memory: &ShortTermMemory,
+        lambda: f64,
+        min_positive_samples: usize,
+        features: impl Fn(&MemorySample) -> Option<&PartFeatures>,
+    ) -> PartClassifiers {
         let parts = (0..PARTS)
             .map(|p| {
                 let samples: Vec<(&[f32], f64)> = memory
                     .iter()
-                    .filter(|s| s.features.visible[p])
-                    .map(|s| (s.features.features[p].as_slice(), if s.label == SampleLabel::Target { 1.0 } else { 0.0 }))
+                    .filter_map(|s| features(s).map(|f| (s, f)))
+                    .filter(|(_, f)| f.visible[p])
+                    .map(|(s, f)| (f.features[p].as_slice(), if s.label == SampleLabel::Target { 1.0 } else { 0.0 }))
                     .collect();
                 let positives = samples.iter().filter(|(_, y)| *y == 1.0).count();
                 if positives < min_positive_samples {
@@ -96,7 +108,7 @@ mod tests {
     }
 
     fn sample(label: SampleLabel, f: PartFeatures) -> MemorySample {
-        MemorySample { id: 0, patch: vec![], parts: BodyParts::default(), orientation: Orientation::Front, label, features: f, version: 0 }
+        MemorySample { id: 0, patch: vec![], parts: BodyParts::default(), orientation: Orientation::Front, label, features: f, anchor: None, version: 0 }
     }
 
     #[test]

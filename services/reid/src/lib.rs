@@ -11,6 +11,7 @@
 //! - [`trainer_presence`]: whether a trainer is reachable, from liveliness tokens;
 //! - [`service`]: frames and tracks in, `TargetState` and samples out, weights applied.
 
+pub mod anchor;
 pub mod classifier;
 pub mod lifecycle;
 pub mod model;
@@ -67,6 +68,11 @@ pub struct ReidConfig {
     /// `rpf`: learn only after ζ_reid consecutive certain frames (above δ_reid,
     /// not overlapped, not outscored), not from every frame above δ_sw.
     pub learn_when_certain: bool,
+    /// `rpf`: learn a tracking frame only when the pretrained extractor's
+    /// classifiers agree it shows the target (see `anchor`): evidence the online
+    /// learning cannot bend after an id switch. Costs a second extraction per
+    /// learning frame once the trainer's weights are in use.
+    pub pretrained_anchor: bool,
     /// `rpf`: re-identification asks for a quantile of the others' out-of-sample
     /// scores (while it lies below the target's) instead of δ_reid. Off by
     /// default: with the fixed extractor it doubled the wrong-target rate (README).
@@ -110,6 +116,7 @@ impl Default for ReidConfig {
             rule: crate::lifecycle::Rule::default(),
             overlap_guard: 0.2,
             learn_when_certain: false,
+            pretrained_anchor: false,
             calibrated_reid: false,
             calibration_quantile: 0.95,
             calibration_floor: 0.5,

@@ -24,6 +24,10 @@ pub struct MemorySample {
     pub orientation: Orientation,
     pub label: SampleLabel,
     pub features: PartFeatures,
+    /// The pretrained extractor's features ([`crate::anchor`]), when the anchor runs.
+    /// Not in the snapshot: recomputed from the patch on restore.
+    #[serde(skip)]
+    pub anchor: Option<PartFeatures>,
     /// Extractor version the features were computed with.
     pub version: u64,
 }
@@ -135,6 +139,7 @@ mod tests {
             orientation: Orientation::Front,
             label,
             features: PartFeatures { features: vec![], visible: [false; 10] },
+            anchor: None,
             version: 0,
         }
     }

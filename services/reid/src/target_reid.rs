@@ -9,6 +9,7 @@ use std::path::Path;
 use rpf_proto::{LifecycleState, ModelWeights, Patch, SampleLabel, TargetState, Track, TrackScore, TrainingSample, TrainingSamples};
 use tch::Device;
 
+use crate::anchor::{Anchor, Verdict};
 use crate::classifier::PartClassifiers;
 use crate::lifecycle::{Lifecycle, LifecycleParams, Observation};
 use crate::model::onnx_frame_path::{patched_model, read_graph, ConvGraph, FramePathError, OnnxFramePath};
@@ -56,6 +57,16 @@ pub struct TargetReid {
     pending: Option<(std::sync::Arc<ModelWeights>, std::sync::mpsc::Receiver<Result<Rebuilt, FramePathError>>)>,
     /// The trainer weights in use (kept for the snapshot).
     applied: Option<std::sync::Arc<ModelWeights>>,
+    /// The pretrained anchor (`[reid] pretrained_anchor`), with its own frame path.
+    anchor: Option<AnchorPath>,
+}
+
+/// The anchor's classifiers and the pretrained extractor that feeds them once
+/// the trainer's weights are in use (before, the frame path is the pretrained one).
+struct AnchorPath {
+    anchor: Anchor,
+    onnx: Option<OnnxFramePath>,
+    extractor: Option<Extractor>,
 }
 
 /// Memory samples re-extracted per batch after a weight update.
@@ -102,7 +113,24 @@ impl TargetReid {
             }
             other => return Err(ReidError::Config(format!("[reid] engine = {other:?}: expected onnxruntime or libtorch"))),
         };
+        let anchor = match (&onnx_graph, config.pretrained_anchor) {
+            (_, false) => None,
+            (Some(graph), true) => {
+                let path = Path::new(&config.onnx_featuremap);
+                let session = OnnxFramePath::from_bytes(path, &patched_model(path, graph, &extractor)?, config.threads)?;
+                Some(AnchorPath { anchor: Anchor::default(), onnx: Some(session), extractor: None })
+            }
+            (None, true) => {
+                let mut pretrained = Extractor::new(Architecture::parse(&config.backbone)?, device);
+                pretrained.load(Path::new(&config.weights))?;
+                if device == Device::Cpu {
+                    pretrained.use_channels_last();
+                }
+                Some(AnchorPath { anchor: Anchor::default(), onnx: None, extractor: Some(pretrained) })
+            }
+        };
         Ok(TargetReid {
+            anchor,
             onnx,
             onnx_graph,
             pending: None,
@@ -149,7 +177,8 @@ impl TargetReid {
         for m in &s.memory {
             self.memory.push(m.clone());
         }
-        // Features from other weights than those now in use are recomputed.
+        // Features from other weights than those now in use are recomputed; the anchor's from the patches.
+        self.fill_anchor_features();
         self.refresh_memory();
         self.lifecycle = Lifecycle::restore(LifecycleParams::from(&self.config), &s.lifecycle);
         self.next_sample_id = s.next_sample_id;
@@ -211,6 +240,65 @@ impl TargetReid {
         part_features(&fmap, &parts, &orientations)
     }
 
+    /// Part features of patches with the weights in use (the frame path's).
+    pub fn frame_path_features(&mut self, patches: &[&[u8]], tracks: &[(rpf_proto::BodyParts, rpf_proto::Orientation)]) -> Vec<PartFeatures> {
+        self.features(patches, tracks)
+    }
+
+    /// The pretrained extractor's part features of patches (the anchor's), in one batch:
+    /// the frame path's own while no trainer weights are in use.
+    pub fn anchor_features(&mut self, patches: &[&[u8]], tracks: &[(rpf_proto::BodyParts, rpf_proto::Orientation)]) -> Vec<PartFeatures> {
+        if self.weights_version == 0 && self.pending.is_none() || patches.is_empty() {
+            return self.features(patches, tracks);
+        }
+        let (w, h) = self.patch_size();
+        let Some(a) = self.anchor.as_mut() else { return vec![] };
+        let fmap = match (a.onnx.as_mut(), a.extractor.as_ref()) {
+            (Some(session), _) => {
+                let x = preprocess::batch(patches, w, h, Device::Cpu);
+                match session.featuremap(&x) {
+                    Ok(f) => f,
+                    Err(e) => {
+                        tracing::warn!(error = %e, "the anchor's frame path failed; no anchor for this batch");
+                        return vec![];
+                    }
+                }
+            }
+            (None, Some(extractor)) => {
+                let device = extractor.vs.device();
+                let x = preprocess::batch(patches, w, h, device);
+                let x = if device == Device::Cpu { crate::model::channels_last(&x) } else { x };
+                tch::no_grad(|| extractor.featuremap(&x, false))
+            }
+            (None, None) => return vec![],
+        };
+        let parts: Vec<_> = tracks.iter().map(|(p, _)| *p).collect();
+        let orientations: Vec<_> = tracks.iter().map(|(_, o)| *o).collect();
+        part_features(&fmap, &parts, &orientations)
+    }
+
+    /// Anchor features for memory samples that have none (a restored snapshot).
+    fn fill_anchor_features(&mut self) {
+        if self.anchor.is_none() {
+            return;
+        }
+        let missing: Vec<(u64, Vec<u8>, rpf_proto::BodyParts, rpf_proto::Orientation)> =
+            self.memory.iter().filter(|s| s.anchor.is_none() && !s.patch.is_empty()).map(|s| (s.id, s.patch.clone(), s.parts, s.orientation)).collect();
+        let mut by_id = std::collections::HashMap::new();
+        for chunk in missing.chunks(REFRESH_BATCH) {
+            let refs: Vec<&[u8]> = chunk.iter().map(|(_, p, _, _)| p.as_slice()).collect();
+            let meta: Vec<_> = chunk.iter().map(|(_, _, p, o)| (*p, *o)).collect();
+            // Restored weights are in use here, so this is the anchor's own path.
+            let feats = self.anchor_features(&refs, &meta);
+            by_id.extend(chunk.iter().map(|(id, ..)| *id).zip(feats));
+        }
+        for s in self.memory.stale_mut(u64::MAX) {
+            if s.anchor.is_none() {
+                s.anchor = by_id.remove(&s.id);
+            }
+        }
+    }
+
     /// Puts a finished session build in use, with the memory features it computed
     /// (or logs why it failed; the previous one stays). Samples that entered the
     /// memory after the snapshot are re-extracted here; then the classifiers refit.
@@ -265,7 +353,7 @@ impl TargetReid {
     pub fn process(&mut self, frame_seq: u64, image: RgbView<'_>, tracks: &[Track]) -> FrameResult {
         self.take_ready_session();
         let (patches, feats) = self.frame_features(image, tracks);
-        self.decide(frame_seq, (image.width, image.height), tracks, patches, feats)
+        self.decide(frame_seq, (image.width, image.height), tracks, patches, feats, None)
     }
 
     /// Patches and part features of every track, with the weights in use.
@@ -289,11 +377,34 @@ impl TargetReid {
         patches: Vec<Vec<u8>>,
         feats: Vec<PartFeatures>,
     ) -> FrameResult {
-        self.take_ready_session();
-        self.decide(frame_seq, image_size, tracks, patches, feats)
+        self.process_features_with_anchor(frame_seq, image_size, tracks, patches, feats, None)
     }
 
-    fn decide(&mut self, frame_seq: u64, (width, height): (u32, u32), tracks: &[Track], patches: Vec<Vec<u8>>, feats: Vec<PartFeatures>) -> FrameResult {
+    /// As [`Self::process_features`], with the pretrained extractor's features of the
+    /// same tracks for the anchor when they were computed before (lock-step: the
+    /// sequence cache); without them the anchor computes them from `patches`.
+    pub fn process_features_with_anchor(
+        &mut self,
+        frame_seq: u64,
+        image_size: (u32, u32),
+        tracks: &[Track],
+        patches: Vec<Vec<u8>>,
+        feats: Vec<PartFeatures>,
+        anchor: Option<Vec<PartFeatures>>,
+    ) -> FrameResult {
+        self.take_ready_session();
+        self.decide(frame_seq, image_size, tracks, patches, feats, anchor)
+    }
+
+    fn decide(
+        &mut self,
+        frame_seq: u64,
+        (width, height): (u32, u32),
+        tracks: &[Track],
+        patches: Vec<Vec<u8>>,
+        feats: Vec<PartFeatures>,
+        anchor_feats: Option<Vec<PartFeatures>>,
+    ) -> FrameResult {
         let (w, h) = self.patch_size();
         let across_views = self.config.rule == crate::lifecycle::Rule::Rpf;
         let part_scores: Vec<[Option<f32>; crate::part_features::PARTS]> =
@@ -306,13 +417,39 @@ impl TargetReid {
                 self.lifecycle.choose_target(id);
             }
         }
-        let decision = self.lifecycle.step_observed(&obs);
+        let mut decision = self.lifecycle.step_observed(&obs);
+        // The anchor's features, needed only where something would be learned.
+        let anchor_feats = match (&self.anchor, decision.learn) {
+            (Some(_), true) => match anchor_feats {
+                Some(a) if a.len() == tracks.len() => Some(a),
+                _ if self.weights_version == 0 && self.pending.is_none() => Some(feats.clone()),
+                _ if patches.len() == tracks.len() => {
+                    let refs: Vec<&[u8]> = patches.iter().map(|p| p.as_slice()).collect();
+                    let meta: Vec<_> = tracks.iter().map(|t| (t.detection.parts, t.orientation)).collect();
+                    Some(self.anchor_features(&refs, &meta)).filter(|a| a.len() == tracks.len())
+                }
+                _ => None,
+            },
+            _ => None,
+        };
+        if let (Some(a), Some(af), Some(target)) = (&self.anchor, &anchor_feats, decision.target_id) {
+            // Initial training learns from the chosen box, which vouches for itself.
+            if decision.learn && decision.state == LifecycleState::Tracking {
+                if let Some(i) = tracks.iter().position(|t| t.id == target) {
+                    let ids: Vec<u64> = tracks.iter().map(|t| t.id).collect();
+                    if let Verdict::Disagrees(why) = a.anchor.verdict(&ids, af, i, self.config.delta_sw) {
+                        decision.learn = false;
+                        decision.reason = format!("{}; {why}: not learned", decision.reason);
+                    }
+                }
+            }
+        }
         let mut samples = None;
         if decision.learn {
             let target = decision.target_id;
             let mut out = Vec::new();
             let mut patches = patches.into_iter();
-            for (t, f) in tracks.iter().zip(feats.iter()) {
+            for (k, (t, f)) in tracks.iter().zip(feats.iter()).enumerate() {
                 let patch = patches.next().unwrap_or_default();
                 let label = if Some(t.id) == target {
                     SampleLabel::Target
@@ -328,6 +465,7 @@ impl TargetReid {
                     orientation: t.orientation,
                     label,
                     features: f.clone(),
+                    anchor: anchor_feats.as_ref().map(|a| a[k].clone()),
                     version: self.weights_version,
                 });
                 out.push(TrainingSample {
@@ -376,6 +514,9 @@ impl TargetReid {
 
     fn refit(&mut self) {
         self.classifiers = PartClassifiers::fit(&self.memory, self.config.ridge_lambda, self.config.min_positive_samples);
+        if let Some(a) = self.anchor.as_mut() {
+            a.anchor.refit(&self.memory, self.config.ridge_lambda, self.config.min_positive_samples);
+        }
     }
 
     /// Applies trainer weights: checks version, checksum, architecture, names and

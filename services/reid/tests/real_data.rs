@@ -188,3 +188,48 @@ fn onnx_frame_path_computes_the_libtorch_network_also_with_changed_weights() {
     });
     check(&e, "perturbed conv3+ weights");
 }
+
+#[test]
+fn the_pretrained_anchor_keeps_its_features_when_the_trainer_changes_the_weights() {
+    use rpf_proto::{BodyParts, Orientation, TensorDtype};
+    use rpf_reid::target_reid::TargetReid;
+    use rpf_reid::target_selection::InitialTarget;
+    let all = crops();
+    let patches: Vec<&[u8]> = all.iter().step_by(all.len() / 8).take(8).map(|(_, p)| p.as_slice()).collect();
+    let meta = vec![(BodyParts::default(), Orientation::Unknown); patches.len()];
+    let config = rpf_reid::ReidConfig {
+        weights: shared().join("models/osnet_x0_25_market1501.safetensors").display().to_string(),
+        onnx_featuremap: shared().join("models/osnet_x0_25_market1501_featuremap.onnx").display().to_string(),
+        pretrained_anchor: true,
+        ..Default::default()
+    };
+    let mut reid = TargetReid::new(&config, InitialTarget::TrackId(1), Device::Cpu).unwrap();
+    let before = reid.anchor_features(&patches, &meta);
+    // Trainer weights as an update would bring them: every conv3+ weight changed.
+    let mut w = reid.export_weights("conv3", 1);
+    for (i, t) in w.tensors.iter_mut().enumerate().filter(|(_, t)| t.name.ends_with(".weight") && t.dtype == TensorDtype::F32) {
+        for (k, c) in t.data.chunks_exact_mut(4).enumerate() {
+            let x = f32::from_le_bytes([c[0], c[1], c[2], c[3]]) * (1.0 + 0.2 * ((i * 31 + k) as f32).sin());
+            c.copy_from_slice(&x.to_le_bytes());
+        }
+    }
+    w.checksum = w.compute_checksum();
+    reid.apply_weights(&w).unwrap();
+    reid.wait_for_weights();
+    assert_eq!(reid.weights_version(), 1);
+    let after = reid.anchor_features(&patches, &meta);
+    // The learned frame path now computes other features; the anchor's are the pretrained ones still.
+    let learned = {
+        let mut fresh = TargetReid::new(&config, InitialTarget::TrackId(1), Device::Cpu).unwrap();
+        fresh.apply_weights(&w).unwrap();
+        fresh.wait_for_weights();
+        fresh.frame_path_features(&patches, &meta)
+    };
+    let max_diff = |a: &[rpf_reid::part_features::PartFeatures], b: &[rpf_reid::part_features::PartFeatures]| {
+        a.iter().zip(b).flat_map(|(x, y)| x.features.iter().flatten().zip(y.features.iter().flatten()).map(|(p, q)| (p - q).abs())).fold(0f32, f32::max)
+    };
+    let (kept, moved) = (max_diff(&before, &after), max_diff(&before, &learned));
+    println!("anchor features before/after the update: max |Δ| {kept:.2e}; learned frame path against pretrained: {moved:.2e}");
+    assert!(kept <= 1e-5, "the anchor moved with the trainer's weights: {kept}");
+    assert!(moved > 1e-2, "the update did not change the learned features ({moved}), so this test shows nothing");
+}
