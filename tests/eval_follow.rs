@@ -12,25 +12,20 @@ use common::*;
 /// `rpf eval pets09 --reid METHODS` on the shared detections (reference preset,
 /// 7 fps) with `extra` arguments (the table is printed): `summary.json` and the output directory.
 fn pets09(methods: &str, extra: &[&str]) -> (serde_json::Value, PathBuf) {
-    let out = std::env::temp_dir().join(format!("rpf-pets09-{}-{}", methods.replace(',', "-"), std::process::id()));
+    let det = shared().join("data/pets09_s2l1/det/det.txt");
+    pets09_on(Some(&det), methods, extra)
+}
+
+/// As [`pets09`], on `detections` (`None`: rpf's own detector).
+fn pets09_on(detections: Option<&std::path::Path>, methods: &str, extra: &[&str]) -> (serde_json::Value, PathBuf) {
+    let tag = if detections.is_some() { "det" } else { "rpfdet" };
+    let out = std::env::temp_dir().join(format!("rpf-pets09-{tag}-{}-{}", methods.replace(',', "-"), std::process::id()));
     let seq = shared().join("data/pets09_s2l1");
-    let det = seq.join("det/det.txt");
-    let mut args = vec![
-        "eval",
-        "pets09",
-        "--reid",
-        methods,
-        "--detections",
-        det.to_str().unwrap(),
-        "--preset",
-        "reference",
-        "--fps",
-        "7",
-        "--sequence",
-        seq.to_str().unwrap(),
-        "--out",
-        out.to_str().unwrap(),
-    ];
+    let mut args =
+        vec!["eval", "pets09", "--reid", methods, "--preset", "reference", "--fps", "7", "--sequence", seq.to_str().unwrap(), "--out", out.to_str().unwrap()];
+    if let Some(d) = detections {
+        args.extend(["--detections", d.to_str().unwrap()]);
+    }
     args.extend(extra);
     let table = rpf(&args);
     println!("{table}");
@@ -177,6 +172,7 @@ fn ocl_floor_and_margin_over_the_fixed_extractor_on_pets09_tasks() {
     // Paper rule (earlier session): ocl 0.657 success / 0.025 wrong target, fixed 0.634 / 0.132.
     // rpf's rule with the skin-colour orientation: ocl 0.714 / 0.000, fixed 0.465 / 0.000;
     // with the pose-only track orientation (issue #15): ocl 0.798 / 0.000, fixed 0.501 / 0.000.
+    // With the pretrained anchor (issue #14, on by default): ocl 0.793 / 0.000 (task 5 0.841, task 6 0.746).
     assert!(ocl >= 0.68, "ocl mean success {ocl}");
     assert!(ocl_wrong <= 0.02, "ocl mean wrong-target rate {ocl_wrong}");
     // The issue's goal: the online learning earns its place — more success, no more wrong-target frames.
@@ -342,24 +338,7 @@ fn slow_ocl_beats_the_fixed_extractor_on_the_16_pets09_tasks_with_rpfs_detector(
     // ignored): fixed 0.688 / 0.172; OCL with the skin-colour orientation 0.789 / 0.244,
     // i.e. this goal was not met then.
     let _turn = one_at_a_time();
-    let out = std::env::temp_dir().join(format!("rpf-pets09-slow-{}", std::process::id()));
-    let seq = shared().join("data/pets09_s2l1");
-    let table = rpf(&[
-        "eval",
-        "pets09",
-        "--reid",
-        "fixed,ocl",
-        "--preset",
-        "reference",
-        "--fps",
-        "7",
-        "--sequence",
-        seq.to_str().unwrap(),
-        "--out",
-        out.to_str().unwrap(),
-    ]);
-    println!("{table}");
-    let summary: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
+    let (summary, out) = pets09_on(None, "fixed,ocl", &[]);
     assert_eq!(summary["ocl"]["tasks"], 16);
     let (ocl, ocl_wrong) = means(&summary, "ocl");
     let (fixed, fixed_wrong) = means(&summary, "fixed");

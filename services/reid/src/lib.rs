@@ -71,7 +71,7 @@ pub struct ReidConfig {
     /// `rpf`: learn a tracking frame only when the pretrained extractor's
     /// classifiers agree it shows the target (see `anchor`): evidence the online
     /// learning cannot bend after an id switch. Costs a second extraction per
-    /// learning frame once the trainer's weights are in use.
+    /// learning frame once the trainer's weights are in use. Ignored under `paper`.
     pub pretrained_anchor: bool,
     /// `rpf`: re-identification asks for a quantile of the others' out-of-sample
     /// scores (while it lies below the target's) instead of δ_reid. Off by
@@ -116,7 +116,7 @@ impl Default for ReidConfig {
             rule: crate::lifecycle::Rule::default(),
             overlap_guard: 0.2,
             learn_when_certain: false,
-            pretrained_anchor: false,
+            pretrained_anchor: true,
             calibrated_reid: false,
             calibration_quantile: 0.95,
             calibration_floor: 0.5,

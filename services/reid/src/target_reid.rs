@@ -113,7 +113,8 @@ impl TargetReid {
             }
             other => return Err(ReidError::Config(format!("[reid] engine = {other:?}: expected onnxruntime or libtorch"))),
         };
-        let anchor = match (&onnx_graph, config.pretrained_anchor) {
+        // The anchor is part of rpf's rule: `paper` stays Algorithm 1 as published.
+        let anchor = match (&onnx_graph, config.pretrained_anchor && config.rule == crate::lifecycle::Rule::Rpf) {
             (_, false) => None,
             (Some(graph), true) => {
                 let path = Path::new(&config.onnx_featuremap);
