@@ -324,7 +324,7 @@ impl LockstepFollower {
         let cached = self.cache.frames.get_mut(frame as usize);
         let result = match (cached, reid.weights_version(), image) {
             (Some(CachedFrame { features: Some(f), .. }), 0, None) => {
-                reid.process_features(frame, (tracks.image_width, tracks.image_height), &tracks.tracks, vec![], oriented(f))
+                reid.process_features(frame, (tracks.image_width, tracks.image_height), &tracks.tracks, vec![], oriented(f), None)
             }
             (cached, version, Some(img)) => {
                 let view = RgbView { width: img.width, height: img.height, data: &img.data };
@@ -346,7 +346,7 @@ impl LockstepFollower {
                     }
                     _ => reid.frame_features(view, &tracks.tracks),
                 };
-                reid.process_features_with_anchor(frame, (img.width, img.height), &tracks.tracks, patches, feats, anchor)
+                reid.process_features(frame, (img.width, img.height), &tracks.tracks, patches, feats, anchor)
             }
             _ => return Err(LockstepError::Frame(frame, "ReID needs the frame's pixels".into())),
         };

@@ -123,7 +123,7 @@ mod tests {
         let a = Anchor::default();
         assert_eq!(a.verdict(&[1, 2], &[features(0.0), features(1.0)], 0, 0.35), Verdict::Agrees);
         let mut m = memory(1.0, 0.0);
-        for s in m.stale_mut(u64::MAX) {
+        for s in m.iter_mut() {
             s.anchor = None;
         }
         let mut a = Anchor::default();

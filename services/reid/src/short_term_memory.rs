@@ -121,9 +121,14 @@ impl ShortTermMemory {
         self.others.clear();
     }
 
+    /// Every sample, mutably (labels and order are the memory's to keep).
+    pub fn iter_mut(&mut self) -> impl Iterator<Item = &mut MemorySample> {
+        self.targets.iter_mut().chain(self.others.iter_mut())
+    }
+
     /// Samples whose features are older than `version`.
     pub fn stale_mut(&mut self, version: u64) -> impl Iterator<Item = &mut MemorySample> {
-        self.targets.iter_mut().chain(self.others.iter_mut()).filter(move |s| s.version != version)
+        self.iter_mut().filter(move |s| s.version != version)
     }
 }
 

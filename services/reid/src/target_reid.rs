@@ -65,8 +65,26 @@ pub struct TargetReid {
 /// the trainer's weights are in use (before, the frame path is the pretrained one).
 struct AnchorPath {
     anchor: Anchor,
-    onnx: Option<OnnxFramePath>,
-    extractor: Option<Extractor>,
+    pretrained: PretrainedPath,
+}
+
+/// The pretrained extractor on the frame path's engine.
+enum PretrainedPath {
+    Onnx(OnnxFramePath),
+    Libtorch(Extractor),
+}
+
+/// The feature map of a preprocessed batch on libtorch (channels-last on the CPU).
+fn libtorch_featuremap(extractor: &Extractor, x: &tch::Tensor) -> tch::Tensor {
+    let x = if x.device() == Device::Cpu { crate::model::channels_last(x) } else { x.shallow_clone() };
+    tch::no_grad(|| extractor.featuremap(&x, false))
+}
+
+/// Part features from a batch's feature map, one per (parts, orientation).
+fn part_features_of(fmap: &tch::Tensor, tracks: &[(rpf_proto::BodyParts, rpf_proto::Orientation)]) -> Vec<PartFeatures> {
+    let parts: Vec<_> = tracks.iter().map(|(p, _)| *p).collect();
+    let orientations: Vec<_> = tracks.iter().map(|(_, o)| *o).collect();
+    part_features(fmap, &parts, &orientations)
 }
 
 /// Memory samples re-extracted per batch after a weight update.
@@ -119,7 +137,7 @@ impl TargetReid {
             (Some(graph), true) => {
                 let path = Path::new(&config.onnx_featuremap);
                 let session = OnnxFramePath::from_bytes(path, &patched_model(path, graph, &extractor)?, config.threads)?;
-                Some(AnchorPath { anchor: Anchor::default(), onnx: Some(session), extractor: None })
+                Some(AnchorPath { anchor: Anchor::default(), pretrained: PretrainedPath::Onnx(session) })
             }
             (None, true) => {
                 let mut pretrained = Extractor::new(Architecture::parse(&config.backbone)?, device);
@@ -127,7 +145,7 @@ impl TargetReid {
                 if device == Device::Cpu {
                     pretrained.use_channels_last();
                 }
-                Some(AnchorPath { anchor: Anchor::default(), onnx: None, extractor: Some(pretrained) })
+                Some(AnchorPath { anchor: Anchor::default(), pretrained: PretrainedPath::Libtorch(pretrained) })
             }
         };
         Ok(TargetReid {
@@ -217,8 +235,8 @@ impl TargetReid {
         }
     }
 
-    /// Part features of patches, in one batch.
-    fn features(&mut self, patches: &[&[u8]], tracks: &[(rpf_proto::BodyParts, rpf_proto::Orientation)]) -> Vec<PartFeatures> {
+    /// Part features of patches with the weights in use (the frame path's), in one batch.
+    pub fn frame_path_features(&mut self, patches: &[&[u8]], tracks: &[(rpf_proto::BodyParts, rpf_proto::Orientation)]) -> Vec<PartFeatures> {
         if patches.is_empty() {
             return vec![];
         }
@@ -232,50 +250,36 @@ impl TargetReid {
                 if let Some(Err(e)) = other {
                     tracing::warn!(error = %e, "ONNX Runtime frame path failed; this batch on libtorch");
                 }
-                let x = if device == Device::Cpu { crate::model::channels_last(&x) } else { x };
-                tch::no_grad(|| self.extractor.featuremap(&x, false))
+                libtorch_featuremap(&self.extractor, &x)
             }
         };
-        let parts: Vec<_> = tracks.iter().map(|(p, _)| *p).collect();
-        let orientations: Vec<_> = tracks.iter().map(|(_, o)| *o).collect();
-        part_features(&fmap, &parts, &orientations)
+        part_features_of(&fmap, tracks)
     }
 
-    /// Part features of patches with the weights in use (the frame path's).
-    pub fn frame_path_features(&mut self, patches: &[&[u8]], tracks: &[(rpf_proto::BodyParts, rpf_proto::Orientation)]) -> Vec<PartFeatures> {
-        self.features(patches, tracks)
+    /// Whether the frame path still runs the pretrained weights (no trainer weights in use or coming).
+    fn frame_path_is_pretrained(&self) -> bool {
+        self.weights_version == 0 && self.pending.is_none()
     }
 
     /// The pretrained extractor's part features of patches (the anchor's), in one batch:
     /// the frame path's own while no trainer weights are in use.
     pub fn anchor_features(&mut self, patches: &[&[u8]], tracks: &[(rpf_proto::BodyParts, rpf_proto::Orientation)]) -> Vec<PartFeatures> {
-        if self.weights_version == 0 && self.pending.is_none() || patches.is_empty() {
-            return self.features(patches, tracks);
+        if self.frame_path_is_pretrained() || patches.is_empty() {
+            return self.frame_path_features(patches, tracks);
         }
         let (w, h) = self.patch_size();
         let Some(a) = self.anchor.as_mut() else { return vec![] };
-        let fmap = match (a.onnx.as_mut(), a.extractor.as_ref()) {
-            (Some(session), _) => {
-                let x = preprocess::batch(patches, w, h, Device::Cpu);
-                match session.featuremap(&x) {
-                    Ok(f) => f,
-                    Err(e) => {
-                        tracing::warn!(error = %e, "the anchor's frame path failed; no anchor for this batch");
-                        return vec![];
-                    }
+        let fmap = match &mut a.pretrained {
+            PretrainedPath::Onnx(session) => match session.featuremap(&preprocess::batch(patches, w, h, Device::Cpu)) {
+                Ok(f) => f,
+                Err(e) => {
+                    tracing::warn!(error = %e, "the anchor's frame path failed; no anchor for this batch");
+                    return vec![];
                 }
-            }
-            (None, Some(extractor)) => {
-                let device = extractor.vs.device();
-                let x = preprocess::batch(patches, w, h, device);
-                let x = if device == Device::Cpu { crate::model::channels_last(&x) } else { x };
-                tch::no_grad(|| extractor.featuremap(&x, false))
-            }
-            (None, None) => return vec![],
+            },
+            PretrainedPath::Libtorch(extractor) => libtorch_featuremap(extractor, &preprocess::batch(patches, w, h, extractor.vs.device())),
         };
-        let parts: Vec<_> = tracks.iter().map(|(p, _)| *p).collect();
-        let orientations: Vec<_> = tracks.iter().map(|(_, o)| *o).collect();
-        part_features(&fmap, &parts, &orientations)
+        part_features_of(&fmap, tracks)
     }
 
     /// Anchor features for memory samples that have none (a restored snapshot).
@@ -293,10 +297,8 @@ impl TargetReid {
             let feats = self.anchor_features(&refs, &meta);
             by_id.extend(chunk.iter().map(|(id, ..)| *id).zip(feats));
         }
-        for s in self.memory.stale_mut(u64::MAX) {
-            if s.anchor.is_none() {
-                s.anchor = by_id.remove(&s.id);
-            }
+        for s in self.memory.iter_mut().filter(|s| s.anchor.is_none()) {
+            s.anchor = by_id.remove(&s.id);
         }
     }
 
@@ -363,28 +365,17 @@ impl TargetReid {
         let patches: Vec<Vec<u8>> = tracks.iter().map(|t| crop_resize(image, &t.bbox, w, h)).collect();
         let refs: Vec<&[u8]> = patches.iter().map(|p| p.as_slice()).collect();
         let meta: Vec<_> = tracks.iter().map(|t| (t.detection.parts, t.orientation)).collect();
-        let feats = self.features(&refs, &meta);
+        let feats = self.frame_path_features(&refs, &meta);
         (patches, feats)
     }
 
     /// One frame from features computed before (lock-step replay of the fixed
     /// extractor: features depend only on the frame, the track and the weights).
-    /// `patches` may be empty when nothing will train on them.
+    /// `patches` may be empty when nothing will train on them. `anchor`: the
+    /// pretrained extractor's features of the same tracks when they were computed
+    /// before (lock-step: the sequence cache); without them the anchor computes
+    /// them from `patches` where it needs them.
     pub fn process_features(
-        &mut self,
-        frame_seq: u64,
-        image_size: (u32, u32),
-        tracks: &[Track],
-        patches: Vec<Vec<u8>>,
-        feats: Vec<PartFeatures>,
-    ) -> FrameResult {
-        self.process_features_with_anchor(frame_seq, image_size, tracks, patches, feats, None)
-    }
-
-    /// As [`Self::process_features`], with the pretrained extractor's features of the
-    /// same tracks for the anchor when they were computed before (lock-step: the
-    /// sequence cache); without them the anchor computes them from `patches`.
-    pub fn process_features_with_anchor(
         &mut self,
         frame_seq: u64,
         image_size: (u32, u32),
@@ -423,7 +414,8 @@ impl TargetReid {
         let anchor_feats = match (&self.anchor, decision.learn) {
             (Some(_), true) => match anchor_feats {
                 Some(a) if a.len() == tracks.len() => Some(a),
-                _ if self.weights_version == 0 && self.pending.is_none() => Some(feats.clone()),
+                // The frame path's features are the pretrained ones: no second extraction.
+                _ if self.frame_path_is_pretrained() => Some(feats.clone()),
                 _ if patches.len() == tracks.len() => {
                     let refs: Vec<&[u8]> = patches.iter().map(|p| p.as_slice()).collect();
                     let meta: Vec<_> = tracks.iter().map(|t| (t.detection.parts, t.orientation)).collect();
@@ -575,7 +567,7 @@ impl TargetReid {
             }
             let refs: Vec<&[u8]> = stale.iter().map(|(p, _, _)| p.as_slice()).collect();
             let meta: Vec<_> = stale.iter().map(|(_, p, o)| (*p, *o)).collect();
-            let feats = self.features(&refs, &meta);
+            let feats = self.frame_path_features(&refs, &meta);
             for (s, f) in self.memory.stale_mut(version).zip(feats) {
                 s.features = f;
                 s.version = version;
