@@ -90,8 +90,9 @@ pub async fn run(args: DemoArgs, log: &str) -> anyhow::Result<ExitCode> {
     let last_seen = record.targets.keys().chain(record.tracks.keys()).max().map_or(0, |f| f + 1);
     let frames = record.frames_published.max(last_seen);
     println!(
-        "demo: {frames} frames of {video} went through the pipeline; reid said where the target is in {} of them; the follower commanded {} of them ({} moving)",
+        "demo: {frames} frames of {video} went through the pipeline; reid said where the target is in {} of them ({} carried from the tracker's ids while reid was behind); the follower commanded {} of them ({} moving)",
         record.targets.len(),
+        record.targets.values().filter(|t| t.carried).count(),
         record.commands.len(),
         record.commands.values().filter(|c| c.stop.is_none() && (c.linear_x != 0.0 || c.angular_z != 0.0)).count()
     );

@@ -440,8 +440,10 @@ pub fn follow_realtime(
         "perception": lost(&mut camera.iter().copied(), &|f| record.detections.contains_key(&f)),
         "tracker": lost(&mut record.detections.keys().copied(), &|f| record.tracks.contains_key(&f)),
         "reid": lost(&mut record.tracks.keys().copied(), &|f| record.targets.contains_key(&f)),
+        // Answered, but from the tracker's ids: reid had no pixels for them or was behind (`TargetReid::carry`).
+        "reid_carried": record.targets.values().filter(|s| s.carried).count(),
     });
-    eprintln!("realtime: frames dropped per stage (of the frames it was given): {drops}");
+    eprintln!("realtime: frames dropped per stage (of the frames it was given), and those reid carried without deciding: {drops}");
     std::fs::create_dir_all(out)?;
     std::fs::write(out.join("drops.json"), serde_json::to_string_pretty(&drops)? + "\n")?;
     let stat = |s: &str| record.stats.get(s).map(|st| vec![st.processing_ms_p50]).unwrap_or_default();

@@ -103,6 +103,16 @@ fn lockstep_ocl_runs_are_identical() {
     println!("success {} wrong {}", runs[0]["success_rate"], runs[0]["wrong_target_rate"]);
     assert!(runs[0]["frames"].as_u64().unwrap() >= 80);
     assert_eq!(runs[0], runs[1], "two lock-step runs differ");
+    // Once trainer weights are in use, frames carry the pretrained anchor's score per track.
+    let anchored = runs[0]["frames_jsonl"]
+        .as_str()
+        .unwrap()
+        .lines()
+        .map(|l| serde_json::from_str::<serde_json::Value>(l).unwrap())
+        .filter(|v| v["decision"]["weights_version"].as_u64().unwrap_or(0) > 0)
+        .filter(|v| v["decision"]["tracks"].as_array().is_some_and(|t| t.iter().any(|t| t["anchor"].as_f64().is_some_and(|a| (-1.0..=2.0).contains(&a)))))
+        .count();
+    assert!(anchored >= 10, "frames with anchor scores after the first weights: {anchored}");
 }
 
 #[test]

@@ -17,6 +17,8 @@ use rpf_proto::{Keys, Qos, Tracks};
 
 #[tokio::test(flavor = "multi_thread")]
 async fn weights_swap_between_frames_and_bad_ones_are_refused() {
+    // Two reid processes on 2 cores miss the 5 fps pace this test keeps.
+    let _turn = one_at_a_time();
     let gt = pets_gt_tracks();
     let (_router, ep) = router();
     let robot = robot("reid");
@@ -97,4 +99,71 @@ async fn weights_swap_between_frames_and_bad_ones_are_refused() {
         learnt += 1;
     }
     assert!(learnt >= 10, "samples for the trainer on learning frames: {learnt}");
+}
+
+/// Tracks whose frame never comes (dropped on the way) and tracks that queue
+/// up while reid works are answered too: the target carried from the
+/// tracker's ids, with that frame's box, marked `carried`, nothing learned.
+#[tokio::test(flavor = "multi_thread")]
+async fn tracks_without_their_frame_or_behind_are_answered_with_the_carried_target() {
+    let _turn = one_at_a_time();
+    let gt = pets_gt_tracks();
+    let (_router, ep) = router();
+    let robot = robot("reid-carry");
+    let keys = Keys::new(&robot).unwrap();
+    let session = client(&ep).await;
+    let stats = StatsRegistry::new("test", 3);
+    let targets = Subscriber::declare(&session, &keys, TARGET, Delivery::All(256), &stats).await.unwrap();
+    let target = gt[&0][0].id;
+    let _reid = Guard::spawn(
+        Command::new(bin("rpf-reid"))
+            .args(["--robot", &robot, "--connect", &ep, "--log", "warn", "--target-id", &target.to_string()])
+            .current_dir(env!("CARGO_MANIFEST_DIR")),
+    );
+    let frames = Publisher::declare_with_qos(&session, &keys, FRAMES, Qos::Reliable, &stats).await.unwrap();
+    let tracks = Publisher::declare_with_qos(&session, &keys, TRACKS, Qos::Reliable, &stats).await.unwrap();
+    assert!(tracks.wait_for_subscribers(Duration::from_secs(60)).await.unwrap(), "reid never subscribed");
+    tokio::time::sleep(Duration::from_millis(500)).await;
+    let tracks_of = |seq: u64| Tracks { frame_seq: seq, image_width: 768, image_height: 576, tracks: gt.get(&seq).cloned().unwrap_or_default() };
+    let mut states = BTreeMap::new();
+    async fn collect(targets: &Subscriber<rpf_proto::TargetState>, states: &mut BTreeMap<u64, rpf_proto::TargetState>, wait: Duration) {
+        let until = Instant::now() + wait;
+        while let Some(r) = targets.recv_timeout(until.saturating_duration_since(Instant::now())).await.unwrap() {
+            states.insert(r.msg.frame_seq, r.msg);
+        }
+    }
+    // 20 frames at a pace reid keeps up with: the target is chosen and tracked.
+    for seq in 0..20u64 {
+        frames.put_with_seq(&pets_frame(seq), seq, rpf_proto::now_ns()).await.unwrap();
+        tracks.put_with_seq(&tracks_of(seq), seq, rpf_proto::now_ns()).await.unwrap();
+        collect(&targets, &mut states, Duration::from_millis(250)).await;
+    }
+    // Frames 20–22 are lost on the way; their tracks arrive.
+    for seq in 20..23u64 {
+        tracks.put_with_seq(&tracks_of(seq), seq, rpf_proto::now_ns()).await.unwrap();
+    }
+    collect(&targets, &mut states, Duration::from_secs(2)).await;
+    // Frames 23–32 at 30 fps, faster than reid decides them.
+    for seq in 23..33u64 {
+        frames.put_with_seq(&pets_frame(seq), seq, rpf_proto::now_ns()).await.unwrap();
+        tracks.put_with_seq(&tracks_of(seq), seq, rpf_proto::now_ns()).await.unwrap();
+        tokio::time::sleep(Duration::from_millis(33)).await;
+    }
+    collect(&targets, &mut states, Duration::from_secs(3)).await;
+
+    let missing: Vec<u64> = (0..33).filter(|s| !states.contains_key(s)).collect();
+    assert!(missing.is_empty(), "every Tracks answered; not: {missing:?}");
+    assert!(states.range(12..20).all(|(_, s)| !s.carried && s.target_id == Some(target)), "decided and tracked before the loss");
+    for seq in 20..23u64 {
+        let s = &states[&seq];
+        let own = gt[&seq].iter().find(|t| t.id == target).map(|t| t.bbox);
+        assert!(s.carried && !s.learned && s.scores.is_empty(), "frame {seq}: {s:?}");
+        assert_eq!((s.target_id, s.bbox), (Some(target), own), "frame {seq}: the tracker's box of the target, in that frame");
+        assert!(s.decision.starts_with("carried"), "{}", s.decision);
+    }
+    let burst: Vec<bool> = (23..33).map(|seq| states[&seq].carried).collect();
+    println!("burst of 10: carried {:?}", burst);
+    assert!(!burst[9], "the newest tracks of a burst are decided");
+    // Reid decides a frame in more than 33 ms here: tracks that queued meanwhile are carried, not left waiting.
+    assert!(burst.iter().filter(|c| **c).count() >= 2, "tracks faster than reid decides are carried: {burst:?}");
 }

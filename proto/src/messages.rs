@@ -208,6 +208,9 @@ pub struct TrackScore {
     pub target_similarity: f32,
     /// The same to the memory's other people.
     pub other_similarity: f32,
+    /// The pretrained anchor's confidence, in frames where reid computed it
+    /// (re-identifying, learning, or lock-step's cached features).
+    pub anchor: Option<f32>,
 }
 
 /// What the classifiers were fit on: the short-term memory's samples by label and orientation.
@@ -240,6 +243,11 @@ pub struct TargetState {
     pub learned: bool,
     /// The short-term memory the classifiers were fit on.
     pub memory: MemoryComposition,
+    /// Not decided by reid: no pixels for this frame (dropped on the way, or
+    /// reid was behind and answered newer tracks first), so the tracker's id
+    /// of the target is carried forward with this frame's box; nothing scored
+    /// or learned (`scores` empty).
+    pub carried: bool,
 }
 
 /// Label of a training sample.

@@ -275,6 +275,26 @@ impl<M: Message> Subscriber<M> {
         }
     }
 
+    /// The next well-formed message if one is already waiting (never waits).
+    pub fn try_recv(&self) -> Option<Received<M>> {
+        loop {
+            let initial = self.initial.lock().expect("initial lock").pop_front();
+            let bytes = match initial {
+                Some(b) => b,
+                None => {
+                    let sample = match &self.inner {
+                        Inner::Ring(h) => h.try_recv().ok().flatten(),
+                        Inner::Fifo(h) => h.try_recv().ok().flatten(),
+                    }?;
+                    sample.payload().to_bytes().into_owned()
+                }
+            };
+            if let Ok(r) = self.accept(&bytes) {
+                return Some(r);
+            }
+        }
+    }
+
     /// The next well-formed message, or `None` after `timeout`.
     pub async fn recv_timeout(&self, timeout: Duration) -> Result<Option<Received<M>>, PubSubError> {
         match tokio::time::timeout(timeout, self.recv()).await {

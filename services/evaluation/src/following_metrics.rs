@@ -64,6 +64,9 @@ pub struct TrackDecision {
     /// Highest whole-body cosine similarity to a target / other sample in reid's memory.
     pub target_similarity: f32,
     pub other_similarity: f32,
+    /// The pretrained anchor's confidence, where reid computed it.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub anchor: Option<f32>,
     /// {front, back} × {head, torso, legs, feet, whole}; null where not visible or not fitted.
     pub parts: [Option<f32>; 10],
 }
@@ -86,6 +89,7 @@ impl FrameDecision {
                     evidence: t.evidence,
                     target_similarity: t.target_similarity,
                     other_similarity: t.other_similarity,
+                    anchor: t.anchor,
                     parts: t.parts,
                 })
                 .collect(),

@@ -41,6 +41,11 @@ impl Anchor {
         self.classifiers = PartClassifiers::fit_on(memory, lambda, min_positive_samples, |s| s.anchor.as_ref());
     }
 
+    /// Whether any part classifier is fit (before that it can neither agree nor disagree).
+    pub fn fitted(&self) -> bool {
+        self.classifiers.fitted() > 0
+    }
+
     /// Every track's anchor confidence (across views, as the rpf rule scores).
     pub fn scores(&self, features: &[PartFeatures]) -> Vec<f32> {
         features.iter().map(|f| PartClassifiers::mean(&self.classifiers.part_scores_across_views(f))).collect()
@@ -49,7 +54,7 @@ impl Anchor {
     /// Whether the anchor agrees that track `target` (an index into `ids` and
     /// `features`) is the target: above `delta_sw` and above every other track.
     pub fn verdict(&self, ids: &[u64], features: &[PartFeatures], target: usize, delta_sw: f32) -> Verdict {
-        if self.classifiers.fitted() == 0 {
+        if !self.fitted() {
             return Verdict::Agrees;
         }
         let scores = self.scores(features);

@@ -73,6 +73,13 @@ pub struct ReidConfig {
     /// learning cannot bend after an id switch. Costs a second extraction per
     /// learning frame once the trainer's weights are in use. Ignored under `paper`.
     pub pretrained_anchor: bool,
+    /// `rpf`, with `pretrained_anchor`: a re-identification candidate needs the
+    /// anchor's mean score over its evidence frames above δ_reid as well (the
+    /// open set: the learned extractor is sure of newcomers it never saw as
+    /// "other"). Costs a second extraction per frame while re-identifying.
+    /// Off by default: on PETS09 it held back the returning target as often
+    /// as newcomers (README, "The open set").
+    pub anchor_reid: bool,
     /// `rpf`: re-identification asks for a quantile of the others' out-of-sample
     /// scores (while it lies below the target's) instead of δ_reid. Off by
     /// default: with the fixed extractor it doubled the wrong-target rate (README).
@@ -117,6 +124,7 @@ impl Default for ReidConfig {
             overlap_guard: 0.2,
             learn_when_certain: false,
             pretrained_anchor: true,
+            anchor_reid: false,
             calibrated_reid: false,
             calibration_quantile: 0.95,
             calibration_floor: 0.5,

@@ -26,7 +26,9 @@
 //! - a candidate is judged on its recent history, not on one frame: the mean
 //!   of its last ζ_reid scores must exceed δ_reid and beat every other track's;
 //! - optionally (`calibrated_reid`), δ_reid is replaced by how high this
-//!   recording's non-targets score ([`crate::track_evidence::ScoreCalibration`]).
+//!   recording's non-targets score ([`crate::track_evidence::ScoreCalibration`]);
+//! - optionally (`anchor_reid`), the candidate's mean pretrained-anchor score
+//!   must exceed δ_reid too (both off by default: README).
 //!
 //! The rpf rule's memory keeps both views and its classifier scores a view
 //! without fits across views (`short_term_memory`, `classifier`; chosen in `target_reid`).
@@ -89,6 +91,9 @@ pub struct LifecycleParams {
     pub calibration_quantile: f32,
     /// …but never less than this.
     pub calibration_floor: f32,
+    /// `rpf`: a candidate is re-identified only if the pretrained anchor's
+    /// evidence for it is above δ_reid too (where observations carry anchor scores).
+    pub anchor_reid: bool,
 }
 
 impl Default for LifecycleParams {
@@ -104,6 +109,7 @@ impl Default for LifecycleParams {
             calibrated_reid: false,
             calibration_quantile: 0.95,
             calibration_floor: 0.5,
+            anchor_reid: false,
         }
     }
 }
@@ -121,6 +127,7 @@ impl From<&crate::ReidConfig> for LifecycleParams {
             calibrated_reid: c.calibrated_reid,
             calibration_quantile: c.calibration_quantile,
             calibration_floor: c.calibration_floor,
+            anchor_reid: c.anchor_reid && c.pretrained_anchor,
         }
     }
 }
@@ -132,6 +139,8 @@ pub struct Observation {
     /// Target confidence (Eq. 3).
     pub score: f32,
     pub bbox: BBox,
+    /// The pretrained anchor's confidence, where it was computed (see `anchor`).
+    pub anchor: Option<f32>,
 }
 
 /// What the lifecycle decided for one frame.
@@ -163,6 +172,8 @@ pub struct Lifecycle {
     streaks: HashMap<u64, u32>,
     /// `rpf`: recent scores per track while re-identifying.
     evidence: TrackEvidence,
+    /// `rpf`: the same, of the pretrained anchor's scores.
+    anchor_evidence: TrackEvidence,
     /// `rpf`: how high non-targets score with this recording's classifier.
     calibration: ScoreCalibration,
     /// `rpf`: consecutive frames the target has been certain (see [`Lifecycle::certain_frames`]).
@@ -196,6 +207,7 @@ impl Lifecycle {
             absent: s.absent,
             streaks: s.streaks.iter().copied().collect(),
             evidence: TrackEvidence::new(params.zeta_reid as usize),
+            anchor_evidence: TrackEvidence::new(params.zeta_reid as usize),
             calibration: ScoreCalibration::default(),
             // Not persisted: after a restart the target must be certain again before it is learned.
             certain: 0,
@@ -211,6 +223,7 @@ impl Lifecycle {
             absent: None,
             streaks: HashMap::new(),
             evidence: TrackEvidence::new(params.zeta_reid as usize),
+            anchor_evidence: TrackEvidence::new(params.zeta_reid as usize),
             calibration: ScoreCalibration::default(),
             certain: 0,
         }
@@ -240,6 +253,7 @@ impl Lifecycle {
         self.absent = None;
         self.streaks.clear();
         self.evidence.clear();
+        self.anchor_evidence.clear();
         self.calibration.clear();
         self.certain = 0;
     }
@@ -250,6 +264,7 @@ impl Lifecycle {
         self.state = LifecycleState::Reidentifying;
         self.streaks.clear();
         self.evidence.clear();
+        self.anchor_evidence.clear();
     }
 
     /// Confidence ≤ δ_sw: an id switch is suspected, the id is dropped.
@@ -259,6 +274,7 @@ impl Lifecycle {
         self.state = LifecycleState::Reidentifying;
         self.streaks.clear();
         self.evidence.clear();
+        self.anchor_evidence.clear();
     }
 
     /// A frame in which the target's id is present with confidence `s`: (learn, reason).
@@ -284,7 +300,7 @@ impl Lifecycle {
 
     /// One frame with scores only (no boxes): the `paper` rule needs nothing else.
     pub fn step(&mut self, scores: &[(u64, f32)]) -> Decision {
-        let obs: Vec<Observation> = scores.iter().map(|&(id, score)| Observation { id, score, bbox: BBox::default() }).collect();
+        let obs: Vec<Observation> = scores.iter().map(|&(id, score)| Observation { id, score, bbox: BBox::default(), anchor: None }).collect();
         self.step_observed(&obs)
     }
 
@@ -412,13 +428,18 @@ impl Lifecycle {
     }
 
     /// `rpf`: the mean of a track's last ζ_reid scores above δ_reid, the best
-    /// of all tracks present.
+    /// of all tracks present; with `anchor_reid`, the anchor's mean over the
+    /// same frames above δ_reid too.
     fn reidentify_by_evidence(&mut self, obs: &[Observation]) -> String {
         let p = self.params;
         for o in obs {
             self.evidence.push(o.id, o.score);
+            if let Some(a) = o.anchor {
+                self.anchor_evidence.push(o.id, a);
+            }
         }
         self.evidence.retain(|id| obs.iter().any(|o| o.id == id));
+        self.anchor_evidence.retain(|id| obs.iter().any(|o| o.id == id));
         let mut ranked: Vec<(u64, f32, usize)> = obs.iter().filter_map(|o| self.evidence.mean(o.id).map(|m| (o.id, m, self.evidence.len(o.id)))).collect();
         ranked.sort_by(|a, b| b.1.total_cmp(&a.1).then(a.0.cmp(&b.0)));
         let Some(&(id, mean, n)) = ranked.first() else {
@@ -426,10 +447,21 @@ impl Lifecycle {
         };
         let (threshold, which) = self.reid_threshold();
         if n >= p.zeta_reid as usize && mean > threshold {
+            // The learned extractor can be sure of a newcomer it has never been
+            // shown as "other" (the open set); the anchor's features never
+            // learned, so it has to be convinced on its own.
+            if let (true, Some(a)) = (p.anchor_reid, self.anchor_evidence.mean(id)) {
+                if a <= p.delta_reid {
+                    return format!(
+                        "re-identifying: best track {id} at {mean:.2} over {n} frames > {which} {threshold:.2}, but the pretrained anchor's mean {a:.2} ≤ δ_reid"
+                    );
+                }
+            }
             self.target = Some(id);
             self.absent = None;
             self.state = LifecycleState::Tracking;
             self.evidence.clear();
+            self.anchor_evidence.clear();
             return format!("track {id}: mean of its last {n} scores {mean:.2} > {which} {threshold:.2}, best of {}: re-identified", ranked.len());
         }
         format!("re-identifying: best track {id} at {mean:.2} over {n} frames ({which} {threshold:.2})")
@@ -577,7 +609,7 @@ mod tests {
 
     /// A track at x (boxes 10 wide), scoring `s`.
     fn at(id: u64, s: f32, x: f32) -> Observation {
-        Observation { id, score: s, bbox: BBox { x, y: 0.0, w: 10.0, h: 20.0 } }
+        Observation { id, score: s, bbox: BBox { x, y: 0.0, w: 10.0, h: 20.0 }, anchor: None }
     }
 
     #[test]
@@ -630,5 +662,36 @@ mod tests {
         // Above δ_sw but not above δ_reid: tracked, not certain, not learned.
         let d = l.step_observed(&[at(1, 0.5, 0.0)]);
         assert_eq!((d.state, d.learn, l.certain_frames()), (Tracking, false, 0));
+    }
+
+    #[test]
+    fn anchor_reid_needs_the_anchor_convinced_too_and_judges_its_mean() {
+        let params = LifecycleParams { rule: Rule::Rpf, initial_training_frames: 2, anchor_reid: true, ..Default::default() };
+        let with = |id, s, a| Observation { anchor: Some(a), ..at(id, s, 50.0) };
+        let mut l = Lifecycle::new(params);
+        l.choose_target(1);
+        l.step_observed(&[at(1, 0.9, 0.0)]);
+        l.step_observed(&[at(1, 0.9, 0.0)]);
+        l.step_observed(&[]);
+        // A newcomer the learned classifier is sure of, the anchor is not: never re-identified.
+        for _ in 0..20 {
+            let d = l.step_observed(&[with(7, 0.95, 0.4)]);
+            assert_eq!((d.state, d.target_id), (Reidentifying, None), "{}", d.reason);
+        }
+        assert!(l.step_observed(&[with(7, 0.95, 0.4)]).reason.contains("anchor's mean 0.40 ≤ δ_reid"));
+        // The returning target: both agree over ζ_reid frames (one anchor dip does not reset).
+        for a in [0.9, 0.9, 0.6, 0.9] {
+            assert_eq!(l.step_observed(&[with(8, 0.9, a)]).state, Reidentifying);
+        }
+        let d = l.step_observed(&[with(8, 0.9, 0.9)]);
+        assert_eq!((d.state, d.target_id), (Tracking, Some(8)), "{}", d.reason);
+        // Without anchor scores (no anchor fitted, or no features) the learned evidence decides alone.
+        let mut l = Lifecycle::new(params);
+        l.choose_target(1);
+        l.step_observed(&[at(1, 0.9, 0.0)]);
+        l.step_observed(&[at(1, 0.9, 0.0)]);
+        l.step_observed(&[]);
+        let d = (0..5).map(|_| l.step_observed(&[at(7, 0.95, 50.0)])).last().expect("five frames");
+        assert_eq!((d.state, d.target_id), (Tracking, Some(7)), "{}", d.reason);
     }
 }

@@ -7,6 +7,12 @@
 //! appears (started, restarted, or its link came back; see [`TrainerPresence`])
 //! its latest weights are asked for and the unacknowledged samples go again.
 //! The state is snapshot periodically and on shutdown.
+//!
+//! Every `Tracks` is answered. When reid is behind (tracks queued while it
+//! worked on a frame) it decides the newest and answers the older ones from
+//! the tracker's ids ([`TargetReid::carry`]), so its output stays within a
+//! frame of the camera instead of falling seconds behind; tracks whose frame
+//! never came are answered the same way.
 
 use std::collections::{BTreeMap, BTreeSet};
 use std::path::PathBuf;
@@ -14,7 +20,7 @@ use std::time::{Duration, Instant};
 
 use rpf_proto::pubsub::{query_latest, Delivery, PubSubError, Publisher, Received, Subscriber};
 use rpf_proto::topics::{FRAMES, SAMPLES, SAMPLES_ACK, TARGET, TRACKS, WEIGHTS};
-use rpf_proto::{Frame, ModelWeights};
+use rpf_proto::{Frame, ModelWeights, TargetState, Tracks};
 use rpf_runtime::Service;
 
 use crate::patch::RgbView;
@@ -158,8 +164,13 @@ pub async fn run(service: &Service, reid: &mut TargetReid, options: &ServiceOpti
                 take_weights(reid, &w, &weights);
             }
             t = tracks.recv() => {
-                let t = t?;
+                let mut t = t?;
                 let started = Instant::now();
+                while let Some(newer) = tracks.try_recv() {
+                    publish_carried(reid, &t, &target_pub).await?;
+                    buffer.remove(&t.msg.frame_seq);
+                    t = newer;
+                }
                 let seq = t.msg.frame_seq;
                 // Frames published before the tracks may still be in flight.
                 let mut frame = buffer.remove(&seq);
@@ -172,8 +183,9 @@ pub async fn run(service: &Service, reid: &mut TargetReid, options: &ServiceOpti
                     }
                 }
                 let Some(frame) = frame else {
-                    tracks.counters().count_dropped(1);
-                    tracing::warn!(seq, "no frame for these tracks; skipped");
+                    frames.counters().count_dropped(1);
+                    tracing::warn!(seq, "no frame for these tracks; the target carried from the tracker's ids");
+                    publish_carried(reid, &t, &target_pub).await?;
                     continue;
                 };
                 buffer.retain(|s, _| *s > seq);
@@ -181,7 +193,8 @@ pub async fn run(service: &Service, reid: &mut TargetReid, options: &ServiceOpti
                     Ok(rgb) => rgb,
                     Err(reason) => {
                         frames.counters().count_decode_error();
-                        tracing::warn!(seq, %reason, "frame does not decode; skipped");
+                        tracing::warn!(seq, %reason, "frame does not decode; the target carried from the tracker's ids");
+                        publish_carried(reid, &t, &target_pub).await?;
                         continue;
                     }
                 };
@@ -209,6 +222,12 @@ pub async fn run(service: &Service, reid: &mut TargetReid, options: &ServiceOpti
     writer.finish(reid.snapshot(k.robot(), last_seq));
     tracing::info!(unacknowledged_samples = outbox.unacknowledged(), "reid state saved");
     result
+}
+
+/// Answers tracks reid will not decide (see the module doc).
+async fn publish_carried(reid: &TargetReid, t: &Received<Tracks>, target_pub: &Publisher<TargetState>) -> Result<(), PubSubError> {
+    let state = reid.carry(t.msg.frame_seq, (t.msg.image_width, t.msg.image_height), &t.msg.tracks);
+    target_pub.put_with_seq(&state, t.msg.frame_seq, t.header.capture_ns).await
 }
 
 /// How often to look for a trainer while none is seen.

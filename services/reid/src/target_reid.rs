@@ -50,6 +50,8 @@ pub struct TargetReid {
     lifecycle: Lifecycle,
     initial: InitialTarget,
     next_sample_id: u64,
+    /// The target's confidence in the last decided frame (what a carried frame reports).
+    last_confidence: f32,
     /// The ONNX Runtime frame path, its graph, and a session being built for new weights.
     onnx: Option<OnnxFramePath>,
     onnx_graph: Option<std::sync::Arc<ConvGraph>>,
@@ -164,6 +166,7 @@ impl TargetReid {
             lifecycle: Lifecycle::new(LifecycleParams::from(config)),
             initial,
             next_sample_id: 0,
+            last_confidence: 0.0,
             applied: None,
         })
     }
@@ -401,30 +404,34 @@ impl TargetReid {
         let across_views = self.config.rule == crate::lifecycle::Rule::Rpf;
         let part_scores: Vec<[Option<f32>; crate::part_features::PARTS]> =
             feats.iter().map(|f| if across_views { self.classifiers.part_scores_across_views(f) } else { self.classifiers.part_scores(f) }).collect();
-        let obs: Vec<Observation> =
-            tracks.iter().zip(&part_scores).map(|(t, p)| Observation { id: t.id, score: PartClassifiers::mean(p), bbox: t.bbox }).collect();
-
         if self.lifecycle.state() == LifecycleState::Initial {
             if let Some(id) = self.initial.choose(frame_seq, tracks, (width, height)) {
                 self.lifecycle.choose_target(id);
             }
         }
-        let mut decision = self.lifecycle.step_observed(&obs);
-        // The anchor's features, needed only where something would be learned.
-        let anchor_feats = match (&self.anchor, decision.learn) {
-            (Some(_), true) => match anchor_feats {
-                Some(a) if a.len() == tracks.len() => Some(a),
-                // The frame path's features are the pretrained ones: no second extraction.
-                _ if self.frame_path_is_pretrained() => Some(feats.clone()),
-                _ if patches.len() == tracks.len() => {
-                    let refs: Vec<&[u8]> = patches.iter().map(|p| p.as_slice()).collect();
-                    let meta: Vec<_> = tracks.iter().map(|t| (t.detection.parts, t.orientation)).collect();
-                    Some(self.anchor_features(&refs, &meta)).filter(|a| a.len() == tracks.len())
-                }
-                _ => None,
-            },
+        // The anchor's features: given (lock-step's cache), or extracted where they decide something.
+        let mut anchor_feats = anchor_feats.filter(|a| a.len() == tracks.len());
+        let reidentifying = self.lifecycle.state() == LifecycleState::Reidentifying;
+        if anchor_feats.is_none() && self.config.anchor_reid && reidentifying && self.anchor.is_some() {
+            anchor_feats = self.anchor_features_of_frame(tracks, &patches, &feats);
+        }
+        let anchor_scores_of = |anchor: &Option<AnchorPath>, feats: &Option<Vec<PartFeatures>>| match (anchor, feats) {
+            (Some(a), Some(f)) if a.anchor.fitted() => Some(a.anchor.scores(f)),
             _ => None,
         };
+        let mut anchor_scores = anchor_scores_of(&self.anchor, &anchor_feats);
+        let obs: Vec<Observation> = tracks
+            .iter()
+            .zip(&part_scores)
+            .enumerate()
+            .map(|(i, (t, p))| Observation { id: t.id, score: PartClassifiers::mean(p), bbox: t.bbox, anchor: anchor_scores.as_ref().map(|a| a[i]) })
+            .collect();
+        let mut decision = self.lifecycle.step_observed(&obs);
+        if decision.learn && anchor_feats.is_none() && self.anchor.is_some() {
+            anchor_feats = self.anchor_features_of_frame(tracks, &patches, &feats);
+            // For the published scores only: the decision is taken.
+            anchor_scores = anchor_scores_of(&self.anchor, &anchor_feats);
+        }
         if let (Some(a), Some(af), Some(target)) = (&self.anchor, &anchor_feats, decision.target_id) {
             // Initial training learns from the chosen box, which vouches for itself.
             if decision.learn && decision.state == LifecycleState::Tracking {
@@ -488,21 +495,69 @@ impl TargetReid {
                 .iter()
                 .zip(&part_scores)
                 .zip(&feats)
-                .map(|((o, p), f)| TrackScore {
+                .enumerate()
+                .map(|(i, ((o, p), f))| TrackScore {
                     track_id: o.id,
                     score: o.score,
                     parts: *p,
                     evidence: decision.evidence.iter().find(|(id, _)| *id == o.id).map_or(o.score, |(_, e)| *e),
                     target_similarity: self.memory.nearest_similarity(f, SampleLabel::Target),
                     other_similarity: self.memory.nearest_similarity(f, SampleLabel::Other),
+                    anchor: anchor_scores.as_ref().map(|a| a[i]),
                 })
                 .collect(),
             weights_version: self.weights_version,
             decision: decision.reason,
             learned: decision.learn,
             memory: self.memory.composition(),
+            carried: false,
         };
+        self.last_confidence = state.confidence;
         FrameResult { state, samples }
+    }
+
+    /// The anchor's features for this frame's tracks, extracted only where
+    /// the frame path's are not already the pretrained ones.
+    fn anchor_features_of_frame(&mut self, tracks: &[Track], patches: &[Vec<u8>], feats: &[PartFeatures]) -> Option<Vec<PartFeatures>> {
+        if self.frame_path_is_pretrained() {
+            return Some(feats.to_vec());
+        }
+        if patches.len() != tracks.len() {
+            return None;
+        }
+        let refs: Vec<&[u8]> = patches.iter().map(|p| p.as_slice()).collect();
+        let meta: Vec<_> = tracks.iter().map(|t| (t.detection.parts, t.orientation)).collect();
+        Some(self.anchor_features(&refs, &meta)).filter(|a| a.len() == tracks.len())
+    }
+
+    /// The state for tracks reid has no pixels for (their frame was dropped
+    /// on the way, or reid is behind and answers the newest tracks first): the
+    /// tracker keeps the target's id between frames, so the target is that
+    /// id's box in these tracks, at the last decided confidence. Nothing is
+    /// scored or learned and the lifecycle does not step: the next decided
+    /// frame judges the id again (and drops it if it switched).
+    pub fn carry(&self, frame_seq: u64, (width, height): (u32, u32), tracks: &[Track]) -> TargetState {
+        let target = self.lifecycle.target().and_then(|id| tracks.iter().find(|t| t.id == id));
+        let decision = match (self.lifecycle.target(), target) {
+            (Some(id), Some(_)) => format!("carried: no pixels for this frame; target id {id} from the tracker"),
+            (Some(id), None) => format!("carried: no pixels for this frame; target id {id} not in its tracks"),
+            (None, _) => "carried: no pixels for this frame; no target".to_string(),
+        };
+        TargetState {
+            frame_seq,
+            state: self.lifecycle.state(),
+            target_id: target.map(|t| t.id),
+            bbox: target.map(|t| t.bbox),
+            confidence: target.map_or(0.0, |_| self.last_confidence),
+            image_width: width,
+            image_height: height,
+            scores: vec![],
+            weights_version: self.weights_version,
+            decision,
+            learned: false,
+            memory: self.memory.composition(),
+            carried: true,
+        }
     }
 
     fn refit(&mut self) {

@@ -178,7 +178,7 @@ mod tests {
 
     #[test]
     fn overlap_is_the_share_of_the_target_box_covered() {
-        let o = |id, x| Observation { id, score: 0.0, bbox: BBox { x, y: 0.0, w: 10.0, h: 20.0 } };
+        let o = |id, x| Observation { id, score: 0.0, bbox: BBox { x, y: 0.0, w: 10.0, h: 20.0 }, anchor: None };
         let v = overlap_by_others(&o(1, 0.0), &[o(1, 0.0), o(2, 5.0), o(3, 40.0)]);
         assert_eq!(v, vec![(2, 0.5), (3, 0.0)]);
     }
