@@ -402,6 +402,10 @@ pub enum StopReason {
     TargetLost,
     StaleTargetState,
     Shutdown,
+    /// The target state had a non-finite or empty box (never a motion).
+    InvalidTargetState,
+    /// The follower has just started: whatever a previous instance commanded ends here.
+    Startup,
 }
 
 /// Base velocity command (REP-103: x forward, z up).

@@ -26,6 +26,10 @@ pub fn decode_jpeg(bytes: &[u8]) -> Result<(u32, u32, Vec<u8>), String> {
 /// Packed RGB of a frame, checked against the size its header states: the one
 /// decoder every consumer of frames uses.
 pub fn frame_rgb(frame: &Frame) -> Result<Vec<u8>, String> {
+    // A frame without pixels is well-formed bincode, but every crop of it would index nothing.
+    if frame.width == 0 || frame.height == 0 {
+        return Err(format!("frame {}×{} has no pixels", frame.width, frame.height));
+    }
     let want = frame.width as usize * frame.height as usize * 3;
     match frame.encoding {
         PixelEncoding::Rgb8 if frame.data.len() == want => Ok(frame.data.clone()),
@@ -70,5 +74,15 @@ mod tests {
         assert_eq!((w2, h2), (w, h));
         let mean_err: f64 = rgb.iter().zip(&back).map(|(a, b)| (*a as f64 - *b as f64).abs()).sum::<f64>() / rgb.len() as f64;
         assert!(mean_err < 8.0, "mean abs error {mean_err}");
+    }
+
+    #[test]
+    fn a_frame_without_pixels_is_an_error_not_an_empty_image() {
+        let frame = |width, height, data: Vec<u8>| Frame { seq: 0, source_index: 0, source: "t".into(), width, height, encoding: PixelEncoding::Rgb8, data };
+        for (w, h) in [(0, 0), (0, 4), (4, 0)] {
+            let e = frame_rgb(&frame(w, h, vec![])).unwrap_err();
+            assert!(e.contains("no pixels"), "{e}");
+        }
+        assert_eq!(frame_rgb(&frame(1, 1, vec![1, 2, 3])).unwrap(), vec![1, 2, 3]);
     }
 }

@@ -9,7 +9,10 @@
 //! A lost target (any state but tracking/initial-training, or no box) or a
 //! target state older than `target_timeout_ms` is a stop at once — a stop is
 //! a safety action, not a motion to be smoothed; the base's own deceleration
-//! limits apply to it.
+//! limits apply to it. A box with a non-finite value or no area is a stop too
+//! (NaN would pass every comparison and every `clamp`). While stopped, the
+//! stop is repeated every `stop_repeat_ms`; a started follower stops first.
+//! Times are the caller's monotonic nanoseconds.
 
 use rpf_proto::{LifecycleState, StopReason, TargetState, VelocityCommand};
 
@@ -54,8 +57,10 @@ impl FollowController {
         let (Some(id), Some(b), true) = (s.target_id, s.bbox, following) else {
             return self.give(stop(s.frame_seq, StopReason::TargetLost), now_ns);
         };
-        if s.image_width == 0 || b.h <= 0.0 {
-            return self.give(stop(s.frame_seq, StopReason::TargetLost), now_ns);
+        // NaN passes `b.h <= 0.0` and survives `clamp`: a non-finite box must stop here.
+        let finite = [b.x, b.y, b.w, b.h].iter().all(|v| v.is_finite());
+        if s.image_width == 0 || !finite || b.w <= 0.0 || b.h <= 0.0 {
+            return self.give(stop(s.frame_seq, StopReason::InvalidTargetState), now_ns);
         }
         // A new lock-on (first, or after re-identification) sets the reference height.
         let reference = match self.reference {
@@ -72,7 +77,29 @@ impl FollowController {
         let error = (reference - b.h) / reference;
         let linear = (c.linear_gain * dead_band(error, c.linear_dead_band)).clamp(0.0, c.max_linear);
         let cmd = self.limit_acceleration(VelocityCommand { frame_seq: s.frame_seq, linear_x: linear, angular_z: angular, stop: None }, now_ns);
+        if !(cmd.linear_x.is_finite() && cmd.angular_z.is_finite()) {
+            // Defence in depth (a NaN gain in the config): never command a non-finite velocity.
+            return self.give(stop(s.frame_seq, StopReason::InvalidTargetState), now_ns);
+        }
         self.give(cmd, now_ns)
+    }
+
+    /// The first command of a started follower: a stop, so that a base still
+    /// moving on a previous instance's last command halts.
+    pub fn start(&mut self, now_ns: u64) -> VelocityCommand {
+        self.give(stop(0, StopReason::Startup), now_ns)
+    }
+
+    /// Called periodically while stopped: the last stop again once
+    /// `stop_repeat_ms` have passed since it was given.
+    pub fn repeat_stop(&mut self, now_ns: u64) -> Option<VelocityCommand> {
+        let (cmd, at) = self.last?;
+        let period = self.config.stop_repeat_ms * 1_000_000;
+        if cmd.stop.is_none() || period == 0 || now_ns.saturating_sub(at) < period {
+            return None;
+        }
+        self.last = Some((cmd, now_ns));
+        Some(cmd)
     }
 
     /// Called periodically: a stop once the newest target state is older than the timeout.
@@ -202,5 +229,54 @@ mod tests {
         let s = c.on_tick(701 * MS).expect("stale after 501 ms");
         assert_eq!((s.linear_x, s.angular_z, s.stop), (0.0, 0.0, Some(StopReason::StaleTargetState)));
         assert_eq!(c.on_tick(800 * MS), None, "said once");
+    }
+
+    #[test]
+    fn a_non_finite_or_empty_box_stops_and_never_commands_nan() {
+        for bad in [f32::NAN, f32::INFINITY, f32::NEG_INFINITY] {
+            for field in 0..4 {
+                let mut c = FollowController::new(config());
+                c.on_target(&state(0, 300.0, 200.0, LifecycleState::Tracking), 0);
+                let mut s = state(1, 480.0, 150.0, LifecycleState::Tracking);
+                let b = s.bbox.as_mut().unwrap();
+                *[&mut b.x, &mut b.y, &mut b.w, &mut b.h][field] = bad;
+                let cmd = c.on_target(&s, 100 * MS);
+                assert_eq!((cmd.linear_x, cmd.angular_z, cmd.stop), (0.0, 0.0, Some(StopReason::InvalidTargetState)), "{bad} in field {field}");
+                // The next good state is a new lock-on, from rest.
+                let cmd = c.on_target(&state(2, 300.0, 200.0, LifecycleState::Tracking), 200 * MS);
+                assert!(cmd.stop.is_none() && cmd.linear_x.is_finite() && cmd.angular_z.is_finite(), "{cmd:?}");
+            }
+        }
+        let mut c = FollowController::new(config());
+        let mut s = state(0, 300.0, 200.0, LifecycleState::Tracking);
+        s.bbox.as_mut().unwrap().w = 0.0;
+        assert_eq!(c.on_target(&s, 0).stop, Some(StopReason::InvalidTargetState));
+        // A NaN gain in the config cannot get through either.
+        let mut c = FollowController::new(FollowerConfig { angular_gain: f32::NAN, ..config() });
+        c.on_target(&state(0, 300.0, 200.0, LifecycleState::Tracking), 0);
+        let cmd = c.on_target(&state(1, 480.0, 150.0, LifecycleState::Tracking), 100 * MS);
+        assert_eq!(cmd.stop, Some(StopReason::InvalidTargetState), "{cmd:?}");
+    }
+
+    #[test]
+    fn a_started_follower_stops_first_and_repeats_a_stop_until_it_moves_again() {
+        let mut c = FollowController::new(config());
+        assert_eq!(c.start(0).stop, Some(StopReason::Startup));
+        assert_eq!(c.repeat_stop(499 * MS), None);
+        assert_eq!(c.repeat_stop(500 * MS).map(|s| s.stop), Some(Some(StopReason::Startup)));
+        assert_eq!(c.repeat_stop(900 * MS), None, "the period counts from the last one sent");
+        assert!(c.repeat_stop(1000 * MS).is_some());
+        // Following: nothing to repeat.
+        c.on_target(&state(1, 300.0, 200.0, LifecycleState::Tracking), 1100 * MS);
+        assert_eq!(c.repeat_stop(5000 * MS), None);
+        // A loss: that stop is repeated, with its reason.
+        let mut lost = state(2, 0.0, 0.0, LifecycleState::Reidentifying);
+        lost.bbox = None;
+        c.on_target(&lost, 6000 * MS);
+        assert_eq!(c.repeat_stop(6500 * MS).and_then(|s| s.stop), Some(StopReason::TargetLost));
+        // stop_repeat_ms = 0: once.
+        let mut c = FollowController::new(FollowerConfig { stop_repeat_ms: 0, ..config() });
+        c.start(0);
+        assert_eq!(c.repeat_stop(10_000 * MS), None);
     }
 }

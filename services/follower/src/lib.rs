@@ -29,6 +29,9 @@ pub struct FollowerConfig {
     pub max_angular_accel: f32,
     /// Stop when the newest target state is older than this.
     pub target_timeout_ms: u64,
+    /// While stopped, the stop is sent again this often (0: once): a stop is
+    /// published best-effort, and a base that missed it must hear it again.
+    pub stop_repeat_ms: u64,
     /// Zenoh key of the ROS 2 `geometry_msgs/msg/Twist` (`{robot}` is replaced by the robot name).
     pub ros2_key: String,
 }
@@ -45,6 +48,7 @@ impl Default for FollowerConfig {
             max_linear_accel: 0.5,
             max_angular_accel: 2.0,
             target_timeout_ms: 500,
+            stop_repeat_ms: 500,
             ros2_key: "{robot}/cmd_vel".into(),
         }
     }

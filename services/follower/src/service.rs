@@ -1,7 +1,9 @@
 //! The follower as a service: the newest `TargetState` in, a `VelocityCommand`
 //! out for each, plus the same command as a ROS 2 `Twist` on the configured
-//! key; a 50 ms tick stops the robot when target states stop coming; a stop
-//! is the last thing it says when it shuts down.
+//! key; a 50 ms tick stops the robot when target states stop coming and
+//! repeats a stop while stopped; a stop is the first thing it says when it
+//! starts and the last when it shuts down. Its clock is monotonic (a wall-clock
+//! step must neither fake nor hide a stale target).
 
 use std::time::Duration;
 
@@ -49,9 +51,12 @@ pub async fn run(service: &Service, config: &FollowerConfig) -> Result<(), Servi
         .map_err(|e| ServiceError::Twist { key: twist_key.clone(), reason: e.to_string() })?;
     let out = Outputs { cmd: Publisher::declare(&service.session, &service.keys, CMD_VEL, &service.stats).await?, twist, twist_key };
     let mut controller = FollowController::new(config.clone());
+    let origin = std::time::Instant::now();
+    let now = || origin.elapsed().as_nanos() as u64;
+    out.send(&controller.start(now())).await?;
     let mut tick = tokio::time::interval(Duration::from_millis(50));
     let mut shutdown = service.shutdown.clone();
-    tracing::info!(twist = %out.twist_key, timeout_ms = config.target_timeout_ms, "follower running");
+    tracing::info!(twist = %out.twist_key, timeout_ms = config.target_timeout_ms, "follower running (stopped until a target state comes)");
     loop {
         tokio::select! {
             _ = shutdown.wait() => {
@@ -62,13 +67,15 @@ pub async fn run(service: &Service, config: &FollowerConfig) -> Result<(), Servi
             r = sub.recv() => {
                 let r = r?;
                 let started = std::time::Instant::now();
-                let cmd = controller.on_target(&r.msg, rpf_proto::now_ns());
+                let cmd = controller.on_target(&r.msg, now());
                 out.send(&cmd).await?;
                 service.stats.record_processing(started.elapsed());
             }
             _ = tick.tick() => {
-                if let Some(cmd) = controller.on_tick(rpf_proto::now_ns()) {
+                if let Some(cmd) = controller.on_tick(now()) {
                     tracing::warn!(timeout_ms = config.target_timeout_ms, "no target state within the timeout: stop");
+                    out.send(&cmd).await?;
+                } else if let Some(cmd) = controller.repeat_stop(now()) {
                     out.send(&cmd).await?;
                 }
             }

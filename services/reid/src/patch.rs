@@ -15,6 +15,10 @@ pub struct RgbView<'a> {
 pub fn crop_resize(img: RgbView<'_>, b: &BBox, w: usize, h: usize) -> Vec<u8> {
     let (iw, ih) = (img.width as i64, img.height as i64);
     let mut out = vec![0u8; w * h * 3];
+    if iw == 0 || ih == 0 || img.data.len() < (iw * ih * 3) as usize {
+        // No pixels to sample (the service refuses such frames before this).
+        return out;
+    }
     let (sx, sy) = (b.w as f64 / w as f64, b.h as f64 / h as f64);
     let px = |x: i64, y: i64, c: usize| img.data[((y.clamp(0, ih - 1) * iw + x.clamp(0, iw - 1)) * 3) as usize + c] as f64;
     for j in 0..h {
@@ -44,5 +48,11 @@ mod tests {
         let p = crop_resize(img, &BBox { x: 1.0, y: 1.0, w: 2.0, h: 2.0 }, 2, 2);
         let want: Vec<u8> = [(1, 1), (2, 1), (1, 2), (2, 2)].iter().flat_map(|(x, y)| (0..3).map(move |c| ((y * 4 + x) * 3 + c) as u8)).collect();
         assert_eq!(p, want);
+    }
+
+    #[test]
+    fn a_frame_without_pixels_gives_a_black_patch_not_a_panic() {
+        let img = RgbView { width: 0, height: 0, data: &[] };
+        assert_eq!(crop_resize(img, &BBox { x: 0.0, y: 0.0, w: 10.0, h: 20.0 }, 4, 8), vec![0; 4 * 8 * 3]);
     }
 }

@@ -12,13 +12,21 @@ use rpf_runtime::Service;
 use crate::track_orientation::TrackOrientation;
 use crate::{Detection, MultiTracker, TrackedObject, TrackerConfig, TrackerError};
 
-/// Turns one frame's detections into tracker input.
+/// Turns one frame's detections into tracker input. A box with a non-finite
+/// value or no area is left out: the Kalman state would carry NaN (a 0 height
+/// divides the aspect ratio) into every later frame of that track, and on to
+/// the follower.
 pub fn tracker_input(d: &Detections) -> Vec<Detection> {
     d.persons
         .iter()
         .enumerate()
         .map(|(i, p)| Detection { tlwh: [p.bbox.x as f64, p.bbox.y as f64, p.bbox.w as f64, p.bbox.h as f64], score: p.score as f64, index: i })
+        .filter(usable)
         .collect()
+}
+
+fn usable(d: &Detection) -> bool {
+    d.tlwh.iter().all(|v| v.is_finite()) && d.score.is_finite() && d.tlwh[2] > 0.0 && d.tlwh[3] > 0.0
 }
 
 /// Frame-to-frame state of the service around the tracker.
@@ -84,5 +92,36 @@ pub async fn run(service: &Service, config: &TrackerConfig) -> Result<(), Servic
         let tracks = node.process(&received.msg);
         publ.put_with_seq(&tracks, received.msg.frame_seq, received.header.capture_ns).await?;
         service.stats.record_processing(started.elapsed());
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rpf_proto::PersonDetection;
+
+    #[test]
+    fn non_finite_or_empty_boxes_never_reach_the_tracker() {
+        let person = |x: f32, w: f32, h: f32, score: f32| PersonDetection { bbox: BBox { x, y: 10.0, w, h }, score, ..Default::default() };
+        let d = Detections {
+            frame_seq: 0,
+            image_width: 640,
+            image_height: 360,
+            persons: vec![
+                person(f32::NAN, 20.0, 40.0, 0.9),
+                person(10.0, 20.0, 40.0, 0.9),
+                person(10.0, f32::INFINITY, 40.0, 0.9),
+                person(10.0, 20.0, 0.0, 0.9),
+                person(10.0, 20.0, 40.0, f32::NAN),
+                person(300.0, 20.0, 40.0, 0.8),
+            ],
+        };
+        let input = tracker_input(&d);
+        assert_eq!(input.iter().map(|d| d.index).collect::<Vec<_>>(), vec![1, 5], "indices still name the caller's detections");
+        let mut node = TrackerNode::new(&TrackerConfig::default()).unwrap();
+        for seq in 0..5 {
+            let t = node.process(&Detections { frame_seq: seq, ..d.clone() });
+            assert!(t.tracks.iter().all(|t| [t.bbox.x, t.bbox.y, t.bbox.w, t.bbox.h].iter().all(|v| v.is_finite())), "{t:?}");
+        }
     }
 }

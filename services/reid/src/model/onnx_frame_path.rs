@@ -72,7 +72,8 @@ impl<'a> Reader<'a> {
             }
             2 => {
                 let len = self.varint()? as usize;
-                let s = self.b.get(self.at..self.at + len).ok_or("truncated field")?;
+                let end = self.at.checked_add(len).ok_or("field length overflows")?;
+                let s = self.b.get(self.at..end).ok_or("truncated field")?;
                 self.at += len;
                 Ok(Some((num, s, 0)))
             }
@@ -137,8 +138,9 @@ pub fn read_graph(path: &Path) -> Result<ConvGraph, FramePathError> {
                 let mut t = fields(payload);
                 while let Some((f, p, v)) = t.field().map_err(err)? {
                     match f {
-                        9 => {
-                            let start = p.as_ptr() as usize - base;
+                        // raw_data: where it lies in the file (a length-delimited field, so inside `bytes`).
+                        9 if !p.is_empty() => {
+                            let start = (p.as_ptr() as usize).checked_sub(base).ok_or_else(|| err("raw_data outside the file".into()))?;
                             raw = Some(start..start + p.len());
                         }
                         1 if p.is_empty() => d.push(v as i64),
@@ -163,8 +165,11 @@ pub fn read_graph(path: &Path) -> Result<ConvGraph, FramePathError> {
     let convs = nodes
         .into_iter()
         .filter(|(op, _)| op == "Conv")
-        .map(|(_, inputs)| ConvNode { weight_dims: dims.get(&inputs[1]).cloned().unwrap_or_default(), weight: inputs[1].clone(), bias: inputs.get(2).cloned() })
-        .collect();
+        .map(|(_, inputs)| match inputs.get(1) {
+            Some(w) => Ok(ConvNode { weight_dims: dims.get(w).cloned().unwrap_or_default(), weight: w.clone(), bias: inputs.get(2).cloned() }),
+            None => Err(err(format!("a Conv node has {} input(s), no weight", inputs.len()))),
+        })
+        .collect::<Result<Vec<_>, _>>()?;
     Ok(ConvGraph { bytes, convs, raw_data })
 }
 
@@ -298,5 +303,72 @@ impl OnnxFramePath {
         let (shape, data) = out[0].try_extract_tensor::<f32>().map_err(|e| FramePathError::Runtime(e.to_string()))?;
         let dims: Vec<i64> = shape.iter().copied().collect();
         Ok(Tensor::from_slice(data).view(dims.as_slice()))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn shared() -> std::path::PathBuf {
+        std::env::var_os("RPF_SHARED").map(Into::into).unwrap_or_else(|| Path::new(env!("CARGO_MANIFEST_DIR")).join("../../../shared"))
+    }
+
+    /// The reader walks untrusted bytes (a model file): it must return an
+    /// error, never panic, whatever they are. Random bytes, and the real
+    /// frame-path model truncated and with bytes flipped.
+    #[test]
+    fn the_graph_reader_never_panics_on_corrupt_models() {
+        let real = std::fs::read(shared().join("models/osnet_x0_25_market1501_featuremap.onnx")).expect("the shared frame-path model");
+        let dir = std::env::temp_dir().join(format!("rpf-onnx-fuzz-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join("m.onnx");
+        let mut state = 0x9e37_79b9_7f4a_7c15u64;
+        let mut next = move || {
+            state ^= state << 13;
+            state ^= state >> 7;
+            state ^= state << 17;
+            state
+        };
+        let (mut ok, mut errors) = (0, 0);
+        for i in 0..300 {
+            let bytes: Vec<u8> = match i % 3 {
+                0 => (0..(next() % 4096) as usize).map(|_| next() as u8).collect(),
+                1 => real[..(next() as usize % real.len())].to_vec(),
+                _ => {
+                    let mut b = real.clone();
+                    for _ in 0..1 + next() % 8 {
+                        let at = next() as usize % b.len();
+                        b[at] = next() as u8;
+                    }
+                    b
+                }
+            };
+            std::fs::write(&path, &bytes).unwrap();
+            match read_graph(&path) {
+                Ok(_) => ok += 1,
+                Err(FramePathError::Model { path: p, .. }) => {
+                    assert!(p.ends_with("m.onnx"), "the error names the file: {p}");
+                    errors += 1
+                }
+                Err(e) => panic!("unexpected error kind: {e}"),
+            }
+        }
+        std::fs::remove_dir_all(&dir).ok();
+        assert!(errors > 50, "most corruptions are caught ({ok} read, {errors} refused)");
+        assert!(read_graph(&shared().join("models/osnet_x0_25_market1501_featuremap.onnx")).is_ok_and(|g| !g.convs.is_empty()));
+    }
+
+    #[test]
+    fn a_conv_without_a_weight_is_an_error_not_a_panic() {
+        // ModelProto { graph (7): GraphProto { node (1): NodeProto { input (1): "x", op_type (4): "Conv" } } }
+        let node = [&[10u8, 1, b'x', 34, 4][..], b"Conv"].concat();
+        let graph = [&[10u8, node.len() as u8][..], &node].concat();
+        let model = [&[58u8, graph.len() as u8][..], &graph].concat();
+        let path = std::env::temp_dir().join(format!("rpf-onnx-conv-{}.onnx", std::process::id()));
+        std::fs::write(&path, model).unwrap();
+        let e = read_graph(&path).err().expect("a Conv node without a weight input is refused");
+        std::fs::remove_file(&path).ok();
+        assert!(e.to_string().contains("no weight") && e.to_string().contains("rpf-onnx-conv"), "{e}");
     }
 }
