@@ -15,31 +15,56 @@ use rpf_proto::stats::StatsRegistry;
 use rpf_proto::topics::{FRAMES, SAMPLES, TARGET, TRACKS, WEIGHTS};
 use rpf_proto::{Keys, Qos, Tracks};
 
+/// A router, a client session on a fresh robot name, and its `reid/target` subscriber.
+struct Bus {
+    _router: Guard,
+    ep: String,
+    robot: String,
+    keys: Keys,
+    session: zenoh::Session,
+    stats: std::sync::Arc<StatsRegistry>,
+    targets: Subscriber<rpf_proto::TargetState>,
+}
+
+impl Bus {
+    async fn new(tag: &str) -> Bus {
+        let (router, ep) = router();
+        let robot = robot(tag);
+        let keys = Keys::new(&robot).unwrap();
+        let session = client(&ep).await;
+        let stats = StatsRegistry::new("test", 3);
+        let targets = Subscriber::declare(&session, &keys, TARGET, Delivery::All(256), &stats).await.unwrap();
+        Bus { _router: router, ep, robot, keys, session, stats, targets }
+    }
+
+    /// Starts rpf-reid on the target's track id; returns it and the frames and tracks
+    /// publishers once reid takes tracks (and half a second more for its frames subscriber).
+    async fn start_reid(&self, target: u64) -> (Guard, Publisher<rpf_proto::Frame>, Publisher<Tracks>) {
+        let reid = Guard::spawn(
+            Command::new(bin("rpf-reid"))
+                .args(["--robot", &self.robot, "--connect", &self.ep, "--log", "warn", "--target-id", &target.to_string()])
+                .current_dir(env!("CARGO_MANIFEST_DIR")),
+        );
+        let frames = Publisher::declare_with_qos(&self.session, &self.keys, FRAMES, Qos::Reliable, &self.stats).await.unwrap();
+        let tracks = Publisher::declare_with_qos(&self.session, &self.keys, TRACKS, Qos::Reliable, &self.stats).await.unwrap();
+        assert!(tracks.wait_for_subscribers(Duration::from_secs(60)).await.unwrap(), "reid never subscribed");
+        tokio::time::sleep(Duration::from_millis(500)).await;
+        (reid, frames, tracks)
+    }
+}
+
 #[tokio::test(flavor = "multi_thread")]
 async fn weights_swap_between_frames_and_bad_ones_are_refused() {
     // Two reid processes on 2 cores miss the 5 fps pace this test keeps.
     let _turn = one_at_a_time();
     let gt = pets_gt_tracks();
-    let (_router, ep) = router();
-    let robot = robot("reid");
-    let keys = Keys::new(&robot).unwrap();
-    let session = client(&ep).await;
-    let stats = StatsRegistry::new("test", 3);
-    let targets = Subscriber::declare(&session, &keys, TARGET, Delivery::All(256), &stats).await.unwrap();
-    let samples = Subscriber::declare(&session, &keys, SAMPLES, Delivery::All(256), &stats).await.unwrap();
+    let bus = Bus::new("reid").await;
+    let (session, keys, stats, targets) = (&bus.session, &bus.keys, &bus.stats, &bus.targets);
+    let samples = Subscriber::declare(session, keys, SAMPLES, Delivery::All(256), stats).await.unwrap();
     // The test stands in for the trainer: reid sends samples only while a trainer's token is alive.
     let _trainer = session.liveliness().declare_token(keys.liveliness("trainer", 77)).await.unwrap();
-    let target_id = gt[&0][0].id.to_string();
-    let _reid = Guard::spawn(
-        Command::new(bin("rpf-reid"))
-            .args(["--robot", &robot, "--connect", &ep, "--log", "warn", "--target-id", &target_id])
-            .current_dir(env!("CARGO_MANIFEST_DIR")),
-    );
-    let frames = Publisher::declare_with_qos(&session, &keys, FRAMES, Qos::Reliable, &stats).await.unwrap();
-    let tracks = Publisher::declare_with_qos(&session, &keys, TRACKS, Qos::Reliable, &stats).await.unwrap();
-    let weights = Publisher::declare(&session, &keys, WEIGHTS, &stats).await.unwrap();
-    assert!(tracks.wait_for_subscribers(Duration::from_secs(60)).await.unwrap(), "reid never subscribed");
-    tokio::time::sleep(Duration::from_millis(500)).await;
+    let (_reid, frames, tracks) = bus.start_reid(gt[&0][0].id).await;
+    let weights = Publisher::declare(session, keys, WEIGHTS, stats).await.unwrap();
 
     // Updates from an in-process copy of the model: valid, corrupted, wrong shape.
     let config = rpf_reid::ReidConfig {
@@ -108,22 +133,10 @@ async fn weights_swap_between_frames_and_bad_ones_are_refused() {
 async fn tracks_without_their_frame_or_behind_are_answered_with_the_carried_target() {
     let _turn = one_at_a_time();
     let gt = pets_gt_tracks();
-    let (_router, ep) = router();
-    let robot = robot("reid-carry");
-    let keys = Keys::new(&robot).unwrap();
-    let session = client(&ep).await;
-    let stats = StatsRegistry::new("test", 3);
-    let targets = Subscriber::declare(&session, &keys, TARGET, Delivery::All(256), &stats).await.unwrap();
+    let bus = Bus::new("reid-carry").await;
+    let targets = &bus.targets;
     let target = gt[&0][0].id;
-    let _reid = Guard::spawn(
-        Command::new(bin("rpf-reid"))
-            .args(["--robot", &robot, "--connect", &ep, "--log", "warn", "--target-id", &target.to_string()])
-            .current_dir(env!("CARGO_MANIFEST_DIR")),
-    );
-    let frames = Publisher::declare_with_qos(&session, &keys, FRAMES, Qos::Reliable, &stats).await.unwrap();
-    let tracks = Publisher::declare_with_qos(&session, &keys, TRACKS, Qos::Reliable, &stats).await.unwrap();
-    assert!(tracks.wait_for_subscribers(Duration::from_secs(60)).await.unwrap(), "reid never subscribed");
-    tokio::time::sleep(Duration::from_millis(500)).await;
+    let (_reid, frames, tracks) = bus.start_reid(target).await;
     let tracks_of = |seq: u64| Tracks { frame_seq: seq, image_width: 768, image_height: 576, tracks: gt.get(&seq).cloned().unwrap_or_default() };
     let mut states = BTreeMap::new();
     async fn collect(targets: &Subscriber<rpf_proto::TargetState>, states: &mut BTreeMap<u64, rpf_proto::TargetState>, wait: Duration) {
@@ -136,20 +149,20 @@ async fn tracks_without_their_frame_or_behind_are_answered_with_the_carried_targ
     for seq in 0..20u64 {
         frames.put_with_seq(&pets_frame(seq), seq, rpf_proto::now_ns()).await.unwrap();
         tracks.put_with_seq(&tracks_of(seq), seq, rpf_proto::now_ns()).await.unwrap();
-        collect(&targets, &mut states, Duration::from_millis(250)).await;
+        collect(targets, &mut states, Duration::from_millis(250)).await;
     }
     // Frames 20–22 are lost on the way; their tracks arrive.
     for seq in 20..23u64 {
         tracks.put_with_seq(&tracks_of(seq), seq, rpf_proto::now_ns()).await.unwrap();
     }
-    collect(&targets, &mut states, Duration::from_secs(2)).await;
+    collect(targets, &mut states, Duration::from_secs(2)).await;
     // Frames 23–32 at 30 fps, faster than reid decides them.
     for seq in 23..33u64 {
         frames.put_with_seq(&pets_frame(seq), seq, rpf_proto::now_ns()).await.unwrap();
         tracks.put_with_seq(&tracks_of(seq), seq, rpf_proto::now_ns()).await.unwrap();
         tokio::time::sleep(Duration::from_millis(33)).await;
     }
-    collect(&targets, &mut states, Duration::from_secs(3)).await;
+    collect(targets, &mut states, Duration::from_secs(3)).await;
 
     let missing: Vec<u64> = (0..33).filter(|s| !states.contains_key(s)).collect();
     assert!(missing.is_empty(), "every Tracks answered; not: {missing:?}");

@@ -57,7 +57,11 @@ impl Anchor {
         if !self.fitted() {
             return Verdict::Agrees;
         }
-        let scores = self.scores(features);
+        Self::verdict_on_scores(ids, &self.scores(features), target, delta_sw)
+    }
+
+    /// [`Self::verdict`] on the scores [`Self::scores`] gave (a fitted anchor's).
+    pub fn verdict_on_scores(ids: &[u64], scores: &[f32], target: usize, delta_sw: f32) -> Verdict {
         let own = scores[target];
         if own <= delta_sw {
             return Verdict::Disagrees(format!("the pretrained anchor scores it {own:.2} ≤ δ_sw"));

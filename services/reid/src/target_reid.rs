@@ -432,12 +432,13 @@ impl TargetReid {
             // For the published scores only: the decision is taken.
             anchor_scores = anchor_scores_of(&self.anchor, &anchor_feats);
         }
-        if let (Some(a), Some(af), Some(target)) = (&self.anchor, &anchor_feats, decision.target_id) {
+        // The scores above are the verdict's input (an unfitted anchor has none: it cannot disagree).
+        if let (Some(scores), Some(target)) = (&anchor_scores, decision.target_id) {
             // Initial training learns from the chosen box, which vouches for itself.
             if decision.learn && decision.state == LifecycleState::Tracking {
                 if let Some(i) = tracks.iter().position(|t| t.id == target) {
                     let ids: Vec<u64> = tracks.iter().map(|t| t.id).collect();
-                    if let Verdict::Disagrees(why) = a.anchor.verdict(&ids, af, i, self.config.delta_sw) {
+                    if let Verdict::Disagrees(why) = Anchor::verdict_on_scores(&ids, scores, i, self.config.delta_sw) {
                         decision.learn = false;
                         decision.reason = format!("{}; {why}: not learned", decision.reason);
                     }
