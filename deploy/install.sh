@@ -20,8 +20,8 @@ robot=${RPF_ROBOT:-robot}
 models=${RPF_MODELS:-/usr/local/share/rpf/models}
 bin=${RPF_BIN:-$root/target/release}
 case $role in
-    all-in-one) services="camera perception tracker reid trainer follower"; router=robot-router.json5; users="$services monitor" ;;
-    robot) services="camera perception tracker reid follower"; router=robot-router.json5; users="$services monitor base-station" ;;
+    all-in-one) services="camera perception tracker reid trainer follower"; router=robot-router.json5; users="$services monitor ros2" ;;
+    robot) services="camera perception tracker reid follower"; router=robot-router.json5; users="$services monitor base-station ros2" ;;
     base-station) services="trainer"; router=base-station-router.json5; users="trainer monitor" ;;
     *) echo "install.sh: unknown role '$role' (all-in-one, robot or base-station)" >&2; exit 2 ;;
 esac

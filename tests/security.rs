@@ -98,3 +98,72 @@ async fn only_a_router_with_a_certificate_from_the_ca_joins_the_base_station_lin
     println!("delivered on the robot: {got:?}");
     assert_eq!(got, ["rpf/bot/trainer/weights=good"], "only the base station with rpf's certificate is linked");
 }
+
+/// The keys the follower publishes its ROS 2 command on, from the shipped config: the bridge's, and rmw_zenoh's for
+/// both messages, with and without a per-robot namespace.
+fn ros2_keys(robot: &str) -> (Vec<String>, Vec<String>) {
+    use rpf_follower::ros2::{RmwEndpoint, Ros2Transport};
+    use rpf_follower::twist::Ros2Message;
+    let shipped: rpf_follower::FollowerConfig =
+        rpf_runtime::load_section(Some(std::path::Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/configs/rpf.toml"))), "follower").unwrap();
+    let mut keys = vec![shipped.ros2.bridge_key.replace("{robot}", robot)];
+    let mut tokens = Vec::new();
+    for message in [Ros2Message::Twist, Ros2Message::TwistStamped] {
+        for namespace in ["/", "/{robot}"] {
+            let c = rpf_follower::ros2::Ros2Config { transport: Ros2Transport::RmwZenoh, message, namespace: namespace.into(), ..shipped.ros2.clone() };
+            let e = RmwEndpoint::new(&c, robot).unwrap();
+            keys.push(e.key_expr());
+            tokens.extend([e.node_token("0123456789abcdef"), e.publisher_token("0123456789abcdef")]);
+        }
+    }
+    (keys, tokens)
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn only_the_follower_publishes_the_ros2_command_and_joins_the_ros2_graph() {
+    let secrets = Secrets::make("ros2");
+    let ep = free_endpoint();
+    let tls = format!("tls/localhost:{}", free_endpoint().rsplit(':').next().unwrap());
+    let _router = router("robot-router.json5", &[&ep, &tls], &[], &secrets.router_cfg("robot"), None);
+    let pw = |u: &str| secrets.password(u);
+    let (follower_pw, camera_pw, monitor_pw, ros2_pw) = (pw("follower"), pw("camera"), pw("monitor"), pw("ros2"));
+    // The robot's ROS 2 side: its own router (rmw_zenohd) or zenoh-bridge-ros2dds, logged in as ros2.
+    let watcher = login(&ep, Some(("ros2", &ros2_pw))).await.expect("the ROS 2 side logs in");
+    let (keys, tokens) = ros2_keys("bot");
+    let mut subs = Vec::new();
+    for k in &keys {
+        subs.push(watcher.declare_subscriber(k.clone()).await.unwrap());
+    }
+    let graph = watcher.liveliness().declare_subscriber("@ros2_lv/**").await.unwrap();
+    let follower = login(&ep, Some(("follower", &follower_pw))).await.expect("follower logs in");
+    let camera = login(&ep, Some(("camera", &camera_pw))).await.expect("camera logs in");
+    let monitor = login(&ep, Some(("monitor", &monitor_pw))).await.expect("monitor logs in");
+    // A second ROS 2 session (the watcher's own puts would reach its subscribers inside the session, router or not).
+    let ros2 = login(&ep, Some(("ros2", &ros2_pw))).await.expect("the ROS 2 side logs in");
+    tokio::time::sleep(Duration::from_millis(500)).await;
+
+    let mut held = Vec::new();
+    for (who, s) in [("follower", &follower), ("camera", &camera), ("monitor", &monitor), ("ros2", &ros2)] {
+        for k in &keys {
+            put(s, k, who).await;
+        }
+        for t in &tokens {
+            // The same entity from each login: a token key names the session's zid, so make them distinct.
+            held.push(s.liveliness().declare_token(t.replace("0123456789abcdef", &format!("{who}0123456789"))).await.unwrap());
+        }
+    }
+    let mut got = Vec::new();
+    for sub in &subs {
+        got.extend(received(sub, Duration::from_millis(700)).await);
+    }
+    got.sort();
+    let mut want: Vec<String> = keys.iter().map(|k| format!("{k}=follower")).collect();
+    want.sort();
+    println!("delivered: {got:?}");
+    assert_eq!(got, want, "the ROS 2 command on every key the follower may publish, from the follower only");
+    let mut seen = std::collections::BTreeSet::new();
+    while let Ok(Ok(s)) = tokio::time::timeout(Duration::from_millis(700), graph.recv_async()).await {
+        seen.insert(s.key_expr().as_str().split('/').nth(2).unwrap().trim_end_matches("0123456789").to_string());
+    }
+    assert_eq!(seen.into_iter().collect::<Vec<_>>(), ["follower"], "only the follower appears in the ROS 2 graph");
+}

@@ -176,7 +176,7 @@ impl Secrets {
         let dir = std::env::temp_dir().join(format!("rpf-security-{tag}-{}", std::process::id()));
         let _ = std::fs::remove_dir_all(&dir);
         script("tls/make-certs.sh", &[dir.join("tls").to_str().unwrap()]);
-        script("make-users.sh", &[dir.to_str().unwrap(), "camera", "perception", "tracker", "reid", "trainer", "follower", "monitor", "base-station"]);
+        script("make-users.sh", &[dir.to_str().unwrap(), "camera", "perception", "tracker", "reid", "trainer", "follower", "monitor", "ros2", "base-station"]);
         Secrets { dir }
     }
 

@@ -1,11 +1,15 @@
 //! The follower service: the target's image position and box height →
-//! velocity commands, as rpf's `VelocityCommand` and as a ROS 2 `Twist`.
+//! velocity commands, as rpf's `VelocityCommand` and as a ROS 2 `Twist` or
+//! `TwistStamped`.
 //!
 //! - [`controller`]: gains, dead bands, limits, acceleration limits, stops;
-//! - [`twist`]: the CDR encoding and the key a ROS 2 base listens on;
-//! - [`service`]: `reid/target` in, `follower/cmd_vel` and the Twist out.
+//! - [`twist`]: the messages' CDR encoding;
+//! - [`ros2`]: the key, attachment and graph tokens a ROS 2 base needs, over
+//!   a zenoh–DDS bridge or rmw_zenoh;
+//! - [`service`]: `reid/target` in, `follower/cmd_vel` and the ROS 2 command out.
 
 pub mod controller;
+pub mod ros2;
 pub mod service;
 pub mod twist;
 
@@ -32,8 +36,8 @@ pub struct FollowerConfig {
     /// While stopped, the stop is sent again this often (0: once): a stop is
     /// published best-effort, and a base that missed it must hear it again.
     pub stop_repeat_ms: u64,
-    /// Zenoh key of the ROS 2 `geometry_msgs/msg/Twist` (`{robot}` is replaced by the robot name).
-    pub ros2_key: String,
+    /// The command for a ROS 2 base (`[follower.ros2]`).
+    pub ros2: ros2::Ros2Config,
 }
 
 impl Default for FollowerConfig {
@@ -49,7 +53,7 @@ impl Default for FollowerConfig {
             max_angular_accel: 2.0,
             target_timeout_ms: 500,
             stop_repeat_ms: 500,
-            ros2_key: "{robot}/cmd_vel".into(),
+            ros2: ros2::Ros2Config::default(),
         }
     }
 }
