@@ -157,7 +157,12 @@ pub async fn run(args: DemoArgs, log: &str) -> anyhow::Result<ExitCode> {
     }
     out.flush()?;
     let reid: rpf_reid::ReidConfig = rpf_runtime::load_section(Some(args.config.as_path()), "reid")?;
-    rpf_evaluation::plots::confidence_timeline(&lines, &[reid.delta_sw, reid.delta_reid], &args.out.join("confidence.png"))?;
+    rpf_evaluation::plots::confidence_timeline(
+        &lines,
+        &[("δ_sw", reid.delta_sw), ("δ_reid", reid.delta_reid)],
+        &format!("rpf demo: {}", args.video.display()),
+        &args.out.join("confidence.png"),
+    )?;
     if !args.no_video && frames > 0 {
         let view = |f: u64| match record.targets.get(&f) {
             Some(t) => FrameView {

@@ -103,6 +103,11 @@ pub struct Pets09Args {
     /// current metrics; `--detections` tells which frames had a box on the target).
     #[arg(long)]
     pub rescore: bool,
+    /// Skip the tasks whose results are already in `--out` (a `summary.json`, written last), and run
+    /// the rest: an interrupted table goes on where it stopped. The kept tasks are not re-run, so
+    /// `--out` must come from the same method and config.
+    #[arg(long)]
+    pub resume: bool,
     #[command(flatten)]
     pub method: MethodArgs,
     #[arg(long)]
@@ -218,6 +223,7 @@ pub fn follow_once(
     };
     let mut records = Vec::new();
     let mut locked = false;
+    let mut progress = rpf_runtime::progress::Progress::new(tag, total, "frames");
     for frame in 0..total {
         let image = match src.as_mut() {
             Some(s) => match s.next_frame()? {
@@ -261,11 +267,9 @@ pub fn follow_once(
                 ignored: labels.is_ignored(frame as usize),
             });
         }
-        if frame % 25 == 0 || frame + 1 == total {
-            eprint!("\r{tag}: frame {}/{total}", frame + 1);
-        }
+        progress.set(frame + 1);
     }
-    eprintln!();
+    progress.finish();
     if let Some(v) = video {
         eprintln!("annotated video: {}", v.finish()?.display());
     }
@@ -522,21 +526,25 @@ fn summary(m: &FollowMetrics, method: &str, t: &StageTimes) -> serde_json::Value
     })
 }
 
-fn write_run(out: &Path, records: &[FrameRecord], summary: &serde_json::Value, thresholds: &[f32]) -> anyhow::Result<()> {
+/// One run's outputs; `summary.json` last (written through a temporary file), so its presence means the run is complete (`--resume`).
+fn write_run(out: &Path, records: &[FrameRecord], summary: &serde_json::Value, thresholds: &[(&str, f32)]) -> anyhow::Result<()> {
     std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
-    std::fs::write(out.join("summary.json"), serde_json::to_string_pretty(summary)? + "\n")?;
     let mut f = std::io::BufWriter::new(std::fs::File::create(out.join("frames.jsonl"))?);
     for r in records {
         writeln!(f, "{}", serde_json::to_string(r)?)?;
     }
     f.flush()?;
-    plots::confidence_timeline(records, thresholds, &out.join("confidence.png"))?;
+    let title = summary["method"].as_str().unwrap_or_default();
+    plots::confidence_timeline(records, thresholds, title, &out.join("confidence.png"))?;
+    let tmp = out.join("summary.json.tmp");
+    std::fs::write(&tmp, serde_json::to_string_pretty(summary)? + "\n")?;
+    std::fs::rename(&tmp, out.join("summary.json"))?;
     Ok(())
 }
 
-fn thresholds(m: &MethodArgs) -> Vec<f32> {
+fn thresholds(m: &MethodArgs) -> Vec<(&'static str, f32)> {
     let reid: rpf_reid::ReidConfig = rpf_runtime::load_section(Some(m.config.as_path()), "reid").unwrap_or_default();
-    vec![reid.delta_sw, reid.delta_reid]
+    vec![("δ_sw", reid.delta_sw), ("δ_reid", reid.delta_reid)]
 }
 
 pub fn run_follow(a: FollowArgs) -> anyhow::Result<ExitCode> {
@@ -580,20 +588,26 @@ pub fn run_pets09(a: Pets09Args) -> anyhow::Result<ExitCode> {
         _ => None,
     };
     let mut methods = Vec::new();
-    for reid in a.reid.split(',') {
-        let mode = ReidMode::parse(reid.trim()).map_err(anyhow::Error::msg)?;
+    let reids: Vec<&str> = a.reid.split(',').map(str::trim).collect();
+    let mut all = rpf_runtime::progress::Progress::new("PETS09 tasks", (reids.len() * tasks.len()) as u64, "tasks");
+    for reid in reids.iter().copied() {
+        let mode = ReidMode::parse(reid).map_err(anyhow::Error::msg)?;
         let mut bars = Vec::new();
-        for id in &tasks {
+        for (k, id) in tasks.iter().enumerate() {
             let labels = target_labels::mot_gt(&gt, *id)?;
             let dir = a.out.join(reid).join(format!("task{id:02}"));
-            let (records, times, name) = if a.rescore {
+            let resumed = a.resume && !a.rescore && dir.join("summary.json").is_file();
+            if resumed {
+                tracing::info!(task = id, method = reid, dir = %dir.display(), "--resume: results exist, task kept");
+            }
+            let (records, times, name) = if a.rescore || resumed {
                 rescored(&dir, file_boxes.as_ref(), &labels)?
             } else {
-                follow_once(&source, &labels, mode, &a.method, &format!("{reid} task {id}"), None)?
+                follow_once(&source, &labels, mode, &a.method, &format!("{reid} task {id} ({}/{})", k + 1, tasks.len()), None)?
             };
             let m = score(&records);
             let mut s = summary(&m, &name, &times);
-            if a.rescore {
+            if a.rescore || resumed {
                 // The run's own timing stays.
                 s["timing"] = read_json(&dir.join("summary.json"))?["timing"].clone();
             }
@@ -620,9 +634,11 @@ pub fn run_pets09(a: Pets09Args) -> anyhow::Result<ExitCode> {
                 methods.push((reid.to_string(), name));
             }
             table.entry(reid.to_string()).or_default().push((*id, m));
+            all.inc();
         }
-        plots::success_bars(&bars, &a.out.join(format!("success_{reid}.png")))?;
+        plots::success_bars(&bars, &format!("PETS09 S2L1, {reid}: success and wrong-target rate per task"), &a.out.join(format!("success_{reid}.png")))?;
     }
+    all.finish();
     std::fs::create_dir_all(&a.out)?;
     std::fs::write(a.out.join("tasks.csv"), &csv)?;
     println!("{:<6} {}", "task", methods.iter().map(|(r, _)| format!("{:>22}", format!("{r} success/wrong"))).collect::<String>());

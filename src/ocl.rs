@@ -34,18 +34,20 @@ pub fn run(a: OclArgs) -> anyhow::Result<ExitCode> {
     let reid: rpf_reid::ReidConfig = rpf_runtime::load_section(cfg, "reid")?;
     let trainer: rpf_trainer::TrainerConfig = rpf_runtime::load_section(cfg, "trainer")?;
     let mut perception = rpf_perception::Perception::load(&rpf_runtime::load_section(cfg, "perception")?)?;
+    let mut progress: Option<rpf_runtime::progress::Progress> = None;
     let frames = collect(&a.sequence, a.target_id, a.every, &mut perception, &reid, |k, n| {
-        if k % 20 == 0 || k == n {
-            eprint!("\rsamples: frame {k}/{n}");
-        }
+        progress.get_or_insert_with(|| rpf_runtime::progress::Progress::new("samples", n as u64, "frames")).set(k as u64);
     })?;
-    eprintln!();
+    if let Some(p) = progress {
+        p.finish();
+    }
     std::fs::create_dir_all(&a.out)?;
     let mut results = Vec::new();
     for m in a.memory.split(',').map(str::trim) {
         let config = (m != "fixed").then(|| rpf_trainer::TrainerConfig { memory: m.to_string(), ..trainer.clone() });
-        let r = evaluate(&frames, &reid, config.as_ref(), a.steps_per_frame, |i| eprint!("\r{m}: segment {i}/8"))?;
-        eprintln!();
+        let mut progress = rpf_runtime::progress::Progress::new(m.to_string(), 8, "segments");
+        let r = evaluate(&frames, &reid, config.as_ref(), a.steps_per_frame, |i| progress.set(i as u64))?;
+        progress.finish();
         println!("{} ({} steps): r-mEAcc {:.4}", r.method, r.steps, r.r_meacc);
         for (i, row) in r.matrix.iter().enumerate() {
             println!("  after segment {}: {}", i + 1, row.iter().map(|v| format!("{v:.3}")).collect::<Vec<_>>().join(" "));
@@ -54,7 +56,7 @@ pub fn run(a: OclArgs) -> anyhow::Result<ExitCode> {
     }
     let json: serde_json::Map<String, serde_json::Value> = results.iter().map(|(m, r)| (m.clone(), serde_json::to_value(r).expect("json"))).collect();
     std::fs::write(a.out.join("ocl.json"), serde_json::to_string_pretty(&json)? + "\n")?;
-    plots::ocl_curves(&results.iter().map(|(_, r)| r.mean_accuracy.clone()).collect::<Vec<_>>(), &a.out.join("ocl.png"))?;
-    println!("ocl.json and ocl.png (lines in the order {}: green, red, grey, blue, orange) in {}", a.memory, a.out.display());
+    plots::ocl_curves(&results.iter().map(|(m, r)| (m.clone(), r.mean_accuracy.clone())).collect::<Vec<_>>(), &a.out.join("ocl.png"))?;
+    println!("ocl.json and ocl.png in {}", a.out.display());
     Ok(ExitCode::SUCCESS)
 }

@@ -82,6 +82,7 @@ pub fn measure(a: &OrientationArgs) -> anyhow::Result<OrientationReport> {
     let mut src = follower.needs_images().then(|| open_source(&spec, &Default::default())).transpose()?;
     let mut readings = Vec::new();
     // The whole sequence, so that the cache it builds serves `rpf eval pets09` too.
+    let mut progress = rpf_runtime::progress::Progress::new("orientation", total, "frames");
     for frame in 0..total {
         let image = match src.as_mut() {
             Some(s) => match s.next_frame()? {
@@ -95,11 +96,9 @@ pub fn measure(a: &OrientationArgs) -> anyhow::Result<OrientationReport> {
         if frame < last {
             readings.extend(readings_of_frame(&labels, frame, &tracks, &gt));
         }
-        if frame % 50 == 0 || frame + 1 == total {
-            eprint!("\rorientation: frame {}/{total}", frame + 1);
-        }
+        progress.set(frame + 1);
     }
-    eprintln!();
+    progress.finish();
     if let Some(p) = follower.save_cache(total as usize)? {
         tracing::info!(path = %p.display(), "wrote the sequence cache");
     }

@@ -212,6 +212,7 @@ async fn collect(
     };
     let mut poll = tokio::time::interval(spec.monitor_every.unwrap_or(Duration::from_secs(1)));
     let started = Instant::now();
+    let mut next_line_s = 10;
     let mut camera = tokio::spawn(launch::run_plan(camera, None, stop.clone(), events, Some("camera".into())));
     let record = Arc::new(Mutex::new(RunRecord::default()));
     let mut camera_done: Option<Instant> = None;
@@ -262,7 +263,12 @@ async fn collect(
                     continue;
                 }
                 let r = record.lock().expect("record lock");
-                eprint!("\r[realtime] {:.0} s: {} target states, {} track frames", started.elapsed().as_secs_f64(), r.targets.len(), r.tracks.len());
+                let s = started.elapsed().as_secs();
+                if s >= next_line_s {
+                    // No end is known while the run goes: a line every 10 s.
+                    next_line_s = s + 10;
+                    tracing::info!("[realtime] {s} s: {} target states, {} track frames", r.targets.len(), r.tracks.len());
+                }
             }
         }
     }
@@ -320,6 +326,7 @@ pub fn render_video(
     let info = src.info().clone();
     let mut video = VideoWriter::create(path, info.width, info.height, info.fps)?;
     let none = Vec::new();
+    let mut progress = rpf_runtime::progress::Progress::new("annotated video", frames, "frames");
     for frame in 0..frames {
         let pixels = match src.next_frame()? {
             Some(p) => p,
@@ -347,9 +354,9 @@ pub fn render_video(
         annotate(&mut img.data, img.width, img.height, &a);
         video.write(&img.data)?;
         if frame % 50 == 0 || frame + 1 == frames {
-            eprint!("\rannotated video: frame {}/{frames}", frame + 1);
+            progress.set(frame + 1);
         }
     }
-    eprintln!();
+    progress.finish();
     Ok(video.finish()?)
 }

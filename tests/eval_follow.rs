@@ -50,6 +50,47 @@ fn tracker_only_following_reproduces_the_040_floor_on_the_16_pets09_tasks() {
     let frames = std::fs::read_to_string(task.join("frames.jsonl")).unwrap();
     assert_eq!(frames.lines().count() as u64, s["frames"].as_u64().unwrap());
     assert!(image::open(task.join("confidence.png")).is_ok() && image::open(out.join("success_none.png")).is_ok());
+
+    // --resume keeps the tasks whose results exist and runs the rest: task 1's frames are made to output
+    // nothing (a kept task keeps that), task 2's results are deleted (it runs again, as before).
+    let success = |csv: &str, task: &str| -> f64 {
+        let row = csv.lines().find(|l| l.split(',').nth(1) == Some(task)).unwrap_or_else(|| panic!("task {task} in tasks.csv"));
+        row.split(',').nth(4).unwrap().parse().unwrap()
+    };
+    let blanked: String = frames
+        .lines()
+        .map(|l| {
+            let mut v: serde_json::Value = serde_json::from_str(l).unwrap();
+            v["output"] = serde_json::Value::Null;
+            v.to_string() + "\n"
+        })
+        .collect();
+    std::fs::write(task.join("frames.jsonl"), blanked).unwrap();
+    std::fs::remove_dir_all(out.join("none/task02")).unwrap();
+    let det = shared().join("data/pets09_s2l1/det/det.txt");
+    let seq = shared().join("data/pets09_s2l1");
+    rpf(&[
+        "eval",
+        "pets09",
+        "--reid",
+        "none",
+        "--preset",
+        "reference",
+        "--fps",
+        "7",
+        "--sequence",
+        seq.to_str().unwrap(),
+        "--detections",
+        det.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+        "--resume",
+    ]);
+    let resumed = std::fs::read_to_string(out.join("tasks.csv")).unwrap();
+    assert!(success(&csv, "1") > 0.1, "task 1 succeeds on some frames to begin with");
+    assert_eq!(success(&resumed, "1"), 0.0, "task 1 was kept as it was left, not run again");
+    assert_eq!(success(&resumed, "2"), success(&csv, "2"), "task 2 ran again");
+    assert!(out.join("none/task02/summary.json").is_file());
     std::fs::remove_dir_all(&out).ok();
 }
 

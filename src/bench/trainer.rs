@@ -114,15 +114,16 @@ pub fn run(args: TrainerBenchArgs) -> anyhow::Result<ExitCode> {
     let first = Instant::now();
     t.step().context("a full batch")?;
     let first_s = first.elapsed().as_secs_f64();
+    let mut progress = rpf_runtime::progress::Progress::new("trainer bench", args.repeats as u64, "steps");
     let times: Vec<f64> = (0..args.repeats)
         .map(|i| {
             let s = Instant::now();
             t.step().expect("a full batch");
-            eprint!("\r  step {}/{}", i + 1, args.repeats);
+            progress.set(i as u64 + 1);
             s.elapsed().as_secs_f64()
         })
         .collect();
-    eprintln!();
+    progress.finish();
     let step_s = median(times);
     let strategies = [Strategy::Reservoir, Strategy::Mir, Strategy::BioSlam, Strategy::Latest, Strategy::None];
     let memory: Vec<(Strategy, f64)> = strategies.iter().map(|s| (*s, memory_update_us(*s))).collect();

@@ -6,9 +6,11 @@
 //! - [`Service`]: tracing, the zenoh session, the liveliness token
 //!   `rpf/<robot>/alive/<service>/<instance>`, the stats queryable
 //!   `rpf/<robot>/<service>/stats`, and graceful shutdown on SIGINT/SIGTERM;
+//! - [`progress`]: one progress display (bars on a terminal, plain lines elsewhere);
 //! - [`state_file`]: checksummed, atomically written state files (snapshots, checkpoints).
 
 pub mod config;
+pub mod progress;
 pub mod shutdown;
 pub mod state_file;
 
@@ -60,7 +62,9 @@ pub fn init_tracing(default_filter: &str) {
         .filter(|f| !f.trim().is_empty())
         .and_then(|f| tracing_subscriber::EnvFilter::try_new(f).ok())
         .unwrap_or_else(|| tracing_subscriber::EnvFilter::new(default_filter));
-    let _ = tracing_subscriber::fmt().with_env_filter(filter).with_writer(std::io::stderr).try_init();
+    // Through the progress bars' writer: a log line moves the bars out of its way (progress.rs).
+    let ansi = std::io::IsTerminal::is_terminal(&std::io::stderr());
+    let _ = tracing_subscriber::fmt().with_env_filter(filter).with_ansi(ansi).with_writer(progress::log_writer).try_init();
 }
 
 /// The end of every service binary's `main`: an error is logged, printed with
