@@ -54,3 +54,38 @@ async fn malformed_payloads_are_counted_and_dropped() {
     let status = rx_stats.snapshot();
     assert_eq!(status.topics[0].decode_errors, 5 * garbage.len() as u64);
 }
+
+/// A message above `MAX_MESSAGE_BYTES` (here 80 MiB, from a session that does not limit what it sends) is
+/// dropped by the router; the router and the subscriber keep going, and a large legitimate frame (a raw
+/// 1920×1080 RGB image) and the next small one are delivered.
+#[tokio::test(flavor = "multi_thread")]
+async fn an_oversized_message_is_dropped_by_the_router_not_buffered() {
+    let (_router, ep) = router();
+    let keys = Keys::new(&robot("huge")).unwrap();
+    let rx_session = client(&ep).await;
+    let tx_session = client(&ep).await;
+    let rx_stats = StatsRegistry::new("rx", 1);
+    let tx_stats = StatsRegistry::new("tx", 2);
+    let sub = Subscriber::declare(&rx_session, &keys, FRAMES, Delivery::All(64), &rx_stats).await.unwrap();
+    let publ = Publisher::declare_with_qos(&tx_session, &keys, FRAMES, rpf_proto::Qos::Reliable, &tx_stats).await.unwrap();
+    assert!(publ.wait_for_subscribers(Duration::from_secs(10)).await.unwrap());
+
+    let big = |seq: u64, w: u32, h: u32| Frame {
+        seq,
+        source_index: seq,
+        source: "test".into(),
+        width: w,
+        height: h,
+        encoding: PixelEncoding::Rgb8,
+        data: vec![7; (w * h * 3) as usize],
+    };
+    assert!(80 << 20 > rpf_proto::session::MAX_MESSAGE_BYTES);
+    publ.put_with_seq(&big(0, 5120, 5461), 0, rpf_proto::now_ns()).await.unwrap(); // 80 MiB
+    publ.put_with_seq(&big(1, 1920, 1080), 1, rpf_proto::now_ns()).await.unwrap();
+    publ.put_with_seq(&frame(2), 2, rpf_proto::now_ns()).await.unwrap();
+    let first = sub.recv_timeout(Duration::from_secs(20)).await.unwrap().expect("the 1080p frame arrives");
+    assert_eq!((first.msg.seq, first.msg.width), (1, 1920), "the oversized frame 0 was dropped");
+    let next = sub.recv_timeout(Duration::from_secs(10)).await.unwrap().expect("and the next one");
+    assert_eq!(next.msg, frame(2));
+    assert!(sub.recv_timeout(Duration::from_millis(500)).await.unwrap().is_none(), "nothing else");
+}

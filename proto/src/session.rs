@@ -43,6 +43,18 @@ pub enum SessionError {
     Open { mode: String, connect: Vec<String>, listen: Vec<String>, reason: String },
 }
 
+/// The largest message a session or router of rpf reassembles (zenoh's
+/// `transport/link/rx/max_message_size`; zenoh's default is 1 GiB, so one
+/// hostile client could make a router and every subscriber buffer a gigabyte
+/// per message). rpf's largest are a raw 1920×1080 RGB frame (6.2 MB), a
+/// sample batch of 64 patches (6.3 MB) and OSNet's weights (a few MB); larger
+/// messages are dropped where they arrive. A config file that sets the key
+/// keeps its own value.
+pub const MAX_MESSAGE_BYTES: usize = 64 << 20;
+
+/// zenoh 1.10's own default for that key.
+const ZENOH_DEFAULT_MAX_MESSAGE_BYTES: usize = 1 << 30;
+
 /// The built-in default: a client of the router on this host, no multicast.
 pub const DEFAULT_CLIENT_CONFIG: &str = r#"{
   mode: "client",
@@ -75,6 +87,10 @@ impl ZenohArgs {
             Some(path) => zenoh::Config::from_file(path).map_err(|e| SessionError::ConfigFile { path: path.display().to_string(), reason: e.to_string() })?,
             None => zenoh::Config::from_json5(default).expect("built-in config parses"),
         };
+        let key = "transport/link/rx/max_message_size";
+        if config.get_json(key).ok().and_then(|v| v.parse::<usize>().ok()) == Some(ZENOH_DEFAULT_MAX_MESSAGE_BYTES) {
+            set(&mut config, key, MAX_MESSAGE_BYTES.to_string())?;
+        }
         self.apply_overrides(&mut config)?;
         Ok(config)
     }
@@ -128,6 +144,15 @@ pub fn router_config(listen: &[String], connect: &[String]) -> Result<zenoh::Con
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_message_size_limit_is_rpfs_unless_a_key_sets_another() {
+        let get = |c: &zenoh::Config| c.get_json("transport/link/rx/max_message_size").unwrap();
+        assert_eq!(get(&ZenohArgs::default().to_config().unwrap()), MAX_MESSAGE_BYTES.to_string());
+        assert_eq!(get(&router_config(&[], &[]).unwrap()), MAX_MESSAGE_BYTES.to_string());
+        let own = ZenohArgs { cfg: vec!["transport/link/rx/max_message_size:1000".into()], ..Default::default() };
+        assert_eq!(get(&own.to_config().unwrap()), "1000");
+    }
 
     #[test]
     fn overrides_apply_on_top_of_the_default() {

@@ -8,6 +8,10 @@ use std::path::Path;
 
 use rpf_proto::BBox;
 
+/// The most frames a label file may describe (about 92 hours at 30 fps): labels are held per frame,
+/// so a corrupt frame number (MOTChallenge's are u32) must be an error, not a 80 GB allocation.
+pub const MAX_FRAMES: usize = 10_000_000;
+
 #[derive(Debug, thiserror::Error)]
 pub enum LabelError {
     #[error("{path}: {reason}")]
@@ -55,6 +59,13 @@ fn read(path: &Path) -> Result<String, LabelError> {
 pub fn mot_gt(path: &Path, target_id: u64) -> Result<TargetLabels, LabelError> {
     let rows = rpf_motchallenge::read_mot_file(path).map_err(|e| LabelError::File { path: path.display().to_string(), reason: e.to_string() })?;
     let mut labels = TargetLabels { frames: Vec::new(), ignored: Default::default() };
+    // (The reader refuses frame 0 and non-finite values.)
+    if let Some(r) = rows.iter().find(|r| r.frame as usize > MAX_FRAMES) {
+        return Err(LabelError::File {
+            path: path.display().to_string(),
+            reason: format!("frame {} of id {}: MOTChallenge frames are 1 … {MAX_FRAMES}", r.frame, r.id),
+        });
+    }
     let last = rows.iter().map(|r| r.frame).max().unwrap_or(0) as usize;
     labels.frames.resize(last, None);
     let mut found = false;
@@ -91,7 +102,13 @@ pub fn parse_oclreid(text: &str, origin: &str) -> Result<TargetLabels, LabelErro
             return Err(err(format!("expected `frame x1 y1 w h`, got {} fields", f.len())));
         }
         let frame: usize = f[0].parse().map_err(|_| err(format!("frame {:?} is not a non-negative integer", f[0])))?;
-        let v: Vec<f32> = f[1..].iter().map(|x| x.parse::<f32>().map_err(|_| err(format!("{x:?} is not a number")))).collect::<Result<_, _>>()?;
+        if frame >= MAX_FRAMES {
+            return Err(err(format!("frame {frame} is beyond the {MAX_FRAMES} frames a label file may describe")));
+        }
+        let v: Vec<f32> = f[1..]
+            .iter()
+            .map(|x| x.parse::<f32>().ok().filter(|v| v.is_finite()).ok_or_else(|| err(format!("{x:?} is not a finite number"))))
+            .collect::<Result<_, _>>()?;
         let b = (v.iter().any(|x| *x != 0.0)).then(|| BBox { x: v[0], y: v[1], w: v[2], h: v[3] });
         if let Some(b) = b {
             if b.w <= 0.0 || b.h <= 0.0 {
@@ -128,6 +145,9 @@ pub fn parse_tpt_json(text: &str, origin: &str) -> Result<TargetLabels, LabelErr
                 .map(|x| x.as_f64().map(|x| x as f32))
                 .collect::<Option<_>>()
                 .ok_or_else(|| err(format!("timestamp {k}: bbox values must be numbers")))?;
+            if !n.iter().all(|v| v.is_finite()) {
+                return Err(err(format!("timestamp {k}: bbox values must be finite")));
+            }
             Some(BBox { x: n[0], y: n[1], w: n[2], h: n[3] })
         } else {
             None
@@ -191,7 +211,24 @@ mod tests {
     #[test]
     fn a_malformed_line_names_file_and_line() {
         let e = parse_oclreid("0 1 2 3 4\n1 1 2 x 4\n", "labels.txt").unwrap_err().to_string();
-        assert_eq!(e, "labels.txt:2: \"x\" is not a number");
+        assert_eq!(e, "labels.txt:2: \"x\" is not a finite number");
+        let e = parse_oclreid("0 1 2 3 4\n1 NaN 2 3 4\n", "labels.txt").unwrap_err().to_string();
+        assert_eq!(e, "labels.txt:2: \"NaN\" is not a finite number");
+        // A huge frame number is an error, not a multi-gigabyte allocation.
+        let e = parse_oclreid("4000000000 1 2 3 4\n", "labels.txt").unwrap_err().to_string();
+        assert!(e.starts_with("labels.txt:1: frame 4000000000 is beyond"), "{e}");
+        let dir = std::env::temp_dir().join(format!("rpf-labels-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        for (name, text, want) in [
+            ("huge.txt", "1,2,5,6,7,8,1,1,1\n4294967295,2,5,6,7,8,1,1,1\n", "frame 4294967295 of id 2"),
+            ("zero.txt", "0,2,5,6,7,8,1,1,1\n", "frame 0"),
+            ("nan.txt", "1,2,nan,6,7,8,1,1,1\n", "not a number"),
+        ] {
+            std::fs::write(dir.join(name), text).unwrap();
+            let e = mot_gt(&dir.join(name), 2).map(|_| ()).unwrap_err().to_string();
+            assert!(e.contains(name) && e.contains(want), "{name}: {e}");
+        }
+        std::fs::remove_dir_all(&dir).ok();
         let e = parse_oclreid("0 1 2 3\n", "labels.txt").unwrap_err().to_string();
         assert!(e.starts_with("labels.txt:1: expected"), "{e}");
         let e = parse_tpt_json("{\"1.0\": {\"is_exist\": true, \"bbox\": [1, 2]}}", "t.json").unwrap_err().to_string();
