@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# The test suite, from a fresh machine: set-up, formatting, build every binary, run the tests.
+# The test suite, from a fresh machine: set-up, formatting, lint, build every binary, run the tests.
 # Tests read real models and recordings from ../shared (override with RPF_SHARED).
 #
 #   scripts/test.sh            the default tier (what CI runs: .ci/run calls it)
@@ -18,6 +18,8 @@ done
 scripts/setup.sh
 # Formatting first: it takes a second and names the files that differ (rustfmt.toml).
 cargo fmt --all --check
+# Lint: clippy with warnings as errors (workspace lints in Cargo.toml say what is allowed and why).
+cargo clippy --release --workspace --all-targets -- -D warnings
 # Multi-process tests spawn the service binaries, so they are built first.
 # --all-targets builds the bins with the same feature set as the tests, so nothing builds twice.
 cargo build --release --workspace --all-targets

@@ -92,7 +92,7 @@ pub fn measure(a: &OrientationArgs) -> anyhow::Result<OrientationReport> {
             None => None,
         };
         let boxes = dets.as_ref().map(|d| d.boxes(frame));
-        let (tracks, _) = follower.tracks(frame, image.as_ref(), boxes.as_deref())?;
+        let (tracks, _) = follower.tracks(frame, image.as_ref(), boxes)?;
         if frame < last {
             readings.extend(readings_of_frame(&labels, frame, &tracks, &gt));
         }

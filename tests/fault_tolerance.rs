@@ -5,6 +5,9 @@
 //! router. (The trainer's SIGKILL is in trainer_service.rs.) Recovery times
 //! are printed. The tests take turns: each needs both cores.
 
+// The tests take a lock that runs them one at a time, and hold it across awaits on purpose.
+#![allow(clippy::await_holding_lock)]
+
 mod common;
 
 use std::collections::{BTreeMap, BTreeSet};

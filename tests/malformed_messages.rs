@@ -79,7 +79,7 @@ async fn an_oversized_message_is_dropped_by_the_router_not_buffered() {
         encoding: PixelEncoding::Rgb8,
         data: vec![7; (w * h * 3) as usize],
     };
-    assert!(80 << 20 > rpf_proto::session::MAX_MESSAGE_BYTES);
+    const _: () = assert!(80 << 20 > rpf_proto::session::MAX_MESSAGE_BYTES);
     publ.put_with_seq(&big(0, 5120, 5461), 0, rpf_proto::now_ns()).await.unwrap(); // 80 MiB
     publ.put_with_seq(&big(1, 1920, 1080), 1, rpf_proto::now_ns()).await.unwrap();
     publ.put_with_seq(&frame(2), 2, rpf_proto::now_ns()).await.unwrap();

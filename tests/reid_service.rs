@@ -3,6 +3,9 @@
 //! in between frames — the version changes, bad updates are refused, and no
 //! frame waits for a swap longer than a frame time.
 
+// The tests take a lock that runs them one at a time, and hold it across awaits on purpose.
+#![allow(clippy::await_holding_lock)]
+
 mod common;
 
 use std::collections::BTreeMap;

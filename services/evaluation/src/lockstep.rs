@@ -365,7 +365,7 @@ impl LockstepFollower {
                     self.times.ocl_step_ms.push(s.elapsed().as_secs_f64() * 1e3);
                 }
             }
-            if self.stepped_since_publish && (frame + 1) % self.setup.publish_every.max(1) == 0 {
+            if self.stepped_since_publish && (frame + 1).is_multiple_of(self.setup.publish_every.max(1)) {
                 let w = trainer.export_weights();
                 reid.apply_weights(&w)?;
                 // Lock-step: the new weights are in use from the next frame on.

@@ -327,7 +327,7 @@ mod tests {
                         "re-identifying"
                     },
                     i < 250,
-                    i < 200 || i > 260,
+                    !(200..=260).contains(&i),
                 )
             })
             .collect();

@@ -115,9 +115,9 @@ impl FollowController {
     }
 
     fn limit_acceleration(&self, mut cmd: VelocityCommand, now_ns: u64) -> VelocityCommand {
-        let Some((prev, at)) = self.last else { return self.from_rest(cmd) };
+        let Some((prev, at)) = self.last else { return self.starting_from_rest(cmd) };
         if prev.stop.is_some() {
-            return self.from_rest(cmd);
+            return self.starting_from_rest(cmd);
         }
         let dt = (now_ns.saturating_sub(at) as f32 / 1e9).min(1.0);
         let step = |from: f32, to: f32, a: f32| from + (to - from).clamp(-a * dt, a * dt);
@@ -127,7 +127,7 @@ impl FollowController {
     }
 
     /// Starting from a stop: no command jump beyond what one 100 ms step allows.
-    fn from_rest(&self, mut cmd: VelocityCommand) -> VelocityCommand {
+    fn starting_from_rest(&self, mut cmd: VelocityCommand) -> VelocityCommand {
         let dt = 0.1;
         cmd.linear_x = cmd.linear_x.clamp(-self.config.max_linear_accel * dt, self.config.max_linear_accel * dt);
         cmd.angular_z = cmd.angular_z.clamp(-self.config.max_angular_accel * dt, self.config.max_angular_accel * dt);

@@ -61,7 +61,7 @@ pub fn encode_twist_stamped(cmd: &VelocityCommand, header: &Header) -> Vec<u8> {
     out.extend_from_slice(&(header.frame_id.len() as u32 + 1).to_le_bytes());
     out.extend_from_slice(header.frame_id.as_bytes());
     out.push(0);
-    while (out.len() - CDR_LE.len()) % 8 != 0 {
+    while !(out.len() - CDR_LE.len()).is_multiple_of(8) {
         out.push(0);
     }
     push_twist(&mut out, cmd);

@@ -115,8 +115,7 @@ mod tests {
         // C = 2, H = 4, W = 1; channel 0 = row index, channel 1 = 1.
         let data: Vec<f32> = vec![0.0, 1.0, 2.0, 3.0, 1.0, 1.0, 1.0, 1.0];
         let fmap = Tensor::from_slice(&data).view([1, 2, 4, 1]);
-        let mut parts = BodyParts::default();
-        parts.visible = [true, false, false, true];
+        let mut parts = BodyParts { visible: [true, false, false, true], ..Default::default() };
         parts.extents[0] = PartExtent { top: 0.0, bottom: 0.5 }; // rows 0,1 → (0.5, 1)
         parts.extents[3] = PartExtent { top: 0.75, bottom: 1.0 }; // row 3 → (3, 1)
         let pf = &part_features(&fmap, &[parts], &[Orientation::Back])[0];

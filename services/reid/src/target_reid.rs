@@ -56,7 +56,7 @@ pub struct TargetReid {
     onnx: Option<OnnxFramePath>,
     onnx_graph: Option<std::sync::Arc<ConvGraph>>,
     /// Weights whose session is being built, with the build's outcome to come.
-    pending: Option<(std::sync::Arc<ModelWeights>, std::sync::mpsc::Receiver<Result<Rebuilt, FramePathError>>)>,
+    pending: Option<PendingRebuild>,
     /// The trainer weights in use (kept for the snapshot).
     applied: Option<std::sync::Arc<ModelWeights>>,
     /// The pretrained anchor (`[reid] pretrained_anchor`), with its own frame path.
@@ -71,6 +71,10 @@ struct AnchorPath {
 }
 
 /// The pretrained extractor on the frame path's engine.
+/// Weights whose frame-path session is being built, and where the build's outcome will come.
+type PendingRebuild = (std::sync::Arc<ModelWeights>, std::sync::mpsc::Receiver<Result<Rebuilt, FramePathError>>);
+
+#[allow(clippy::large_enum_variant)] // one per reid, built once
 enum PretrainedPath {
     Onnx(OnnxFramePath),
     Libtorch(Extractor),

@@ -50,7 +50,9 @@ impl Progress {
         let bar = bars().map(|m| {
             let b = m.add(ProgressBar::new(total));
             b.set_style(
-                ProgressStyle::with_template("{prefix} [{bar:30}] {pos}/{len} {msg}, {elapsed} so far, ETA {eta}").expect("a valid template").progress_chars("=> "),
+                ProgressStyle::with_template("{prefix} [{bar:30}] {pos}/{len} {msg}, {elapsed} so far, ETA {eta}")
+                    .expect("a valid template")
+                    .progress_chars("=> "),
             );
             b.set_prefix(label.clone());
             b.set_message(unit);
@@ -74,7 +76,7 @@ impl Progress {
         if self.started.elapsed() < QUIET {
             return; // short work says only that it finished
         }
-        let tenth = if self.total == 0 { 10 } else { self.done * 10 / self.total };
+        let tenth = (self.done * 10).checked_div(self.total).unwrap_or(10);
         if tenth >= self.next_tenth || self.last_line.elapsed() >= Duration::from_secs(60) {
             self.next_tenth = tenth + 1;
             self.last_line = Instant::now();

@@ -40,13 +40,16 @@ impl Default for OcSortParams {
     }
 }
 
+/// A track's filter and observation history as they were when it was last seen (OC-SORT's re-update).
+type FrozenState = (XysrKalman, Vec<Option<[f64; 4]>>);
+
 /// A Kalman filter that remembers its observations for ORU.
 #[derive(Debug, Clone)]
 struct OruKalman {
     kf: XysrKalman,
     history: Vec<Option<[f64; 4]>>,
     observed: bool,
-    frozen: Option<Box<(XysrKalman, Vec<Option<[f64; 4]>>)>>,
+    frozen: Option<Box<FrozenState>>,
 }
 
 impl OruKalman {

@@ -48,6 +48,7 @@ pub enum ModelError {
     Weights { path: String, reason: String },
 }
 
+#[allow(clippy::large_enum_variant)] // one per extractor, built once
 enum Net {
     OsNet(osnet::OsNet),
     ResNet(resnet::ResNet18),

@@ -58,6 +58,7 @@ impl<'a> Reader<'a> {
     }
 
     /// The next field: (number, wire type, payload for length-delimited, value for varints).
+    #[allow(clippy::type_complexity)]
     fn field(&mut self) -> Result<Option<(u64, &'a [u8], u64)>, String> {
         if self.at >= self.b.len() {
             return Ok(None);

@@ -6,6 +6,7 @@
 use tch::nn::{self, Module, ModuleT};
 use tch::Tensor;
 
+#[allow(clippy::too_many_arguments)] // torchvision's Conv2d arguments, in their order
 fn conv(p: nn::Path, cin: i64, cout: i64, k: i64, stride: i64, padding: i64, groups: i64, bias: bool) -> nn::Conv2D {
     nn::conv2d(p, cin, cout, k, nn::ConvConfig { stride, padding, groups, bias, ..Default::default() })
 }
