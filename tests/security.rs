@@ -167,3 +167,55 @@ async fn only_the_follower_publishes_the_ros2_command_and_joins_the_ros2_graph()
     }
     assert_eq!(seen.into_iter().collect::<Vec<_>>(), ["follower"], "only the follower appears in the ROS 2 graph");
 }
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn only_the_trainer_answers_for_the_weights_and_only_a_service_is_alive_as_itself() {
+    let secrets = Secrets::make("serve");
+    let ep = free_endpoint();
+    let tls = format!("tls/localhost:{}", free_endpoint().rsplit(':').next().unwrap());
+    let _router = router("robot-router.json5", &[&ep, &tls], &[], &secrets.router_cfg("robot"), None);
+    let pw = |u: &str| secrets.password(u);
+    let (trainer_pw, monitor_pw, camera_pw, reid_pw) = (pw("trainer"), pw("monitor"), pw("camera"), pw("reid"));
+    let trainer = login(&ep, Some(("trainer", &trainer_pw))).await.expect("trainer logs in");
+    let monitor = login(&ep, Some(("monitor", &monitor_pw))).await.expect("monitor logs in");
+    let camera = login(&ep, Some(("camera", &camera_pw))).await.expect("camera logs in");
+    let reid = login(&ep, Some(("reid", &reid_pw))).await.expect("reid logs in");
+    let weights = "rpf/bot/trainer/weights";
+
+    // The latched weights are served by a queryable: the trainer's, and two forgers'.
+    let mut queryables = Vec::new();
+    let mut tokens = Vec::new();
+    for (who, s) in [("trainer", &trainer), ("monitor", &monitor), ("camera", &camera)] {
+        let q = s.declare_queryable(weights).await.unwrap();
+        tokens.push(s.liveliness().declare_token(format!("rpf/bot/alive/trainer/{who}")).await.unwrap());
+        let who = who.to_string();
+        queryables.push(tokio::spawn(async move {
+            while let Ok(query) = q.recv_async().await {
+                let _ = query.reply(query.key_expr().clone(), who.clone()).await;
+            }
+        }));
+    }
+    tokio::time::sleep(Duration::from_millis(700)).await;
+
+    let mut answers = Vec::new();
+    // Every queryable is asked (reid's own query takes the best match, which a forger could be).
+    let replies = reid.get(weights).target(zenoh::query::QueryTarget::All).timeout(Duration::from_secs(3)).await.unwrap();
+    while let Ok(r) = replies.recv_async().await {
+        if let Ok(s) = r.result() {
+            answers.push(s.payload().try_to_string().unwrap().to_string());
+        }
+    }
+    answers.sort();
+    assert_eq!(answers, ["trainer"], "reid hears the trainer's weights only");
+    let mut alive = Vec::new();
+    let tokens_seen = reid.liveliness().get("rpf/bot/alive/**").timeout(Duration::from_secs(3)).await.unwrap();
+    while let Ok(r) = tokens_seen.recv_async().await {
+        if let Ok(s) = r.result() {
+            alive.push(s.key_expr().to_string());
+        }
+    }
+    assert_eq!(alive, ["rpf/bot/alive/trainer/trainer"], "only the trainer is alive as the trainer");
+    for q in queryables {
+        q.abort();
+    }
+}
