@@ -15,18 +15,36 @@ fn frame(seq: u64) -> Frame {
     Frame { seq, source_index: seq, source: "test".into(), width: 2, height: 1, encoding: PixelEncoding::Rgb8, data: vec![1, 2, 3, 4, 5, 6] }
 }
 
+/// Two client sessions of the router at `ep`: a subscriber of the frames topic on one, a reliable publisher on the other.
+struct FramesLink {
+    tx_session: zenoh::Session,
+    rx_stats: std::sync::Arc<StatsRegistry>,
+    _tx_stats: std::sync::Arc<StatsRegistry>,
+    sub: Subscriber<Frame>,
+    publ: Publisher<Frame>,
+    _rx_session: zenoh::Session,
+}
+
+impl FramesLink {
+    async fn open(ep: &str, keys: &Keys) -> FramesLink {
+        let rx_session = client(ep).await;
+        let tx_session = client(ep).await;
+        let rx_stats = StatsRegistry::new("rx", 1);
+        let tx_stats = StatsRegistry::new("tx", 2);
+        let sub = Subscriber::declare(&rx_session, keys, FRAMES, Delivery::All(64), &rx_stats).await.unwrap();
+        let publ = Publisher::declare_with_qos(&tx_session, keys, FRAMES, rpf_proto::Qos::Reliable, &tx_stats).await.unwrap();
+        assert!(publ.wait_for_subscribers(Duration::from_secs(10)).await.unwrap());
+        FramesLink { tx_session, rx_stats, _tx_stats: tx_stats, sub, publ, _rx_session: rx_session }
+    }
+}
+
 #[tokio::test(flavor = "multi_thread")]
 async fn malformed_payloads_are_counted_and_dropped() {
     let (_router, ep) = router();
     let keys = Keys::new(&robot("bad")).unwrap();
     let key = FRAMES.key(&keys);
-    let rx_session = client(&ep).await;
-    let tx_session = client(&ep).await;
-    let rx_stats = StatsRegistry::new("rx", 1);
-    let tx_stats = StatsRegistry::new("tx", 2);
-    let sub = Subscriber::declare(&rx_session, &keys, FRAMES, Delivery::All(64), &rx_stats).await.unwrap();
-    let publ = Publisher::declare_with_qos(&tx_session, &keys, FRAMES, rpf_proto::Qos::Reliable, &tx_stats).await.unwrap();
-    assert!(publ.wait_for_subscribers(Duration::from_secs(10)).await.unwrap());
+    let link = FramesLink::open(&ep, &keys).await;
+    let (sub, publ, tx_session, rx_stats) = (&link.sub, &link.publ, &link.tx_session, &link.rx_stats);
 
     let valid = rpf_proto::encode(&frame(0), 2, 0, 0).unwrap();
     let mut trailing = valid.clone();
@@ -62,13 +80,8 @@ async fn malformed_payloads_are_counted_and_dropped() {
 async fn an_oversized_message_is_dropped_by_the_router_not_buffered() {
     let (_router, ep) = router();
     let keys = Keys::new(&robot("huge")).unwrap();
-    let rx_session = client(&ep).await;
-    let tx_session = client(&ep).await;
-    let rx_stats = StatsRegistry::new("rx", 1);
-    let tx_stats = StatsRegistry::new("tx", 2);
-    let sub = Subscriber::declare(&rx_session, &keys, FRAMES, Delivery::All(64), &rx_stats).await.unwrap();
-    let publ = Publisher::declare_with_qos(&tx_session, &keys, FRAMES, rpf_proto::Qos::Reliable, &tx_stats).await.unwrap();
-    assert!(publ.wait_for_subscribers(Duration::from_secs(10)).await.unwrap());
+    let link = FramesLink::open(&ep, &keys).await;
+    let (sub, publ) = (&link.sub, &link.publ);
 
     let big = |seq: u64, w: u32, h: u32| Frame {
         seq,

@@ -80,6 +80,14 @@ fn s<E: std::fmt::Display>(e: E) -> String {
     e.to_string()
 }
 
+/// The chart's series names in a framed box at `position`.
+fn series_legend<'a, X: Ranged, Y: Ranged>(
+    c: &mut ChartContext<'a, BitMapBackend<'a>, Cartesian2d<X, Y>>,
+    position: SeriesLabelPosition,
+) -> Result<(), String> {
+    c.configure_series_labels().position(position).background_style(WHITE.mix(0.85)).border_style(BLACK).label_font(("sans-serif", 13)).draw().map_err(s)
+}
+
 /// A row of coloured boxes with their names, left to right from `x`.
 fn legend_row<DB: DrawingBackend>(area: &DrawingArea<DB, plotters::coord::Shift>, y: i32, title: &str, items: &[(&str, RGBColor)]) -> Result<(), String> {
     let font = ("sans-serif", 13).into_font();
@@ -168,13 +176,7 @@ pub fn confidence_timeline(records: &[FrameRecord], thresholds: &[(&str, f32)], 
             .map_err(s)?
             .label("target confidence")
             .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], BLACK));
-        c.configure_series_labels()
-            .position(SeriesLabelPosition::LowerRight)
-            .background_style(WHITE.mix(0.85))
-            .border_style(BLACK)
-            .label_font(("sans-serif", 13))
-            .draw()
-            .map_err(s)?;
+        series_legend(&mut c, SeriesLabelPosition::LowerRight)?;
 
         let states: Vec<(&str, RGBColor)> = STATE_COLOURS.to_vec();
         legend_row(&legend, 4, "state", &states)?;
@@ -233,13 +235,7 @@ pub fn success_bars(rows: &[(String, f64, f64)], title: &str, path: &Path) -> Re
             .map_err(s)?
             .label("goal 0.9")
             .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], BLACK));
-        c.configure_series_labels()
-            .position(SeriesLabelPosition::UpperRight)
-            .background_style(WHITE.mix(0.85))
-            .border_style(BLACK)
-            .label_font(("sans-serif", 13))
-            .draw()
-            .map_err(s)?;
+        series_legend(&mut c, SeriesLabelPosition::UpperRight)?;
         Ok(())
     })
 }
@@ -267,13 +263,7 @@ pub fn ocl_curves(curves: &[(String, Vec<f64>)], path: &Path) -> Result<(), Plot
                 .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], colour.stroke_width(2)));
             c.draw_series(points.into_iter().map(|p| Circle::new(p, 3, colour.filled()))).map_err(s)?;
         }
-        c.configure_series_labels()
-            .position(SeriesLabelPosition::LowerLeft)
-            .background_style(WHITE.mix(0.85))
-            .border_style(BLACK)
-            .label_font(("sans-serif", 13))
-            .draw()
-            .map_err(s)?;
+        series_legend(&mut c, SeriesLabelPosition::LowerLeft)?;
         Ok(())
     })
 }
