@@ -606,12 +606,14 @@ pub fn run_pets09(a: Pets09Args) -> anyhow::Result<ExitCode> {
                 follow_once(&source, &labels, mode, &a.method, &format!("{reid} task {id} ({}/{})", k + 1, tasks.len()), None)?
             };
             let m = score(&records);
-            let mut s = summary(&m, &name, &times);
-            if a.rescore || resumed {
-                // The run's own timing stays.
-                s["timing"] = read_json(&dir.join("summary.json"))?["timing"].clone();
+            // A kept task's files stay as they are; a rescored one keeps the run's own timing.
+            if !resumed {
+                let mut s = summary(&m, &name, &times);
+                if a.rescore {
+                    s["timing"] = read_json(&dir.join("summary.json"))?["timing"].clone();
+                }
+                write_run(&dir, &records, &s, &thresholds(&a.method))?;
             }
-            write_run(&dir, &records, &s, &thresholds(&a.method))?;
             let never = m.reacquisitions.iter().filter(|r| r.frames.is_none()).count();
             let f = &m.failures;
             csv += &format!(

@@ -353,9 +353,7 @@ pub fn render_video(
         };
         annotate(&mut img.data, img.width, img.height, &a);
         video.write(&img.data)?;
-        if frame % 50 == 0 || frame + 1 == frames {
-            progress.set(frame + 1);
-        }
+        progress.set(frame + 1);
     }
     progress.finish();
     Ok(video.finish()?)

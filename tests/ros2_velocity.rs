@@ -91,13 +91,7 @@ async fn a_ros2_base_on_rmw_zenoh_gets_every_command_with_its_attachment_stamp_a
     assert_eq!(qos.len(), 6);
     assert_eq!((qos[0], qos[1], qos[2]), ("", "", ",10"), "reliable, volatile (rmw_zenoh's defaults), keep last 10");
     assert_eq!((qos[3].split(',').count(), qos[4].split(',').count(), qos[5].split(',').count()), (2, 2, 3));
-    let gid = {
-        let h = xxhash_rust::xxh3::xxh3_128(publisher.as_bytes());
-        let mut g = [0u8; 16];
-        g[..8].copy_from_slice(&(h as u64).to_le_bytes());
-        g[8..].copy_from_slice(&((h >> 64) as u64).to_le_bytes());
-        g
-    };
+    let gid = rpf_follower::ros2::gid(publisher);
 
     // Target states with known capture times: the target right of centre and far, so the robot drives and turns.
     let t0 = rpf_proto::now_ns() - 5_000_000_000;

@@ -40,7 +40,7 @@ pub const STATE_COLOURS: [(&str, RGBColor); 5] =
     [("initial", GREY), ("initial-training", YELLOW_), ("tracking", GREEN_), ("re-identifying", ORANGE), ("locked", BLUE_)];
 
 pub(crate) fn state_colour(state: &str) -> image::Rgb<u8> {
-    let c = STATE_COLOURS.iter().find(|(s, _)| *s == state).map(|(_, c)| *c).unwrap_or(GREY);
+    let c = state_rgb(state);
     image::Rgb([c.0, c.1, c.2])
 }
 

@@ -220,7 +220,10 @@ impl Ros2Publisher {
     pub async fn declare(session: &zenoh::Session, robot: &str, config: &Ros2Config) -> Result<Ros2Publisher, Ros2Error> {
         let (key, rmw) = match config.transport {
             Ros2Transport::Bridge => (config.bridge_key.replace("{robot}", robot), None),
-            Ros2Transport::RmwZenoh => (RmwEndpoint::new(config, robot)?.key_expr(), Some(RmwEndpoint::new(config, robot)?)),
+            Ros2Transport::RmwZenoh => {
+                let endpoint = RmwEndpoint::new(config, robot)?;
+                (endpoint.key_expr(), Some(endpoint))
+            }
         };
         let err = |reason: String| Ros2Error::Zenoh { key: key.clone(), reason };
         let publisher = session

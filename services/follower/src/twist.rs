@@ -120,17 +120,16 @@ pub fn decode_twist_stamped(bytes: &[u8]) -> Option<(Header, Twist)> {
     if *nul != 0 || len == 0 {
         return None;
     }
-    let frame_id = String::from_utf8(nul_free(text)?.to_vec()).ok()?;
+    if text.contains(&0) {
+        return None;
+    }
+    let frame_id = String::from_utf8(text.to_vec()).ok()?;
     let twist_at = (12 + len).div_ceil(8) * 8;
     let twist = read_twist(body.get(twist_at..)?)?;
     if sec < 0 || nanosec >= 1_000_000_000 {
         return None;
     }
     Some((Header { stamp_ns: sec as u64 * 1_000_000_000 + nanosec as u64, frame_id }, twist))
-}
-
-fn nul_free(b: &[u8]) -> Option<&[u8]> {
-    (!b.contains(&0)).then_some(b)
 }
 
 #[cfg(test)]
