@@ -42,6 +42,20 @@ if [ ! -f "$venv/.complete" ]; then
 fi
 ln -sfn "$venv" "$root/.rpf/venv"
 
+# Tools the tests check rpf's output with, kept apart from the torch venv (so adding
+# one neither reinstalls torch nor invalidates the cargo cache): the `mcap` reader and
+# a JSON Schema validator, which read a recording the way a tool that is not rpf does.
+tools_key=$( (cat "$root/scripts/requirements-tools.txt"; echo "py$pyver") | sha256sum | cut -c1-12)
+tools="$cache/tools-py$pyver-$tools_key"
+if [ ! -f "$tools/.complete" ]; then
+    say "creating the test tools' venv $tools"
+    rm -rf "$tools"
+    "$python" -m venv "$tools"
+    "$tools/bin/pip" install -q --disable-pip-version-check -r "$root/scripts/requirements-tools.txt"
+    touch "$tools/.complete"
+fi
+ln -sfn "$tools" "$root/.rpf/tools"
+
 torch_dir=$("$venv/bin/python" - <<'PY'
 import os, sys, torch
 if torch.__version__.split("+")[0] != "2.15.0":

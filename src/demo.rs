@@ -14,7 +14,7 @@ use anyhow::Context;
 use rpf_evaluation::following_metrics::FrameRecord;
 use rpf_evaluation::lockstep::state_name;
 
-use crate::realtime::{self, FrameView, RunSpec};
+use crate::realtime::{self, FrameView, RunSpec, VideoFrames};
 
 #[derive(Debug, Clone, clap::Args)]
 pub struct DemoArgs {
@@ -48,6 +48,9 @@ pub struct DemoArgs {
     /// Default: the demo video's labels in tests/data when the video is the default one.
     #[arg(long)]
     pub labels: Option<PathBuf>,
+    /// Also record every topic of the run into this MCAP file (as `rpf record` does).
+    #[arg(long)]
+    pub record: Option<PathBuf>,
 }
 
 /// The demo video's hand-made labels (see tests/data/demo_zed_following_labels.md).
@@ -84,6 +87,7 @@ pub async fn run(args: DemoArgs, log: &str) -> anyhow::Result<ExitCode> {
         camera,
         log: log.to_string(),
         monitor_every: Some(Duration::from_secs_f64(args.interval.max(0.2))),
+        record: args.record.clone(),
     };
     let record = realtime::run(&spec, Duration::from_secs(10)).await?;
     // The camera's last stats answer may predate its last frames.
@@ -100,11 +104,45 @@ pub async fn run(args: DemoArgs, log: &str) -> anyhow::Result<ExitCode> {
         println!("demo: not implemented yet, so not in this run: {}", record.missing.join(", "));
     }
 
-    std::fs::create_dir_all(&args.out).with_context(|| format!("creating {}", args.out.display()))?;
-    // One line per camera frame; a frame reid never answered (dropped under load) says so.
-    let labels_path = args.labels.clone().or_else(|| {
+    let labels = args.labels.clone().or_else(|| {
         (args.video == std::path::Path::new("../shared/data/demo/zed_following.mp4") && std::path::Path::new(DEMO_LABELS).is_file()).then(|| DEMO_LABELS.into())
     });
+    let outputs = Outputs {
+        what: "demo",
+        title: format!("rpf demo: {}", args.video.display()),
+        labels,
+        out: &args.out,
+        config: &args.config,
+        video: (!args.no_video).then_some(VideoFrames::Source(&video)),
+    };
+    write_outputs(&record, frames, &outputs)?;
+    if let Some(r) = &args.record {
+        println!("demo: recording in {} (`rpf eval recording --recording {}` scores it again, `rpf replay` publishes it)", r.display(), r.display());
+    }
+    Ok(ExitCode::SUCCESS)
+}
+
+/// What a run's outputs are and where they go.
+pub struct Outputs<'a> {
+    /// Prefix of the printed lines (`demo`, `recording`).
+    pub what: &'a str,
+    /// The confidence plot's title.
+    pub title: String,
+    /// The target's labels (OCLReID labels.txt): the run is scored like `rpf eval follow`.
+    pub labels: Option<PathBuf>,
+    pub out: &'a std::path::Path,
+    /// The service config (δ_sw, δ_reid for the plot).
+    pub config: &'a std::path::Path,
+    /// Where the annotated video's pictures come from; none: no video.
+    pub video: Option<VideoFrames<'a>>,
+}
+
+/// `frames.jsonl` (one line per camera frame; a frame reid never answered says so),
+/// `summary.json` with labels, `confidence.png`, and the annotated video with a still.
+pub fn write_outputs(record: &realtime::RunRecord, frames: u64, o: &Outputs<'_>) -> anyhow::Result<()> {
+    let what = o.what;
+    std::fs::create_dir_all(o.out).with_context(|| format!("creating {}", o.out.display()))?;
+    let labels_path = o.labels.clone();
     let labels = labels_path.as_ref().map(|p| rpf_evaluation::target_labels::load(p, None)).transpose()?;
     let gt = |f: u64| labels.as_ref().and_then(|l| l.get(f as usize));
     let detected = |f: u64| gt(f).and_then(|g| record.detections.get(&f).map(|d| d.iter().any(|b| b.iou(&g) >= 0.5)));
@@ -138,13 +176,13 @@ pub async fn run(args: DemoArgs, log: &str) -> anyhow::Result<ExitCode> {
         let m = rpf_evaluation::following_metrics::score(&lines);
         let f = &m.failures;
         println!(
-            "demo: against {}: success {:.3}, wrong target {:.3} ({} target frames of {}); failed frames: id switch {}, wrong re-identification {}, not detected {}, not re-identified {}, output while absent {}",
+            "{what}: against {}: success {:.3}, wrong target {:.3} ({} target frames of {}); failed frames: id switch {}, wrong re-identification {}, not detected {}, not re-identified {}, output while absent {}",
             p.display(), m.success_rate, m.wrong_target_rate, m.target_frames, m.frames, f.id_switch, f.wrong_reidentification, f.not_detected, f.not_reidentified, f.output_while_absent
         );
-        std::fs::create_dir_all(&args.out)?;
-        std::fs::write(args.out.join("summary.json"), serde_json::to_string_pretty(&serde_json::json!({"labels": p, "metrics": m}))? + "\n")?;
+        std::fs::create_dir_all(o.out)?;
+        std::fs::write(o.out.join("summary.json"), serde_json::to_string_pretty(&serde_json::json!({"labels": p, "metrics": m}))? + "\n")?;
     }
-    let mut out = std::io::BufWriter::new(std::fs::File::create(args.out.join("frames.jsonl"))?);
+    let mut out = std::io::BufWriter::new(std::fs::File::create(o.out.join("frames.jsonl"))?);
     for (r, f) in lines.iter().zip(0u64..) {
         let t = record.targets.get(&f);
         let line = serde_json::json!({
@@ -156,14 +194,9 @@ pub async fn run(args: DemoArgs, log: &str) -> anyhow::Result<ExitCode> {
         writeln!(out, "{line}")?;
     }
     out.flush()?;
-    let reid: rpf_reid::ReidConfig = rpf_runtime::load_section(Some(args.config.as_path()), "reid")?;
-    rpf_evaluation::plots::confidence_timeline(
-        &lines,
-        &[("δ_sw", reid.delta_sw), ("δ_reid", reid.delta_reid)],
-        &format!("rpf demo: {}", args.video.display()),
-        &args.out.join("confidence.png"),
-    )?;
-    if !args.no_video && frames > 0 {
+    let reid: rpf_reid::ReidConfig = rpf_runtime::load_section(Some(o.config), "reid")?;
+    rpf_evaluation::plots::confidence_timeline(&lines, &[("δ_sw", reid.delta_sw), ("δ_reid", reid.delta_reid)], &o.title, &o.out.join("confidence.png"))?;
+    if let (Some(frames_from), true) = (&o.video, frames > 0) {
         let view = |f: u64| match record.targets.get(&f) {
             Some(t) => FrameView {
                 target_track: t.target_id,
@@ -176,19 +209,19 @@ pub async fn run(args: DemoArgs, log: &str) -> anyhow::Result<ExitCode> {
             },
             None => FrameView { state: "no-output".into(), ..Default::default() },
         };
-        let path = realtime::render_video(&video, &args.out.join("annotated.mp4"), frames, &record.tracks, view)?;
+        let path = realtime::render_video(*frames_from, &o.out.join("annotated.mp4"), frames, &record.tracks, view)?;
         // A still for the README: the frame in the middle of the longest tracking stretch.
         if let Some(f) = middle_of_longest_tracking(&lines) {
-            still(&path, f, &args.out.join("frame.png"))?;
+            still(&path, f, &o.out.join("frame.png"))?;
         }
     }
     println!(
-        "demo: outputs in {} (frames.jsonl, confidence.png{}{})",
-        args.out.display(),
+        "{what}: outputs in {} (frames.jsonl, confidence.png{}{})",
+        o.out.display(),
         if labels_path.is_some() { ", summary.json" } else { "" },
-        if args.no_video { "" } else { ", annotated.mp4, frame.png" }
+        if o.video.is_none() { "" } else { ", annotated.mp4, frame.png" }
     );
-    Ok(ExitCode::SUCCESS)
+    Ok(())
 }
 
 fn middle_of_longest_tracking(lines: &[FrameRecord]) -> Option<u64> {

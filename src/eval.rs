@@ -16,6 +16,8 @@ pub enum EvalCommand {
     Pets09(crate::follow::Pets09Args),
     /// The paper's OCL evaluation: 8 segments learned in order, the accuracy matrix and r-mEAcc.
     Ocl(crate::ocl::OclArgs),
+    /// Score a recorded live run (`rpf record`, `rpf demo --record`) and draw its annotated video.
+    Recording(crate::record::EvalRecordingArgs),
     /// Front/back at the hand-labelled PETS09 crops, as the tracks and the pose alone read them.
     Orientation(crate::orientation::OrientationArgs),
 }
@@ -39,6 +41,7 @@ pub fn run(which: EvalCommand) -> anyhow::Result<ExitCode> {
         EvalCommand::Pets09(a) => crate::follow::run_pets09(a),
         EvalCommand::Ocl(a) => crate::ocl::run(a),
         EvalCommand::Orientation(a) => crate::orientation::run(a),
+        EvalCommand::Recording(a) => crate::record::eval_recording(a),
         EvalCommand::Mot(a) => {
             let m = evaluate(&read_mot_file(&a.gt)?, &read_mot_file(&a.res)?, a.iou);
             if a.json {

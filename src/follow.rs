@@ -373,6 +373,7 @@ pub fn follow_realtime(
         ],
         log: "warn".into(),
         monitor_every: None,
+        record: None,
     };
     let record =
         tokio::task::block_in_place(|| tokio::runtime::Handle::current().block_on(crate::realtime::run(&run_spec, std::time::Duration::from_secs(20))))?;
@@ -460,7 +461,7 @@ pub fn follow_realtime(
     };
     if let Some(p) = video_out {
         let by_frame: BTreeMap<u64, &FrameRecord> = records.iter().map(|r| (r.frame, r)).collect();
-        let path = crate::realtime::render_video(source, p, total, &record.tracks, |f| match by_frame.get(&f) {
+        let path = crate::realtime::render_video(crate::realtime::VideoFrames::Source(source), p, total, &record.tracks, |f| match by_frame.get(&f) {
             Some(r) => crate::realtime::FrameView {
                 target_track: r.output_track,
                 target_box: r.output,

@@ -11,6 +11,7 @@ mod monitor;
 mod ocl;
 mod orientation;
 mod realtime;
+mod record;
 mod router;
 mod track;
 
@@ -38,6 +39,10 @@ enum Command {
     Demo(demo::DemoArgs),
     /// Live services, per-topic rate, bandwidth, latency and decode errors; or echo a topic.
     Monitor(monitor::MonitorArgs),
+    /// Record a robot's topics into an MCAP file (JSON messages with JSON Schema; Foxglove opens it).
+    Record(record::RecordArgs),
+    /// Publish a recording again, at its recorded pace or as fast as possible.
+    Replay(record::ReplayArgs),
     /// Benchmarks that print tables (and one JSON object with --json).
     Bench {
         #[command(subcommand)]
@@ -65,6 +70,8 @@ async fn main() -> ExitCode {
         Command::Launch(a) => launch::run_cli(a, &cli.log).await,
         Command::Demo(a) => demo::run(a, &cli.log).await,
         Command::Monitor(a) => monitor::run(a).await,
+        Command::Record(a) => record::record(a).await,
+        Command::Replay(a) => record::replay(a).await,
         Command::Bench { which } => bench::run(which).await,
         Command::Doctor(a) => doctor::run(a),
         Command::Track(a) => track::run(a),

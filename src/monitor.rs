@@ -243,6 +243,8 @@ async fn echo(session: &zenoh::Session, keys: &Keys, topic: &str, count: Option<
     let key = if topic.starts_with(rpf_proto::keys::ROOT) { topic.to_string() } else { format!("rpf/{}/{topic}", keys.robot()) };
     let sub =
         session.declare_subscriber(key.clone()).with(zenoh::handlers::FifoChannel::new(256)).await.map_err(|e| anyhow::anyhow!("subscribing to {key}: {e}"))?;
+    // On stderr, so a script (or a test) knows when it may start publishing.
+    eprintln!("echo: subscribed to {key}");
     let mut printed = 0u64;
     while count.is_none_or(|c| printed < c) {
         let left = deadline.map(|d| d.saturating_duration_since(Instant::now())).unwrap_or(Duration::from_secs(3600));

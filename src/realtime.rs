@@ -34,6 +34,8 @@ pub struct RunSpec {
     pub log: String,
     /// Print the monitor's table this often (the demo) instead of a progress line.
     pub monitor_every: Option<Duration>,
+    /// Record every topic into this MCAP file, from before the camera starts.
+    pub record: Option<PathBuf>,
 }
 
 /// What the collector saw.
@@ -77,6 +79,46 @@ impl RunRecord {
             (Some(a), Some(b)) if b.0 > a.0 => (b.1.steps - a.1.steps) as f64 / (b.0 - a.0),
             _ => 0.0,
         }
+    }
+}
+
+impl RunRecord {
+    /// What a recording says about the run, as the collector would have recorded it
+    /// live: target states, tracks, commands, detections and trainer statuses by
+    /// frame, the frames the camera published (from its frames). Times are from the
+    /// first camera frame's arrival.
+    pub fn from_recording(reader: &rpf_recording::RecordingReader) -> anyhow::Result<RunRecord> {
+        use rpf_proto::topics::FRAMES;
+        let mut r = RunRecord::default();
+        let mut start: Option<u64> = None;
+        let mut last = 0u64;
+        for m in reader.messages()? {
+            let m = m?;
+            let since = |start: Option<u64>| start.map_or(0.0, |s| m.log_time_ns.saturating_sub(s) as f64 / 1e9);
+            if is_topic(&m.key, FRAMES) {
+                start.get_or_insert(m.log_time_ns);
+                last = m.log_time_ns;
+                r.frames_published += 1;
+            } else if is_topic(&m.key, TARGET) {
+                let (_, t) = rpf_proto::decode::<TargetState>(&m.envelope)?;
+                r.target_arrivals.push(since(start));
+                r.targets.insert(t.frame_seq, t);
+            } else if is_topic(&m.key, TRACKS) {
+                let (_, t) = rpf_proto::decode::<rpf_proto::Tracks>(&m.envelope)?;
+                r.tracks.insert(t.frame_seq, t.tracks.iter().map(|t| (t.id, t.bbox)).collect());
+            } else if is_topic(&m.key, CMD_VEL) {
+                let (_, c) = rpf_proto::decode::<VelocityCommand>(&m.envelope)?;
+                r.commands.insert(c.frame_seq, c);
+            } else if is_topic(&m.key, DETECTIONS) {
+                let (_, d) = rpf_proto::decode::<rpf_proto::Detections>(&m.envelope)?;
+                r.detections.insert(d.frame_seq, d.persons.iter().map(|p| p.bbox).collect());
+            } else if is_topic(&m.key, TRAINER_STATUS) {
+                let (_, s) = rpf_proto::decode::<TrainerStatus>(&m.envelope)?;
+                r.trainer.push((since(start), s));
+            }
+        }
+        r.camera_s = start.map_or(0.0, |s| (last - s) as f64 / 1e9);
+        Ok(r)
     }
 }
 
@@ -210,6 +252,10 @@ async fn collect(
         Some(_) => Some(crate::monitor::Monitor::start(&session, keys.clone()).await?),
         None => None,
     };
+    let recorder = match &spec.record {
+        Some(path) => Some(rpf_recording::Recorder::start(&session, keys, path).await?),
+        None => None,
+    };
     let mut poll = tokio::time::interval(spec.monitor_every.unwrap_or(Duration::from_secs(1)));
     let started = Instant::now();
     let mut next_line_s = 10;
@@ -275,6 +321,10 @@ async fn collect(
     eprintln!();
     poll_stats(&session, keys, &record).await;
     drop(monitor);
+    if let Some(r) = recorder {
+        let report = r.finish().await?;
+        tracing::info!(messages = report.messages, skipped = report.skipped, "recording written");
+    }
     let _ = session.close().await;
     let mut record = std::mem::take(&mut *record.lock().expect("record lock"));
     record.frames_published = record.stats.get("camera").and_then(|st| st.topics.iter().find(|t| t.key.ends_with("/camera/frames"))).map_or(0, |t| t.messages);
@@ -309,36 +359,34 @@ pub struct FrameView {
     pub scores: Vec<(u64, f32)>,
 }
 
+/// Where the annotated video's pictures come from.
+#[derive(Clone, Copy)]
+pub enum VideoFrames<'a> {
+    /// The source file again (replayed if it is shorter than the run, as the camera's `--loop` does).
+    Source(&'a str),
+    /// The camera frames of a recording, by sequence number.
+    Recording(&'a rpf_recording::RecordingReader),
+}
+
 /// The annotated video of a run, drawn afterwards from what was recorded
 /// (so drawing and encoding never compete with the pipeline while it runs).
-/// A source shorter than `frames` is replayed, as the camera's `--loop` does.
 pub fn render_video(
-    source: &str,
+    frames_from: VideoFrames<'_>,
     path: &Path,
     frames: u64,
     tracks: &BTreeMap<u64, Vec<(u64, BBox)>>,
     view: impl Fn(u64) -> FrameView,
 ) -> anyhow::Result<PathBuf> {
-    use rpf_camera::source::{open_source, SourceSpec};
     use rpf_evaluation::annotated_video::{annotate, Annotation, VideoWriter};
-    let spec = SourceSpec::parse(source)?;
-    let mut src = open_source(&spec, &Default::default()).with_context(|| format!("opening {source}"))?;
-    let info = src.info().clone();
-    let mut video = VideoWriter::create(path, info.width, info.height, info.fps)?;
+    let mut pictures = Pictures::open(frames_from)?;
+    let mut video: Option<VideoWriter> = None;
     let none = Vec::new();
     let mut progress = rpf_runtime::progress::Progress::new("annotated video", frames, "frames");
     for frame in 0..frames {
-        let pixels = match src.next_frame()? {
-            Some(p) => p,
-            None => {
-                src = open_source(&spec, &Default::default())?;
-                match src.next_frame()? {
-                    Some(p) => p,
-                    None => break,
-                }
-            }
-        };
-        let mut img = crate::detect::to_rgb(pixels)?;
+        let Some(mut img) = pictures.get(frame)? else { break };
+        if video.is_none() {
+            video = Some(VideoWriter::create(path, img.width, img.height, pictures.fps)?);
+        }
         let v = view(frame);
         let a = Annotation {
             frame,
@@ -352,9 +400,110 @@ pub fn render_video(
             scores: &v.scores,
         };
         annotate(&mut img.data, img.width, img.height, &a);
-        video.write(&img.data)?;
+        video.as_mut().expect("created above").write(&img.data)?;
         progress.set(frame + 1);
     }
     progress.finish();
+    let video = video.with_context(|| format!("no pictures for the annotated video {}", path.display()))?;
     Ok(video.finish()?)
+}
+
+type FrameIter<'a> = Box<dyn Iterator<Item = anyhow::Result<(u64, rpf_perception::image::RgbImage)>> + 'a>;
+
+/// The run's pictures, frame by frame.
+struct Pictures<'a> {
+    fps: f64,
+    source: Option<(rpf_camera::source::SourceSpec, Box<dyn rpf_camera::source::FrameSource>)>,
+    recorded: Option<std::iter::Peekable<FrameIter<'a>>>,
+    last: Option<rpf_perception::image::RgbImage>,
+}
+
+impl<'a> Pictures<'a> {
+    fn open(from: VideoFrames<'a>) -> anyhow::Result<Pictures<'a>> {
+        use rpf_camera::source::{open_source, SourceSpec};
+        match from {
+            VideoFrames::Source(source) => {
+                let spec = SourceSpec::parse(source)?;
+                let src = open_source(&spec, &Default::default()).with_context(|| format!("opening {source}"))?;
+                let fps = src.info().fps;
+                Ok(Pictures { fps, source: Some((spec, src)), recorded: None, last: None })
+            }
+            VideoFrames::Recording(reader) => {
+                let frames = recorded_frames(reader)?;
+                let fps = recorded_fps(reader)?;
+                Ok(Pictures { fps, source: None, recorded: Some(frames.peekable()), last: None })
+            }
+        }
+    }
+
+    fn get(&mut self, frame: u64) -> anyhow::Result<Option<rpf_perception::image::RgbImage>> {
+        use rpf_camera::source::open_source;
+        if let Some((spec, src)) = &mut self.source {
+            let pixels = match src.next_frame()? {
+                Some(p) => p,
+                None => {
+                    *src = open_source(spec, &Default::default())?;
+                    match src.next_frame()? {
+                        Some(p) => p,
+                        None => return Ok(None),
+                    }
+                }
+            };
+            return Ok(Some(crate::detect::to_rgb(pixels)?));
+        }
+        let frames = self.recorded.as_mut().expect("a source or a recording");
+        // A frame the recording lacks shows the one before it.
+        while let Some(next) = frames.peek() {
+            match next {
+                Ok((seq, _)) if *seq < frame => {
+                    frames.next();
+                }
+                Ok((seq, _)) if *seq == frame => {
+                    let (_, img) = frames.next().expect("peeked")?;
+                    self.last = Some(img);
+                    break;
+                }
+                Ok(_) => break,
+                Err(_) => return Err(frames.next().expect("peeked").expect_err("peeked an error")),
+            }
+        }
+        Ok(self.last.clone())
+    }
+}
+
+/// The camera frames of a recording, in recorded order, as pictures.
+fn recorded_frames(reader: &rpf_recording::RecordingReader) -> anyhow::Result<FrameIter<'_>> {
+    Ok(Box::new(reader.messages()?.filter_map(|m| {
+        let m = match m {
+            Ok(m) => m,
+            Err(e) => return Some(Err(e.into())),
+        };
+        if !is_topic(&m.key, rpf_proto::topics::FRAMES) {
+            return None;
+        }
+        Some((|| {
+            let (_, f) = rpf_proto::decode::<rpf_proto::Frame>(&m.envelope)?;
+            let data = rpf_camera::encoding::frame_rgb(&f).map_err(|e| anyhow::anyhow!("recorded frame {}: {e}", f.seq))?;
+            Ok((f.seq, rpf_perception::image::RgbImage { width: f.width, height: f.height, data }))
+        })())
+    })))
+}
+
+/// Frames per second of a recording's camera: the median gap between capture times.
+fn recorded_fps(reader: &rpf_recording::RecordingReader) -> anyhow::Result<f64> {
+    let mut captures = Vec::new();
+    for m in reader.messages()? {
+        let m = m?;
+        if is_topic(&m.key, rpf_proto::topics::FRAMES) {
+            captures.push(rpf_proto::decode_header(&m.envelope)?.capture_ns);
+        }
+    }
+    let mut gaps: Vec<u64> = captures.windows(2).filter_map(|w| w[1].checked_sub(w[0])).filter(|g| *g > 0).collect();
+    gaps.sort_unstable();
+    Ok(gaps.get(gaps.len() / 2).map_or(10.0, |g| 1e9 / *g as f64))
+}
+
+/// Whether a recorded key is `topic`'s, for any robot.
+fn is_topic<M: rpf_proto::Message>(key: &str, topic: rpf_proto::Topic<M>) -> bool {
+    rpf_proto::keys::split_topic_key(key).is_some_and(|(_, service, name)| (service, name) == (topic.service, topic.name))
 }

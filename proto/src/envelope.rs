@@ -34,7 +34,7 @@ fn config() -> Config {
 }
 
 /// The message type tag of the envelope.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, serde::Serialize, serde::Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, serde::Serialize, serde::Deserialize, schemars::JsonSchema)]
 #[repr(u16)]
 pub enum MessageKind {
     Frame = 1,
@@ -89,7 +89,7 @@ pub trait Message: Serialize + DeserializeOwned + Send + Sync + 'static {
 }
 
 /// The decoded envelope header.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize, schemars::JsonSchema)]
 pub struct Header {
     pub version: u16,
     pub kind: MessageKind,
@@ -128,6 +128,23 @@ pub struct EncodeError {
 
 /// Encodes `msg` with a header stamped `publish_ns = now`.
 pub fn encode<M: Message>(msg: &M, producer: u64, seq: u64, capture_ns: u64) -> Result<Vec<u8>, EncodeError> {
+    encode_stamped(msg, producer, seq, capture_ns, crate::now_ns())
+}
+
+/// Encodes `msg` under a header given whole: a replayed message keeps the
+/// producer, sequence number and times it was first published with, so its
+/// envelope is byte for byte the original.
+pub fn encode_as<M: Message>(msg: &M, header: &Header) -> Result<Vec<u8>, EncodeError> {
+    if header.kind != M::KIND || header.version != SCHEMA_VERSION {
+        return Err(EncodeError {
+            kind: M::KIND,
+            reason: format!("header is for {:?} at schema version {}, this is {:?} at {SCHEMA_VERSION}", header.kind, header.version, M::KIND),
+        });
+    }
+    encode_stamped(msg, header.producer, header.seq, header.capture_ns, header.publish_ns)
+}
+
+fn encode_stamped<M: Message>(msg: &M, producer: u64, seq: u64, capture_ns: u64, publish_ns: u64) -> Result<Vec<u8>, EncodeError> {
     let mut out = Vec::with_capacity(HEADER_LEN + 64);
     out.extend_from_slice(&MAGIC);
     out.extend_from_slice(&SCHEMA_VERSION.to_le_bytes());
@@ -135,7 +152,7 @@ pub fn encode<M: Message>(msg: &M, producer: u64, seq: u64, capture_ns: u64) -> 
     out.extend_from_slice(&producer.to_le_bytes());
     out.extend_from_slice(&seq.to_le_bytes());
     out.extend_from_slice(&capture_ns.to_le_bytes());
-    out.extend_from_slice(&crate::now_ns().to_le_bytes());
+    out.extend_from_slice(&publish_ns.to_le_bytes());
     out.extend_from_slice(&[0; 8]);
     bincode::serde::encode_into_std_write(msg, &mut out, config()).map_err(|e| EncodeError { kind: M::KIND, reason: e.to_string() })?;
     seal(&mut out);
@@ -200,38 +217,22 @@ pub fn decode<M: Message>(bytes: &[u8]) -> Result<(Header, M), DecodeError> {
 /// Decodes any envelope into JSON for display (`rpf monitor --echo`); byte
 /// buffers are summarised as `"<N bytes>"` rather than printed.
 pub fn decode_to_json(bytes: &[u8]) -> Result<(Header, serde_json::Value), DecodeError> {
-    use crate::messages::*;
-    fn json<M: Message>(bytes: &[u8]) -> Result<(Header, serde_json::Value), DecodeError> {
-        let (h, m) = decode::<M>(bytes)?;
-        let mut v = serde_json::to_value(&m).map_err(|e| DecodeError::Payload { kind: M::KIND, reason: e.to_string() })?;
-        summarise_bytes(&mut v);
-        Ok((h, v))
-    }
-    match decode_header(bytes)?.kind {
-        MessageKind::Frame => json::<Frame>(bytes),
-        MessageKind::Detections => json::<Detections>(bytes),
-        MessageKind::Tracks => json::<Tracks>(bytes),
-        MessageKind::TargetState => json::<TargetState>(bytes),
-        MessageKind::TrainingSamples => json::<TrainingSamples>(bytes),
-        MessageKind::ModelWeights => json::<ModelWeights>(bytes),
-        MessageKind::TrainerStatus => json::<TrainerStatus>(bytes),
-        MessageKind::VelocityCommand => json::<VelocityCommand>(bytes),
-        MessageKind::ServiceStatus => json::<ServiceStatus>(bytes),
-        MessageKind::SamplesAck => json::<SamplesAck>(bytes),
-    }
+    let (h, mut v) = crate::json_form::message_json(bytes)?;
+    summarise_bytes(&mut v);
+    Ok((h, v))
 }
 
-/// Replaces long arrays of small integers (serialized byte buffers) by their length.
-fn summarise_bytes(v: &mut serde_json::Value) {
+/// Replaces byte buffers (base64 text longer than 64 characters in the JSON
+/// form) by their length. Display only: the JSON form itself keeps them.
+pub fn summarise_bytes(v: &mut serde_json::Value) {
+    use base64::Engine;
     match v {
-        serde_json::Value::Array(items) => {
-            let is_bytes = items.len() > 32 && items.iter().all(|x| x.as_u64().is_some_and(|n| n <= 255));
-            if is_bytes {
-                *v = serde_json::Value::String(format!("<{} bytes>", items.len()));
-            } else {
-                items.iter_mut().for_each(summarise_bytes);
+        serde_json::Value::String(s) if s.len() > 64 && s.bytes().all(|c| c.is_ascii_alphanumeric() || matches!(c, b'+' | b'/' | b'=')) => {
+            if let Ok(n) = base64::engine::general_purpose::STANDARD.decode(s.as_bytes()).map(|b| b.len()) {
+                *v = serde_json::Value::String(format!("<{n} bytes>"));
             }
         }
+        serde_json::Value::Array(items) => items.iter_mut().for_each(summarise_bytes),
         serde_json::Value::Object(map) => map.values_mut().for_each(summarise_bytes),
         _ => {}
     }
@@ -244,7 +245,7 @@ mod tests {
     use proptest::prelude::*;
 
     fn sample_frame() -> Frame {
-        Frame { seq: 7, source_index: 7, source: "test".into(), width: 4, height: 4, encoding: PixelEncoding::Rgb8, data: (0..48).collect() }
+        Frame { seq: 7, source_index: 7, source: "test".into(), width: 8, height: 4, encoding: PixelEncoding::Rgb8, data: (0..96).collect() }
     }
 
     fn sample_detections() -> Detections {
@@ -309,8 +310,8 @@ mod tests {
     fn echo_json_summarises_pixel_data() {
         let bytes = encode(&sample_frame(), 1, 2, 3).unwrap();
         let (_, v) = decode_to_json(&bytes).unwrap();
-        assert_eq!(v["width"], 4);
-        assert_eq!(v["data"], serde_json::Value::String("<48 bytes>".into()));
+        assert_eq!(v["width"], 8);
+        assert_eq!(v["data"], serde_json::Value::String("<96 bytes>".into()));
     }
 
     proptest! {

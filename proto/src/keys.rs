@@ -92,6 +92,14 @@ impl Keys {
     }
 }
 
+/// Splits any robot's data key `rpf/<robot>/<service>/<topic>` into its three names.
+pub fn split_topic_key(key: &str) -> Option<(&str, &str, &str)> {
+    let rest = key.strip_prefix(ROOT)?.strip_prefix('/')?;
+    let mut parts = rest.split('/');
+    let (robot, service, topic) = (parts.next()?, parts.next()?, parts.next()?);
+    (parts.next().is_none() && service != ALIVE).then_some((robot, service, topic))
+}
+
 /// Checks a service name used in keys.
 pub fn check_service_name(name: &str) -> Result<(), KeyError> {
     check_chunk("service name", name)
@@ -112,6 +120,9 @@ mod tests {
         assert_eq!(k.parse_topic("rpf/bot-2/camera/frames"), None);
         assert_eq!(k.parse_topic("rpf/bot-1/alive/camera"), None);
         assert_eq!(k.parse_liveliness("rpf/bot-1/alive/camera/00000000000000ab"), Some(("camera".into(), 0xab)));
+        assert_eq!(split_topic_key("rpf/bot-2/camera/frames"), Some(("bot-2", "camera", "frames")));
+        assert_eq!(split_topic_key("rpf/bot-2/alive/camera/00000000000000ab"), None);
+        assert_eq!(split_topic_key("rpf/bot-2/camera"), None);
         for key in [k.topic("a", "b"), k.liveliness("a", 1), k.all_topics(), k.all_liveliness()] {
             assert!(!key.contains('@'), "{key}");
             zenoh::key_expr::KeyExpr::try_from(key.as_str()).unwrap();

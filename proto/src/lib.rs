@@ -8,7 +8,9 @@
 //! - [`pubsub`]: typed publishers and subscribers that apply the topic's QoS and
 //!   count what they send, receive and reject.
 
+pub mod byte_buffer;
 pub mod envelope;
+pub mod json_form;
 pub mod keys;
 pub mod messages;
 pub mod pubsub;

@@ -2,6 +2,7 @@
 //! every message downstream of a frame carries that frame's capture time, so
 //! latency is always "capture → now". Messages link back to their frame by `frame_seq`.
 
+use schemars::JsonSchema;
 use serde::{Deserialize, Serialize};
 
 use crate::envelope::{Message, MessageKind};
@@ -11,7 +12,7 @@ use crate::envelope::{Message, MessageKind};
 // ---------------------------------------------------------------------------
 
 /// How a frame's pixels are encoded.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, JsonSchema)]
 pub enum PixelEncoding {
     /// Packed 8-bit RGB, row-major, `width * height * 3` bytes.
     Rgb8,
@@ -20,7 +21,7 @@ pub enum PixelEncoding {
 }
 
 /// One camera frame. Its sequence number and capture time are in the header.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
 pub struct Frame {
     /// Sequence number of the frame in this camera run (0, 1, 2, …; also the header's `seq`).
     pub seq: u64,
@@ -31,7 +32,8 @@ pub struct Frame {
     pub width: u32,
     pub height: u32,
     pub encoding: PixelEncoding,
-    #[serde(with = "serde_bytes")]
+    #[serde(with = "crate::byte_buffer")]
+    #[schemars(with = "String", extend("contentEncoding" = "base64"))]
     pub data: Vec<u8>,
 }
 
@@ -40,7 +42,7 @@ pub struct Frame {
 // ---------------------------------------------------------------------------
 
 /// Axis-aligned box: top-left corner and size, in image pixels.
-#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize, JsonSchema)]
 pub struct BBox {
     pub x: f32,
     pub y: f32,
@@ -66,7 +68,7 @@ impl BBox {
 }
 
 /// One body landmark in image pixels, with its confidence in [0, 1].
-#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize, JsonSchema)]
 pub struct Keypoint {
     pub x: f32,
     pub y: f32,
@@ -74,7 +76,7 @@ pub struct Keypoint {
 }
 
 /// The four body parts of the paper, in the order of [`BodyParts`] arrays.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize, JsonSchema)]
 pub enum BodyPart {
     Head,
     Torso,
@@ -87,21 +89,21 @@ impl BodyPart {
 }
 
 /// Vertical extent of a part, as fractions of the person crop's height (0 = top).
-#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize, JsonSchema)]
 pub struct PartExtent {
     pub top: f32,
     pub bottom: f32,
 }
 
 /// Visibility and extent of head, torso, legs and feet (indexed by [`BodyPart`]).
-#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize, JsonSchema)]
 pub struct BodyParts {
     pub visible: [bool; 4],
     pub extents: [PartExtent; 4],
 }
 
 /// Which way the person faces.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize, JsonSchema)]
 pub enum Orientation {
     Front,
     Back,
@@ -110,7 +112,7 @@ pub enum Orientation {
 }
 
 /// Why a detection has or lacks keypoints.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize, JsonSchema)]
 pub enum KeypointStatus {
     /// Landmarks were computed for this box.
     Computed,
@@ -122,7 +124,7 @@ pub enum KeypointStatus {
 }
 
 /// One detected person.
-#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize, JsonSchema)]
 pub struct PersonDetection {
     pub bbox: BBox,
     /// Detector score (objectness × person-class score).
@@ -138,7 +140,7 @@ pub struct PersonDetection {
 }
 
 /// All persons found in one frame.
-#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize, JsonSchema)]
 pub struct Detections {
     pub frame_seq: u64,
     pub image_width: u32,
@@ -151,7 +153,7 @@ pub struct Detections {
 // ---------------------------------------------------------------------------
 
 /// One confirmed track in one frame.
-#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize, JsonSchema)]
 pub struct Track {
     pub id: u64,
     /// The tracker's (filtered) box.
@@ -167,7 +169,7 @@ pub struct Track {
     pub orientation_confidence: f32,
 }
 
-#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize, JsonSchema)]
 pub struct Tracks {
     pub frame_seq: u64,
     pub image_width: u32,
@@ -180,7 +182,7 @@ pub struct Tracks {
 // ---------------------------------------------------------------------------
 
 /// States of the target lifecycle (Algorithm 1 of the paper).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize, JsonSchema)]
 pub enum LifecycleState {
     /// No target chosen yet.
     #[default]
@@ -193,7 +195,7 @@ pub enum LifecycleState {
     Reidentifying,
 }
 
-#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize, JsonSchema)]
 pub struct TrackScore {
     pub track_id: u64,
     /// Target confidence of this track (Eq. 3).
@@ -214,7 +216,7 @@ pub struct TrackScore {
 }
 
 /// What the classifiers were fit on: the short-term memory's samples by label and orientation.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize, JsonSchema)]
 pub struct MemoryComposition {
     pub targets: u32,
     pub others: u32,
@@ -225,7 +227,7 @@ pub struct MemoryComposition {
 }
 
 /// The reid service's decision for one frame; published for every frame.
-#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize, JsonSchema)]
 pub struct TargetState {
     pub frame_seq: u64,
     pub state: LifecycleState,
@@ -251,22 +253,23 @@ pub struct TargetState {
 }
 
 /// Label of a training sample.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, JsonSchema)]
 pub enum SampleLabel {
     Target,
     Other,
 }
 
 /// A person patch resized for the extractor (256×128 RGB by default).
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
 pub struct Patch {
     pub width: u32,
     pub height: u32,
-    #[serde(with = "serde_bytes")]
+    #[serde(with = "crate::byte_buffer")]
+    #[schemars(with = "String", extend("contentEncoding" = "base64"))]
     pub rgb: Vec<u8>,
 }
 
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
 pub struct TrainingSample {
     /// Unique per reid instance: `(producer, sample_id)` identifies a sample for journaling.
     pub sample_id: u64,
@@ -279,7 +282,7 @@ pub struct TrainingSample {
 }
 
 /// Labelled samples of one learning frame, reid → trainer.
-#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize, JsonSchema)]
 pub struct TrainingSamples {
     pub frame_seq: u64,
     pub samples: Vec<TrainingSample>,
@@ -291,7 +294,7 @@ pub struct TrainingSamples {
 
 /// Trainer → reid: every samples message of `producer` up to `frame_seq` is in
 /// (cumulative; the reid's outbox forgets them).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize, JsonSchema)]
 pub struct SamplesAck {
     pub producer: u64,
     pub frame_seq: u64,
@@ -301,23 +304,24 @@ pub struct SamplesAck {
 // trainer
 // ---------------------------------------------------------------------------
 
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, JsonSchema)]
 pub enum TensorDtype {
     F32,
 }
 
 /// One named tensor, little-endian.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
 pub struct NamedTensor {
     pub name: String,
     pub shape: Vec<i64>,
     pub dtype: TensorDtype,
-    #[serde(with = "serde_bytes")]
+    #[serde(with = "crate::byte_buffer")]
+    #[schemars(with = "String", extend("contentEncoding" = "base64"))]
     pub data: Vec<u8>,
 }
 
 /// The trainer's current trainable tensors.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
 pub struct ModelWeights {
     /// Increases by one per published update; 0 is the pretrained model.
     pub version: u64,
@@ -358,7 +362,7 @@ impl ModelWeights {
     }
 }
 
-#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize, JsonSchema)]
 pub struct LossTerms {
     pub total: f32,
     pub ce_global: f32,
@@ -366,7 +370,7 @@ pub struct LossTerms {
     pub triplet: f32,
 }
 
-#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize, JsonSchema)]
 pub struct BufferFill {
     /// e.g. "long/front/target".
     pub name: String,
@@ -374,7 +378,7 @@ pub struct BufferFill {
     pub capacity: u32,
 }
 
-#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize, JsonSchema)]
 pub struct TrainerStatus {
     pub weights_version: u64,
     pub steps: u64,
@@ -397,7 +401,7 @@ pub struct TrainerStatus {
 // ---------------------------------------------------------------------------
 
 /// Why the follower commands a stop.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, JsonSchema)]
 pub enum StopReason {
     TargetLost,
     StaleTargetState,
@@ -409,7 +413,7 @@ pub enum StopReason {
 }
 
 /// Base velocity command (REP-103: x forward, z up).
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, JsonSchema)]
 pub struct VelocityCommand {
     pub frame_seq: u64,
     /// Forward speed, m/s.
@@ -423,14 +427,14 @@ pub struct VelocityCommand {
 // every service
 // ---------------------------------------------------------------------------
 
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, JsonSchema)]
 pub enum Direction {
     In,
     Out,
 }
 
 /// Counters of one topic in one service.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
 pub struct TopicStats {
     pub key: String,
     pub direction: Direction,
@@ -442,7 +446,7 @@ pub struct TopicStats {
 }
 
 /// A service's answer on `rpf/<robot>/<service>/stats`.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
 pub struct ServiceStatus {
     pub service: String,
     pub instance: u64,

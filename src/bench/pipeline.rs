@@ -78,6 +78,7 @@ pub async fn run(a: PipelineBenchArgs) -> anyhow::Result<ExitCode> {
                 .to_vec(),
             log: "warn".into(),
             monitor_every: None,
+            record: None,
         };
         eprintln!("pipeline on {source}: {} frames offered at {} fps", a.frames, a.fps);
         let record = realtime::run(&spec, Duration::from_secs(10)).await?;

@@ -1,0 +1,137 @@
+//! `rpf demo --record`, `rpf eval recording` and `rpf replay` as a user runs
+//! them: a recorded live run scores into the same `frames.jsonl` as the run
+//! itself, every message in the file is valid against its own JSON Schema as
+//! an MCAP reader that is not rpf's sees it, and a replay delivers the same
+//! messages in the same order to `rpf monitor --echo`.
+
+mod common;
+
+use std::io::{BufRead, BufReader};
+use std::process::{Command, Stdio};
+use std::time::Duration;
+
+use common::*;
+
+/// `rpf monitor --echo TOPIC --count N` on `ep`, started and subscribed (it says so on stderr).
+fn echo(ep: &str, robot: &str, topic: &str, count: usize) -> Guard {
+    let mut g = Guard::spawn(
+        Command::new(bin("rpf"))
+            .args(["--log", "warn", "monitor", "--robot", robot, "--mode", "client", "--connect", ep, "--echo", topic])
+            .args(["--count", &count.to_string(), "--duration", "120"])
+            .stdout(Stdio::piped())
+            .stderr(Stdio::piped()),
+    );
+    let mut stderr = BufReader::new(g.0.stderr.take().unwrap());
+    let mut line = String::new();
+    stderr.read_line(&mut line).unwrap();
+    assert!(line.starts_with("echo: subscribed to"), "echo said {line:?}");
+    // Drained, so that a later warning never meets a closed pipe.
+    std::thread::spawn(move || std::io::copy(&mut stderr, &mut std::io::sink()));
+    g
+}
+
+/// The echo's lines, once it has printed `count` and ended.
+fn echoed(mut g: Guard) -> Vec<serde_json::Value> {
+    g.wait_timeout(Duration::from_secs(120)).expect("echo ends after --count messages");
+    let mut out = String::new();
+    std::io::Read::read_to_string(g.0.stdout.as_mut().unwrap(), &mut out).unwrap();
+    out.lines().map(|l| serde_json::from_str(l).unwrap()).collect()
+}
+
+/// Equal lists, or the first difference named.
+fn same(got: &[serde_json::Value], want: &[serde_json::Value], what: &str) {
+    if let Some(i) = (0..got.len().max(want.len())).find(|&i| got.get(i) != want.get(i)) {
+        panic!("{what}: {} echoed, {} recorded; first difference at {i}:\n echoed   {:?}\n recorded {:?}", got.len(), want.len(), got.get(i), want.get(i));
+    }
+}
+
+#[test]
+fn a_recorded_demo_scores_and_replays_like_the_live_run() {
+    let dir = std::env::temp_dir().join(format!("rpf-recording-{}", std::process::id()));
+    let recording = dir.join("run.mcap");
+    let video = shared().join("data/demo/zed_following.mp4");
+    let out = Command::new(bin("rpf"))
+        .args(["--log", "warn", "demo", "--video", video.to_str().unwrap(), "--router", &free_endpoint(), "--robot", &robot("rec")])
+        .args(["--max-frames", "40", "--interval", "100", "--no-video", "--labels", "tests/data/demo_zed_following_labels.txt"])
+        .args(["--out", dir.join("live").to_str().unwrap(), "--record", recording.to_str().unwrap()])
+        .current_dir(repo())
+        .output()
+        .unwrap();
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(out.status.success(), "demo failed:\n{stdout}\n{}", String::from_utf8_lossy(&out.stderr));
+
+    // Scored from the recording: the same frames.jsonl and metrics, and the annotated
+    // video drawn on the recorded camera frames.
+    let eval = dir.join("from-recording");
+    rpf(&[
+        "eval",
+        "recording",
+        "--recording",
+        recording.to_str().unwrap(),
+        "--labels",
+        "tests/data/demo_zed_following_labels.txt",
+        "--out",
+        eval.to_str().unwrap(),
+    ]);
+    let live = std::fs::read_to_string(dir.join("live/frames.jsonl")).unwrap();
+    assert_eq!(live.lines().count(), 40);
+    assert_eq!(std::fs::read_to_string(eval.join("frames.jsonl")).unwrap(), live, "frames.jsonl from the recording differs from the live run's");
+    let metrics =
+        |p: &std::path::Path| serde_json::from_str::<serde_json::Value>(&std::fs::read_to_string(p.join("summary.json")).unwrap()).unwrap()["metrics"].clone();
+    assert_eq!(metrics(&eval), metrics(&dir.join("live")));
+    assert_eq!(video_frames(&eval.join("annotated.mp4")), 40);
+
+    // Readable without rpf: the Python `mcap` reader and a JSON Schema validator
+    // (scripts/requirements-tools.txt) check every message against its channel's schema.
+    let check = Command::new(repo().join(".rpf/tools/bin/python")).arg(repo().join("tests/data/check_mcap.py")).arg(&recording).output().unwrap();
+    assert!(check.status.success(), "{}", String::from_utf8_lossy(&check.stderr));
+    let counts: serde_json::Value = serde_json::from_slice(&check.stdout).unwrap();
+    let count = |suffix: &str| counts.as_object().unwrap().iter().find(|(k, _)| k.ends_with(suffix)).map_or(0, |(_, v)| v.as_u64().unwrap());
+    assert_eq!(count("/camera/frames"), 40, "{counts}");
+    assert!(count("/reid/target") >= 20 && count("/tracker/tracks") >= 20 && count("/follower/cmd_vel") >= 20, "{counts}");
+
+    // Replayed as fast as possible into a fresh router, under another robot name: the
+    // same messages in the same order, header and all, as the recording holds.
+    let reader = rpf_recording::RecordingReader::open(&recording).unwrap();
+    let recorded = reader.read_all().unwrap();
+    let (_router, ep) = router();
+    let replay_robot = robot("replay");
+    let expected = |suffix: &str| -> Vec<serde_json::Value> {
+        recorded
+            .iter()
+            .filter(|m| m.key.ends_with(suffix))
+            .map(|m| {
+                let (h, v) = rpf_proto::envelope::decode_to_json(&m.envelope).unwrap();
+                serde_json::json!({ "key": format!("rpf/{replay_robot}{suffix}"), "header": h, "message": v })
+            })
+            .collect()
+    };
+    let (targets, frames) = (expected("/reid/target"), expected("/camera/frames"));
+    // `rpf record` on the replay: what it writes must be the recording again.
+    let again = dir.join("again.mcap");
+    let mut recorder = Guard::spawn(
+        Command::new(bin("rpf"))
+            .args(["--log", "warn", "record", "--robot", &replay_robot, "--mode", "client", "--connect", &ep, "--out", again.to_str().unwrap()])
+            .stdout(Stdio::piped())
+            .stderr(Stdio::piped()),
+    );
+    let mut said = BufReader::new(recorder.0.stderr.take().unwrap());
+    let mut line = String::new();
+    said.read_line(&mut line).unwrap();
+    assert!(line.starts_with("record: recording"), "record said {line:?}");
+    std::thread::spawn(move || std::io::copy(&mut said, &mut std::io::sink()));
+    let target_echo = echo(&ep, &replay_robot, "reid/target", targets.len());
+    let frame_echo = echo(&ep, &replay_robot, "camera/frames", frames.len());
+    let said = rpf(&["replay", recording.to_str().unwrap(), "--pace", "fast", "--robot", &replay_robot, "--mode", "client", "--connect", &ep]);
+    assert!(said.contains(&format!("replay: {} messages", recorded.len())), "{said}");
+    same(&echoed(target_echo), &targets, "reid/target");
+    same(&echoed(frame_echo), &frames, "camera/frames");
+    nix::sys::signal::kill(nix::unistd::Pid::from_raw(recorder.pid() as i32), nix::sys::signal::Signal::SIGINT).unwrap();
+    assert!(recorder.wait_timeout(Duration::from_secs(30)).expect("record ends on SIGINT").success());
+    let rerecorded = rpf_recording::RecordingReader::open(&again).unwrap().read_all().unwrap();
+    let as_replayed: Vec<(String, Vec<u8>)> =
+        recorded.iter().map(|m| (m.key.replacen(rpf_proto::keys::split_topic_key(&m.key).unwrap().0, &replay_robot, 1), m.envelope.clone())).collect();
+    let got: Vec<(String, Vec<u8>)> = rerecorded.into_iter().map(|m| (m.key, m.envelope)).collect();
+    assert!(got == as_replayed, "rpf record of the replay: {} messages, the recording has {}", got.len(), as_replayed.len());
+    std::fs::remove_dir_all(&dir).ok();
+}
