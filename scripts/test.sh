@@ -16,6 +16,14 @@ for a in "$@"; do
   if [[ $a == --slow ]]; then slow=(-- --include-ignored); else args+=("$a"); fi
 done
 scripts/setup.sh
+# Debian's chromium for the live view's browser test (tests/live_view.rs); only the tests need it.
+if ! command -v chromium >/dev/null 2>&1; then
+  echo "[test] installing chromium from Debian" >&2
+  sudo=""
+  [ "$(id -u)" -eq 0 ] || sudo="sudo"
+  $sudo apt-get update -qq
+  DEBIAN_FRONTEND=noninteractive $sudo apt-get install -y -qq --no-install-recommends chromium >/dev/null
+fi
 # Formatting first: it takes a second and names the files that differ (rustfmt.toml).
 cargo fmt --all --check
 # Lint: clippy with warnings as errors (workspace lints in Cargo.toml say what is allowed and why).

@@ -94,7 +94,8 @@ pub async fn run(args: DemoArgs, log: &str) -> anyhow::Result<ExitCode> {
     let last_seen = record.targets.keys().chain(record.tracks.keys()).max().map_or(0, |f| f + 1);
     let frames = record.frames_published.max(last_seen);
     println!(
-        "demo: {frames} frames of {video} went through the pipeline; reid said where the target is in {} of them ({} carried from the tracker's ids while reid was behind); the follower commanded {} of them ({} moving)",
+        "demo: {frames} frames of {video} went through the pipeline at {:.1} Hz (target states per second); reid said where the target is in {} of them ({} carried from the tracker's ids while reid was behind); the follower commanded {} of them ({} moving)",
+        record.target_hz(),
         record.targets.len(),
         record.targets.values().filter(|t| t.carried).count(),
         record.commands.len(),

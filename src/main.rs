@@ -14,6 +14,7 @@ mod realtime;
 mod record;
 mod router;
 mod track;
+mod view;
 
 use std::process::ExitCode;
 
@@ -39,6 +40,8 @@ enum Command {
     Demo(demo::DemoArgs),
     /// Live services, per-topic rate, bandwidth, latency and decode errors; or echo a topic.
     Monitor(monitor::MonitorArgs),
+    /// A live web page (localhost) of the camera with every track, the target, confidence, trainer and services.
+    View(view::ViewArgs),
     /// Record a robot's topics into an MCAP file (JSON messages with JSON Schema; Foxglove opens it).
     Record(record::RecordArgs),
     /// Publish a recording again, at its recorded pace or as fast as possible.
@@ -70,6 +73,7 @@ async fn main() -> ExitCode {
         Command::Launch(a) => launch::run_cli(a, &cli.log).await,
         Command::Demo(a) => demo::run(a, &cli.log).await,
         Command::Monitor(a) => monitor::run(a).await,
+        Command::View(a) => view::run(a).await,
         Command::Record(a) => record::record(a).await,
         Command::Replay(a) => record::replay(a).await,
         Command::Bench { which } => bench::run(which).await,
