@@ -22,6 +22,9 @@ pub struct RecordArgs {
     /// Stop after this many seconds (default: until Ctrl-C).
     #[arg(long)]
     pub duration: Option<f64>,
+    /// Stop after this many messages.
+    #[arg(long)]
+    pub count: Option<u64>,
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
@@ -47,6 +50,10 @@ pub struct ReplayArgs {
     /// the camera alone feeds a live pipeline with a recorded run's frames.
     #[arg(long, value_delimiter = ',')]
     pub topics: Vec<String>,
+    /// Before the first message, wait up to this many seconds until every replayed key
+    /// has a subscriber (what is published before a subscriber is declared is not delivered).
+    #[arg(long, value_name = "S")]
+    pub wait_for_subscribers: Option<f64>,
 }
 
 pub async fn record(args: RecordArgs) -> anyhow::Result<ExitCode> {
@@ -55,14 +62,17 @@ pub async fn record(args: RecordArgs) -> anyhow::Result<ExitCode> {
     let recorder = rpf_recording::Recorder::start(&session, &keys, &args.out).await?;
     eprintln!("record: recording {} into {}", keys.all_topics(), args.out.display());
     let mut shutdown = rpf_runtime::Shutdown::install();
-    match args.duration {
-        Some(s) => {
-            tokio::select! {
-                _ = tokio::time::sleep(Duration::from_secs_f64(s.max(0.0))) => {}
-                _ = shutdown.wait() => {}
+    let deadline = args.duration.map(|s| tokio::time::Instant::now() + Duration::from_secs_f64(s.max(0.0)));
+    let mut poll = tokio::time::interval(Duration::from_millis(50));
+    loop {
+        tokio::select! {
+            _ = shutdown.wait() => break,
+            _ = poll.tick() => {
+                if args.count.is_some_and(|n| recorder.received() >= n) || deadline.is_some_and(|d| tokio::time::Instant::now() >= d) {
+                    break;
+                }
             }
         }
-        None => shutdown.wait().await,
     }
     let report = recorder.finish().await?;
     let _ = session.close().await;
@@ -81,10 +91,11 @@ pub async fn replay(args: ReplayArgs) -> anyhow::Result<ExitCode> {
             PaceArg::Recorded => Pace::Recorded,
             PaceArg::Fast => Pace::Fast,
         },
+        wait_for_subscribers: args.wait_for_subscribers.map(|s| Duration::from_secs_f64(s.max(0.0))),
         robot: args.robot.clone(),
         topics: args.topics.clone(),
     };
-    let report = rpf_recording::replay(&session, reader.messages()?, &options).await.with_context(|| format!("replaying {}", args.recording.display()))?;
+    let report = rpf_recording::replay(&session, &reader, &options).await.with_context(|| format!("replaying {}", args.recording.display()))?;
     // Let the last messages leave before the session closes.
     let _ = session.close().await;
     println!(

@@ -62,6 +62,11 @@ fn each_recipe_installs_units_that_restart_their_service_after_the_router() {
             let program = exec.split_whitespace().next().unwrap();
             assert!(dest.join(program.trim_start_matches('/')).is_file(), "{role}/{s}: {program} not installed");
             assert_eq!(u["Restart"], ["always"], "{role}/{s}");
+            if s == "follower" {
+                // Ready and watched (tests/follower_watchdog.rs): a hung follower is restarted.
+                assert_eq!((u["Type"].as_slice(), u["NotifyAccess"].as_slice()), (&["notify".to_string()][..], &["main".to_string()][..]), "{role}/{s}");
+                assert!(u["WatchdogSec"].first().is_some_and(|w| w.parse::<f64>().is_ok_and(|w| w > 0.0)), "{role}/{s}: {:?}", u["WatchdogSec"]);
+            }
             assert_eq!(u["WantedBy"], ["rpf.target"], "{role}/{s}");
             if s != "router" {
                 assert!(u["After"][0].contains("rpf-router.service"), "{role}/{s}: ordered after the router");

@@ -6,6 +6,7 @@
 
 mod common;
 
+use std::io::Read;
 use std::time::Duration;
 
 use common::{free_endpoint, login, secure_router as router, Secrets};
@@ -218,4 +219,73 @@ async fn only_the_trainer_answers_for_the_weights_and_only_a_service_is_alive_as
     for q in queryables {
         q.abort();
     }
+}
+
+#[test]
+fn no_password_appears_in_any_log_at_any_level() {
+    // zenoh's session logs its whole config at debug; a password from the environment
+    // or from a zenoh config file must not reach the log, at trace either.
+    let dir = std::env::temp_dir().join(format!("rpf-log-secrets-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let ep = free_endpoint(); // nobody listens: the session logs its config and retries
+    let config = dir.join("client.json5");
+    std::fs::write(
+        &config,
+        format!(r#"{{ mode: "client", connect: {{ endpoints: ["{ep}"] }}, scouting: {{ multicast: {{ enabled: false }} }}, transport: {{ auth: {{ usrpwd: {{ user: "alice", password: "FilePw4711" }} }} }} }}"#),
+    )
+    .unwrap();
+    let runs: [(&str, Vec<String>); 3] = [
+        (
+            "rpf",
+            vec![
+                "--log".into(),
+                "trace".into(),
+                "monitor".into(),
+                "--zenoh-user".into(),
+                "alice".into(),
+                "--connect".into(),
+                ep.clone(),
+                "--duration".into(),
+                "1".into(),
+            ],
+        ),
+        ("rpf", vec!["--log".into(), "trace".into(), "monitor".into(), "--zenoh-config".into(), config.display().to_string(), "--duration".into(), "1".into()]),
+        ("rpf-follower", vec!["--log".into(), "trace".into(), "--zenoh-user".into(), "alice".into(), "--connect".into(), ep.clone()]),
+    ];
+    for (binary, args) in runs {
+        let mut child = common::Guard::spawn(
+            std::process::Command::new(common::bin(binary))
+                .args(&args)
+                .env("RPF_ZENOH_PASSWORD", "EnvPw0815")
+                .stdout(std::process::Stdio::piped())
+                .stderr(std::process::Stdio::piped()),
+        );
+        // Drained while it runs: a trace log fills a pipe's buffer within the second.
+        let drain = |pipe: Box<dyn Read + Send>| {
+            std::thread::spawn(move || {
+                let mut text = String::new();
+                let mut pipe = pipe;
+                let _ = pipe.read_to_string(&mut text);
+                text
+            })
+        };
+        let out = drain(Box::new(child.0.stdout.take().unwrap()));
+        let err = drain(Box::new(child.0.stderr.take().unwrap()));
+        if child.wait_timeout(Duration::from_secs(3)).is_none() {
+            nix::sys::signal::kill(nix::unistd::Pid::from_raw(child.pid() as i32), nix::sys::signal::Signal::SIGTERM).unwrap();
+            child.wait_timeout(Duration::from_secs(10)).expect("ends on SIGTERM");
+        }
+        let log = out.join().unwrap() + &err.join().unwrap();
+        // Logging at debug and below did happen (before the fix, zenoh's session logged
+        // its config with the password at debug within the first millisecond).
+        assert!(log.contains(" DEBUG ") && log.contains("zenoh"), "{binary} {args:?} logged nothing at debug:\n{log}");
+        for secret in ["EnvPw0815", "FilePw4711"] {
+            assert!(
+                !log.contains(secret),
+                "{binary} {args:?} logged the password {secret}:\n{}",
+                log.lines().filter(|l| l.contains(secret)).collect::<Vec<_>>().join("\n")
+            );
+        }
+    }
+    std::fs::remove_dir_all(&dir).ok();
 }

@@ -3,6 +3,7 @@
 //! writes never run on zenoh's callback thread.
 
 use std::path::Path;
+use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::{mpsc, Arc, Mutex};
 use std::thread::JoinHandle;
 
@@ -29,6 +30,7 @@ pub struct Recorder {
     /// Taken at `finish`: the writer ends once the last sender is gone,
     /// whenever zenoh drops the callback.
     sender: Arc<Mutex<Option<mpsc::Sender<Arrival>>>>,
+    received: Arc<AtomicU64>,
     writer: JoinHandle<Result<RecorderReport, RecordingError>>,
 }
 
@@ -57,6 +59,8 @@ impl Recorder {
             })
             .map_err(|source| RecordingError::Io { path: path.to_path_buf(), source })?;
         let sender = Arc::new(Mutex::new(Some(tx)));
+        let received = Arc::new(AtomicU64::new(0));
+        let count = received.clone();
         let to_writer = sender.clone();
         let topics = keys.clone();
         let subscriber = session
@@ -69,6 +73,7 @@ impl Recorder {
                 }
                 if let Some(tx) = &*to_writer.lock().expect("recorder lock") {
                     let _ = tx.send((key.to_string(), sample.payload().to_bytes().into_owned(), rpf_proto::now_ns()));
+                    count.fetch_add(1, Ordering::Relaxed);
                 }
             })
             .await
@@ -76,7 +81,12 @@ impl Recorder {
                 path: path.to_path_buf(),
                 source: std::io::Error::other(format!("subscribing to {}: {e}", keys.all_topics())),
             })?;
-        Ok(Recorder { subscriber, sender, writer })
+        Ok(Recorder { subscriber, sender, received, writer })
+    }
+
+    /// Samples received so far (written, or on their way to the file).
+    pub fn received(&self) -> u64 {
+        self.received.load(Ordering::Relaxed)
     }
 
     /// Stops the subscription, writes what is queued and the file's summary.

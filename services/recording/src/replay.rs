@@ -8,7 +8,7 @@ use std::time::{Duration, Instant};
 
 use zenoh::qos::CongestionControl;
 
-use crate::mcap_recording::{Recorded, RecordingError};
+use crate::mcap_recording::{RecordingError, RecordingReader};
 
 /// How fast to replay.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -31,6 +31,9 @@ pub enum ReplayError {
 #[derive(Debug, Clone)]
 pub struct ReplayOptions {
     pub pace: Pace,
+    /// Before the first message, wait up to this long until every key to be replayed has
+    /// a subscriber (zenoh delivers nothing to a subscriber that is not declared yet).
+    pub wait_for_subscribers: Option<Duration>,
     /// Publish under this robot name instead of the recorded one.
     pub robot: Option<String>,
     /// Only these topics (`service/topic`, e.g. `camera/frames`); empty = all.
@@ -49,25 +52,55 @@ pub struct ReplayReport {
     pub max_lag_ms: f64,
 }
 
-/// Replays `messages` (a recording in file order) on `session`.
-pub async fn replay(
-    session: &zenoh::Session,
-    messages: impl Iterator<Item = Result<Recorded, RecordingError>>,
-    options: &ReplayOptions,
-) -> Result<ReplayReport, ReplayError> {
+/// The key a recorded message is replayed on, or None when it is not replayed.
+fn replay_key(key: &str, options: &ReplayOptions) -> Option<String> {
+    let (robot, service, topic) = rpf_proto::keys::split_topic_key(key)?;
+    if !options.topics.is_empty() && !options.topics.iter().any(|t| t.split_once('/') == Some((service, topic))) {
+        return None;
+    }
+    let robot = options.robot.as_deref().unwrap_or(robot);
+    Some(format!("{}/{robot}/{service}/{topic}", rpf_proto::keys::ROOT))
+}
+
+/// Replays a recording on `session`, in file order.
+pub async fn replay(session: &zenoh::Session, recording: &RecordingReader, options: &ReplayOptions) -> Result<ReplayReport, ReplayError> {
+    // Every publisher first, so that waiting for subscribers can cover them all.
     let mut publishers: BTreeMap<String, zenoh::pubsub::Publisher<'static>> = BTreeMap::new();
+    for m in recording.messages()? {
+        let Some(key) = replay_key(&m?.key, options) else { continue };
+        if let std::collections::btree_map::Entry::Vacant(slot) = publishers.entry(key) {
+            let key = slot.key().clone();
+            let p = session
+                .declare_publisher(key.clone())
+                .congestion_control(CongestionControl::Block)
+                .await
+                .map_err(|e| ReplayError::Zenoh { key, reason: e.to_string() })?;
+            slot.insert(p);
+        }
+    }
+    if let Some(wait) = options.wait_for_subscribers {
+        let deadline = Instant::now() + wait;
+        for (key, p) in &publishers {
+            loop {
+                let matched = p.matching_status().await.map_err(|e| ReplayError::Zenoh { key: key.clone(), reason: e.to_string() })?.matching();
+                if matched {
+                    break;
+                }
+                if Instant::now() >= deadline {
+                    tracing::warn!(key, "no subscriber yet; replaying anyway");
+                    break;
+                }
+                tokio::time::sleep(Duration::from_millis(20)).await;
+            }
+        }
+    }
     let mut report = ReplayReport::default();
     let started = Instant::now();
     let mut first_log: Option<u64> = None;
     let mut last_log = 0u64;
-    for m in messages {
+    for m in recording.messages()? {
         let m = m?;
-        let Some((robot, service, topic)) = rpf_proto::keys::split_topic_key(&m.key) else { continue };
-        if !options.topics.is_empty() && !options.topics.iter().any(|t| t.split_once('/') == Some((service, topic))) {
-            continue;
-        }
-        let robot = options.robot.as_deref().unwrap_or(robot);
-        let key = format!("{}/{robot}/{service}/{topic}", rpf_proto::keys::ROOT);
+        let Some(key) = replay_key(&m.key, options) else { continue };
         let t0 = *first_log.get_or_insert(m.log_time_ns);
         last_log = last_log.max(m.log_time_ns);
         if options.pace == Pace::Recorded {
@@ -78,14 +111,6 @@ pub async fn replay(
             } else {
                 report.max_lag_ms = report.max_lag_ms.max((now - due).as_secs_f64() * 1e3);
             }
-        }
-        if !publishers.contains_key(&key) {
-            let p = session
-                .declare_publisher(key.clone())
-                .congestion_control(CongestionControl::Block)
-                .await
-                .map_err(|e| ReplayError::Zenoh { key: key.clone(), reason: e.to_string() })?;
-            publishers.insert(key.clone(), p);
         }
         publishers[&key].put(m.envelope).await.map_err(|e| ReplayError::Zenoh { key: key.clone(), reason: e.to_string() })?;
         report.messages += 1;

@@ -7,12 +7,14 @@
 //!   `rpf/<robot>/alive/<service>/<instance>`, the stats queryable
 //!   `rpf/<robot>/<service>/stats`, and graceful shutdown on SIGINT/SIGTERM;
 //! - [`progress`]: one progress display (bars on a terminal, plain lines elsewhere);
-//! - [`state_file`]: checksummed, atomically written state files (snapshots, checkpoints).
+//! - [`state_file`]: checksummed, atomically written state files (snapshots, checkpoints);
+//! - [`systemd_notify`]: readiness and the watchdog for `Type=notify` units.
 
 pub mod config;
 pub mod progress;
 pub mod shutdown;
 pub mod state_file;
+pub mod systemd_notify;
 
 use std::path::PathBuf;
 use std::sync::Arc;
@@ -62,6 +64,11 @@ pub fn init_tracing(default_filter: &str) {
         .filter(|f| !f.trim().is_empty())
         .and_then(|f| tracing_subscriber::EnvFilter::try_new(f).ok())
         .unwrap_or_else(|| tracing_subscriber::EnvFilter::new(default_filter));
+    // No password in any log at any level: zenoh's session logs its whole config,
+    // credentials included, at debug, so that target stops at info; and the
+    // password from the environment is blanked in every line that still names it.
+    let filter = filter.add_directive("zenoh::api::session=info".parse().expect("a valid directive"));
+    progress::set_secrets(std::env::var("RPF_ZENOH_PASSWORD").into_iter().collect());
     // Through the progress bars' writer: a log line moves the bars out of its way (progress.rs).
     let ansi = std::io::IsTerminal::is_terminal(&std::io::stderr());
     let _ = tracing_subscriber::fmt().with_env_filter(filter).with_ansi(ansi).with_writer(progress::log_writer).try_init();

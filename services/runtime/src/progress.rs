@@ -119,7 +119,7 @@ impl Write for LogWriter {
         if self.0.is_empty() {
             return Ok(());
         }
-        let out = std::mem::take(&mut self.0);
+        let out = redact(std::mem::take(&mut self.0));
         match bars() {
             Some(m) => m.suspend(|| std::io::stderr().write_all(&out)),
             None => std::io::stderr().write_all(&out),
@@ -133,6 +133,31 @@ impl Drop for LogWriter {
     }
 }
 
+/// Secrets no log line may carry (the zenoh password from the environment),
+/// each replaced by `***` in whatever a log line says.
+static SECRETS: std::sync::OnceLock<Vec<Vec<u8>>> = std::sync::OnceLock::new();
+
+pub(crate) fn set_secrets(secrets: Vec<String>) {
+    let _ = SECRETS.set(secrets.into_iter().filter(|s| s.len() >= 3).map(String::into_bytes).collect());
+}
+
+fn redact(line: Vec<u8>) -> Vec<u8> {
+    let Some(secrets) = SECRETS.get().filter(|s| !s.is_empty()) else { return line };
+    let mut line = line;
+    for secret in secrets {
+        let mut out = Vec::with_capacity(line.len());
+        let mut rest = &line[..];
+        while let Some(at) = rest.windows(secret.len()).position(|w| w == &secret[..]) {
+            out.extend_from_slice(&rest[..at]);
+            out.extend_from_slice(b"***");
+            rest = &rest[at + secret.len()..];
+        }
+        out.extend_from_slice(rest);
+        line = out;
+    }
+    line
+}
+
 pub(crate) fn log_writer() -> LogWriter {
     LogWriter(Vec::with_capacity(256))
 }
@@ -140,6 +165,13 @@ pub(crate) fn log_writer() -> LogWriter {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_secret_is_blanked_wherever_a_log_line_names_it() {
+        set_secrets(vec!["hunter2".into(), "no".into()]);
+        assert_eq!(redact(b"password: \"hunter2\", again hunter2hunter2; no".to_vec()), b"password: \"***\", again ******; no".to_vec());
+        assert_eq!(redact(b"nothing secret".to_vec()), b"nothing secret".to_vec());
+    }
 
     #[test]
     fn eta_follows_the_rate_and_durations_read_as_people_say_them() {
