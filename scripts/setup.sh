@@ -29,17 +29,24 @@ if [ -n "$missing" ]; then
     DEBIAN_FRONTEND=noninteractive $sudo apt-get install -y -qq --no-install-recommends $missing >/dev/null
 fi
 
-# --- Python venv ----------------------------------------------------------------
+# --- Python venvs ---------------------------------------------------------------
 pyver=$("$python" -c 'import sys; print("%d.%d" % sys.version_info[:2])')
+
+# make_venv DIR REQUIREMENTS WHAT: a venv with those requirements, made once (marked
+# complete only when pip succeeded, so an interrupted install is redone).
+make_venv() {
+    if [ ! -f "$1/.complete" ]; then
+        say "creating $3 $1"
+        rm -rf "$1"
+        "$python" -m venv "$1"
+        "$1/bin/pip" install -q --disable-pip-version-check -r "$2"
+        touch "$1/.complete"
+    fi
+}
+
 key=$( (cat "$root/scripts/requirements.txt"; echo "py$pyver") | sha256sum | cut -c1-12)
 venv="$cache/venv-py$pyver-$key"
-if [ ! -f "$venv/.complete" ]; then
-    say "creating Python venv $venv (torch, onnxruntime; a few GB, once)"
-    rm -rf "$venv"
-    "$python" -m venv "$venv"
-    "$venv/bin/pip" install -q --disable-pip-version-check -r "$root/scripts/requirements.txt"
-    touch "$venv/.complete"
-fi
+make_venv "$venv" "$root/scripts/requirements.txt" "Python venv (torch, onnxruntime; a few GB, once)"
 ln -sfn "$venv" "$root/.rpf/venv"
 
 # Tools the tests check rpf's output with, kept apart from the torch venv (so adding
@@ -47,13 +54,7 @@ ln -sfn "$venv" "$root/.rpf/venv"
 # a JSON Schema validator, which read a recording the way a tool that is not rpf does.
 tools_key=$( (cat "$root/scripts/requirements-tools.txt"; echo "py$pyver") | sha256sum | cut -c1-12)
 tools="$cache/tools-py$pyver-$tools_key"
-if [ ! -f "$tools/.complete" ]; then
-    say "creating the test tools' venv $tools"
-    rm -rf "$tools"
-    "$python" -m venv "$tools"
-    "$tools/bin/pip" install -q --disable-pip-version-check -r "$root/scripts/requirements-tools.txt"
-    touch "$tools/.complete"
-fi
+make_venv "$tools" "$root/scripts/requirements-tools.txt" "the test tools' venv"
 ln -sfn "$tools" "$root/.rpf/tools"
 
 torch_dir=$("$venv/bin/python" - <<'PY'

@@ -155,17 +155,12 @@ fn the_live_view_shows_the_demo_in_a_real_browser() {
     );
     wait_for_tcp(&ep, Duration::from_secs(60));
     let bind = free_endpoint().trim_start_matches("tcp/").to_string();
-    let mut view = Guard::spawn(
+    let _view = spawn_announced(
         Command::new(bin("rpf"))
             .args(["--log", "warn", "view", "--robot", &robot, "--mode", "client", "--connect", &ep, "--bind", &bind])
-            .stdout(Stdio::null())
-            .stderr(Stdio::piped()),
+            .stdout(Stdio::null()),
+        "view: robot",
     );
-    let mut said = BufReader::new(view.0.stderr.take().unwrap());
-    let mut line = String::new();
-    said.read_line(&mut line).unwrap();
-    assert!(line.starts_with("view: robot"), "view said {line:?}");
-    std::thread::spawn(move || std::io::copy(&mut said, &mut std::io::sink()));
     assert!(http_get(&bind, "/").contains("<title>rpf view</title>"));
 
     let mut browser = Browser::open(&format!("http://{bind}/"));
@@ -206,7 +201,6 @@ fn the_live_view_shows_the_demo_in_a_real_browser() {
     );
     assert!(summary["latency_ms_p50"].as_f64().is_some());
     drop(browser);
-    drop(view);
     let status = demo.wait_timeout(Duration::from_secs(120)).expect("the demo ends after its 200 frames");
     assert!(status.success());
     std::fs::remove_dir_all(&out).ok();

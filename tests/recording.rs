@@ -7,7 +7,6 @@
 
 mod common;
 
-use std::io::{BufRead, BufReader};
 use std::process::{Command, Stdio};
 use std::time::Duration;
 
@@ -15,20 +14,13 @@ use common::*;
 
 /// `rpf monitor --echo TOPIC --count N` on `ep`, started and subscribed (it says so on stderr).
 fn echo(ep: &str, robot: &str, topic: &str, count: usize) -> Guard {
-    let mut g = Guard::spawn(
+    spawn_announced(
         Command::new(bin("rpf"))
             .args(["--log", "warn", "monitor", "--robot", robot, "--mode", "client", "--connect", ep, "--echo", topic])
             .args(["--count", &count.to_string(), "--duration", "120"])
-            .stdout(Stdio::piped())
-            .stderr(Stdio::piped()),
-    );
-    let mut stderr = BufReader::new(g.0.stderr.take().unwrap());
-    let mut line = String::new();
-    stderr.read_line(&mut line).unwrap();
-    assert!(line.starts_with("echo: subscribed to"), "echo said {line:?}");
-    // Drained, so that a later warning never meets a closed pipe.
-    std::thread::spawn(move || std::io::copy(&mut stderr, &mut std::io::sink()));
-    g
+            .stdout(Stdio::piped()),
+        "echo: subscribed to",
+    )
 }
 
 /// The echo's lines, once it has printed `count` and ended.
@@ -110,18 +102,13 @@ fn a_recorded_demo_scores_and_replays_like_the_live_run() {
     let (targets, frames) = (expected("/reid/target"), expected("/camera/frames"));
     // `rpf record` on the replay: what it writes must be the recording again.
     let again = dir.join("again.mcap");
-    let mut recorder = Guard::spawn(
+    let mut recorder = spawn_announced(
         Command::new(bin("rpf"))
             .args(["--log", "warn", "record", "--robot", &replay_robot, "--mode", "client", "--connect", &ep, "--out", again.to_str().unwrap()])
             .args(["--count", &recorded.len().to_string(), "--duration", "30"])
-            .stdout(Stdio::piped())
-            .stderr(Stdio::piped()),
+            .stdout(Stdio::piped()),
+        "record: recording",
     );
-    let mut said = BufReader::new(recorder.0.stderr.take().unwrap());
-    let mut line = String::new();
-    said.read_line(&mut line).unwrap();
-    assert!(line.starts_with("record: recording"), "record said {line:?}");
-    std::thread::spawn(move || std::io::copy(&mut said, &mut std::io::sink()));
     let target_echo = echo(&ep, &replay_robot, "reid/target", targets.len());
     let frame_echo = echo(&ep, &replay_robot, "camera/frames", frames.len());
     // Every key has a subscriber (`rpf record` takes all of them): replay waits for them.

@@ -32,6 +32,20 @@ pub fn robot(tag: &str) -> String {
     format!("{tag}-{}-{}", std::process::id(), N.fetch_add(1, Ordering::Relaxed))
 }
 
+/// Spawns `cmd` with its stderr piped and waits for its first stderr line, which must
+/// start with `ready` (rpf's tools say there when they are subscribed or serving); the
+/// rest of stderr is drained, so that a later line never meets a closed pipe.
+pub fn spawn_announced(cmd: &mut Command, ready: &str) -> Guard {
+    use std::io::BufRead;
+    let mut g = Guard::spawn(cmd.stderr(Stdio::piped()));
+    let mut stderr = std::io::BufReader::new(g.0.stderr.take().unwrap());
+    let mut line = String::new();
+    stderr.read_line(&mut line).unwrap();
+    assert!(line.starts_with(ready), "{cmd:?} said {line:?}, not {ready:?}");
+    std::thread::spawn(move || std::io::copy(&mut stderr, &mut std::io::sink()));
+    g
+}
+
 /// A child process killed (SIGKILL) when dropped.
 pub struct Guard(pub Child);
 
