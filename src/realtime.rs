@@ -80,9 +80,7 @@ impl RunRecord {
             _ => 0.0,
         }
     }
-}
 
-impl RunRecord {
     /// What a recording says about the run, as the collector would have recorded it
     /// live: target states, tracks, commands, detections and trainer statuses by
     /// frame, the frames the camera published (from its frames). Times are from the
@@ -473,30 +471,18 @@ impl<'a> Pictures<'a> {
 
 /// The camera frames of a recording, in recorded order, as pictures.
 fn recorded_frames(reader: &rpf_recording::RecordingReader) -> anyhow::Result<FrameIter<'_>> {
-    Ok(Box::new(reader.messages()?.filter_map(|m| {
-        let m = match m {
-            Ok(m) => m,
-            Err(e) => return Some(Err(e.into())),
-        };
-        if !is_topic(&m.key, rpf_proto::topics::FRAMES) {
-            return None;
-        }
-        Some((|| {
-            let (_, f) = rpf_proto::decode::<rpf_proto::Frame>(&m.envelope)?;
-            let data = rpf_camera::encoding::frame_rgb(&f).map_err(|e| anyhow::anyhow!("recorded frame {}: {e}", f.seq))?;
-            Ok((f.seq, rpf_perception::image::RgbImage { width: f.width, height: f.height, data }))
-        })())
+    Ok(Box::new(reader.messages_on(|key| is_topic(key, rpf_proto::topics::FRAMES))?.map(|m| {
+        let (_, f) = rpf_proto::decode::<rpf_proto::Frame>(&m?.envelope)?;
+        let data = rpf_camera::encoding::frame_rgb(&f).map_err(|e| anyhow::anyhow!("recorded frame {}: {e}", f.seq))?;
+        Ok((f.seq, rpf_perception::image::RgbImage { width: f.width, height: f.height, data }))
     })))
 }
 
 /// Frames per second of a recording's camera: the median gap between capture times.
 fn recorded_fps(reader: &rpf_recording::RecordingReader) -> anyhow::Result<f64> {
     let mut captures = Vec::new();
-    for m in reader.messages()? {
-        let m = m?;
-        if is_topic(&m.key, rpf_proto::topics::FRAMES) {
-            captures.push(rpf_proto::decode_header(&m.envelope)?.capture_ns);
-        }
+    for m in reader.messages_on(|key| is_topic(key, rpf_proto::topics::FRAMES))? {
+        captures.push(rpf_proto::decode_header(&m?.envelope)?.capture_ns);
     }
     let mut gaps: Vec<u64> = captures.windows(2).filter_map(|w| w[1].checked_sub(w[0])).filter(|g| *g > 0).collect();
     gaps.sort_unstable();

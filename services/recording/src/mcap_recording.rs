@@ -125,8 +125,18 @@ impl RecordingReader {
     /// its envelope. A message that is not rpf's JSON form is an error naming
     /// its index and topic.
     pub fn messages(&self) -> Result<impl Iterator<Item = Result<Recorded, RecordingError>> + '_, RecordingError> {
+        self.messages_on(|_| true)
+    }
+
+    /// The messages on the keys `wanted` takes, in file order; the others are skipped
+    /// before their JSON is parsed (a pass over the camera frames need not decode the
+    /// samples and weights, nor the other way round).
+    pub fn messages_on<'a>(
+        &'a self,
+        wanted: impl Fn(&str) -> bool + 'a,
+    ) -> Result<impl Iterator<Item = Result<Recorded, RecordingError>> + 'a, RecordingError> {
         let stream = mcap::MessageStream::new(&self.bytes).map_err(|source| RecordingError::Mcap { path: self.path.clone(), source })?;
-        Ok(stream.zip(0u64..).map(|(m, index)| {
+        Ok(stream.zip(0u64..).filter(move |(m, _)| m.as_ref().map_or(true, |m| wanted(&m.channel.topic))).map(|(m, index)| {
             let m = m.map_err(|source| RecordingError::Mcap { path: self.path.clone(), source })?;
             let bad = |reason: String| RecordingError::Message { path: self.path.clone(), index, topic: m.channel.topic.clone(), reason };
             if m.channel.message_encoding != "json" {
