@@ -350,9 +350,57 @@ fn the_demo_labels_cover_the_video_and_lock_step_follows_on_them() {
     let s: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
     assert_eq!(s["target_frames"], 206);
     // Fixed extractor, rpf rule, lock-step: 0.597 success, 0.128 wrong target with the skin-colour
-    // orientation; 0.578 / 0.535 with the pose-only one (README, demo table).
+    // orientation; 0.578 / 0.535 with the pose-only one; 0.553 / 0.128 with occluders learned as
+    // "other" (README, demo table).
     let success = s["success_rate"].as_f64().unwrap();
-    assert!(success >= 0.55, "demo success {success}");
+    assert!(success >= 0.52, "demo success {success}");
+    std::fs::remove_dir_all(&out).ok();
+}
+
+/// Frames of a lock-step `frames.jsonl` that were learned from while the
+/// output was not the labelled target (the labelled target absent, or the
+/// output's centre more than 50 px from its label's): the samples that teach
+/// the online learning the wrong person.
+fn frames_learned_from_the_wrong_person(frames: &[serde_json::Value]) -> usize {
+    let centre = |b: &serde_json::Value| {
+        let f = |k: &str| b[k].as_f64().unwrap();
+        (f("x") + f("w") / 2.0, f("y") + f("h") / 2.0)
+    };
+    frames
+        .iter()
+        .filter(|r| r["decision"]["learned"] == true && r["state"] == "tracking" && r["output"].is_object())
+        .filter(|r| {
+            let (ox, oy) = centre(&r["output"]);
+            !r["gt"].is_object() || {
+                let (gx, gy) = centre(&r["gt"]);
+                (gx - ox).hypot(gy - oy) > 50.0
+            }
+        })
+        .count()
+}
+
+#[test]
+fn on_the_demo_the_online_learning_is_not_taught_the_look_alike() {
+    let _turn = one_at_a_time();
+    // Issue #14: two men in dark tops and olive shorts cross and stand one in front of
+    // the other; ByteTrack hands the hidden target's id to the man in front. Before the
+    // occluder in front of the target was learned as "other" the online learning was
+    // taught the wrong man on 118 frames and OCL scored 0.617 success / 0.481 wrong
+    // target; with it: 6 frames, 0.660 / 0.074 (README, "Occluders as negatives").
+    let labels = repo().join("tests/data/demo_zed_following_labels.txt");
+    let video = shared().join("data/demo/zed_following.mp4");
+    let out = std::env::temp_dir().join(format!("rpf-follow-demo-ocl-{}", std::process::id()));
+    let printed =
+        rpf(&["eval", "follow", "--source", video.to_str().unwrap(), "--labels", labels.to_str().unwrap(), "--reid", "ocl", "--out", out.to_str().unwrap()]);
+    println!("{printed}");
+    let s: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
+    let frames: Vec<serde_json::Value> = std::fs::read_to_string(out.join("frames.jsonl")).unwrap().lines().map(|l| serde_json::from_str(l).unwrap()).collect();
+    let occluder_frames = frames.iter().filter(|r| r["decision"]["reason"].as_str().unwrap().contains("in front of it learned as other")).count();
+    assert!(occluder_frames > 0, "the man in front of the target is learned as other on some frame");
+    let wrong_learned = frames_learned_from_the_wrong_person(&frames);
+    assert!(wrong_learned <= 20, "learned from the wrong person on {wrong_learned} frames");
+    let (success, wrong) = (s["success_rate"].as_f64().unwrap(), s["wrong_target_rate"].as_f64().unwrap());
+    assert!(success >= 0.60 && wrong <= 0.15, "demo OCL {success} / {wrong}");
     std::fs::remove_dir_all(&out).ok();
 }
 

@@ -65,6 +65,16 @@ pub struct ReidConfig {
     pub rule: crate::lifecycle::Rule,
     /// `rpf`: a target box covered beyond this share by another track is not learned from.
     pub overlap_guard: f32,
+    /// `rpf`: on a frame whose target is not learned because another track
+    /// covers it, a track standing in front of the target (its feet lower in
+    /// the image) whose own box nobody in front of it covers is still learned
+    /// as "other": its crop is its own, and it is the look-alike that will be
+    /// confused with the target next (see `track_evidence::clean_occluders`).
+    pub occluder_negatives: bool,
+    /// `rpf`: when the tracker brings the target's absent id back, it is the
+    /// target again only if no other track has better evidence of being it
+    /// (trackers swap ids where the target was hidden; see `lifecycle`).
+    pub contested_return: bool,
     /// `rpf`: learn only after ζ_reid consecutive certain frames (above δ_reid,
     /// not overlapped, not outscored), not from every frame above δ_sw.
     pub learn_when_certain: bool,
@@ -122,6 +132,8 @@ impl Default for ReidConfig {
             initial_training_frames: 10,
             rule: crate::lifecycle::Rule::default(),
             overlap_guard: 0.2,
+            occluder_negatives: true,
+            contested_return: false,
             learn_when_certain: false,
             pretrained_anchor: true,
             anchor_reid: false,

@@ -23,8 +23,14 @@
 //! - a frame whose target box is overlapped by another track is not learned
 //!   (the crop mixes two people, and that is where trackers swap ids), nor
 //!   one where another track outscores the target (it may be the wrong person);
+//!   A track standing in front of an overlapped target is still learned as
+//!   "other" (`occluder_negatives`): its crop is its own, and it is the person
+//!   who will be confused with the target when they part;
 //! - a candidate is judged on its recent history, not on one frame: the mean
 //!   of its last ζ_reid scores must exceed δ_reid and beat every other track's;
+//! - optionally (`contested_return`), the target's id coming back after an
+//!   absence competes with the other tracks' evidence instead of being taken
+//!   back on the tracker's word;
 //! - optionally (`calibrated_reid`), δ_reid is replaced by how high this
 //!   recording's non-targets score ([`crate::track_evidence::ScoreCalibration`]);
 //! - optionally (`anchor_reid`), the candidate's mean pretrained-anchor score
@@ -38,7 +44,7 @@ use std::collections::HashMap;
 use rpf_proto::BBox;
 use serde::{Deserialize, Serialize};
 
-use crate::track_evidence::{overlap_by_others, ScoreCalibration, TrackEvidence};
+use crate::track_evidence::{clean_occluders, overlap_by_others, ScoreCalibration, TrackEvidence};
 
 pub use rpf_proto::LifecycleState;
 
@@ -83,6 +89,12 @@ pub struct LifecycleParams {
     pub initial_training_frames: u32,
     /// `rpf`: a target box covered by another track's box beyond this share is not learned from.
     pub overlap_guard: f32,
+    /// `rpf`: a frame not learned because the target is overlapped still
+    /// learns the tracks in front of it as "other" (see [`Decision::occluder_negatives`]).
+    pub occluder_negatives: bool,
+    /// `rpf`: the target's id coming back is taken back only if no other track
+    /// has better evidence of being the target (see [`Lifecycle::contested_return`]).
+    pub contested_return: bool,
     /// `rpf`: learn only from a target certain for ζ_reid frames (see [`Lifecycle::certain_frames`]).
     pub learn_when_certain: bool,
     /// `rpf`: re-identify above the others' calibrated scores instead of δ_reid (see [`ScoreCalibration`]).
@@ -105,6 +117,8 @@ impl Default for LifecycleParams {
             zeta_reid: 5,
             initial_training_frames: 10,
             overlap_guard: 0.2,
+            occluder_negatives: false,
+            contested_return: false,
             learn_when_certain: false,
             calibrated_reid: false,
             calibration_quantile: 0.95,
@@ -123,6 +137,8 @@ impl From<&crate::ReidConfig> for LifecycleParams {
             zeta_reid: c.zeta_reid,
             initial_training_frames: c.initial_training_frames,
             overlap_guard: c.overlap_guard,
+            occluder_negatives: c.occluder_negatives,
+            contested_return: c.contested_return,
             learn_when_certain: c.learn_when_certain,
             calibrated_reid: c.calibrated_reid,
             calibration_quantile: c.calibration_quantile,
@@ -153,6 +169,10 @@ pub struct Decision {
     /// Tracks whose samples may be labelled "other" this frame (all but the
     /// target under `paper`; `rpf` leaves out those overlapping the target).
     pub negatives: Vec<u64>,
+    /// `rpf`, on a frame not learned only because another track covers the
+    /// target: the covering tracks in front of it (their crops are their own),
+    /// learned as "other" alone. Empty on every other frame.
+    pub occluder_negatives: Vec<u64>,
     /// The rule that decided, in words.
     pub reason: String,
     /// Per track, the confidence the decision used (its score under `paper`,
@@ -319,6 +339,9 @@ impl Lifecycle {
                 }
                 None => (false, "no target".into()),
             },
+            LifecycleState::Reidentifying if rpf && self.params.contested_return && self.absent.and_then(score_of).is_some() => {
+                self.contested_return(obs, self.absent.expect("checked"))
+            }
             LifecycleState::Reidentifying if self.absent.and_then(score_of).is_some() => {
                 // The tracker brought the target's id back.
                 let id = self.absent.take().expect("checked");
@@ -337,14 +360,26 @@ impl Lifecycle {
         let mut learn = learn;
         let mut reason = reason;
         let mut negatives: Vec<u64> = obs.iter().map(|o| o.id).filter(|id| Some(*id) != self.target).collect();
+        let mut occluder_negatives = Vec::new();
         if let (true, Some(target)) = (rpf, self.target.and_then(|id| obs.iter().find(|o| o.id == id))) {
             let overlaps = overlap_by_others(target, obs);
             // A track overlapping the target shares its crop: not a clean negative.
             negatives.retain(|id| overlaps.iter().all(|(o, share)| o != id || *share <= 0.0));
+            let mut overlapped = false;
             if learn && self.state == LifecycleState::Tracking {
                 if let Some((other, share)) = overlaps.iter().copied().max_by(|a, b| a.1.total_cmp(&b.1)).filter(|(_, s)| *s > self.params.overlap_guard) {
                     learn = false;
+                    overlapped = true;
                     reason = format!("{reason}; overlapped {share:.2} by track {other}: not learned");
+                }
+            }
+            // Not while someone outscores the target: then it may be the target behind, mislabelled.
+            let outscored = obs.iter().any(|o| o.id != target.id && o.score > target.score);
+            if overlapped && self.params.occluder_negatives && !outscored {
+                occluder_negatives = clean_occluders(target, obs, self.params.overlap_guard);
+                if !occluder_negatives.is_empty() {
+                    let ids: Vec<String> = occluder_negatives.iter().map(u64::to_string).collect();
+                    reason = format!("{reason}, but track {} in front of it learned as other", ids.join(", "));
                 }
             }
             if learn && self.state == LifecycleState::Tracking {
@@ -382,7 +417,43 @@ impl Lifecycle {
         } else {
             obs.iter().map(|o| (o.id, o.score)).collect()
         };
-        Decision { state: self.state, target_id: self.target, learn, negatives, reason, evidence }
+        Decision { state: self.state, target_id: self.target, learn, negatives, occluder_negatives, reason, evidence }
+    }
+
+    /// `rpf`: the target's absent id is back, but trackers swap ids exactly
+    /// where the target was hidden, so it is not taken back on its word while
+    /// another track has better evidence of being the target. Every track is
+    /// judged as while re-identifying (this frame included); a track that
+    /// qualifies is the target. Otherwise the returning id is the target again
+    /// (above δ_sw, as in Algorithm 1) only if no track's evidence is above
+    /// its own; if one is, it stays a candidate and is judged again next frame.
+    fn contested_return(&mut self, obs: &[Observation], id: u64) -> (bool, String) {
+        let r = self.reidentify_by_evidence(obs);
+        if self.state == LifecycleState::Tracking {
+            return (false, format!("target id {id} back, but {r}"));
+        }
+        let own = self.evidence.mean(id).unwrap_or(0.0);
+        let rival = obs
+            .iter()
+            .filter(|o| o.id != id)
+            .filter_map(|o| self.evidence.mean(o.id).map(|m| (o.id, m)))
+            .filter(|(_, m)| *m > own)
+            .max_by(|a, b| a.1.total_cmp(&b.1));
+        if let Some((rival, m)) = rival {
+            return (false, format!("target id {id} back at {own:.2}, but track {rival}'s evidence is {m:.2}: contested; {r}"));
+        }
+        self.absent = None;
+        self.target = Some(id);
+        let score = obs.iter().find(|o| o.id == id).map_or(0.0, |o| o.score);
+        let (learn, r) = self.target_present(id, score);
+        if self.state == LifecycleState::Reidentifying {
+            let r2 = self.step_reidentifying(obs);
+            (learn, format!("back: {r}; {r2}"))
+        } else {
+            self.evidence.clear();
+            self.anchor_evidence.clear();
+            (learn, format!("back: {r}"))
+        }
     }
 
     /// Re-identification among all tracks; returns the reason.
@@ -621,6 +692,72 @@ mod tests {
         assert_eq!(d.negatives, vec![3]);
         let d = l.step_observed(&[at(1, 0.9, 0.0), at(2, 0.1, 100.0)]);
         assert!(d.learn && d.negatives == vec![2]);
+    }
+
+    #[test]
+    fn an_overlapped_target_is_not_learned_but_a_clean_occluder_in_front_of_it_is_learned_as_other() {
+        let params = LifecycleParams { rule: Rule::Rpf, initial_training_frames: 2, occluder_negatives: true, ..Default::default() };
+        let mut l = Lifecycle::new(params);
+        l.choose_target(1);
+        l.step_observed(&[at(1, 0.9, 0.0)]);
+        l.step_observed(&[at(1, 0.9, 0.0)]);
+        let feet_at = |id, s, x, bottom: f32| Observation { bbox: BBox { x, y: bottom - 20.0, w: 10.0, h: 20.0 }, ..at(id, s, x) };
+        // Track 2 covers half the target, its feet lower in the image (nearer): its crop is its own.
+        let d = l.step_observed(&[feet_at(1, 0.9, 0.0, 20.0), feet_at(2, 0.2, 5.0, 30.0)]);
+        assert_eq!((d.state, d.target_id, d.learn), (Tracking, Some(1), false), "{}", d.reason);
+        assert_eq!(d.occluder_negatives, vec![2], "{}", d.reason);
+        assert!(d.reason.contains("track 2 in front of it learned as other"), "{}", d.reason);
+        // Behind the target (feet higher): its crop shows the target, nothing is learned.
+        let d = l.step_observed(&[feet_at(1, 0.9, 0.0, 20.0), feet_at(2, 0.2, 5.0, 15.0)]);
+        assert!(!d.learn && d.occluder_negatives.is_empty(), "{}", d.reason);
+        // In front but outscoring the target: it may be the target itself, after a swap.
+        let d = l.step_observed(&[feet_at(1, 0.6, 0.0, 20.0), feet_at(2, 0.8, 5.0, 30.0)]);
+        assert!(!d.learn && d.occluder_negatives.is_empty(), "{}", d.reason);
+        // A clean frame learns as before and names no occluder.
+        let d = l.step_observed(&[feet_at(1, 0.9, 0.0, 20.0), feet_at(2, 0.2, 50.0, 30.0)]);
+        assert!(d.learn && d.negatives == vec![2] && d.occluder_negatives.is_empty(), "{}", d.reason);
+        // Off, or under the paper's rule: never.
+        let mut off = Lifecycle::new(LifecycleParams { occluder_negatives: false, ..params });
+        off.choose_target(1);
+        off.step_observed(&[at(1, 0.9, 0.0)]);
+        off.step_observed(&[at(1, 0.9, 0.0)]);
+        assert!(off.step_observed(&[feet_at(1, 0.9, 0.0, 20.0), feet_at(2, 0.2, 5.0, 30.0)]).occluder_negatives.is_empty());
+    }
+
+    #[test]
+    fn a_returning_target_id_is_not_taken_back_while_another_track_has_better_evidence() {
+        let params = LifecycleParams { rule: Rule::Rpf, initial_training_frames: 2, contested_return: true, ..Default::default() };
+        let tracking = || {
+            let mut l = Lifecycle::new(params);
+            l.choose_target(1);
+            l.step_observed(&[at(1, 0.9, 0.0)]);
+            l.step_observed(&[at(1, 0.9, 0.0)]);
+            l
+        };
+        // Id 1 vanishes behind track 3, which then scores as the target for four frames.
+        let mut l = tracking();
+        assert_eq!(l.step_observed(&[at(3, 0.2, 50.0)]).state, Reidentifying);
+        for _ in 0..4 {
+            assert_eq!(l.step_observed(&[at(3, 0.8, 50.0)]).state, Reidentifying);
+        }
+        // Id 1 is back at 0.5, but track 3's evidence (its 5th frame, mean 0.80 > δ_reid) wins.
+        let d = l.step_observed(&[at(1, 0.5, 0.0), at(3, 0.8, 50.0)]);
+        assert_eq!((d.state, d.target_id, d.learn), (Tracking, Some(3), false), "{}", d.reason);
+        assert!(d.reason.starts_with("target id 1 back, but track 3"), "{}", d.reason);
+        // Better evidence that does not yet re-identify: id 1 stays a candidate, judged again next frame.
+        let mut l = tracking();
+        l.step_observed(&[]);
+        l.step_observed(&[at(3, 0.6, 50.0)]);
+        let d = l.step_observed(&[at(1, 0.5, 0.0), at(3, 0.6, 50.0)]);
+        assert_eq!((d.state, d.target_id), (Reidentifying, None), "{}", d.reason);
+        assert!(d.reason.contains("contested"), "{}", d.reason);
+        let d = l.step_observed(&[at(1, 0.9, 0.0), at(3, 0.6, 50.0)]);
+        assert_eq!((d.state, d.target_id, d.learn), (Tracking, Some(1), true), "id 1's evidence (0.70) now beats 0.60: {}", d.reason);
+        // Uncontested, it is taken back at once, as in Algorithm 1.
+        let mut l = tracking();
+        l.step_observed(&[at(3, 0.2, 50.0)]);
+        let d = l.step_observed(&[at(1, 0.5, 0.0), at(3, 0.2, 50.0)]);
+        assert_eq!((d.state, d.target_id, d.learn), (Tracking, Some(1), true), "{}", d.reason);
     }
 
     #[test]

@@ -431,7 +431,8 @@ impl TargetReid {
             .map(|(i, (t, p))| Observation { id: t.id, score: PartClassifiers::mean(p), bbox: t.bbox, anchor: anchor_scores.as_ref().map(|a| a[i]) })
             .collect();
         let mut decision = self.lifecycle.step_observed(&obs);
-        if decision.learn && anchor_feats.is_none() && self.anchor.is_some() {
+        let learns_something = decision.learn || !decision.occluder_negatives.is_empty();
+        if learns_something && anchor_feats.is_none() && self.anchor.is_some() {
             anchor_feats = self.anchor_features_of_frame(tracks, &patches, &feats);
             // For the published scores only: the decision is taken.
             anchor_scores = anchor_scores_of(&self.anchor, &anchor_feats);
@@ -439,26 +440,28 @@ impl TargetReid {
         // The scores above are the verdict's input (an unfitted anchor has none: it cannot disagree).
         if let (Some(scores), Some(target)) = (&anchor_scores, decision.target_id) {
             // Initial training learns from the chosen box, which vouches for itself.
-            if decision.learn && decision.state == LifecycleState::Tracking {
+            if learns_something && decision.state == LifecycleState::Tracking {
                 if let Some(i) = tracks.iter().position(|t| t.id == target) {
                     let ids: Vec<u64> = tracks.iter().map(|t| t.id).collect();
                     if let Verdict::Disagrees(why) = Anchor::verdict_on_scores(&ids, scores, i, self.config.delta_sw) {
                         decision.learn = false;
+                        decision.occluder_negatives.clear();
                         decision.reason = format!("{}; {why}: not learned", decision.reason);
                     }
                 }
             }
         }
         let mut samples = None;
-        if decision.learn {
-            let target = decision.target_id;
+        if decision.learn || !decision.occluder_negatives.is_empty() {
+            // On an occluded frame only the occluders in front of the target are learned.
+            let target = decision.target_id.filter(|_| decision.learn);
             let mut out = Vec::new();
             let mut patches = patches.into_iter();
             for (k, (t, f)) in tracks.iter().zip(feats.iter()).enumerate() {
                 let patch = patches.next().unwrap_or_default();
                 let label = if Some(t.id) == target {
                     SampleLabel::Target
-                } else if decision.negatives.contains(&t.id) {
+                } else if (decision.learn && decision.negatives.contains(&t.id)) || decision.occluder_negatives.contains(&t.id) {
                     SampleLabel::Other
                 } else {
                     continue;

@@ -7,6 +7,9 @@
 //!   last ζ_reid scores is judged instead.
 //! - [`overlap_by_others`]: how much of the target's box other tracks cover;
 //!   an overlapped crop mixes two people, and is not learned from.
+//! - [`clean_occluders`]: which of the tracks covering the target stand in
+//!   front of it. Their crops are their own (the occluded person is behind
+//!   them), so they are clean negatives even when the target's crop is not.
 //! - [`ScoreCalibration`]: how high non-targets score with this recording's
 //!   classifier (optional; see its doc for what it measured).
 
@@ -128,6 +131,26 @@ pub fn overlap_by_others(target: &Observation, obs: &[Observation]) -> Vec<(u64,
     obs.iter().filter(|o| o.id != target.id).map(|o| (o.id, if area > 0.0 { intersection(&target.bbox, &o.bbox) / area } else { 0.0 })).collect()
 }
 
+/// The tracks that cover `target` beyond `guard` and stand in front of it,
+/// with no track in front of *them* covering them beyond `guard`: people on
+/// one floor seen from above their feet, so the lower a box's bottom edge in
+/// the image, the nearer the person (a box cut by the image's bottom edge is
+/// nearest). Their crops show themselves, not the target behind them.
+pub fn clean_occluders(target: &Observation, obs: &[Observation], guard: f32) -> Vec<u64> {
+    let bottom = |o: &Observation| o.bbox.y + o.bbox.h;
+    let covered_by_nearer = |o: &Observation| {
+        let area = o.bbox.w * o.bbox.h;
+        obs.iter().filter(|n| n.id != o.id && bottom(n) > bottom(o)).any(|n| area > 0.0 && intersection(&o.bbox, &n.bbox) / area > guard)
+    };
+    overlap_by_others(target, obs)
+        .into_iter()
+        .filter(|(_, share)| *share > guard)
+        .filter_map(|(id, _)| obs.iter().find(|o| o.id == id))
+        .filter(|o| bottom(o) > bottom(target) && !covered_by_nearer(o))
+        .map(|o| o.id)
+        .collect()
+}
+
 fn intersection(a: &BBox, b: &BBox) -> f32 {
     let w = (a.x + a.w).min(b.x + b.w) - a.x.max(b.x);
     let h = (a.y + a.h).min(b.y + b.h) - a.y.max(b.y);
@@ -174,6 +197,19 @@ mod tests {
             c.push_other(0.1);
         }
         assert_eq!(c.separating_threshold(0.95), Some(0.1));
+    }
+
+    #[test]
+    fn clean_occluders_are_the_covering_tracks_in_front_that_nobody_covers() {
+        let o = |id, x, y, h| Observation { id, score: 0.0, bbox: BBox { x, y, w: 10.0, h }, anchor: None };
+        let target = o(1, 0.0, 0.0, 20.0); // feet at 20
+                                           // Track 2 covers half of it with its feet at 25 (nearer): clean. Track 3
+                                           // covers it as much but stands behind (feet at 15): its crop shows the target.
+        assert_eq!(clean_occluders(&target, &[target, o(2, 5.0, 5.0, 20.0), o(3, 5.0, -5.0, 20.0)], 0.2), vec![2]);
+        // Below the guard: not an occluder at all.
+        assert!(clean_occluders(&target, &[target, o(2, 9.0, 5.0, 20.0)], 0.2).is_empty());
+        // Track 4, nearer still, covers track 2: track 2's crop is mixed too.
+        assert!(clean_occluders(&target, &[target, o(2, 5.0, 5.0, 20.0), o(4, 7.0, 10.0, 20.0)], 0.2).iter().all(|id| *id != 2));
     }
 
     #[test]
