@@ -350,10 +350,10 @@ fn the_demo_labels_cover_the_video_and_lock_step_follows_on_them() {
     let s: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
     assert_eq!(s["target_frames"], 206);
     // Fixed extractor, rpf rule, lock-step: 0.597 success, 0.128 wrong target with the skin-colour
-    // orientation; 0.578 / 0.535 with the pose-only one; 0.553 / 0.128 with occluders learned as
-    // "other" (README, demo table).
+    // orientation; 0.578 / 0.535 with the pose-only one (README, demo table; occluders are
+    // learned as "other" only once trainer weights are in use, so not here).
     let success = s["success_rate"].as_f64().unwrap();
-    assert!(success >= 0.52, "demo success {success}");
+    assert!(success >= 0.55, "demo success {success}");
     std::fs::remove_dir_all(&out).ok();
 }
 

@@ -122,9 +122,12 @@ async fn weights_swap_between_frames_and_bad_ones_are_refused() {
     assert!(after <= before + Duration::from_millis(200), "a swap delayed a frame by more than a frame time: {before:?} → {after:?}");
     let mut learnt = 0;
     while let Some(s) = samples.recv_timeout(Duration::from_millis(200)).await.unwrap() {
-        assert!(s.msg.samples.iter().any(|x| x.label == rpf_proto::SampleLabel::Target));
+        assert!(!s.msg.samples.is_empty());
         assert!(s.msg.samples.iter().all(|x| x.patch.rgb.len() == 256 * 128 * 3));
-        learnt += 1;
+        // A frame whose target is overlapped sends only the occluders in front of it, as "other".
+        if s.msg.samples.iter().any(|x| x.label == rpf_proto::SampleLabel::Target) {
+            learnt += 1;
+        }
     }
     assert!(learnt >= 10, "samples for the trainer on learning frames: {learnt}");
 }

@@ -70,6 +70,8 @@ pub struct ReidConfig {
     /// the image) whose own box nobody in front of it covers is still learned
     /// as "other": its crop is its own, and it is the look-alike that will be
     /// confused with the target next (see `track_evidence::clean_occluders`).
+    /// Only once the trainer's weights are in use: it is there to teach the
+    /// online learning, and the pretrained extractor's classifiers lost by it (README).
     pub occluder_negatives: bool,
     /// `rpf`: when the tracker brings the target's absent id back, it is the
     /// target again only if no other track has better evidence of being it

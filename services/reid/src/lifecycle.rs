@@ -257,6 +257,12 @@ impl Lifecycle {
         self.certain
     }
 
+    /// Turns [`LifecycleParams::occluder_negatives`] on or off from the next frame
+    /// (reid: on only once the trainer's weights are in use).
+    pub fn set_occluder_negatives(&mut self, on: bool) {
+        self.params.occluder_negatives = on;
+    }
+
     pub fn state(&self) -> LifecycleState {
         self.state
     }

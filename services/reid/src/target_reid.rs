@@ -430,6 +430,9 @@ impl TargetReid {
             .enumerate()
             .map(|(i, (t, p))| Observation { id: t.id, score: PartClassifiers::mean(p), bbox: t.bbox, anchor: anchor_scores.as_ref().map(|a| a[i]) })
             .collect();
+        // Occluders are learned as "other" to teach the online learning the
+        // look-alike; the pretrained extractor's classifiers lost by them (README).
+        self.lifecycle.set_occluder_negatives(self.config.occluder_negatives && !self.frame_path_is_pretrained());
         let mut decision = self.lifecycle.step_observed(&obs);
         let learns_something = decision.learn || !decision.occluder_negatives.is_empty();
         if learns_something && anchor_feats.is_none() && self.anchor.is_some() {
