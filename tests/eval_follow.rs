@@ -332,6 +332,19 @@ fn cached_and_uncached_runs_give_the_same_frames_and_every_decision_is_written()
     assert!(tracks.iter().any(|t| t["parts"].as_array().unwrap().iter().any(|p| p.is_number())), "some part is scored: {d}");
 }
 
+/// `rpf eval follow --reid REID` on the demo video with its labels (printed):
+/// `summary.json` and the output directory.
+fn follow_demo(reid: &str) -> (serde_json::Value, PathBuf) {
+    let labels = repo().join("tests/data/demo_zed_following_labels.txt");
+    let video = shared().join("data/demo/zed_following.mp4");
+    let out = std::env::temp_dir().join(format!("rpf-follow-demo-{reid}-{}", std::process::id()));
+    let printed =
+        rpf(&["eval", "follow", "--source", video.to_str().unwrap(), "--labels", labels.to_str().unwrap(), "--reid", reid, "--out", out.to_str().unwrap()]);
+    println!("{printed}");
+    let s = serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
+    (s, out)
+}
+
 #[test]
 fn the_demo_labels_cover_the_video_and_lock_step_follows_on_them() {
     let _turn = one_at_a_time();
@@ -342,12 +355,7 @@ fn the_demo_labels_cover_the_video_and_lock_step_follows_on_them() {
     assert_eq!(text.lines().count(), 312);
     let present = text.lines().filter(|l| !l.ends_with(" 0 0 0 0")).count();
     assert_eq!(present, 206);
-    let video = shared().join("data/demo/zed_following.mp4");
-    let out = std::env::temp_dir().join(format!("rpf-follow-demo-{}", std::process::id()));
-    let printed =
-        rpf(&["eval", "follow", "--source", video.to_str().unwrap(), "--labels", labels.to_str().unwrap(), "--reid", "fixed", "--out", out.to_str().unwrap()]);
-    println!("{printed}");
-    let s: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
+    let (s, out) = follow_demo("fixed");
     assert_eq!(s["target_frames"], 206);
     // Fixed extractor, rpf rule, lock-step: 0.597 success, 0.128 wrong target with the skin-colour
     // orientation; 0.578 / 0.535 with the pose-only one (README, demo table; occluders are
@@ -387,13 +395,7 @@ fn on_the_demo_the_online_learning_is_not_taught_the_look_alike() {
     // occluder in front of the target was learned as "other" the online learning was
     // taught the wrong man on 118 frames and OCL scored 0.617 success / 0.481 wrong
     // target; with it: 6 frames, 0.660 / 0.074 (README, "Occluders as negatives").
-    let labels = repo().join("tests/data/demo_zed_following_labels.txt");
-    let video = shared().join("data/demo/zed_following.mp4");
-    let out = std::env::temp_dir().join(format!("rpf-follow-demo-ocl-{}", std::process::id()));
-    let printed =
-        rpf(&["eval", "follow", "--source", video.to_str().unwrap(), "--labels", labels.to_str().unwrap(), "--reid", "ocl", "--out", out.to_str().unwrap()]);
-    println!("{printed}");
-    let s: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
+    let (s, out) = follow_demo("ocl");
     let frames: Vec<serde_json::Value> = std::fs::read_to_string(out.join("frames.jsonl")).unwrap().lines().map(|l| serde_json::from_str(l).unwrap()).collect();
     let occluder_frames = frames.iter().filter(|r| r["decision"]["reason"].as_str().unwrap().contains("in front of it learned as other")).count();
     assert!(occluder_frames > 0, "the man in front of the target is learned as other on some frame");

@@ -350,16 +350,7 @@ impl Lifecycle {
             }
             LifecycleState::Reidentifying if self.absent.and_then(score_of).is_some() => {
                 // The tracker brought the target's id back.
-                let id = self.absent.take().expect("checked");
-                self.target = Some(id);
-                let (learn, r) = self.target_present(id, score_of(id).expect("checked"));
-                if self.state == LifecycleState::Reidentifying {
-                    // Back but ≤ δ_sw: dropped; the other tracks are candidates from this frame on.
-                    let r2 = self.step_reidentifying(obs);
-                    (learn, format!("back: {r}; {r2}"))
-                } else {
-                    (learn, format!("back: {r}"))
-                }
+                self.take_back(obs, self.absent.expect("checked"))
             }
             LifecycleState::Reidentifying => (false, self.step_reidentifying(obs)),
         };
@@ -379,9 +370,10 @@ impl Lifecycle {
                     reason = format!("{reason}; overlapped {share:.2} by track {other}: not learned");
                 }
             }
+            // The best other track, where it outscores the target.
+            let rival = obs.iter().filter(|o| o.id != target.id).max_by(|a, b| a.score.total_cmp(&b.score)).filter(|o| o.score > target.score);
             // Not while someone outscores the target: then it may be the target behind, mislabelled.
-            let outscored = obs.iter().any(|o| o.id != target.id && o.score > target.score);
-            if overlapped && self.params.occluder_negatives && !outscored {
+            if overlapped && self.params.occluder_negatives && rival.is_none() {
                 occluder_negatives = clean_occluders(target, obs, self.params.overlap_guard);
                 if !occluder_negatives.is_empty() {
                     let ids: Vec<String> = occluder_negatives.iter().map(u64::to_string).collect();
@@ -396,7 +388,7 @@ impl Lifecycle {
             }
             if learn && self.state == LifecycleState::Tracking {
                 // A target the classifier ranks below someone else may be the wrong person: its crops would teach that.
-                if let Some(rival) = obs.iter().filter(|o| o.id != target.id).max_by(|a, b| a.score.total_cmp(&b.score)).filter(|o| o.score > target.score) {
+                if let Some(rival) = rival {
                     learn = false;
                     reason = format!("{reason}; track {} outscores it ({:.2}): not learned", rival.id, rival.score);
                 }
@@ -448,6 +440,13 @@ impl Lifecycle {
         if let Some((rival, m)) = rival {
             return (false, format!("target id {id} back at {own:.2}, but track {rival}'s evidence is {m:.2}: contested; {r}"));
         }
+        self.take_back(obs, id)
+    }
+
+    /// The target's absent id `id` (present in `obs`) is the target again if
+    /// above δ_sw, as in Algorithm 1; at or below, it is dropped and the other
+    /// tracks are candidates from this frame on.
+    fn take_back(&mut self, obs: &[Observation], id: u64) -> (bool, String) {
         self.absent = None;
         self.target = Some(id);
         let score = obs.iter().find(|o| o.id == id).map_or(0.0, |o| o.score);
@@ -456,8 +455,6 @@ impl Lifecycle {
             let r2 = self.step_reidentifying(obs);
             (learn, format!("back: {r}; {r2}"))
         } else {
-            self.evidence.clear();
-            self.anchor_evidence.clear();
             (learn, format!("back: {r}"))
         }
     }

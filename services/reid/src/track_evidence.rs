@@ -127,8 +127,17 @@ fn quantile(q: &VecDeque<f32>, p: f32, min: usize) -> Option<f32> {
 
 /// Share of `target`'s box area covered by each other track's box (0 when disjoint).
 pub fn overlap_by_others(target: &Observation, obs: &[Observation]) -> Vec<(u64, f32)> {
-    let area = target.bbox.w * target.bbox.h;
-    obs.iter().filter(|o| o.id != target.id).map(|o| (o.id, if area > 0.0 { intersection(&target.bbox, &o.bbox) / area } else { 0.0 })).collect()
+    obs.iter().filter(|o| o.id != target.id).map(|o| (o.id, covered_share(&target.bbox, &o.bbox))).collect()
+}
+
+/// Share of `of`'s area that `by` covers (0 for an empty box).
+fn covered_share(of: &BBox, by: &BBox) -> f32 {
+    let area = of.w * of.h;
+    if area > 0.0 {
+        intersection(of, by) / area
+    } else {
+        0.0
+    }
 }
 
 /// The tracks that cover `target` beyond `guard` and stand in front of it,
@@ -138,10 +147,7 @@ pub fn overlap_by_others(target: &Observation, obs: &[Observation]) -> Vec<(u64,
 /// nearest). Their crops show themselves, not the target behind them.
 pub fn clean_occluders(target: &Observation, obs: &[Observation], guard: f32) -> Vec<u64> {
     let bottom = |o: &Observation| o.bbox.y + o.bbox.h;
-    let covered_by_nearer = |o: &Observation| {
-        let area = o.bbox.w * o.bbox.h;
-        obs.iter().filter(|n| n.id != o.id && bottom(n) > bottom(o)).any(|n| area > 0.0 && intersection(&o.bbox, &n.bbox) / area > guard)
-    };
+    let covered_by_nearer = |o: &Observation| obs.iter().filter(|n| n.id != o.id && bottom(n) > bottom(o)).any(|n| covered_share(&o.bbox, &n.bbox) > guard);
     overlap_by_others(target, obs)
         .into_iter()
         .filter(|(_, share)| *share > guard)
@@ -202,9 +208,9 @@ mod tests {
     #[test]
     fn clean_occluders_are_the_covering_tracks_in_front_that_nobody_covers() {
         let o = |id, x, y, h| Observation { id, score: 0.0, bbox: BBox { x, y, w: 10.0, h }, anchor: None };
-        let target = o(1, 0.0, 0.0, 20.0); // feet at 20
-                                           // Track 2 covers half of it with its feet at 25 (nearer): clean. Track 3
-                                           // covers it as much but stands behind (feet at 15): its crop shows the target.
+        // The target's feet at 20. Track 2 covers half of it with its feet at 25 (nearer): clean.
+        // Track 3 covers it as much but stands behind (feet at 15): its crop shows the target.
+        let target = o(1, 0.0, 0.0, 20.0);
         assert_eq!(clean_occluders(&target, &[target, o(2, 5.0, 5.0, 20.0), o(3, 5.0, -5.0, 20.0)], 0.2), vec![2]);
         // Below the guard: not an occluder at all.
         assert!(clean_occluders(&target, &[target, o(2, 9.0, 5.0, 20.0)], 0.2).is_empty());
