@@ -121,6 +121,9 @@ pub enum KeypointStatus {
     NotRequested,
     /// The box was too small to give usable landmarks.
     TooSmall,
+    /// The landmarks of the previous frames' overlapping box, moved with the box (not a new
+    /// observation: the tracker's orientation smoothing does not count it again).
+    Reused,
 }
 
 /// One detected person.

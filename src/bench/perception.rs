@@ -26,6 +26,15 @@ pub struct PerceptionBenchArgs {
     /// Time the default keypoint model alone.
     #[arg(long)]
     pub no_peer: bool,
+    /// Skip the whole-frame comparison of pose reuse off and on.
+    #[arg(long)]
+    pub no_reuse: bool,
+    /// Pose reuse timed against none: a pose carried for at most this many frames…
+    #[arg(long, default_value_t = 2)]
+    pub reuse_frames: u32,
+    /// …to a box overlapping the previous frame's by at least this IoU.
+    #[arg(long, default_value_t = 0.7)]
+    pub reuse_iou: f32,
     #[arg(long)]
     pub json: bool,
 }
@@ -69,6 +78,37 @@ fn measure(p: &mut Perception, mut peer: Option<&mut rpf_perception::BlazePose>,
     Ok(Row { source: source.into(), size, detect, keypoints, peer: peer_ms })
 }
 
+/// Whole frames (detection, then keypoints, parts and orientation of every person), pose reuse
+/// off against the config's reuse, the two alternating on the same decoded frame.
+struct FrameRow {
+    off: Vec<f64>,
+    on: Vec<f64>,
+    reused: usize,
+    computed: usize,
+}
+
+fn measure_frames(off: &mut Perception, on: &mut Perception, source: &str, frames: usize) -> anyhow::Result<FrameRow> {
+    let mut src = rpf_camera::open_configured_source(&CameraConfig { source: source.into(), ..CameraConfig::default() })?;
+    let mut row = FrameRow { off: Vec::new(), on: Vec::new(), reused: 0, computed: 0 };
+    for i in 0..=frames {
+        let Some(px) = src.next_frame()? else { break };
+        let img = crate::detect::to_rgb(px)?;
+        let t = Instant::now();
+        off.process(&img, i as u64)?;
+        let a = t.elapsed().as_secs_f64() * 1e3;
+        let t = Instant::now();
+        let d = on.process(&img, i as u64)?;
+        let b = t.elapsed().as_secs_f64() * 1e3;
+        if i > 0 {
+            row.off.push(a);
+            row.on.push(b);
+            row.reused += d.persons.iter().filter(|p| p.keypoint_status == rpf_proto::KeypointStatus::Reused).count();
+            row.computed += d.persons.iter().filter(|p| p.keypoint_status == rpf_proto::KeypointStatus::Computed).count();
+        }
+    }
+    Ok(row)
+}
+
 pub fn run(args: PerceptionBenchArgs) -> anyhow::Result<ExitCode> {
     let config = PerceptionConfig { intra_threads: args.threads, ..PerceptionConfig::default() };
     let mut p = Perception::load(&config)?;
@@ -90,6 +130,28 @@ pub fn run(args: PerceptionBenchArgs) -> anyhow::Result<ExitCode> {
             percentile(r.keypoints.clone(), 50.0),
             percentile(r.keypoints.clone(), 99.0)
         );
+    }
+    let mut frame_rows = Vec::new();
+    if !args.no_reuse {
+        let mut off = Perception::load(&PerceptionConfig { pose_reuse_frames: 0, ..config.clone() })?;
+        let mut on = Perception::load(&PerceptionConfig { pose_reuse_frames: args.reuse_frames, pose_reuse_iou: args.reuse_iou, ..config.clone() })?;
+        for source in [&args.video, &args.mot] {
+            frame_rows.push((source.clone(), measure_frames(&mut off, &mut on, source, args.frames)?));
+        }
+        println!("whole frames, pose reuse off against on (at most {} frames, IoU ≥ {}), alternating per frame:", args.reuse_frames, args.reuse_iou);
+        println!("{:<44} {:>13} {:>13} {:>15} {:>14}", "SOURCE", "OFF p50 ms", "ON p50 ms", "ON/OFF median", "POSES REUSED");
+        for (source, r) in &frame_rows {
+            let ratios: Vec<f64> = r.on.iter().zip(&r.off).map(|(a, b)| a / b).collect();
+            println!(
+                "{:<44} {:>13.1} {:>13.1} {:>15.2} {:>9} of {}",
+                source,
+                percentile(r.off.clone(), 50.0),
+                percentile(r.on.clone(), 50.0),
+                percentile(ratios, 50.0),
+                r.reused,
+                r.reused + r.computed
+            );
+        }
     }
     let all_peer: Vec<f64> = rows.iter().flat_map(|r| r.peer.clone()).collect();
     if !all_peer.is_empty() {
@@ -115,6 +177,8 @@ pub fn run(args: PerceptionBenchArgs) -> anyhow::Result<ExitCode> {
             "detect_ms_p50_768x576": percentile(rows[1].detect.clone(), 50.0),
             "threads": args.threads,
             "peer_keypoints_ms_per_person_p50": (!all_peer.is_empty()).then(|| percentile(all_peer.clone(), 50.0)),
+            "frame_ms_p50_reuse_off": frame_rows.iter().map(|(s, r)| (s.clone(), percentile(r.off.clone(), 50.0))).collect::<std::collections::BTreeMap<_, _>>(),
+            "frame_ms_p50_reuse_on": frame_rows.iter().map(|(s, r)| (s.clone(), percentile(r.on.clone(), 50.0))).collect::<std::collections::BTreeMap<_, _>>(),
         });
         println!("{v}");
     }

@@ -257,9 +257,7 @@ impl LockstepFollower {
         };
         let perception = if describe { self.perception.as_mut() } else { None };
         let detections = match (boxes, perception, image) {
-            (Some(b), Some(p), Some(img)) => {
-                Detections { frame_seq: frame, image_width: w, image_height: h, persons: b.iter().map(|b| p.describe(img, b)).collect::<Result<_, _>>()? }
-            }
+            (Some(b), Some(p), Some(img)) => p.process_boxes(img, frame, b)?,
             (Some(b), _, _) => Detections {
                 frame_seq: frame,
                 image_width: w,

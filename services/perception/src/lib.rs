@@ -3,6 +3,7 @@
 //!
 //! - [`detector`]: YOLOX person detection (any YOLOX-format ONNX);
 //! - [`keypoints`]: BlazePose landmarks per person box;
+//! - [`pose_reuse`]: a person's pose carried over from the previous frame;
 //! - [`parts`]: landmarks → part visibility and part extents;
 //! - [`orientation`]: landmarks → front or back, from the pose alone;
 //! - [`image`]: frame decoding and OpenCV-compatible resampling;
@@ -14,6 +15,7 @@ pub mod image;
 pub mod keypoints;
 pub mod orientation;
 pub mod parts;
+pub mod pose_reuse;
 pub mod service;
 
 use std::path::Path;
@@ -27,6 +29,7 @@ pub use detector::{PersonBox, YoloxDetector};
 pub use image::RgbImage;
 pub use keypoints::{BlazePose, Landmark};
 pub use parts::{PartRules, PartsEstimate};
+pub use pose_reuse::{PoseReuse, ReuseRules};
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
@@ -51,6 +54,10 @@ pub struct PerceptionConfig {
     pub min_visibility: f32,
     /// ONNX Runtime intra-op threads.
     pub intra_threads: usize,
+    /// A computed pose is carried to the next frames' overlapping box for at most this many frames (0: every box every frame).
+    pub pose_reuse_frames: u32,
+    /// IoU with the previous frame's box needed to carry its pose over.
+    pub pose_reuse_iou: f32,
 }
 
 impl Default for PerceptionConfig {
@@ -66,6 +73,8 @@ impl Default for PerceptionConfig {
             keypoint_margin: 1.25,
             min_visibility: 0.5,
             intra_threads: 2,
+            pose_reuse_frames: 0,
+            pose_reuse_iou: 0.7,
         }
     }
 }
@@ -76,6 +85,9 @@ pub struct Perception {
     pub keypoints: BlazePose,
     pub rules: PartRules,
     pub config: PerceptionConfig,
+    reuse: PoseReuse,
+    /// The frame the reuse state belongs to (a gap in the sequence clears it).
+    last_frame: Option<u64>,
 }
 
 impl Perception {
@@ -88,11 +100,16 @@ impl Perception {
             tracing::warn!(model = %config.keypoint_model, "keypoint model has no world landmarks (output Identity_4): orientation uses the shoulder order only");
         }
         let rules = PartRules { min_visibility: config.min_visibility, ..PartRules::default() };
-        Ok(Perception { detector, keypoints, rules, config: config.clone() })
+        let reuse = PoseReuse::new(ReuseRules { max_frames: config.pose_reuse_frames, min_iou: config.pose_reuse_iou });
+        Ok(Perception { detector, keypoints, rules, config: config.clone(), reuse, last_frame: None })
     }
 
-    /// Keypoints, parts and orientation of one person box.
+    /// Keypoints, parts and orientation of one person box, on its own (no pose carried over).
     pub fn describe(&mut self, img: &RgbImage, b: &PersonBox) -> Result<PersonDetection, EngineError> {
+        self.describe_with(img, b, false)
+    }
+
+    fn describe_with(&mut self, img: &RgbImage, b: &PersonBox, in_sequence: bool) -> Result<PersonDetection, EngineError> {
         let mut p = PersonDetection {
             bbox: BBox { x: b.x1, y: b.y1, w: b.x2 - b.x1, h: b.y2 - b.y1 },
             score: b.score,
@@ -108,9 +125,22 @@ impl Perception {
             p.keypoint_status = KeypointStatus::TooSmall;
             return Ok(p);
         }
-        let pose = self.keypoints.landmarks(img, b)?;
+        let carried = if in_sequence { self.reuse.take(b) } else { None };
+        let pose = match carried {
+            Some(pose) => {
+                p.keypoint_status = KeypointStatus::Reused;
+                pose
+            }
+            None => {
+                let pose = self.keypoints.landmarks(img, b)?;
+                if in_sequence {
+                    self.reuse.computed(b, &pose);
+                }
+                p.keypoint_status = KeypointStatus::Computed;
+                pose
+            }
+        };
         let est = self.rules.estimate(&pose, b, (img.width, img.height));
-        p.keypoint_status = KeypointStatus::Computed;
         p.keypoints = pose.landmarks.iter().map(|l| Keypoint { x: l.x, y: l.y, confidence: l.visibility }).collect();
         p.parts = est.parts;
         p.orientation = est.orientation;
@@ -118,9 +148,16 @@ impl Perception {
         Ok(p)
     }
 
-    /// Keypoints, parts and orientation for boxes that came from elsewhere (a detection file).
+    /// Keypoints, parts and orientation for one frame's boxes, from a detector or from elsewhere
+    /// (a detection file). Frames come in sequence order: a pose may be carried over from
+    /// `frame_seq - 1` ([`pose_reuse`]); any other predecessor starts afresh.
     pub fn process_boxes(&mut self, img: &RgbImage, frame_seq: u64, boxes: &[PersonBox]) -> Result<Detections, EngineError> {
-        let persons = boxes.iter().map(|b| self.describe(img, b)).collect::<Result<Vec<_>, _>>()?;
+        if self.last_frame.map(|f| f + 1) != Some(frame_seq) {
+            self.reuse.clear();
+        }
+        self.reuse.next_frame();
+        self.last_frame = Some(frame_seq);
+        let persons = boxes.iter().map(|b| self.describe_with(img, b, true)).collect::<Result<Vec<_>, _>>()?;
         Ok(Detections { frame_seq, image_width: img.width, image_height: img.height, persons })
     }
 

@@ -333,3 +333,81 @@ fn boxes_too_small_or_too_weak_get_no_keypoints_and_say_so() {
     let nose = person.keypoints[0];
     assert!(nose.x >= person.bbox.x - 10.0 && nose.x <= person.bbox.x + person.bbox.w + 10.0, "{nose:?} vs {:?}", person.bbox);
 }
+
+/// Pose reuse (issue #19) on 40 consecutive PETS09 frames: a computed pose is carried to
+/// overlapping boxes of the next frames, and what the carried pose says (parts visible,
+/// front or back) agrees with BlazePose run afresh on that frame about as often as two
+/// fresh runs one frame apart agree with each other (BlazePose's own jitter on PETS09's
+/// small people, which the tracker's per-track smoothing is there for).
+#[test]
+fn carried_poses_agree_with_fresh_ones_on_pets09() {
+    let mut fresh = Perception::load(&PerceptionConfig { pose_reuse_frames: 0, ..config() }).unwrap();
+    let mut carried = Perception::load(&PerceptionConfig { pose_reuse_frames: 2, pose_reuse_iou: 0.7, ..config() }).unwrap();
+    #[derive(Default)]
+    struct Agreement {
+        n: usize,
+        parts: usize,
+        known: usize,
+        orientation: usize,
+    }
+    impl Agreement {
+        fn add(&mut self, x: &rpf_proto::PersonDetection, y: &rpf_proto::PersonDetection) {
+            self.n += 1;
+            self.parts += usize::from(x.parts.visible == y.parts.visible);
+            if x.orientation != Orientation::Unknown && y.orientation != Orientation::Unknown {
+                self.known += 1;
+                self.orientation += usize::from(x.orientation == y.orientation);
+            }
+        }
+        fn rates(&self) -> (f64, f64) {
+            (self.parts as f64 / self.n.max(1) as f64, self.orientation as f64 / self.known.max(1) as f64)
+        }
+    }
+    let (mut with_carried, mut frame_to_frame) = (Agreement::default(), Agreement::default());
+    let (mut reused, mut computed) = (0, 0);
+    let mut previous: Vec<rpf_proto::PersonDetection> = Vec::new();
+    let b4 = |p: &rpf_proto::PersonDetection| [p.bbox.x, p.bbox.y, p.bbox.w, p.bbox.h];
+    for f in 0..40u64 {
+        let img = RgbImage::open(&shared().join(format!("data/pets09_s2l1/img1/{:06}.jpg", f + 1))).unwrap();
+        let a = fresh.process(&img, f).unwrap();
+        let b = carried.process(&img, f).unwrap();
+        assert_eq!(a.persons.len(), b.persons.len(), "frame {f}: the same boxes");
+        assert!(a.persons.iter().all(|p| p.keypoint_status != rpf_proto::KeypointStatus::Reused), "reuse off reuses nothing");
+        for (x, y) in a.persons.iter().zip(&b.persons) {
+            assert_eq!(x.bbox, y.bbox);
+            match y.keypoint_status {
+                rpf_proto::KeypointStatus::Computed => {
+                    computed += 1;
+                    assert_eq!(x.keypoints, y.keypoints, "frame {f}: a computed pose is the fresh one");
+                }
+                rpf_proto::KeypointStatus::Reused => {
+                    reused += 1;
+                    assert_eq!(y.keypoints.len(), 33);
+                    with_carried.add(x, y);
+                }
+                _ => assert_eq!(x.keypoint_status, y.keypoint_status),
+            }
+            if x.keypoint_status == rpf_proto::KeypointStatus::Computed {
+                let before = previous
+                    .iter()
+                    .filter(|p| p.keypoint_status == rpf_proto::KeypointStatus::Computed)
+                    .max_by(|p, q| iou(b4(p), b4(x)).total_cmp(&iou(b4(q), b4(x))));
+                if let Some(p) = before.filter(|p| iou(b4(p), b4(x)) >= 0.7) {
+                    frame_to_frame.add(x, p);
+                }
+            }
+        }
+        previous = a.persons;
+    }
+    // At most 2 of every 3 frames can carry a person's pose.
+    assert!(reused > 0 && 3 * reused <= 2 * (reused + computed) + 30, "reused {reused}, computed {computed}");
+    let (parts, orientation) = with_carried.rates();
+    let (parts_jitter, orientation_jitter) = frame_to_frame.rates();
+    eprintln!(
+        "carried poses: {reused} of {}; against fresh ones, parts visibility agrees on {parts:.3}, orientation on {orientation:.3}; \
+         two fresh poses one frame apart: {parts_jitter:.3} and {orientation_jitter:.3}",
+        reused + computed
+    );
+    assert!(parts >= parts_jitter - 0.05, "parts visibility: carried {parts:.3} against frame-to-frame {parts_jitter:.3}");
+    assert!(orientation >= orientation_jitter - 0.05, "orientation: carried {orientation:.3} against frame-to-frame {orientation_jitter:.3}");
+}

@@ -41,7 +41,8 @@ pub struct ReidConfig {
     pub engine: String,
     /// The feature-map export whose graph the `onnxruntime` engine runs.
     pub onnx_featuremap: String,
-    /// Intra-op threads of the frame path (both engines).
+    /// Intra-op threads of the frame path (both engines; with `onnxruntime` the
+    /// deployed reid gives libtorch, which then only pools part features, one thread).
     pub threads: usize,
     /// Patch size fed to the extractor (H × W).
     pub patch_height: u32,

@@ -131,7 +131,9 @@ impl TrackOrientation {
     pub fn apply(&mut self, tracks: &mut rpf_proto::Tracks) {
         for t in &mut tracks.tracks {
             let matched = t.detection.bbox.w > 0.0;
-            let pose = matched.then_some((t.detection.orientation, t.detection.orientation_confidence));
+            // A pose carried over from an earlier frame is not a new look at the person.
+            let observed = matched && t.detection.keypoint_status != rpf_proto::KeypointStatus::Reused;
+            let pose = observed.then_some((t.detection.orientation, t.detection.orientation_confidence));
             let o = self.update(t.id, tracks.frame_seq, &t.bbox, pose);
             t.orientation = o.orientation;
             t.orientation_confidence = o.confidence;
@@ -200,5 +202,36 @@ mod tests {
         assert_eq!(e.orientation, Orientation::Unknown);
         let e = t.update(3, 0, &b(0.0, 100.0), Some((Orientation::Front, 0.1)));
         assert_eq!(e.orientation, Orientation::Unknown, "{e:?}");
+    }
+
+    #[test]
+    fn a_carried_pose_is_not_counted_as_a_new_look() {
+        let track = |status: rpf_proto::KeypointStatus, o: Orientation, c: f32| rpf_proto::Track {
+            id: 7,
+            bbox: b(0.0, 100.0),
+            detection: rpf_proto::PersonDetection {
+                bbox: b(0.0, 100.0),
+                keypoint_status: status,
+                orientation: o,
+                orientation_confidence: c,
+                ..Default::default()
+            },
+            ..Default::default()
+        };
+        let frame = |seq: u64, t: rpf_proto::Track| rpf_proto::Tracks { frame_seq: seq, tracks: vec![t], ..Default::default() };
+        let mut t = TrackOrientation::new(OrientationParams::default(), 10.0);
+        let mut f = frame(0, track(rpf_proto::KeypointStatus::Computed, Orientation::Front, 0.5));
+        t.apply(&mut f);
+        let settled = f.tracks[0].orientation_confidence;
+        // The same pose carried to the next frames does not make the track more certain…
+        for seq in 1..3 {
+            let mut f = frame(seq, track(rpf_proto::KeypointStatus::Reused, Orientation::Front, 0.5));
+            t.apply(&mut f);
+            assert_eq!((f.tracks[0].orientation, f.tracks[0].orientation_confidence), (Orientation::Front, settled));
+        }
+        // …while a computed one is a new look and moves the mean.
+        let mut f = frame(3, track(rpf_proto::KeypointStatus::Computed, Orientation::Front, 0.9));
+        t.apply(&mut f);
+        assert!(f.tracks[0].orientation_confidence > settled);
     }
 }

@@ -49,7 +49,8 @@ pub struct TrainerConfig {
     pub triplet_margin: f64,
     /// First trainable backbone stage ("conv3" for OSNet, "layer3" for ResNet18).
     pub trainable_from: String,
-    /// Publish weights at most this often.
+    /// Publish weights at most this often. Each version costs reid a new ONNX
+    /// session and its memory's features extracted again (README "Where the CPU goes").
     pub publish_interval_ms: u64,
     /// Write a checkpoint this often.
     pub checkpoint_interval_s: u64,
@@ -81,7 +82,7 @@ impl Default for TrainerConfig {
             label_smoothing: 0.1,
             triplet_margin: 1.0,
             trainable_from: "conv3".into(),
-            publish_interval_ms: 1000,
+            publish_interval_ms: 3000,
             checkpoint_interval_s: 30,
             journal_flush_ms: 1000,
             cpu_threads: 2,
