@@ -135,6 +135,24 @@ pub fn run(args: ReidBenchArgs) -> anyhow::Result<ExitCode> {
         }
     }) * 1e3
         / refs.len() as f64;
+    // Adopting a trainer weight version, as the deployed reid does it off the frame path:
+    // the new weights written into the export's bytes, a new session from them, and the
+    // memory's features extracted again (|S| = 64 patches, in batches of 16).
+    let featuremap = args.models.join("osnet_x0_25_market1501_featuremap.onnx");
+    let graph = rpf_reid::model::onnx_frame_path::read_graph(&featuremap)?;
+    let adopt_repeats = args.repeats.clamp(1, 5);
+    let patch_ms = time_ms(adopt_repeats, || {
+        std::hint::black_box(rpf_reid::model::onnx_frame_path::patched_model(&featuremap, &graph, &e).expect("patched model"));
+    });
+    let bytes = rpf_reid::model::onnx_frame_path::patched_model(&featuremap, &graph, &e)?;
+    let session_ms = time_ms(adopt_repeats, || {
+        std::hint::black_box(rpf_reid::model::onnx_frame_path::OnnxFramePath::from_bytes(&featuremap, &bytes, args.threads).expect("session"));
+    });
+    let x16 = tch::Tensor::randn([16, 3, 256, 128], (tch::Kind::Float, tch::Device::Cpu));
+    let memory_ms = 4.0
+        * time_ms(adopt_repeats, || {
+            let _ = ort.featuremap(&x16).expect("ort run");
+        });
     let peer = if args.no_peer { None } else { Some(peer(args.threads, args.repeats)) };
 
     println!("OSNet x0_25 feature maps at 256×128, {} threads, median of {} runs (ms per batch)", args.threads, args.repeats);
@@ -149,6 +167,9 @@ pub fn run(args: ReidBenchArgs) -> anyhow::Result<ExitCode> {
         println!("PyTorch peer not measured: {e:#}");
     }
     println!("ridge fit (64 × 128) {fit_us:.0} µs, predict {predict_us:.2} µs per sample");
+    println!(
+        "adopting a weight version: weights into the export {patch_ms:.1} ms, new ONNX Runtime session {session_ms:.1} ms, 64 memory patches extracted again {memory_ms:.1} ms"
+    );
     if args.json {
         let v = serde_json::json!({
             "extract_ms_b1": rows[0].3, "extract_ms_b4": rows[1].3, "extract_ms_b8": rows[2].3,
@@ -158,6 +179,7 @@ pub fn run(args: ReidBenchArgs) -> anyhow::Result<ExitCode> {
             "onnxruntime_ms_b1": rows[0].3, "onnxruntime_ms_b4": rows[1].3, "onnxruntime_ms_b8": rows[2].3,
             "peer_torch_ms_b1": peer_ms(1), "peer_torch_ms_b4": peer_ms(4), "peer_torch_ms_b8": peer_ms(8),
             "ridge_fit_us": fit_us, "ridge_predict_us": predict_us, "threads": args.threads,
+            "adopt_patch_ms": patch_ms, "adopt_session_ms": session_ms, "adopt_memory_ms": memory_ms,
         });
         println!("{v}");
     }
