@@ -137,7 +137,7 @@ pub fn run(args: ReidBenchArgs) -> anyhow::Result<ExitCode> {
         / refs.len() as f64;
     // Adopting a trainer weight version, as the deployed reid does it off the frame path:
     // the new weights written into the export's bytes, a new session from them, and the
-    // memory's features extracted again (|S| = 64 patches, in batches of 16).
+    // memory's features extracted again (|S| = 64 patches, in reid's batches).
     let featuremap = args.models.join("osnet_x0_25_market1501_featuremap.onnx");
     let graph = rpf_reid::model::onnx_frame_path::read_graph(&featuremap)?;
     let adopt_repeats = args.repeats.clamp(1, 5);
@@ -148,10 +148,11 @@ pub fn run(args: ReidBenchArgs) -> anyhow::Result<ExitCode> {
     let session_ms = time_ms(adopt_repeats, || {
         std::hint::black_box(rpf_reid::model::onnx_frame_path::OnnxFramePath::from_bytes(&featuremap, &bytes, args.threads).expect("session"));
     });
-    let x16 = tch::Tensor::randn([16, 3, 256, 128], (tch::Kind::Float, tch::Device::Cpu));
-    let memory_ms = 4.0
+    let batch = rpf_reid::target_reid::REFRESH_BATCH;
+    let xb = tch::Tensor::randn([batch as i64, 3, 256, 128], (tch::Kind::Float, tch::Device::Cpu));
+    let memory_ms = 64usize.div_ceil(batch) as f64
         * time_ms(adopt_repeats, || {
-            let _ = ort.featuremap(&x16).expect("ort run");
+            let _ = ort.featuremap(&xb).expect("ort run");
         });
     let peer = if args.no_peer { None } else { Some(peer(args.threads, args.repeats)) };
 

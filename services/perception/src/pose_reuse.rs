@@ -12,7 +12,8 @@
 //! box, visibility changes with occlusion (which moves boxes, and so breaks the
 //! overlap), and orientation is smoothed per track in the tracker anyway.
 //! Each box takes at most one previous pose and each previous pose serves at
-//! most one box (greedy by overlap), so two people who meet do not share one.
+//! most one box (boxes in the detector's order, each the best free overlap), so
+//! two people who meet do not share one.
 
 use crate::detector::PersonBox;
 use crate::keypoints::{Landmark, Pose};
@@ -68,13 +69,13 @@ impl PoseReuse {
         self.current.clear();
     }
 
-    /// The pose for `b` from the previous frame, if one overlaps enough and is young enough.
-    /// Ties and crowding: the previous box with the highest overlap that is still free.
+    /// The pose for `b` from the previous frame, if one overlaps enough and is young enough:
+    /// of the previous boxes not yet taken, the one with the highest overlap.
     pub fn take(&mut self, b: &PersonBox) -> Option<Pose> {
         if self.rules.max_frames == 0 {
             return None;
         }
-        let best = self
+        let (i, _) = self
             .previous
             .iter()
             .enumerate()
@@ -82,7 +83,6 @@ impl PoseReuse {
             .map(|(i, h)| (i, h.b.iou(b)))
             .filter(|(_, iou)| *iou >= self.rules.min_iou)
             .max_by(|a, c| a.1.total_cmp(&c.1))?;
-        let (i, _) = best;
         self.taken[i] = true;
         let held = &self.previous[i];
         let pose = moved(&held.pose, &held.b, b);
@@ -97,8 +97,9 @@ impl PoseReuse {
         }
     }
 
-    /// Frames since this frame's pose for `b` was computed, if it has one (for tests and stats).
-    pub fn age_of(&self, b: &PersonBox) -> Option<u32> {
+    /// Frames since this frame's pose for `b` was computed, if it has one.
+    #[cfg(test)]
+    fn age_of(&self, b: &PersonBox) -> Option<u32> {
         self.current.iter().find(|h| h.b == *b).map(|h| h.age)
     }
 }

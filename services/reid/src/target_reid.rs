@@ -94,7 +94,7 @@ fn part_features_of(fmap: &tch::Tensor, tracks: &[(rpf_proto::BodyParts, rpf_pro
 }
 
 /// Memory samples re-extracted per batch after a weight update.
-const REFRESH_BATCH: usize = 16;
+pub const REFRESH_BATCH: usize = 16;
 
 /// What the builder thread hands back for new weights: the session, and the
 /// memory's features (by sample id) as of when the weights came, computed with it.
