@@ -10,7 +10,10 @@
 # robot name, default "robot"), RPF_MODELS (where the models are on this host,
 # default /usr/local/share/rpf/models), RPF_BIN (built binaries, default target/release).
 # Run from the repository after `cargo build --release --workspace`. Certificates
-# are made once with deploy/tls/make-certs.sh and copied to /etc/rpf/tls/ of each host.
+# are made once with deploy/tls/make-certs.sh, on a machine that keeps the CA's key,
+# and a host's own certificate and key copied to /etc/rpf/tls/ of that host.
+# Every unit runs as a user of its own (systemd DynamicUser=): no system user to add,
+# and /etc/rpf's secrets stay root's, mode 0600, handed to their one service by systemd.
 # An existing /etc/rpf file is kept, so running it again upgrades binaries and units only.
 set -euo pipefail
 role=${1:?usage: install.sh all-in-one|robot|base-station}
@@ -30,7 +33,9 @@ keep() { # keep SRC DST: copy unless DST exists
     if [ -e "$2" ]; then say "kept $2"; else install -D -m "${3:-0644}" "$1" "$2"; fi
 }
 
-install -d "$dest/usr/local/bin" "$dest/etc/rpf/zenoh" "$dest/etc/rpf/tls" "$dest/etc/systemd/system" "$dest/var/lib/rpf" "$dest/usr/local/share/rpf/deploy"
+umask 022
+install -d "$dest/usr/local/bin" "$dest/etc/rpf/zenoh" "$dest/etc/rpf/keys" "$dest/etc/systemd/system" "$dest/usr/local/share/rpf/deploy"
+install -d -m 0700 "$dest/etc/rpf/tls"
 install -m 0755 "$bin/rpf" "$dest/usr/local/bin/rpf"
 for s in $services; do
     [ -x "$bin/rpf-$s" ] || { echo "install.sh: $bin/rpf-$s not built (cargo build --release --workspace)" >&2; exit 1; }
@@ -40,10 +45,20 @@ done
 install -m 0644 "$root/deploy/systemd/rpf-router.service" "$root/deploy/systemd/rpf.target" "$dest/etc/systemd/system/"
 install -m 0644 "$root/deploy/README.md" "$dest/usr/local/share/rpf/deploy/README.md"
 
-# Configs: the service config with this host's model paths and state dirs.
+# Configs: the service config with this host's model paths, state dirs (each unit's
+# StateDirectory=) and weights keys.
 tmp=$(mktemp)
-sed -e "s#\.\./shared/models#$models#g" -e 's#^source = "\.\./shared/[^"]*"#source = "/dev/video0"       #' -e 's#state_dir = "\.rpf/state/#state_dir = "/var/lib/rpf/state/#' "$root/configs/rpf.toml" > "$tmp"
+sed -e "s#\.\./shared/models#$models#g" -e 's#^source = "\.\./shared/[^"]*"#source = "/dev/video0"       #' \
+    -e 's#state_dir = "\.rpf/state/\([a-z]*\)"#state_dir = "/var/lib/rpf-\1"#' "$root/configs/rpf.toml" > "$tmp"
 [ "$role" = base-station ] && sed -i 's/^nice = 10 /nice = 0  /' "$tmp"
+# Weights are signed by the trainer and checked by reid (issue #17): the trainer gets its private key
+# as a systemd credential, reid the public key.
+case $role in
+    all-in-one|base-station) sed -i 's#^weights_signing_key = ""#weights_signing_key = "/run/credentials/rpf-trainer.service/weights-signing.pem"#' "$tmp" ;;
+esac
+case $role in
+    all-in-one|robot) sed -i 's#^weights_verify_key = ""#weights_verify_key = "/etc/rpf/keys/weights-verify.pem"#' "$tmp" ;;
+esac
 keep "$tmp" "$dest/etc/rpf/rpf.toml"
 rm -f "$tmp"
 keep "$root/deploy/zenoh/$router" "$dest/etc/rpf/zenoh/router.json5"
@@ -53,7 +68,14 @@ printf 'RPF_ROBOT=%s\nRPF_CONFIG=/etc/rpf/rpf.toml\nRPF_ZENOH_CONFIG=/etc/rpf/ze
 keep "$envf" "$dest/etc/rpf/rpf.env"
 rm -f "$envf"
 bash "$root/deploy/make-users.sh" "$dest/etc/rpf" $users >/dev/null
-chmod 0600 "$dest/etc/rpf/zenoh-users.txt"
+# The trainer's host makes the weights key and keeps its private half; the robot gets the public half.
+case $role in
+    all-in-one|base-station) bash "$root/deploy/make-weights-key.sh" "$dest/etc/rpf/keys" >/dev/null ;;
+esac
+# The base station's login to the robot, 0600 from creation: fill in the password.
+if [ "$role" = base-station ] && [ ! -e "$dest/etc/rpf/router.env" ]; then
+    (umask 077 && printf 'RPF_ZENOH_USER=base-station\nRPF_ZENOH_PASSWORD=\n' > "$dest/etc/rpf/router.env")
+fi
 
 # Libraries the binaries were linked against (libtorch, via their runpath).
 if command -v ldd >/dev/null && ldd "$dest/usr/local/bin/rpf" | grep -q "not found"; then
@@ -63,11 +85,11 @@ fi
 cat >&2 <<NEXT
 [install] $role installed${dest:+ under $dest}: $(echo rpf-router $services | sed 's/ \([a-z]\)/ rpf-\1/g')
 Next, on this host:
-  - useradd --system --home /var/lib/rpf rpf && chown -R rpf:rpf /var/lib/rpf /etc/rpf
-  - copy ca.pem and this router's certificate and key (deploy/tls/make-certs.sh) to /etc/rpf/tls/
-$( [ "$role" = base-station ] && echo "  - put ROBOT_HOST in /etc/rpf/zenoh/router.json5, and the robot's base-station password in /etc/rpf/router.env:
-      RPF_ZENOH_USER=base-station
-      RPF_ZENOH_PASSWORD=<the base-station line of the robot's /etc/rpf/zenoh-users.txt>" )
-$( [ "$role" = robot ] && echo "  - give the base station the base-station line of /etc/rpf/zenoh-users.txt, for its /etc/rpf/router.env" )
+  - copy ca.pem and this router's certificate and key (deploy/tls/make-certs.sh, made elsewhere) to /etc/rpf/tls/ (mode 0600; never ca.key)
+$( [ "$role" = base-station ] && echo "  - put ROBOT_HOST in /etc/rpf/zenoh/router.json5, and the robot's base-station password in /etc/rpf/router.env
+      (RPF_ZENOH_PASSWORD=<the base-station line of the robot's /etc/rpf/zenoh-users.txt>)
+  - give the robot /etc/rpf/keys/weights-verify.pem (the public key its reid checks weights with)" )
+$( [ "$role" = robot ] && echo "  - give the base station the base-station line of /etc/rpf/zenoh-users.txt, for its /etc/rpf/router.env
+  - copy the base station's /etc/rpf/keys/weights-verify.pem to /etc/rpf/keys/ (reid does not start without it)" )
   - systemctl daemon-reload && systemctl enable --now rpf-router $(echo $services | sed 's/\([a-z]*\)/rpf-\1/g') rpf.target
 NEXT

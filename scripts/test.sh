@@ -16,13 +16,17 @@ for a in "$@"; do
   if [[ $a == --slow ]]; then slow=(-- --include-ignored); else args+=("$a"); fi
 done
 scripts/setup.sh
-# Debian's chromium for the live view's browser test (tests/live_view.rs); only the tests need it.
-if ! command -v chromium >/dev/null 2>&1; then
-  echo "[test] installing chromium from Debian" >&2
+# Only the tests need these, from Debian: chromium for the live view's browser test
+# (tests/live_view.rs), systemd's systemd-analyze to rate and verify the units (tests/deploy.rs).
+need=""
+command -v chromium >/dev/null 2>&1 || need="chromium"
+command -v systemd-analyze >/dev/null 2>&1 || need="$need systemd"
+if [ -n "$need" ]; then
+  echo "[test] installing ${need# } from Debian" >&2
   sudo=""
   [ "$(id -u)" -eq 0 ] || sudo="sudo"
   $sudo apt-get update -qq
-  DEBIAN_FRONTEND=noninteractive $sudo apt-get install -y -qq --no-install-recommends chromium >/dev/null
+  DEBIAN_FRONTEND=noninteractive $sudo apt-get install -y -qq --no-install-recommends $need >/dev/null
 fi
 # Formatting first: it takes a second and names the files that differ (rustfmt.toml).
 cargo fmt --all --check

@@ -230,11 +230,21 @@ impl Link {
 async fn a_cut_link_to_the_base_station_loses_no_samples_and_the_weights_converge() {
     let _turn = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
     let tmp = temp("link");
-    let config = tmp.join("rpf.toml");
-    std::fs::write(&config, "[trainer]\npublish_interval_ms = 500\nbatch_size = 32\n[reid]\nsample_buffer = 256\n").unwrap();
     // deploy/'s secured configs: the robot's router (reid, the test's camera and
     // tracker) and the base station's (the trainer), over mutual TLS through the
-    // relay, every session logged in, access control on.
+    // relay, every session logged in, access control on; the trainer signs its
+    // weights with a key made by deploy/make-weights-key.sh, and reid checks them.
+    script("make-weights-key.sh", &[tmp.join("keys").to_str().unwrap()]);
+    let config = tmp.join("rpf.toml");
+    std::fs::write(
+        &config,
+        format!(
+            "[trainer]\npublish_interval_ms = 500\nbatch_size = 32\nweights_signing_key = {:?}\n[reid]\nsample_buffer = 256\nweights_verify_key = {:?}\n",
+            tmp.join("keys/weights-signing.pem"),
+            tmp.join("keys/weights-verify.pem")
+        ),
+    )
+    .unwrap();
     let secrets = Secrets::make("linkcut");
     let pw = |u: &str| secrets.password(u);
     let robot_ep = free_endpoint();
@@ -295,19 +305,20 @@ async fn a_cut_link_to_the_base_station_loses_no_samples_and_the_weights_converg
     // through the backlog refuses what its queue cannot take).
     let mut published: BTreeMap<u64, u32> = BTreeMap::new();
     let mut arrived: BTreeSet<u64> = BTreeSet::new();
-    let mut last_ack = None;
+    let (mut last_ack, mut last_sent) = (None, None);
     let settle = Instant::now();
     loop {
         while let Ok(Some(m)) = sent.recv_timeout(Duration::ZERO).await {
             *published.entry(m.msg.frame_seq).or_default() += 1;
+            last_sent = last_sent.max(Some(m.msg.seq));
         }
         while let Ok(Some(m)) = crossed.recv_timeout(Duration::ZERO).await {
             arrived.insert(m.msg.frame_seq);
         }
         while let Ok(Some(a)) = acks.recv_timeout(Duration::ZERO).await {
-            last_ack = Some(a.msg.frame_seq);
+            last_ack = Some(a.msg.seq);
         }
-        if last_ack.is_some() && last_ack == published.keys().last().copied() || settle.elapsed() > Duration::from_secs(60) {
+        if last_ack.is_some() && last_ack == last_sent || settle.elapsed() > Duration::from_secs(60) {
             break;
         }
         tokio::time::sleep(Duration::from_millis(200)).await;
@@ -321,12 +332,12 @@ async fn a_cut_link_to_the_base_station_loses_no_samples_and_the_weights_converg
     let resent = published.values().filter(|n| **n > 1).count();
     let during_cut = learning.iter().filter(|s| (50..100).contains(*s)).count();
     println!(
-        "samples: {} learning frames, {during_cut} of them during the cut (bound 256), {resent} sent more than once; {} crossed the link; last acknowledged frame {last_ack:?}",
+        "samples: {} learning frames, {during_cut} of them during the cut (bound 256), {resent} sent more than once; {} crossed the link; last acknowledged message {last_ack:?} of {last_sent:?}",
         learning.len(), arrived.len()
     );
     assert!(during_cut > 0, "reid kept learning while the link was cut");
     assert!(lost.is_empty(), "samples lost beyond the buffer bound: {lost:?}");
-    assert_eq!(last_ack, learning.last().copied(), "the trainer took every samples message, in order");
+    assert_eq!(last_ack, last_sent, "the trainer took every samples message, in order");
 
     // Weights: reid reaches the version the trainer had when the link came back,
     // and at the end answers with the trainer's version of 3 s before (training

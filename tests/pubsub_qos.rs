@@ -18,6 +18,8 @@ fn weights(version: u64) -> ModelWeights {
         architecture: "osnet_x0_25".into(),
         tensors: vec![NamedTensor { name: "fc.0.weight".into(), shape: vec![2, 2], dtype: TensorDtype::F32, data }],
         checksum: 0,
+        signer: 0,
+        signature: vec![],
     };
     w.checksum = w.compute_checksum();
     w

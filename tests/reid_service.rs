@@ -40,6 +40,14 @@ impl Bus {
         Bus { _router: router, ep, robot, keys, session, stats, targets }
     }
 
+    /// Closes the session before the router goes: a zenoh thread still handling the
+    /// router's death while the test process exits aborts it (zenoh's statics are gone).
+    async fn close(self) {
+        let Bus { session, _router, .. } = self;
+        session.close().await.unwrap();
+        drop(_router);
+    }
+
     /// Starts rpf-reid on the target's track id; returns it and the frames and tracks
     /// publishers once reid takes tracks (and half a second more for its frames subscriber).
     async fn start_reid(&self, target: u64) -> (Guard, Publisher<rpf_proto::Frame>, Publisher<Tracks>) {
@@ -130,6 +138,7 @@ async fn weights_swap_between_frames_and_bad_ones_are_refused() {
         }
     }
     assert!(learnt >= 10, "samples for the trainer on learning frames: {learnt}");
+    bus.close().await;
 }
 
 /// Tracks whose frame never comes (dropped on the way) and tracks that queue
@@ -162,11 +171,12 @@ async fn tracks_without_their_frame_or_behind_are_answered_with_the_carried_targ
         tracks.put_with_seq(&tracks_of(seq), seq, rpf_proto::now_ns()).await.unwrap();
     }
     collect(targets, &mut states, Duration::from_secs(2)).await;
-    // Frames 23–32 at 30 fps, faster than reid decides them.
+    // Frames 23–32 at 200 fps, faster than reid decides them on any machine (at 30 fps a
+    // fast one kept up, and nothing queued).
     for seq in 23..33u64 {
         frames.put_with_seq(&pets_frame(seq), seq, rpf_proto::now_ns()).await.unwrap();
         tracks.put_with_seq(&tracks_of(seq), seq, rpf_proto::now_ns()).await.unwrap();
-        tokio::time::sleep(Duration::from_millis(33)).await;
+        tokio::time::sleep(Duration::from_millis(5)).await;
     }
     collect(targets, &mut states, Duration::from_secs(3)).await;
 
@@ -183,6 +193,7 @@ async fn tracks_without_their_frame_or_behind_are_answered_with_the_carried_targ
     let burst: Vec<bool> = (23..33).map(|seq| states[&seq].carried).collect();
     println!("burst of 10: carried {:?}", burst);
     assert!(!burst[9], "the newest tracks of a burst are decided");
-    // Reid decides a frame in more than 33 ms here: tracks that queued meanwhile are carried, not left waiting.
+    // Tracks that queued while reid decided a frame are carried, not left waiting.
     assert!(burst.iter().filter(|c| **c).count() >= 2, "tracks faster than reid decides are carried: {burst:?}");
+    bus.close().await;
 }

@@ -289,3 +289,118 @@ fn no_password_appears_in_any_log_at_any_level() {
     }
     std::fs::remove_dir_all(&dir).ok();
 }
+
+/// Weights reach reid only with the trainer's signature (issue #17). On the
+/// shipped robot router (logins, access control), reid checks weights against
+/// the public half of a key made by deploy/make-weights-key.sh. The trainer's
+/// login, which the access control lets publish weights, sends unsigned
+/// weights, weights signed by another key, and signed weights altered after
+/// signing, each at version u64::MAX (which, applied, would lock out every
+/// real update); the monitor login tries to publish and to answer reid's
+/// weights query. reid applies none of it, says why for each, and then
+/// applies the genuine version 2.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn reid_applies_only_weights_signed_by_the_trainers_key() {
+    use rpf_proto::pubsub::{Delivery, Publisher, Subscriber};
+    use rpf_proto::topics::{FRAMES, TARGET, TRACKS, WEIGHTS};
+    use rpf_proto::weights_signature::WeightsSigner;
+    use rpf_proto::{Keys, Qos, Tracks};
+
+    let secrets = Secrets::make("signed");
+    let ep = free_endpoint();
+    let tls = format!("tls/localhost:{}", free_endpoint().rsplit(':').next().unwrap());
+    let _router = router("robot-router.json5", &[&ep, &tls], &[], &secrets.router_cfg("robot"), None);
+    let pw = |u: &str| secrets.password(u);
+    let dir = &secrets.dir;
+    common::script("make-weights-key.sh", &[dir.join("trainer-key").to_str().unwrap()]);
+    common::script("make-weights-key.sh", &[dir.join("forger-key").to_str().unwrap()]);
+    let config = dir.join("rpf.toml");
+    std::fs::write(&config, format!("[reid]\nweights_verify_key = {:?}\nsnapshot_interval_ms = 0\n", dir.join("trainer-key/weights-verify.pem"))).unwrap();
+
+    let gt = common::pets_gt_tracks();
+    let target = gt[&0][0].id;
+    let log = dir.join("reid.log");
+    let _reid = common::Guard::spawn(
+        std::process::Command::new(common::bin("rpf-reid"))
+            .args(["--robot", "bot", "--connect", &ep, "--log", "warn", "--zenoh-user", "reid", "--target-id", &target.to_string()])
+            .arg("--config")
+            .arg(&config)
+            .arg("--state-dir")
+            .arg(dir.join("reid-state"))
+            .env("RPF_ZENOH_PASSWORD", pw("reid"))
+            .stderr(std::fs::File::create(&log).unwrap())
+            .current_dir(env!("CARGO_MANIFEST_DIR")),
+    );
+    let keys = Keys::new("bot").unwrap();
+    let stats = rpf_proto::stats::StatsRegistry::new("test", 3);
+    let (camera, tracker, trainer, monitor) = (
+        login(&ep, Some(("camera", &pw("camera")))).await.unwrap(),
+        login(&ep, Some(("tracker", &pw("tracker")))).await.unwrap(),
+        login(&ep, Some(("trainer", &pw("trainer")))).await.unwrap(),
+        login(&ep, Some(("monitor", &pw("monitor")))).await.unwrap(),
+    );
+    let frames = Publisher::declare_with_qos(&camera, &keys, FRAMES, Qos::Reliable, &stats).await.unwrap();
+    let tracks = Publisher::declare_with_qos(&tracker, &keys, TRACKS, Qos::Reliable, &stats).await.unwrap();
+    let weights = Publisher::declare(&trainer, &keys, WEIGHTS, &stats).await.unwrap();
+    let targets = Subscriber::declare(&monitor, &keys, TARGET, Delivery::All(256), &stats).await.unwrap();
+    assert!(tracks.wait_for_subscribers(Duration::from_secs(60)).await.unwrap(), "reid never subscribed");
+    tokio::time::sleep(Duration::from_millis(500)).await;
+
+    // Real tensors from an in-process copy of the model, so that any of them, applied, would change reid's extractor.
+    let model_config = rpf_reid::ReidConfig {
+        weights: common::shared().join("models/osnet_x0_25_market1501.safetensors").display().to_string(),
+        engine: "libtorch".into(),
+        ..Default::default()
+    };
+    let model = rpf_reid::target_reid::TargetReid::new(&model_config, rpf_reid::target_selection::InitialTarget::TrackId(0), tch::Device::Cpu).unwrap();
+    let trainer_key = WeightsSigner::from_pem_file(&dir.join("trainer-key/weights-signing.pem")).unwrap();
+    let forger_key = WeightsSigner::from_pem_file(&dir.join("forger-key/weights-signing.pem")).unwrap();
+    let unsigned = model.export_weights("conv5", u64::MAX);
+    let mut other_key = model.export_weights("conv5", u64::MAX);
+    forger_key.sign(&mut other_key);
+    let mut altered = model.export_weights("conv5", u64::MAX - 1);
+    trainer_key.sign(&mut altered);
+    altered.tensors[0].data[0] ^= 0x40;
+    altered.checksum = altered.compute_checksum(); // well-formed; only the signature tells
+    let mut genuine = model.export_weights("conv5", 2);
+    trainer_key.sign(&mut genuine);
+
+    // The monitor's tricks: a put on the weights key and an answer to the weights query.
+    let forged_reply = monitor.declare_queryable("rpf/bot/trainer/weights").await;
+    let _monitor_put = monitor.put("rpf/bot/trainer/weights", rpf_proto::encode(&unsigned, 7, 7, rpf_proto::now_ns()).unwrap()).await;
+
+    let n = 40u64;
+    let mut versions = std::collections::BTreeMap::new();
+    for seq in 0..n {
+        match seq {
+            5 => weights.put(&unsigned, rpf_proto::now_ns()).await.unwrap(),
+            10 => weights.put(&other_key, rpf_proto::now_ns()).await.unwrap(),
+            15 => weights.put(&altered, rpf_proto::now_ns()).await.unwrap(),
+            25 => weights.put(&genuine, rpf_proto::now_ns()).await.unwrap(),
+            _ => 0,
+        };
+        frames.put_with_seq(&common::pets_frame(seq), seq, rpf_proto::now_ns()).await.unwrap();
+        let t = Tracks { frame_seq: seq, image_width: 768, image_height: 576, tracks: gt.get(&seq).cloned().unwrap_or_default() };
+        tracks.put_with_seq(&t, seq, rpf_proto::now_ns()).await.unwrap();
+        let until = std::time::Instant::now() + Duration::from_millis(200);
+        while let Some(r) = targets.recv_timeout(until.saturating_duration_since(std::time::Instant::now())).await.unwrap() {
+            versions.insert(r.msg.frame_seq, r.msg.weights_version);
+        }
+    }
+    while let Some(r) = targets.recv_timeout(Duration::from_secs(5)).await.unwrap() {
+        versions.insert(r.msg.frame_seq, r.msg.weights_version);
+        if r.msg.frame_seq == n - 1 {
+            break;
+        }
+    }
+    drop(forged_reply);
+    println!("weights version per frame: {versions:?}");
+    assert!(versions.len() as u64 >= n - 2, "reid answered {} of {n} frames", versions.len());
+    assert!(versions.values().all(|v| *v == 0 || *v == 2), "only the genuine weights are ever in use: {versions:?}");
+    assert!(versions.range(..25).all(|(_, v)| *v == 0), "nothing before the genuine weights: {versions:?}");
+    assert_eq!(versions.get(&(n - 1)), Some(&2), "the trainer's signed version 2 is in use at the end: {versions:?}");
+    let log = std::fs::read_to_string(&log).unwrap();
+    for why in ["are not signed", "are signed by key", "does not match their contents"] {
+        assert!(log.contains(why), "reid's log says why it refused each forgery (\"{why}\"):\n{log}");
+    }
+}

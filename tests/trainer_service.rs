@@ -82,10 +82,10 @@ async fn trainer_survives_sigkill_and_resumes_from_its_journal() {
     let quiet_deadline = Instant::now() + Duration::from_secs(60);
     loop {
         while let Ok(Some(m)) = samples.recv_timeout(Duration::ZERO).await {
-            last_sent = last_sent.max(Some(m.msg.frame_seq));
+            last_sent = last_sent.max(Some(m.msg.seq));
         }
         while let Ok(Some(a)) = acks.recv_timeout(Duration::ZERO).await {
-            last_acked = Some(a.msg.frame_seq);
+            last_acked = Some(a.msg.seq);
         }
         while let Ok(Some(s)) = status.recv_timeout(Duration::ZERO).await {
             if still_since.0 != Some(s.msg.long_term_digest) || last_acked != last_sent {

@@ -5,6 +5,7 @@
 //! - [`envelope`]: the versioned header around every bincode payload, strict decoding.
 //! - [`topics`]: each topic's key, message type and quality of service.
 //! - [`session`]: opening a zenoh session from a JSON5 file plus CLI overrides.
+//! - [`weights_signature`]: the trainer's Ed25519 signature on its weights, checked by reid.
 //! - [`pubsub`]: typed publishers and subscribers that apply the topic's QoS and
 //!   count what they send, receive and reject.
 
@@ -17,6 +18,7 @@ pub mod pubsub;
 pub mod session;
 pub mod stats;
 pub mod topics;
+pub mod weights_signature;
 
 pub use envelope::{decode, decode_header, encode, DecodeError, Header, Message, MessageKind};
 pub use keys::{KeyError, Keys};

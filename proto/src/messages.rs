@@ -287,20 +287,26 @@ pub struct TrainingSample {
 /// Labelled samples of one learning frame, reid → trainer.
 #[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize, JsonSchema)]
 pub struct TrainingSamples {
+    /// The camera frame they come from.
     pub frame_seq: u64,
     pub samples: Vec<TrainingSample>,
-    /// `frame_seq` of the message this reid sent before it (none: its first, or
-    /// the first after what the trainer acknowledged). The trainer takes a
-    /// message only if it has that one, so nothing lost in between goes unnoticed.
-    pub previous_frame_seq: Option<u64>,
+    /// This reid's own number for the message, from 1, one more per learning
+    /// frame. The chain and the acknowledgements run on it, not on `frame_seq`:
+    /// a restarted camera numbers its frames from 0 again, and its samples must
+    /// not look like ones the trainer already has.
+    pub seq: u64,
+    /// `seq` of the message this reid sent before it (none: its first, or the
+    /// first after what the trainer acknowledged). The trainer takes a message
+    /// only if it has that one, so nothing lost in between goes unnoticed.
+    pub previous_seq: Option<u64>,
 }
 
-/// Trainer → reid: every samples message of `producer` up to `frame_seq` is in
+/// Trainer → reid: every samples message of `producer` up to `seq` is in
 /// (cumulative; the reid's outbox forgets them).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize, JsonSchema)]
 pub struct SamplesAck {
     pub producer: u64,
-    pub frame_seq: u64,
+    pub seq: u64,
 }
 
 // ---------------------------------------------------------------------------
@@ -333,6 +339,13 @@ pub struct ModelWeights {
     pub tensors: Vec<NamedTensor>,
     /// xxh3-64 over names, shapes and data, see [`ModelWeights::compute_checksum`].
     pub checksum: u64,
+    /// Id of the key that signed them ([`crate::weights_signature::key_id`]); 0 when unsigned.
+    pub signer: u64,
+    /// Ed25519 signature over architecture, version and tensors
+    /// ([`crate::weights_signature`]); empty when unsigned.
+    #[serde(with = "crate::byte_buffer")]
+    #[schemars(with = "String", extend("contentEncoding" = "base64"))]
+    pub signature: Vec<u8>,
 }
 
 impl ModelWeights {

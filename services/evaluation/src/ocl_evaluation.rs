@@ -91,7 +91,7 @@ pub fn collect(
                 patch: Patch { width: w as u32, height: h as u32, rgb: patch },
             });
         }
-        out.push(LabelledFrame { frame: *f as u64 - 1, samples: TrainingSamples { frame_seq: *f as u64 - 1, samples, previous_frame_seq: None } });
+        out.push(LabelledFrame { frame: *f as u64 - 1, samples: TrainingSamples { frame_seq: *f as u64 - 1, samples, ..Default::default() } });
         progress(k + 1, chosen.len());
     }
     Ok(out)

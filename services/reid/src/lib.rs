@@ -113,6 +113,11 @@ pub struct ReidConfig {
     /// Unacknowledged samples are sent again after this long without an
     /// acknowledgement (doubling per fruitless resend, up to 8×).
     pub sample_resend_ms: u64,
+    /// The trainer's Ed25519 public key (PEM, `deploy/make-weights-key.sh`). Set:
+    /// only weights signed by that key are applied, from the trainer or from a
+    /// snapshot (`rpf_proto::weights_signature`). Empty: any well-formed weights
+    /// are (one host without logins, evaluation).
+    pub weights_verify_key: String,
 }
 
 impl Default for ReidConfig {
@@ -148,6 +153,7 @@ impl Default for ReidConfig {
             snapshot_max_age_s: 30,
             sample_buffer: 256,
             sample_resend_ms: 2000,
+            weights_verify_key: String::new(),
         }
     }
 }

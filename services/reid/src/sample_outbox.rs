@@ -2,7 +2,9 @@
 //! restart or a cut link between the robot and the base station loses nothing
 //! within the bound.
 //!
-//! Every samples message names the one sent before it (`previous_frame_seq`);
+//! Every samples message has a number of its own (`seq`, from 1 in the order
+//! pushed; a camera that restarts numbers its frames from 0 again, so frame
+//! numbers cannot order samples) and names the one sent before it (`previous_seq`);
 //! the trainer takes a message only if it has that one and acknowledges
 //! cumulatively (`SamplesAck`). What is not acknowledged `resend_after` after
 //! it was sent is sent again, in order, once the trainer is reachable, and all
@@ -36,6 +38,8 @@ pub struct SampleOutbox {
     wait: Duration,
     dropped: u64,
     resent: u64,
+    /// The number the next pushed message gets.
+    next_seq: u64,
 }
 
 impl SampleOutbox {
@@ -49,11 +53,14 @@ impl SampleOutbox {
             wait: resend_after,
             dropped: 0,
             resent: 0,
+            next_seq: 1,
         }
     }
 
-    /// A learning frame's samples, to be sent.
-    pub fn push(&mut self, msg: TrainingSamples) {
+    /// A learning frame's samples, to be sent; gives them their `seq`.
+    pub fn push(&mut self, mut msg: TrainingSamples) {
+        msg.seq = self.next_seq;
+        self.next_seq += 1;
         self.queue.push_back(Pending { msg, sent_at: None, sent_before: false });
         while self.queue.len() > self.capacity {
             self.queue.pop_front();
@@ -61,16 +68,16 @@ impl SampleOutbox {
         }
     }
 
-    /// The trainer has everything up to `frame_seq` (as of `now`).
-    pub fn ack(&mut self, frame_seq: u64, now: Instant) {
-        if self.acked.is_none_or(|a| frame_seq > a) {
+    /// The trainer has every message up to `seq` (as of `now`).
+    pub fn ack(&mut self, seq: u64, now: Instant) {
+        if self.acked.is_none_or(|a| seq > a) {
             self.progress_at = Some(now);
             self.wait = self.resend_after;
         }
-        while self.queue.front().is_some_and(|p| p.msg.frame_seq <= frame_seq) {
+        while self.queue.front().is_some_and(|p| p.msg.seq <= seq) {
             self.queue.pop_front();
         }
-        self.acked = Some(self.acked.map_or(frame_seq, |a| a.max(frame_seq)));
+        self.acked = Some(self.acked.map_or(seq, |a| a.max(seq)));
     }
 
     /// What to publish now, in order, each naming its predecessor. Nothing while
@@ -98,10 +105,10 @@ impl SampleOutbox {
                 p.sent_at = Some(now);
                 p.sent_before = true;
                 let mut msg = p.msg.clone();
-                msg.previous_frame_seq = previous;
+                msg.previous_seq = previous;
                 out.push(msg);
             }
-            previous = Some(p.msg.frame_seq);
+            previous = Some(p.msg.seq);
         }
         out
     }
@@ -136,12 +143,19 @@ impl SampleOutbox {
 mod tests {
     use super::*;
 
-    fn msg(seq: u64) -> TrainingSamples {
-        TrainingSamples { frame_seq: seq, ..Default::default() }
+    /// Samples of camera frame `frame`.
+    fn msg(frame: u64) -> TrainingSamples {
+        TrainingSamples { frame_seq: frame, ..Default::default() }
     }
 
+    /// (frame, seq, previous seq) of what went out.
+    fn chain(v: &[TrainingSamples]) -> Vec<(u64, u64, Option<u64>)> {
+        v.iter().map(|m| (m.frame_seq, m.seq, m.previous_seq)).collect()
+    }
+
+    /// (seq, previous seq) of what went out.
     fn seqs(v: &[TrainingSamples]) -> Vec<(u64, Option<u64>)> {
-        v.iter().map(|m| (m.frame_seq, m.previous_frame_seq)).collect()
+        v.iter().map(|m| (m.seq, m.previous_seq)).collect()
     }
 
     #[test]
@@ -150,15 +164,15 @@ mod tests {
         let mut o = SampleOutbox::new(8, Duration::from_secs(2));
         o.push(msg(3));
         o.push(msg(5));
-        assert_eq!(seqs(&o.due(t0, true)), [(3, None), (5, Some(3))]);
+        assert_eq!(chain(&o.due(t0, true)), [(3, 1, None), (5, 2, Some(1))], "numbered in the order pushed");
         assert!(o.due(t0 + Duration::from_secs(1), true).is_empty(), "sent once until the resend time");
-        o.ack(3, t0 + Duration::from_millis(1500));
+        o.ack(1, t0 + Duration::from_millis(1500));
         o.push(msg(8));
-        assert_eq!(seqs(&o.due(t0 + Duration::from_secs(1), true)), [(8, Some(5))]);
+        assert_eq!(seqs(&o.due(t0 + Duration::from_secs(1), true)), [(3, Some(2))]);
         // An acknowledgement came 1.5 s in: the trainer is working through them, nothing twice yet.
         assert!(o.due(t0 + Duration::from_secs(3), true).is_empty());
-        // 5 and 8 are never acknowledged: both again, in order, once nothing moved for the resend time.
-        assert_eq!(seqs(&o.due(t0 + Duration::from_millis(3600), true)), [(5, Some(3)), (8, Some(5))]);
+        // 2 and 3 are never acknowledged: both again, in order, once nothing moved for the resend time.
+        assert_eq!(seqs(&o.due(t0 + Duration::from_millis(3600), true)), [(2, Some(1)), (3, Some(2))]);
         assert_eq!(o.resent(), 2);
         // Still nothing: the next resend waits twice as long (4 s), then 8 s.
         assert!(o.due(t0 + Duration::from_millis(7000), true).is_empty());
@@ -166,8 +180,8 @@ mod tests {
         assert!(o.due(t0 + Duration::from_millis(15000), true).is_empty());
         assert_eq!(o.due(t0 + Duration::from_millis(15800), true).len(), 2);
         // Progress resets the wait.
-        o.ack(5, t0 + Duration::from_secs(16));
-        assert_eq!(seqs(&o.due(t0 + Duration::from_secs(18), true)), [(8, Some(5))]);
+        o.ack(2, t0 + Duration::from_secs(16));
+        assert_eq!(seqs(&o.due(t0 + Duration::from_secs(18), true)), [(3, Some(2))]);
     }
 
     #[test]

@@ -116,7 +116,7 @@ pub async fn run(service: &Service, reid: &mut TargetReid, options: &ServiceOpti
             a = acks.recv() => {
                 let a = a?;
                 if a.msg.producer == service.instance {
-                    outbox.ack(a.msg.frame_seq, Instant::now());
+                    outbox.ack(a.msg.seq, Instant::now());
                 }
             }
             t = trainers.recv_async() => {

@@ -8,7 +8,7 @@
 //! is complete (temporary file, sync, rename); the previous snapshot is kept as
 //! `snapshot.prev.bin`, and a corrupt newest one falls back to it.
 //!
-//! File: [`rpf_runtime::state_file`] with magic `RPFREID1`, bincode payload.
+//! File: [`rpf_runtime::state_file`] with magic `RPFREID2`, bincode payload.
 
 use std::path::{Path, PathBuf};
 use std::sync::mpsc;
@@ -21,7 +21,8 @@ use serde::{Deserialize, Serialize};
 use crate::lifecycle::LifecycleSnapshot;
 use crate::short_term_memory::MemorySample;
 
-const MAGIC: &[u8; 8] = b"RPFREID1";
+// 2: weights carry their signer and signature (wire schema 7).
+const MAGIC: &[u8; 8] = b"RPFREID2";
 const CURRENT: &str = "snapshot.bin";
 const PREVIOUS: &str = "snapshot.prev.bin";
 

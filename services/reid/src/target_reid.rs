@@ -6,6 +6,7 @@
 
 use std::path::Path;
 
+use rpf_proto::weights_signature::WeightsVerifier;
 use rpf_proto::{LifecycleState, ModelWeights, Patch, SampleLabel, TargetState, Track, TrackScore, TrainingSample, TrainingSamples};
 use tch::Device;
 
@@ -61,6 +62,9 @@ pub struct TargetReid {
     applied: Option<std::sync::Arc<ModelWeights>>,
     /// The pretrained anchor (`[reid] pretrained_anchor`), with its own frame path.
     anchor: Option<AnchorPath>,
+    /// The trainer's public key (`[reid] weights_verify_key`): weights without its
+    /// signature are refused, however they came (topic, query, snapshot).
+    verifier: Option<WeightsVerifier>,
 }
 
 /// The anchor's classifiers and the pretrained extractor that feeds them once
@@ -122,6 +126,14 @@ fn extract_snapshot(session: &mut OnnxFramePath, snapshot: &MemorySnapshot, (w, 
 
 impl TargetReid {
     pub fn new(config: &ReidConfig, initial: InitialTarget, device: Device) -> Result<TargetReid, ReidError> {
+        let verifier = match config.weights_verify_key.as_str() {
+            "" => None,
+            path => {
+                let v = WeightsVerifier::from_pem_file(Path::new(path)).map_err(|e| ReidError::Config(format!("weights_verify_key: {e}")))?;
+                tracing::info!(key = %format_args!("{:016x}", v.key_id()), "only weights signed by this key are applied");
+                Some(v)
+            }
+        };
         let mut extractor = Extractor::new(Architecture::parse(&config.backbone)?, device);
         extractor.load(Path::new(&config.weights))?;
         if device == Device::Cpu {
@@ -172,6 +184,7 @@ impl TargetReid {
             next_sample_id: 0,
             last_confidence: 0.0,
             applied: None,
+            verifier,
         })
     }
 
@@ -491,7 +504,7 @@ impl TargetReid {
                 self.next_sample_id += 1;
             }
             self.refit();
-            samples = Some(TrainingSamples { frame_seq, samples: out, previous_frame_seq: None });
+            samples = Some(TrainingSamples { frame_seq, samples: out, ..Default::default() });
         }
         let target = decision.target_id.and_then(|id| tracks.iter().find(|t| t.id == id));
         let state = TargetState {
@@ -588,6 +601,9 @@ impl TargetReid {
         let newest = self.weights_version.max(self.pending_version().unwrap_or(0));
         if w.version <= newest {
             return Err(reject(format!("not newer than the version in use ({newest})")));
+        }
+        if let Some(v) = &self.verifier {
+            v.verify(w).map_err(|e| reject(e.to_string()))?;
         }
         crate::model::weights::apply(&mut self.extractor, w).map_err(reject)?;
         if let Some(graph) = &self.onnx_graph {

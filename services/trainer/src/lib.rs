@@ -66,6 +66,10 @@ pub struct TrainerConfig {
     pub state_dir: String,
     /// Seed of the heads' initialisation, batch drawing and reservoir sampling.
     pub seed: u64,
+    /// The Ed25519 private key (PKCS#8 PEM, `deploy/make-weights-key.sh`) that
+    /// signs every published weights version, so reid can tell them from
+    /// forgeries (`rpf_proto::weights_signature`). Empty: unsigned.
+    pub weights_signing_key: String,
 }
 
 impl Default for TrainerConfig {
@@ -89,6 +93,7 @@ impl Default for TrainerConfig {
             nice: 10,
             state_dir: ".rpf/state/trainer".into(),
             seed: 0,
+            weights_signing_key: String::new(),
         }
     }
 }

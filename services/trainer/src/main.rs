@@ -1,9 +1,11 @@
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::process::ExitCode;
+use std::sync::Arc;
 use std::time::Duration;
 
 use anyhow::Context;
 use clap::Parser;
+use rpf_proto::weights_signature::WeightsSigner;
 use rpf_reid::ReidConfig;
 use rpf_runtime::{Service, ServiceArgs};
 use rpf_trainer::checkpoint::StateStore;
@@ -82,6 +84,14 @@ fn run(args: Args) -> anyhow::Result<()> {
         journal_flush: Duration::from_millis(config.journal_flush_ms),
         status_interval: Duration::from_secs(1),
         queue: 64,
+        signer: match config.weights_signing_key.as_str() {
+            "" => None,
+            path => {
+                let signer = WeightsSigner::from_pem_file(Path::new(path)).context("[trainer] weights_signing_key")?;
+                tracing::info!(key = %format_args!("{:016x}", signer.key_id()), "weights are signed");
+                Some(Arc::new(signer))
+            }
+        },
     };
     let mut worker = Worker::spawn(trainer, store, resume, worker_config);
     let rt = tokio::runtime::Builder::new_multi_thread().worker_threads(1).enable_all().build()?;

@@ -391,7 +391,7 @@ impl OnlineTrainer {
                 ext.push(t.clone());
             }
         }
-        let mut w = ModelWeights { version: state.version, architecture: state.architecture.clone(), tensors: ext, checksum: 0 };
+        let mut w = ModelWeights { version: state.version, architecture: state.architecture.clone(), tensors: ext, checksum: 0, signer: 0, signature: vec![] };
         w.checksum = w.compute_checksum();
         weights::apply(&mut self.extractor, &w).map_err(err)?;
         let head_vars = self.heads_vs.variables();

@@ -1,6 +1,6 @@
 //! Which samples messages the trainer takes: per reid instance (the envelope's
 //! producer), a message is taken only if it follows the last one taken
-//! (`previous_frame_seq`), so a message lost on the way is noticed and the
+//! (`previous_seq`, reid's own numbering, not the camera's), so a message lost on the way is noticed and the
 //! reid's outbox sends it again; a message taken already is a duplicate. The
 //! acknowledgement is always the last message taken (see reid's `sample_outbox`).
 
@@ -29,12 +29,12 @@ impl SampleIntake {
         let verdict = match self.last.get(&producer) {
             // A reid this trainer has not heard from: start its chain here.
             None => Intake::Take,
-            Some(&last) if msg.frame_seq <= last => Intake::Duplicate,
-            Some(&last) if msg.previous_frame_seq.is_none_or(|p| p <= last) => Intake::Take,
+            Some(&last) if msg.seq <= last => Intake::Duplicate,
+            Some(&last) if msg.previous_seq.is_none_or(|p| p <= last) => Intake::Take,
             Some(_) => Intake::Gap,
         };
         if verdict == Intake::Take {
-            self.last.insert(producer, msg.frame_seq);
+            self.last.insert(producer, msg.seq);
         }
         verdict
     }
@@ -59,7 +59,7 @@ mod tests {
     use super::*;
 
     fn msg(seq: u64, previous: Option<u64>) -> TrainingSamples {
-        TrainingSamples { frame_seq: seq, previous_frame_seq: previous, ..Default::default() }
+        TrainingSamples { seq, previous_seq: previous, ..Default::default() }
     }
 
     #[test]
@@ -76,5 +76,26 @@ mod tests {
         assert_eq!(i.offer(2, &msg(1, None)), Intake::Take, "producers are independent");
         i.undo(2, None);
         assert_eq!(i.last(2), None);
+    }
+
+    /// issue #17: a camera restarted under a running reid numbers its frames from 0
+    /// again. Chained and acknowledged by frame number, its first learning frames
+    /// were below what the trainer had acknowledged: the trainer took them for
+    /// duplicates and reid dropped them as acknowledged, so they were lost silently.
+    #[test]
+    fn samples_after_a_camera_restart_are_new_to_the_trainer() {
+        use rpf_reid::sample_outbox::SampleOutbox;
+        use std::time::{Duration, Instant};
+        let t0 = Instant::now();
+        let mut o = SampleOutbox::new(8, Duration::from_secs(2));
+        let mut trainer = SampleIntake::default();
+        for frame in [400, 401, 402, /* the camera restarts */ 0, 1, 2] {
+            o.push(TrainingSamples { frame_seq: frame, ..Default::default() });
+            for m in o.due(t0, true) {
+                assert_eq!(trainer.offer(7, &m), Intake::Take, "frame {} (seq {}) is new", m.frame_seq, m.seq);
+                o.ack(trainer.last(7).unwrap(), t0);
+            }
+        }
+        assert_eq!((trainer.last(7), o.unacknowledged()), (Some(6), 0), "all six taken and acknowledged");
     }
 }

@@ -39,10 +39,10 @@ pub async fn run(service: &Service, worker: &mut Worker) -> Result<(), PubSubErr
                         }
                     }
                     Intake::Duplicate => tracing::debug!(seq = m.header.seq, "samples taken before; acknowledged again"),
-                    Intake::Gap => tracing::debug!(seq = m.header.seq, previous = ?m.msg.previous_frame_seq, last = ?before, "samples after a gap; waiting for the resend"),
+                    Intake::Gap => tracing::debug!(seq = m.header.seq, previous = ?m.msg.previous_seq, last = ?before, "samples after a gap; waiting for the resend"),
                 }
                 if let Some(last) = intake.last(producer) {
-                    ack_pub.put(&SamplesAck { producer, frame_seq: last }, rpf_proto::now_ns()).await?;
+                    ack_pub.put(&SamplesAck { producer, seq: last }, rpf_proto::now_ns()).await?;
                 }
             }
             r = worker.weights.changed() => {

@@ -10,6 +10,7 @@ use std::sync::Arc;
 use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
+use rpf_proto::weights_signature::WeightsSigner;
 use rpf_proto::{LossTerms, ModelWeights, TrainerStatus, TrainingSamples};
 use tokio::sync::watch;
 
@@ -24,6 +25,16 @@ pub struct WorkerConfig {
     pub status_interval: Duration,
     /// Learning frames waiting for the worker before new ones are dropped.
     pub queue: usize,
+    /// Signs every version that goes out (`[trainer] weights_signing_key`).
+    pub signer: Option<Arc<WeightsSigner>>,
+}
+
+/// `w`, signed when there is a signer.
+fn signed(mut w: ModelWeights, signer: &Option<Arc<WeightsSigner>>) -> Arc<ModelWeights> {
+    if let Some(s) = signer {
+        s.sign(&mut w);
+    }
+    Arc::new(w)
 }
 
 pub struct Worker {
@@ -39,7 +50,7 @@ impl Worker {
     /// Starts the thread. If the trainer resumed weights (version > 0) they are published at once.
     pub fn spawn(mut trainer: OnlineTrainer, mut store: StateStore, resume: Resume, config: WorkerConfig) -> Worker {
         let (tx, rx) = mpsc::sync_channel::<TrainingSamples>(config.queue);
-        let initial = (trainer.version() > 0).then(|| Arc::new(trainer.current_weights()));
+        let initial = (trainer.version() > 0).then(|| signed(trainer.current_weights(), &config.signer));
         let (weights_tx, weights) = watch::channel(initial);
         let (status_tx, status) = watch::channel(TrainerStatus::default());
         let stop = Arc::new(AtomicBool::new(false));
@@ -78,7 +89,7 @@ impl Worker {
                         let w = trainer.export_weights();
                         published = Some(w.version);
                         tracing::info!(version = w.version, steps = trainer.steps(), "publishing weights");
-                        let _ = weights_tx.send(Some(Arc::new(w)));
+                        let _ = weights_tx.send(Some(signed(w, &config.signer)));
                         last_publish = Instant::now();
                         unpublished = false;
                     }
@@ -112,7 +123,7 @@ impl Worker {
                 if unpublished {
                     let w = trainer.export_weights();
                     store.journal(&mut trainer, Some(w.version))?;
-                    let _ = weights_tx.send(Some(Arc::new(w)));
+                    let _ = weights_tx.send(Some(signed(w, &config.signer)));
                 }
                 store.checkpoint(&mut trainer)?;
                 tracing::info!(checkpoint = store.seq(), steps = trainer.steps(), "trainer state saved");
