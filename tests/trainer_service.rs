@@ -3,7 +3,12 @@
 //! is killed with SIGKILL mid-run and restarted. Meanwhile reid publishes a
 //! target state for every frame; after the restart the long-term memory is
 //! what the journal held at the kill, the weight version continues and
-//! training resumes.
+//! training resumes. And durability (issue #17): a trainer killed at 20
+//! random points, or stopped by a full disk, has every samples message it
+//! acknowledged on disk.
+
+// The tests take a lock that runs them one at a time (each runs libtorch processes), and hold it across awaits on purpose.
+#![allow(clippy::await_holding_lock)]
 
 mod common;
 
@@ -19,6 +24,7 @@ use rpf_proto::{Keys, Qos, Tracks, TrainerStatus};
 
 #[tokio::test(flavor = "multi_thread")]
 async fn trainer_survives_sigkill_and_resumes_from_its_journal() {
+    let _turn = one_at_a_time();
     let gt = pets_gt_tracks();
     let tmp = std::env::temp_dir().join(format!("rpf-trainer-kill-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&tmp);
@@ -164,5 +170,250 @@ async fn trainer_survives_sigkill_and_resumes_from_its_journal() {
     assert!(after.steps > before.steps, "training resumed: {} → {} steps", before.steps, after.steps);
     let reid_final = versions[&129];
     assert!(reid_final > reid_version_before, "reid took weights from the restarted trainer: {reid_version_before} → {reid_final}");
+    std::fs::remove_dir_all(&tmp).ok();
+}
+
+/// The crops of one PETS09 identity (`reid_crops/<id>`), 128×256 RGB.
+fn crops(id: u32) -> Vec<Vec<u8>> {
+    let dir = shared().join(format!("data/pets09_s2l1/reid_crops/{id:03}"));
+    let mut files: Vec<_> = std::fs::read_dir(&dir).unwrap().flatten().map(|e| e.path()).collect();
+    files.sort();
+    files.iter().map(|f| image::open(f).unwrap().resize_exact(128, 256, image::imageops::FilterType::Triangle).into_rgb8().into_raw()).collect()
+}
+
+/// Learning frames as reid sends them: real crops (PETS09 id 9 the target, id 1 another
+/// person), numbered and resent until acknowledged by reid's own outbox.
+struct LearningFrames {
+    outbox: rpf_reid::sample_outbox::SampleOutbox,
+    frame: u64,
+    acked: u64,
+    targets: Vec<Vec<u8>>,
+    others: Vec<Vec<u8>>,
+}
+
+impl LearningFrames {
+    fn new() -> LearningFrames {
+        LearningFrames {
+            outbox: rpf_reid::sample_outbox::SampleOutbox::new(256, Duration::from_millis(500)),
+            frame: 0,
+            acked: 0,
+            targets: crops(9),
+            others: crops(1),
+        }
+    }
+
+    /// One more learning frame (a target and an other sample); sends what is due.
+    async fn send_next(&mut self, samples: &Publisher<rpf_proto::TrainingSamples>) {
+        use rpf_proto::{Patch, SampleLabel, TrainingSample, TrainingSamples};
+        let (frame, i) = (self.frame, self.frame as usize);
+        let sample = |label, rgb: &Vec<u8>| TrainingSample {
+            sample_id: frame * 2 + (label == SampleLabel::Other) as u64,
+            frame_seq: frame,
+            track_id: 1 + (label == SampleLabel::Other) as u64,
+            label,
+            orientation: rpf_proto::Orientation::Unknown,
+            parts: full_body(),
+            patch: Patch { width: 128, height: 256, rgb: rgb.clone() },
+        };
+        let msg = TrainingSamples {
+            frame_seq: frame,
+            samples: vec![sample(SampleLabel::Target, &self.targets[i % self.targets.len()]), sample(SampleLabel::Other, &self.others[i % self.others.len()])],
+            ..Default::default()
+        };
+        self.outbox.push(msg);
+        self.frame += 1;
+        for m in self.outbox.due(Instant::now(), true) {
+            samples.put(&m, rpf_proto::now_ns()).await.unwrap();
+        }
+    }
+
+    /// Takes the acknowledgements that come within `wait`.
+    async fn take_acks(&mut self, acks: &Subscriber<rpf_proto::SamplesAck>, producer: u64, wait: Duration) {
+        while let Some(a) = acks.recv_timeout(wait).await.unwrap() {
+            if a.msg.producer == producer {
+                self.outbox.ack(a.msg.seq, Instant::now());
+                self.acked = self.acked.max(a.msg.seq);
+            }
+        }
+    }
+}
+
+/// What `rpf-trainer --inspect` says a restart would recover.
+fn inspect(robot: &str, config: &std::path::Path, state: &std::path::Path) -> serde_json::Value {
+    let out = Command::new(bin("rpf-trainer"))
+        .args(["--robot", robot, "--log", "warn", "--inspect"])
+        .arg("--config")
+        .arg(config)
+        .arg("--state-dir")
+        .arg(state)
+        .current_dir(env!("CARGO_MANIFEST_DIR"))
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "rpf-trainer --inspect: {}", String::from_utf8_lossy(&out.stderr));
+    serde_json::from_slice(&out.stdout).unwrap()
+}
+
+/// The last message of `producer` a restart recovers.
+fn recovered_chain(inspected: &serde_json::Value, producer: u64) -> u64 {
+    inspected["sample_chains"].as_array().unwrap().iter().find(|c| c["producer"] == producer).map_or(0, |c| c["seq"].as_u64().unwrap())
+}
+
+/// Waits for the first status of a trainer instance other than `previous`; returns its instance.
+async fn trainer_up(status: &Subscriber<TrainerStatus>, previous: Option<u64>) -> u64 {
+    let up = Instant::now() + Duration::from_secs(60);
+    loop {
+        let s = status.recv_timeout(up.saturating_duration_since(Instant::now())).await.unwrap();
+        let s = s.expect("the trainer never came up");
+        if Some(s.header.producer) != previous {
+            return s.header.producer;
+        }
+    }
+}
+
+/// issue #17: the trainer acknowledges a samples message only once it is on
+/// disk, so SIGKILL at any point loses no acknowledged sample. Samples of real
+/// PETS09 crops stream in through reid's own outbox (resent until acknowledged,
+/// all again when the trainer is back); the trainer is killed at 20 random
+/// points (seeded), with checkpoints every 2 s in between, and after each kill
+/// `rpf-trainer --inspect` shows what a restart recovers: every message it had
+/// acknowledged, and the samples in S.
+#[tokio::test(flavor = "multi_thread")]
+async fn no_acknowledged_sample_is_lost_when_the_trainer_is_killed_at_twenty_random_points() {
+    let _turn = one_at_a_time();
+    use rand::{Rng, SeedableRng};
+
+    let tmp = std::env::temp_dir().join(format!("rpf-trainer-durable-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&tmp);
+    std::fs::create_dir_all(&tmp).unwrap();
+    let config = tmp.join("rpf.toml");
+    std::fs::write(&config, "[trainer]\npublish_interval_ms = 1000\ncheckpoint_interval_s = 2\njournal_flush_ms = 200\nbatch_size = 16\n").unwrap();
+    let state = tmp.join("state");
+    let (_router, ep) = router();
+    let robot = robot("durable");
+    let keys = Keys::new(&robot).unwrap();
+    let session = client(&ep).await;
+    const PRODUCER: u64 = 41;
+    let stats = StatsRegistry::new("test", PRODUCER);
+    let samples = Publisher::declare(&session, &keys, SAMPLES, &stats).await.unwrap();
+    let acks = Subscriber::declare(&session, &keys, SAMPLES_ACK, Delivery::All(4096), &stats).await.unwrap();
+    let status = Subscriber::declare(&session, &keys, TRAINER_STATUS, Delivery::All(64), &stats).await.unwrap();
+    let mut frames = LearningFrames::new();
+    let mut rng = rand::rngs::StdRng::seed_from_u64(17);
+    let mut instance = None;
+    let mut rounds = Vec::new();
+    for round in 0..20 {
+        let mut trainer = Guard::spawn(&mut trainer(&ep, &robot, &config, &state));
+        instance = Some(trainer_up(&status, instance).await);
+        frames.outbox.rewind();
+        // A random point 0.3–2.5 s into this run; a learning frame every 100 ms.
+        let kill_at = Instant::now() + Duration::from_millis(rng.random_range(300..2500));
+        while Instant::now() < kill_at {
+            frames.send_next(&samples).await;
+            frames.take_acks(&acks, PRODUCER, Duration::from_millis(100)).await;
+        }
+        sigkill(&mut trainer);
+        let recovered = inspect(&robot, &config, &state);
+        let (chain, short) = (recovered_chain(&recovered, PRODUCER), recovered["short_term_ids"].as_array().unwrap().len());
+        println!("round {round}: sent up to message {}, acknowledged {}, recovered up to {chain} ({short} samples in S)", frames.frame, frames.acked);
+        assert!(chain >= frames.acked, "round {round}: the trainer acknowledged message {} but a restart recovers only up to {chain}", frames.acked);
+        rounds.push((frames.acked, chain, short));
+    }
+    assert!(frames.acked >= 40, "messages were acknowledged across the kills: {rounds:?}");
+    assert!(rounds.iter().all(|(_, _, short)| *short > 0), "S survives each kill: {rounds:?}");
+    std::fs::remove_dir_all(&tmp).ok();
+}
+
+/// A small tmpfs, unmounted when dropped (the tests run as root, as CI does).
+struct Tmpfs(std::path::PathBuf);
+
+impl Tmpfs {
+    fn mount(at: &std::path::Path, size: &str) -> Tmpfs {
+        std::fs::create_dir_all(at).unwrap();
+        let out = Command::new("mount").args(["-t", "tmpfs", "-o", &format!("size={size}"), "tmpfs"]).arg(at).output().unwrap();
+        assert!(out.status.success(), "this test mounts a {size} tmpfs for the trainer's state (it needs root): {}", String::from_utf8_lossy(&out.stderr));
+        Tmpfs(at.to_path_buf())
+    }
+
+    fn resize(&self, size: &str) {
+        let out = Command::new("mount").args(["-o", &format!("remount,size={size}")]).arg(&self.0).output().unwrap();
+        assert!(out.status.success(), "remount {}: {}", self.0.display(), String::from_utf8_lossy(&out.stderr));
+    }
+}
+
+impl Drop for Tmpfs {
+    fn drop(&mut self) {
+        let _ = Command::new("umount").arg("-l").arg(&self.0).status();
+    }
+}
+
+/// issue #17: the trainer's disk fills up. Writing its journal fails: the trainer
+/// says so (the file and the reason) and stops, having acknowledged nothing it
+/// could not write, so reid's outbox still holds it; with space again, the
+/// restarted trainer takes what it has not got and acknowledges the rest.
+#[tokio::test(flavor = "multi_thread")]
+async fn a_full_disk_stops_the_trainer_without_acknowledging_what_it_could_not_write() {
+    let _turn = one_at_a_time();
+    let tmp = std::env::temp_dir().join(format!("rpf-trainer-full-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&tmp);
+    std::fs::create_dir_all(&tmp).unwrap();
+    let config = tmp.join("rpf.toml");
+    std::fs::write(
+        &config,
+        "[trainer]\npublish_interval_ms = 1000\ncheckpoint_interval_s = 600\njournal_flush_ms = 200\nbatch_size = 8\nlong_term_size = 8\nshort_term_size = 8\n",
+    )
+    .unwrap();
+    let state = tmp.join("state");
+    let disk = Tmpfs::mount(&state, "8m");
+    let (_router, ep) = router();
+    let robot = robot("diskfull");
+    let keys = Keys::new(&robot).unwrap();
+    let session = client(&ep).await;
+    const PRODUCER: u64 = 43;
+    let stats = StatsRegistry::new("test", PRODUCER);
+    let samples = Publisher::declare(&session, &keys, SAMPLES, &stats).await.unwrap();
+    let acks = Subscriber::declare(&session, &keys, SAMPLES_ACK, Delivery::All(4096), &stats).await.unwrap();
+    let status = Subscriber::declare(&session, &keys, TRAINER_STATUS, Delivery::All(64), &stats).await.unwrap();
+    let log = tmp.join("trainer.log");
+    let mut first = Guard::spawn(trainer(&ep, &robot, &config, &state).stderr(std::fs::File::create(&log).unwrap()));
+    let instance = trainer_up(&status, None).await;
+
+    // Two crops (~200 kB) per learning frame, every 50 ms: the 8 MiB fill within seconds.
+    let mut frames = LearningFrames::new();
+    let deadline = Instant::now() + Duration::from_secs(60);
+    let exit = loop {
+        frames.send_next(&samples).await;
+        frames.take_acks(&acks, PRODUCER, Duration::from_millis(50)).await;
+        if let Ok(Some(exit)) = first.0.try_wait() {
+            break exit;
+        }
+        assert!(Instant::now() < deadline, "the trainer kept going on a full disk ({} messages sent, {} acknowledged)", frames.frame, frames.acked);
+    };
+    let text = std::fs::read_to_string(&log).unwrap();
+    println!("trainer exited ({exit}) after {} messages sent, {} acknowledged", frames.frame, frames.acked);
+    assert!(!exit.success(), "a trainer that cannot write its state does not exit as if all were well");
+    assert!(text.contains("No space left on device") && text.contains(&state.display().to_string()), "the trainer names the file and the reason:\n{text}");
+    assert!(frames.acked > 0 && frames.outbox.unacknowledged() > 0, "some were acknowledged before the disk filled, and reid still holds the rest");
+    let chain = recovered_chain(&inspect(&robot, &config, &state), PRODUCER);
+    assert!(chain >= frames.acked, "acknowledged {} but on disk only up to {chain}", frames.acked);
+
+    // Space again: the restarted trainer takes what it has not got, and reid's outbox drains.
+    disk.resize("256m");
+    let _second = Guard::spawn(&mut trainer(&ep, &robot, &config, &state));
+    trainer_up(&status, Some(instance)).await;
+    frames.outbox.rewind();
+    let before = frames.acked;
+    let deadline = Instant::now() + Duration::from_secs(60);
+    while frames.outbox.unacknowledged() > 1 || frames.acked <= before {
+        frames.send_next(&samples).await;
+        frames.take_acks(&acks, PRODUCER, Duration::from_millis(100)).await;
+        assert!(
+            Instant::now() < deadline,
+            "after the disk had space again: {} unacknowledged, acknowledged {} (before {before})",
+            frames.outbox.unacknowledged(),
+            frames.acked
+        );
+    }
+    println!("with space again: acknowledged up to {} of {}", frames.acked, frames.frame);
+    drop(disk);
     std::fs::remove_dir_all(&tmp).ok();
 }

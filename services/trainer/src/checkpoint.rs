@@ -1,12 +1,13 @@
 //! Checkpoints and resume. A checkpoint (`checkpoint-<n>.bin`) holds the
-//! trainer's whole state: weights, heads, optimiser state, counters and the
-//! long-term memory; it is written to a temporary file, synced and renamed, so
+//! trainer's whole state: weights, heads, optimiser state, counters, the
+//! long-term memory, the short-term memory and the last samples message taken
+//! from each reid; it is written to a temporary file, synced and renamed, so
 //! a file under the final name is complete. After checkpoint n the journal
 //! `journal-<n>.log` records what changes until checkpoint n+1. The two newest
 //! checkpoints and their journals are kept: if the newest is corrupt, the one
 //! before it plus both journals rebuild the same memory.
 //!
-//! File: [`rpf_runtime::state_file`] with magic `RPFCKPT1`, bincode payload.
+//! File: [`rpf_runtime::state_file`] with magic `RPFCKPT2`, bincode payload.
 
 use std::path::{Path, PathBuf};
 
@@ -15,7 +16,8 @@ use rpf_runtime::state_file;
 use crate::journal::{self, JournalRecord, JournalWriter};
 use crate::online_trainer::{OnlineTrainer, TrainerState};
 
-const MAGIC: &[u8; 8] = b"RPFCKPT1";
+// 2: S and the samples chains are in the checkpoint (issue #17: acknowledged samples survive).
+const MAGIC: &[u8; 8] = b"RPFCKPT2";
 
 #[derive(Debug, thiserror::Error)]
 pub enum CheckpointError {
@@ -160,6 +162,7 @@ impl StateStore {
                         resume.last_published = resume.last_published.max(*version);
                         resume.last_steps = resume.last_steps.max(*steps);
                     }
+                    JournalRecord::Samples { producer, seq, samples } => trainer.replay_samples(*producer, *seq, samples),
                 }
             }
             resume.journal_records += read.records.len();
@@ -203,6 +206,14 @@ impl StateStore {
         Ok(())
     }
 
+    /// Appends a samples message the trainer just took (durable at the next [`StateStore::flush`]).
+    pub fn journal_samples(&mut self, producer: u64, seq: u64, samples: &[std::sync::Arc<crate::sample::Sample>]) -> Result<(), CheckpointError> {
+        let Some(j) = self.journal.as_mut() else { return Ok(()) };
+        j.append(&JournalRecord::Samples { producer, seq, samples: samples.iter().map(|s| (**s).clone()).collect() })?;
+        Ok(())
+    }
+
+    /// Writes and syncs the journal: everything appended so far is durable.
     pub fn flush(&mut self) -> Result<(), CheckpointError> {
         if let Some(j) = self.journal.as_mut() {
             j.flush()?;

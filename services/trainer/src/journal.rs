@@ -1,8 +1,14 @@
-//! The long-term-memory journal: every change of L (and every published weights
-//! version) since the last checkpoint, append-only. A record is
-//! `[u32 length][u64 xxh3 of the payload][payload: bincode]`, so a tail torn
+//! The journal: every samples message taken, every change of L and every
+//! published weights version since the last checkpoint, append-only. A record
+//! is `[u32 length][u64 xxh3 of the payload][payload: bincode]`, so a tail torn
 //! by a crash is recognised and ignored; everything before it is replayed.
-//! Flushed at least every `journal_flush_ms`, so a crash loses at most that.
+//!
+//! Durability (issue #17): a flush writes the buffer and `fdatasync`s the file.
+//! Samples are flushed as soon as they are taken, and only what a flush has
+//! made durable is acknowledged to reid, so an acknowledged sample survives a
+//! crash of the trainer or of its host. L's changes and versions are flushed
+//! at least every `journal_flush_ms`: a crash loses at most that much of L's
+//! bookkeeping, never a sample reid no longer holds.
 
 use std::fs::{File, OpenOptions};
 use std::io::{BufWriter, Read, Write};
@@ -12,6 +18,7 @@ use std::time::Instant;
 use serde::{Deserialize, Serialize};
 
 use crate::consolidation::MemoryOp;
+use crate::sample::Sample;
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub enum JournalRecord {
@@ -21,6 +28,13 @@ pub enum JournalRecord {
     Published {
         version: u64,
         steps: u64,
+    },
+    /// A samples message taken from reid `producer` (its `seq`), as kept: the
+    /// samples with the ids the trainer gave them. Replayed into S.
+    Samples {
+        producer: u64,
+        seq: u64,
+        samples: Vec<Sample>,
     },
 }
 
@@ -64,10 +78,13 @@ impl JournalWriter {
         Ok(())
     }
 
-    /// Hands buffered records to the OS (they survive the process being killed).
+    /// Writes buffered records and syncs them to the disk (they survive the
+    /// process being killed and the host losing power).
     pub fn flush(&mut self) -> Result<(), JournalError> {
         self.last_flush = Instant::now();
-        self.out.flush().map_err(|source| JournalError::Io { path: self.path.display().to_string(), source })
+        let io = |source| JournalError::Io { path: self.path.display().to_string(), source };
+        self.out.flush().map_err(io)?;
+        self.out.get_ref().sync_data().map_err(io)
     }
 
     pub fn since_flush(&self) -> std::time::Duration {

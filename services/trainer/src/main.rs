@@ -74,6 +74,9 @@ fn run(args: Args) -> anyhow::Result<()> {
             "resumed_from": resume.describe(), "checkpoint": resume.checkpoint, "journal_records": resume.journal_records,
             "weights_version": trainer.version(), "steps": trainer.steps(), "long_term_ids": trainer.memory.long.ids(),
             "long_term_digest": trainer.memory.long.digest(),
+            "short_term_ids": trainer.memory.short_iter().map(|s| s.id).collect::<Vec<_>>(),
+            // The last samples message taken per reid instance: everything acknowledged is at or below it.
+            "sample_chains": trainer.sample_chains().iter().map(|(p, s)| serde_json::json!({ "producer": p, "seq": s })).collect::<Vec<_>>(),
         });
         println!("{v}");
         return Ok(());

@@ -74,6 +74,21 @@ impl MemoryManager {
         }
     }
 
+    /// Puts a sample back into S only (a restart: L and the keyframe queue are
+    /// rebuilt from their own records), oldest first.
+    pub fn restore_short(&mut self, sample: Arc<Sample>) {
+        let q = &mut self.short[sample.buffer().index()];
+        q.push_back(sample);
+        while q.len() > self.short_per_buffer {
+            q.pop_front();
+        }
+    }
+
+    /// Empties S (before a checkpoint's S is put back).
+    pub fn clear_short(&mut self) {
+        self.short.iter_mut().for_each(VecDeque::clear);
+    }
+
     pub fn short_len(&self) -> usize {
         self.short.iter().map(VecDeque::len).sum()
     }

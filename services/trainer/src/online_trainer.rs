@@ -62,6 +62,10 @@ pub struct TrainerState {
     pub tensors: Vec<NamedTensor>,
     /// The long-term memory, as ops that rebuild it from empty.
     pub long_term: Vec<MemoryOp>,
+    /// The short-term memory S, oldest first per buffer.
+    pub short_term: Vec<Sample>,
+    /// The last samples message taken per reid instance: (producer, its `seq`).
+    pub sample_chains: Vec<(u64, u64)>,
 }
 
 pub struct OnlineTrainer {
@@ -83,6 +87,8 @@ pub struct OnlineTrainer {
     version: u64,
     next_sample_id: u64,
     last: Option<StepReport>,
+    /// The last samples message taken per reid instance (producer → `seq`).
+    chains: std::collections::BTreeMap<u64, u64>,
 }
 
 impl OnlineTrainer {
@@ -136,6 +142,7 @@ impl OnlineTrainer {
             version: 0,
             next_sample_id: 0,
             last: None,
+            chains: Default::default(),
         })
     }
 
@@ -173,9 +180,9 @@ impl OnlineTrainer {
         self.strategy
     }
 
-    /// Takes one learning frame's samples from reid; returns the ids given to them.
-    pub fn add_samples(&mut self, msg: &TrainingSamples) -> Vec<u64> {
-        let mut ids = Vec::with_capacity(msg.samples.len());
+    /// Takes one learning frame's samples from reid; returns them as kept, with the ids given to them.
+    pub fn add_samples(&mut self, msg: &TrainingSamples) -> Vec<Arc<Sample>> {
+        let mut kept = Vec::with_capacity(msg.samples.len());
         for s in &msg.samples {
             let (w, h) = (s.patch.width as usize, s.patch.height as usize);
             if s.patch.rgb.len() != w * h * 3 || (w, h) != self.patch {
@@ -184,10 +191,36 @@ impl OnlineTrainer {
             }
             let id = self.next_sample_id;
             self.next_sample_id += 1;
-            self.memory.add(Sample::from_wire(id, s));
-            ids.push(id);
+            let sample = Sample::from_wire(id, s);
+            self.memory.add(sample.clone());
+            kept.push(sample);
         }
-        ids
+        kept
+    }
+
+    /// [`OnlineTrainer::add_samples`] for message `msg.seq` of reid `producer`,
+    /// remembering it as the last of that reid's chain.
+    pub fn take_samples(&mut self, producer: u64, msg: &TrainingSamples) -> Vec<Arc<Sample>> {
+        let kept = self.add_samples(msg);
+        let last = self.chains.entry(producer).or_insert(msg.seq);
+        *last = (*last).max(msg.seq);
+        kept
+    }
+
+    /// The last samples message taken per reid instance (producer → `seq`).
+    pub fn sample_chains(&self) -> &std::collections::BTreeMap<u64, u64> {
+        &self.chains
+    }
+
+    /// Replays a journaled samples message: its samples back into S (L and the
+    /// keyframe queue have records of their own), the chain and the id counter moved on.
+    pub fn replay_samples(&mut self, producer: u64, seq: u64, samples: &[Sample]) {
+        for s in samples {
+            self.next_sample_id = self.next_sample_id.max(s.id + 1);
+            self.memory.restore_short(Arc::new(s.clone()));
+        }
+        let last = self.chains.entry(producer).or_insert(seq);
+        *last = (*last).max(seq);
     }
 
     /// Adds an already-built sample (tests, evaluation), giving it the next id.
@@ -372,6 +405,8 @@ impl OnlineTrainer {
             keyframes_accepted: self.keyframes.accepted,
             tensors,
             long_term: self.memory.long.snapshot(),
+            short_term: self.memory.short_iter().map(|s| (**s).clone()).collect(),
+            sample_chains: self.chains.iter().map(|(p, s)| (*p, *s)).collect(),
         }
     }
 
@@ -416,6 +451,12 @@ impl OnlineTrainer {
             long.replay(op).map_err(err)?;
         }
         self.memory.long = long;
+        self.memory.clear_short();
+        for s in &state.short_term {
+            self.next_sample_id = self.next_sample_id.max(s.id + 1);
+            self.memory.restore_short(Arc::new(s.clone()));
+        }
+        self.chains = state.sample_chains.iter().copied().collect();
         Ok(())
     }
 

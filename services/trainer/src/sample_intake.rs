@@ -24,6 +24,11 @@ pub struct SampleIntake {
 }
 
 impl SampleIntake {
+    /// An intake that has taken up to `seq` of each producer already (what a restarted trainer recovered).
+    pub fn from_chains(chains: std::collections::BTreeMap<u64, u64>) -> SampleIntake {
+        SampleIntake { last: chains.into_iter().collect() }
+    }
+
     /// Whether to take `msg` from `producer`; a taken one becomes the last.
     pub fn offer(&mut self, producer: u64, msg: &TrainingSamples) -> Intake {
         let verdict = match self.last.get(&producer) {

@@ -1,5 +1,6 @@
 //! The trainer as a service: `TrainingSamples` in (taken in order and once,
-//! handed to the worker, acknowledged), `ModelWeights` out on a latched topic
+//! handed to the worker, acknowledged once the worker has them on disk),
+//! `ModelWeights` out on a latched topic
 //! (a reid that starts later gets the newest version at once), `TrainerStatus`
 //! out about once a second.
 
@@ -17,7 +18,9 @@ pub async fn run(service: &Service, worker: &mut Worker) -> Result<(), PubSubErr
     let weights_pub = Publisher::declare(s, k, WEIGHTS, st).await?;
     let status_pub = Publisher::declare(s, k, TRAINER_STATUS, st).await?;
     let ack_pub = Publisher::declare(s, k, SAMPLES_ACK, st).await?;
-    let mut intake = SampleIntake::default();
+    // What a restart recovered is taken already: a reid resending it gets it acknowledged, not taken twice.
+    let mut intake = SampleIntake::from_chains(worker.durable.borrow().clone());
+    let mut acked = std::collections::BTreeMap::<u64, u64>::new();
     let mut shutdown = service.shutdown.clone();
     if let Some(w) = worker.weights.borrow_and_update().clone() {
         weights_pub.put(&w, rpf_proto::now_ns()).await?;
@@ -31,7 +34,7 @@ pub async fn run(service: &Service, worker: &mut Worker) -> Result<(), PubSubErr
                 let before = intake.last(producer);
                 match intake.offer(producer, &m.msg) {
                     Intake::Take => {
-                        if !worker.offer(m.msg) {
+                        if !worker.offer(producer, m.msg) {
                             // Not acknowledged: the reid sends it again.
                             intake.undo(producer, before);
                             samples.counters().count_dropped(1);
@@ -41,8 +44,22 @@ pub async fn run(service: &Service, worker: &mut Worker) -> Result<(), PubSubErr
                     Intake::Duplicate => tracing::debug!(seq = m.header.seq, "samples taken before; acknowledged again"),
                     Intake::Gap => tracing::debug!(seq = m.header.seq, previous = ?m.msg.previous_seq, last = ?before, "samples after a gap; waiting for the resend"),
                 }
-                if let Some(last) = intake.last(producer) {
-                    ack_pub.put(&SamplesAck { producer, seq: last }, rpf_proto::now_ns()).await?;
+                // What of this reid is on disk (a resend's acknowledgement may have been lost;
+                // after a restart, what was recovered). Cumulative, so a lagging one is harmless.
+                let durable = worker.durable.borrow().get(&producer).copied();
+                if let Some(seq) = durable {
+                    ack_pub.put(&SamplesAck { producer, seq }, rpf_proto::now_ns()).await?;
+                    acked.insert(producer, seq);
+                }
+            }
+            r = worker.durable.changed() => {
+                if r.is_err() { return Ok(()); }
+                let durable = worker.durable.borrow_and_update().clone();
+                for (producer, seq) in durable {
+                    if acked.get(&producer) != Some(&seq) {
+                        ack_pub.put(&SamplesAck { producer, seq }, rpf_proto::now_ns()).await?;
+                        acked.insert(producer, seq);
+                    }
                 }
             }
             r = worker.weights.changed() => {

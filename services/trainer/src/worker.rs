@@ -1,9 +1,11 @@
 //! The training worker: a dedicated OS thread (never a tokio worker) that takes
-//! samples as they arrive, steps as fast as it can, publishes weights at most
-//! every `publish_interval_ms`, journals and checkpoints. The service side only
-//! hands samples over a bounded channel (full: counted and dropped) and picks
-//! up the newest weights and status, so reid never waits for training.
+//! samples as they arrive, journals them to disk at once, steps as fast as it
+//! can, publishes weights at most every `publish_interval_ms`, journals L and
+//! checkpoints. The service side only hands samples over a bounded channel
+//! (full: counted and dropped) and picks up the newest weights, status and
+//! what is durable (which it then acknowledges), so reid never waits for training.
 
+use std::collections::BTreeMap;
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::mpsc::{self, RecvTimeoutError, SyncSender, TrySendError};
 use std::sync::Arc;
@@ -38,8 +40,11 @@ fn signed(mut w: ModelWeights, signer: &Option<Arc<WeightsSigner>>) -> Arc<Model
 }
 
 pub struct Worker {
-    tx: Option<SyncSender<TrainingSamples>>,
+    tx: Option<SyncSender<(u64, TrainingSamples)>>,
     pub weights: watch::Receiver<Option<Arc<ModelWeights>>>,
+    /// The last samples message on disk per reid instance (producer → `seq`):
+    /// what may be acknowledged. Starts with what a restart recovered.
+    pub durable: watch::Receiver<BTreeMap<u64, u64>>,
     pub status: watch::Receiver<TrainerStatus>,
     stop: Arc<AtomicBool>,
     dropped: Arc<AtomicU64>,
@@ -49,8 +54,9 @@ pub struct Worker {
 impl Worker {
     /// Starts the thread. If the trainer resumed weights (version > 0) they are published at once.
     pub fn spawn(mut trainer: OnlineTrainer, mut store: StateStore, resume: Resume, config: WorkerConfig) -> Worker {
-        let (tx, rx) = mpsc::sync_channel::<TrainingSamples>(config.queue);
+        let (tx, rx) = mpsc::sync_channel::<(u64, TrainingSamples)>(config.queue);
         let initial = (trainer.version() > 0).then(|| signed(trainer.current_weights(), &config.signer));
+        let (durable_tx, durable) = watch::channel(trainer.sample_chains().clone());
         let (weights_tx, weights) = watch::channel(initial);
         let (status_tx, status) = watch::channel(TrainerStatus::default());
         let stop = Arc::new(AtomicBool::new(false));
@@ -65,11 +71,21 @@ impl Worker {
                 let mut last_status = Instant::now() - config.status_interval;
                 let mut unpublished = false;
                 let mut step_times: Vec<Instant> = Vec::new();
+                // Takes a samples message and journals it; durable at the next flush.
+                let take = |trainer: &mut OnlineTrainer, store: &mut StateStore, (producer, msg): (u64, TrainingSamples)| {
+                    let kept = trainer.take_samples(producer, &msg);
+                    store.journal_samples(producer, msg.seq, &kept)
+                };
                 while !stop_flag.load(Ordering::Relaxed) {
                     let mut got = 0;
-                    while let Ok(msg) = rx.try_recv() {
-                        trainer.add_samples(&msg);
+                    while let Ok(m) = rx.try_recv() {
+                        take(&mut trainer, &mut store, m)?;
                         got += 1;
+                    }
+                    if got > 0 {
+                        // On disk before the step: acknowledged samples survive any crash after this.
+                        store.flush()?;
+                        let _ = durable_tx.send(trainer.sample_chains().clone());
                     }
                     let stepped = trainer.step().is_some();
                     if stepped {
@@ -77,8 +93,10 @@ impl Worker {
                         step_times.push(Instant::now());
                     } else if got == 0 {
                         match rx.recv_timeout(Duration::from_millis(50)) {
-                            Ok(msg) => {
-                                trainer.add_samples(&msg);
+                            Ok(m) => {
+                                take(&mut trainer, &mut store, m)?;
+                                store.flush()?;
+                                let _ = durable_tx.send(trainer.sample_chains().clone());
                             }
                             Err(RecvTimeoutError::Timeout) => {}
                             Err(RecvTimeoutError::Disconnected) => break,
@@ -130,13 +148,13 @@ impl Worker {
                 Ok(())
             })
             .expect("spawning the trainer worker thread");
-        Worker { tx: Some(tx), weights, status, stop, dropped: Arc::new(AtomicU64::new(0)), handle: Some(handle) }
+        Worker { tx: Some(tx), weights, durable, status, stop, dropped: Arc::new(AtomicU64::new(0)), handle: Some(handle) }
     }
 
-    /// Hands samples to the worker without waiting; false (and counted) when its queue is full.
-    pub fn offer(&self, samples: TrainingSamples) -> bool {
+    /// Hands reid `producer`'s samples to the worker without waiting; false (and counted) when its queue is full.
+    pub fn offer(&self, producer: u64, samples: TrainingSamples) -> bool {
         let Some(tx) = &self.tx else { return false };
-        match tx.try_send(samples) {
+        match tx.try_send((producer, samples)) {
             Ok(()) => true,
             Err(TrySendError::Full(_)) | Err(TrySendError::Disconnected(_)) => {
                 self.dropped.fetch_add(1, Ordering::Relaxed);

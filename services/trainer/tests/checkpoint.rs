@@ -117,3 +117,57 @@ fn a_torn_journal_tail_loses_only_the_torn_record() {
     assert_eq!(r.memory.long.ids(), before_last, "every record before it is");
     std::fs::remove_dir_all(&dir).ok();
 }
+
+/// issue #17: what the trainer took from reid (S and where each reid's chain
+/// stands) is rebuilt by a resume, from the checkpoint and the journal after
+/// it, so what it acknowledged survives a crash.
+#[test]
+fn resume_rebuilds_the_short_term_memory_and_the_samples_chains() {
+    tch::set_num_threads(2);
+    let dir = state_dir("short");
+    let pool = pool();
+    let message = |seq: u64, range: std::ops::Range<usize>| rpf_proto::TrainingSamples {
+        frame_seq: seq * 10,
+        seq,
+        samples: range
+            .map(|i| {
+                let (p, l) = &pool[i % pool.len()];
+                rpf_proto::TrainingSample {
+                    sample_id: i as u64,
+                    frame_seq: seq * 10,
+                    track_id: 1,
+                    label: *l,
+                    orientation: rpf_proto::Orientation::Unknown,
+                    parts: full_body(),
+                    patch: rpf_proto::Patch { width: 128, height: 256, rgb: p.clone() },
+                }
+            })
+            .collect(),
+        previous_seq: seq.checked_sub(1),
+    };
+    let mut t = trainer();
+    let mut store = StateStore::open(&dir).unwrap();
+    store.resume(&mut t).unwrap();
+    for seq in 1..=6u64 {
+        let start = (seq as usize - 1) * 4;
+        let kept = t.take_samples(77, &message(seq, start..start + 4));
+        store.journal_samples(77, seq, &kept).unwrap();
+        if seq == 3 {
+            store.checkpoint(&mut t).unwrap(); // messages 1–3 in the checkpoint, 4–6 in the journal after it
+        }
+    }
+    store.flush().unwrap();
+    let short: Vec<u64> = t.memory.short_iter().map(|s| s.id).collect();
+    assert_eq!(short.len(), 24, "every sample is in S");
+    drop(store);
+
+    let mut r = trainer();
+    let resume = StateStore::open(&dir).unwrap().recover(&mut r).unwrap();
+    assert!(resume.warnings.is_empty(), "{:?}", resume.warnings);
+    assert_eq!(r.memory.short_iter().map(|s| s.id).collect::<Vec<_>>(), short, "S as it was, in order");
+    assert_eq!(r.sample_chains().get(&77), Some(&6), "reid 77's chain at its last message");
+    assert_eq!(r.memory.short_iter().map(|s| s.rgb.clone()).collect::<Vec<_>>(), t.memory.short_iter().map(|s| s.rgb.clone()).collect::<Vec<_>>());
+    // New samples get ids after the recovered ones.
+    let next = r.take_samples(77, &message(7, 0..1));
+    assert!(next[0].id > *short.iter().max().unwrap());
+}
