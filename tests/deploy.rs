@@ -166,7 +166,7 @@ fn each_recipe_installs_units_that_restart_their_service_after_the_router() {
 }
 
 /// `systemd-analyze security --offline=yes` on every shipped unit: each is
-/// rated "OK" or better (exposure ≤ 4.9 of 10; README "Deployment" has the
+/// rated "OK" or better (exposure ≤ 4.9 of 10; deploy/README.md "Units" has the
 /// scores), and `systemd-analyze verify` finds no unknown or malformed setting.
 #[test]
 fn every_unit_is_rated_ok_or_better_by_systemd_analyze_and_verifies() {

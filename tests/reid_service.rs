@@ -171,17 +171,32 @@ async fn tracks_without_their_frame_or_behind_are_answered_with_the_carried_targ
         tracks.put_with_seq(&tracks_of(seq), seq, rpf_proto::now_ns()).await.unwrap();
     }
     collect(targets, &mut states, Duration::from_secs(2)).await;
-    // Frames 23–32 at 200 fps, faster than reid decides them on any machine (at 30 fps a
-    // fast one kept up, and nothing queued).
+    // Frames 23–32 are at reid before their tracks, which then come back to back: while
+    // reid decides the first, the other nine queue (ten small puts take far less than a
+    // decision on any machine; paced at 30 fps, a fast machine kept up and nothing queued).
     for seq in 23..33u64 {
         frames.put_with_seq(&pets_frame(seq), seq, rpf_proto::now_ns()).await.unwrap();
+    }
+    tokio::time::sleep(Duration::from_millis(500)).await;
+    for seq in 23..33u64 {
         tracks.put_with_seq(&tracks_of(seq), seq, rpf_proto::now_ns()).await.unwrap();
-        tokio::time::sleep(Duration::from_millis(5)).await;
     }
     collect(targets, &mut states, Duration::from_secs(3)).await;
+    // One more at an easy pace: decided again.
+    frames.put_with_seq(&pets_frame(33), 33, rpf_proto::now_ns()).await.unwrap();
+    tracks.put_with_seq(&tracks_of(33), 33, rpf_proto::now_ns()).await.unwrap();
+    collect(targets, &mut states, Duration::from_secs(3)).await;
 
-    let missing: Vec<u64> = (0..33).filter(|s| !states.contains_key(s)).collect();
-    assert!(missing.is_empty(), "every Tracks answered; not: {missing:?}");
+    // Every Tracks answered, as reid counts what it published: the target topic is
+    // realtime (dropped, not queued, under congestion), so a burst of answers may lose
+    // some on the way to this subscriber, and it must lose none outside the burst.
+    let replies = bus.session.get(bus.keys.stats("reid")).timeout(Duration::from_secs(3)).await.unwrap();
+    let reply = replies.recv_async().await.unwrap();
+    let (_, st) = rpf_proto::decode::<rpf_proto::ServiceStatus>(&reply.result().unwrap().payload().to_bytes()).unwrap();
+    let published = st.topics.iter().find(|t| t.key.ends_with("/reid/target")).map(|t| t.messages);
+    assert_eq!(published, Some(34), "reid answers every Tracks: {st:?}");
+    let missing: Vec<u64> = (0..34).filter(|s| !states.contains_key(s)).collect();
+    assert!(missing.iter().all(|s| (23..33).contains(s)), "answers lost outside the burst: {missing:?}");
     assert!(states.range(12..20).all(|(_, s)| !s.carried && s.target_id == Some(target)), "decided and tracked before the loss");
     for seq in 20..23u64 {
         let s = &states[&seq];
@@ -190,10 +205,13 @@ async fn tracks_without_their_frame_or_behind_are_answered_with_the_carried_targ
         assert_eq!((s.target_id, s.bbox), (Some(target), own), "frame {seq}: the tracker's box of the target, in that frame");
         assert!(s.decision.starts_with("carried"), "{}", s.decision);
     }
-    let burst: Vec<bool> = (23..33).map(|seq| states[&seq].carried).collect();
-    println!("burst of 10: carried {:?}", burst);
-    assert!(!burst[9], "the newest tracks of a burst are decided");
+    let burst: Vec<Option<bool>> = (23..33).map(|seq| states.get(&seq).map(|s| s.carried)).collect();
+    println!("burst of 10: carried {burst:?} (None: lost on the way)");
+    if let Some(newest) = burst[9] {
+        assert!(!newest, "the newest tracks of a burst are decided");
+    }
     // Tracks that queued while reid decided a frame are carried, not left waiting.
-    assert!(burst.iter().filter(|c| **c).count() >= 2, "tracks faster than reid decides are carried: {burst:?}");
+    assert!(burst.iter().filter(|c| **c == Some(true)).count() >= 2, "tracks faster than reid decides are carried: {burst:?}");
+    assert!(!states[&33].carried, "after the burst, reid decides again");
     bus.close().await;
 }
