@@ -90,11 +90,23 @@ pub struct Buffer {
     entries: Vec<Entry>,
     /// Samples offered so far (n of the reservoir rule).
     seen: u64,
+    /// The distances between the entries' embeddings, kept up to date by every
+    /// mutator below (BioSLAM's redundancy measure; `None` for the other strategies).
+    pairs: Option<bioslam::PairDistances>,
 }
 
 impl Buffer {
     pub fn new(key: BufferKey, capacity: usize) -> Buffer {
-        Buffer { key, capacity, entries: Vec::new(), seen: 0 }
+        Buffer { key, capacity, entries: Vec::new(), seen: 0, pairs: None }
+    }
+
+    /// A buffer that also keeps its entries' pairwise embedding distances (BioSLAM).
+    pub fn with_pair_distances(key: BufferKey, capacity: usize) -> Buffer {
+        Buffer { pairs: Some(bioslam::PairDistances::default()), ..Buffer::new(key, capacity) }
+    }
+
+    pub fn pair_distances(&self) -> Option<&bioslam::PairDistances> {
+        self.pairs.as_ref()
     }
 
     pub fn entries(&self) -> &[Entry] {
@@ -125,33 +137,61 @@ impl Buffer {
 
     fn push(&mut self, sample: Arc<Sample>, embedding: Option<Vec<f32>>, log: &mut Vec<MemoryOp>) {
         log.push(MemoryOp::Push { buffer: self.key, sample: sample.clone() });
-        self.entries.push(Entry { sample, embedding });
+        self.push_entry(Entry { sample, embedding });
     }
 
     fn set(&mut self, slot: usize, sample: Arc<Sample>, embedding: Option<Vec<f32>>, log: &mut Vec<MemoryOp>) {
         log.push(MemoryOp::Set { buffer: self.key, slot: slot as u32, sample: sample.clone() });
         self.entries[slot] = Entry { sample, embedding };
+        self.embedding_changed(slot);
     }
 
     fn remove_at(&mut self, slot: usize, log: &mut Vec<MemoryOp>) {
         log.push(MemoryOp::RemoveAt { buffer: self.key, slot: slot as u32 });
+        self.remove_entry(slot);
+    }
+
+    // The three changes of `entries`, each with its pair-distance bookkeeping.
+    fn push_entry(&mut self, entry: Entry) {
+        self.entries.push(entry);
+        if let Some(p) = self.pairs.as_mut() {
+            p.push(&self.entries);
+        }
+    }
+
+    fn remove_entry(&mut self, slot: usize) {
         self.entries.remove(slot);
+        if let Some(p) = self.pairs.as_mut() {
+            p.remove(slot);
+        }
+    }
+
+    fn embedding_changed(&mut self, slot: usize) {
+        if let Some(p) = self.pairs.as_mut() {
+            p.update(&self.entries, slot);
+        }
+    }
+
+    fn set_embedding_at(&mut self, slot: usize, embedding: &[f32]) {
+        self.entries[slot].embedding = Some(embedding.to_vec());
+        self.embedding_changed(slot);
     }
 
     /// Replays a journaled op; an op that does not fit (a slot out of range) is an error.
     fn replay(&mut self, op: &MemoryOp) -> Result<(), String> {
         match op {
-            MemoryOp::Push { sample, .. } => self.entries.push(Entry { sample: sample.clone(), embedding: None }),
+            MemoryOp::Push { sample, .. } => self.push_entry(Entry { sample: sample.clone(), embedding: None }),
             MemoryOp::Set { slot, sample, .. } => {
                 let len = self.entries.len();
                 let e = self.entries.get_mut(*slot as usize).ok_or_else(|| format!("set of slot {slot} of {len} entries"))?;
                 *e = Entry { sample: sample.clone(), embedding: None };
+                self.embedding_changed(*slot as usize);
             }
             MemoryOp::RemoveAt { slot, .. } => {
                 if *slot as usize >= self.entries.len() {
                     return Err(format!("removal of slot {slot} of {} entries", self.entries.len()));
                 }
-                self.entries.remove(*slot as usize);
+                self.remove_entry(*slot as usize);
             }
             MemoryOp::Seen { seen, .. } => self.seen = *seen,
         }
@@ -173,7 +213,10 @@ impl LongTermMemory {
         let per_buffer = if strategy == Strategy::None { 0 } else { capacity / BufferKey::ALL.len() };
         LongTermMemory {
             strategy,
-            buffers: BufferKey::ALL.iter().map(|k| Buffer::new(*k, per_buffer)).collect(),
+            buffers: BufferKey::ALL
+                .iter()
+                .map(|k| if strategy == Strategy::BioSlam { Buffer::with_pair_distances(*k, per_buffer) } else { Buffer::new(*k, per_buffer) })
+                .collect(),
             rng: StdRng::seed_from_u64(seed),
             log: Vec::new(),
         }
@@ -212,8 +255,8 @@ impl LongTermMemory {
     /// Records the newest embedding of a stored sample (BioSLAM's redundancy measure).
     pub fn set_embedding(&mut self, id: u64, embedding: &[f32]) {
         for b in &mut self.buffers {
-            if let Some(e) = b.entries.iter_mut().find(|e| e.sample.id == id) {
-                e.embedding = Some(embedding.to_vec());
+            if let Some(slot) = b.entries.iter().position(|e| e.sample.id == id) {
+                b.set_embedding_at(slot, embedding);
             }
         }
     }
