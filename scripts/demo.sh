@@ -5,5 +5,6 @@ set -euo pipefail
 root=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
 cd "$root"
 scripts/setup.sh
+source scripts/cargo-env.sh
 cargo build --release --workspace --bins
 exec target/release/rpf demo "$@"

@@ -16,6 +16,7 @@ for a in "$@"; do
   if [[ $a == --slow ]]; then slow=(-- --include-ignored); else args+=("$a"); fi
 done
 scripts/setup.sh
+source scripts/cargo-env.sh
 # Only the tests need these, from Debian: chromium for the live view's browser test
 # (tests/live_view.rs), systemd's systemd-analyze to rate and verify the units (tests/deploy.rs).
 need=""

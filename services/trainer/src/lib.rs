@@ -89,7 +89,7 @@ impl Default for TrainerConfig {
             publish_interval_ms: 3000,
             checkpoint_interval_s: 30,
             journal_flush_ms: 1000,
-            cpu_threads: 2,
+            cpu_threads: 1,
             nice: 10,
             state_dir: ".rpf/state/trainer".into(),
             seed: 0,
