@@ -365,25 +365,26 @@ fn the_demo_labels_cover_the_video_and_lock_step_follows_on_them() {
     std::fs::remove_dir_all(&out).ok();
 }
 
+/// Whether a lock-step frame's output is within 50 px of its label's centre
+/// (`None` where there is no output or no labelled target).
+fn output_on_the_label(r: &serde_json::Value) -> Option<bool> {
+    let centre = |b: &serde_json::Value| {
+        let f = |k: &str| b[k].as_f64().unwrap();
+        (f("x") + f("w") / 2.0, f("y") + f("h") / 2.0)
+    };
+    let (o, g) = (r["output"].is_object().then(|| centre(&r["output"]))?, r["gt"].is_object().then(|| centre(&r["gt"]))?);
+    Some((g.0 - o.0).hypot(g.1 - o.1) <= 50.0)
+}
+
 /// Frames of a lock-step `frames.jsonl` that were learned from while the
 /// output was not the labelled target (the labelled target absent, or the
 /// output's centre more than 50 px from its label's): the samples that teach
 /// the online learning the wrong person.
 fn frames_learned_from_the_wrong_person(frames: &[serde_json::Value]) -> usize {
-    let centre = |b: &serde_json::Value| {
-        let f = |k: &str| b[k].as_f64().unwrap();
-        (f("x") + f("w") / 2.0, f("y") + f("h") / 2.0)
-    };
     frames
         .iter()
         .filter(|r| r["decision"]["learned"] == true && r["state"] == "tracking" && r["output"].is_object())
-        .filter(|r| {
-            let (ox, oy) = centre(&r["output"]);
-            !r["gt"].is_object() || {
-                let (gx, gy) = centre(&r["gt"]);
-                (gx - ox).hypot(gy - oy) > 50.0
-            }
-        })
+        .filter(|r| output_on_the_label(r) != Some(true))
         .count()
 }
 
@@ -401,8 +402,17 @@ fn on_the_demo_the_online_learning_is_not_taught_the_look_alike() {
     assert!(occluder_frames > 0, "the man in front of the target is learned as other on some frame");
     let wrong_learned = frames_learned_from_the_wrong_person(&frames);
     assert!(wrong_learned <= 20, "learned from the wrong person on {wrong_learned} frames");
+    // ByteTrack's id stays on the jacket man after the crossings at frames 127 and 217 and
+    // scores 0.4-0.6 there, while the target under another id scores above δ_reid: the id
+    // is handed over to the target (`[reid] handover`), on each of those frames onto the
+    // labelled target (README, "Handing a doubtful target over").
+    let handovers: Vec<&serde_json::Value> = frames.iter().filter(|r| r["decision"]["reason"].as_str().unwrap().contains("handed over")).collect();
+    assert!(!handovers.is_empty(), "no handover on the demo");
+    for r in &handovers {
+        assert_eq!(output_on_the_label(r), Some(true), "frame {}: handed over to someone else: {}", r["frame"], r["decision"]["reason"]);
+    }
     let (success, wrong) = (s["success_rate"].as_f64().unwrap(), s["wrong_target_rate"].as_f64().unwrap());
-    assert!(success >= 0.60 && wrong <= 0.15, "demo OCL {success} / {wrong}");
+    assert!(success >= 0.65 && wrong <= 0.10, "demo OCL {success} / {wrong}");
     std::fs::remove_dir_all(&out).ok();
 }
 

@@ -78,6 +78,16 @@ pub struct ReidConfig {
     /// target again only if no other track has better evidence of being it
     /// (trackers swap ids where the target was hidden; see `lifecycle`).
     pub contested_return: bool,
+    /// `rpf`: every track's recent scores are kept in every state, and while
+    /// tracking, a target whose own mean over its last ζ_reid scores is at or
+    /// below δ_reid is handed over to a track that passes re-identification
+    /// (its mean above δ_reid, over ζ_reid frames, above the target's): the
+    /// tracker's ids move between people where they overlap, and the doubtful
+    /// id need not fall to δ_sw before the person with the evidence is taken
+    /// (see `lifecycle::Lifecycle::handover`). Only once the trainer's weights
+    /// are in use: with the pretrained extractor everyone scores alike, and it
+    /// lost on PETS09 and the demo (README, "Handing a doubtful target over").
+    pub handover: bool,
     /// `rpf`: learn only after ζ_reid consecutive certain frames (above δ_reid,
     /// not overlapped, not outscored), not from every frame above δ_sw.
     pub learn_when_certain: bool,
@@ -142,6 +152,7 @@ impl Default for ReidConfig {
             overlap_guard: 0.2,
             occluder_negatives: true,
             contested_return: false,
+            handover: true,
             learn_when_certain: false,
             pretrained_anchor: true,
             anchor_reid: false,

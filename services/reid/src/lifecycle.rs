@@ -95,6 +95,9 @@ pub struct LifecycleParams {
     /// `rpf`: the target's id coming back is taken back only if no other track
     /// has better evidence of being the target (see [`Lifecycle::contested_return`]).
     pub contested_return: bool,
+    /// `rpf`: evidence is kept in every state, and a doubtful target is handed
+    /// over to a track that passes re-identification (see [`Lifecycle::handover`]).
+    pub handover: bool,
     /// `rpf`: learn only from a target certain for ζ_reid frames (see [`Lifecycle::certain_frames`]).
     pub learn_when_certain: bool,
     /// `rpf`: re-identify above the others' calibrated scores instead of δ_reid (see [`ScoreCalibration`]).
@@ -119,6 +122,7 @@ impl Default for LifecycleParams {
             overlap_guard: 0.2,
             occluder_negatives: false,
             contested_return: false,
+            handover: false,
             learn_when_certain: false,
             calibrated_reid: false,
             calibration_quantile: 0.95,
@@ -139,6 +143,7 @@ impl From<&crate::ReidConfig> for LifecycleParams {
             overlap_guard: c.overlap_guard,
             occluder_negatives: c.occluder_negatives,
             contested_return: c.contested_return,
+            handover: c.handover,
             learn_when_certain: c.learn_when_certain,
             calibrated_reid: c.calibrated_reid,
             calibration_quantile: c.calibration_quantile,
@@ -263,6 +268,12 @@ impl Lifecycle {
         self.params.occluder_negatives = on;
     }
 
+    /// Turns [`LifecycleParams::handover`] on or off from the next frame
+    /// (reid: on only once the trainer's weights are in use).
+    pub fn set_handover(&mut self, on: bool) {
+        self.params.handover = on;
+    }
+
     pub fn state(&self) -> LifecycleState {
         self.state
     }
@@ -303,6 +314,56 @@ impl Lifecycle {
         self.anchor_evidence.clear();
     }
 
+    /// At a re-identification the evidence starts again, except with
+    /// `handover`, where the tracking that follows needs every track's recent
+    /// scores. A loss always starts it again (`target_absent`, `drop_target`):
+    /// ids swap exactly there, so a track's scores before it may be someone else's.
+    fn clear_evidence_unless_continuous(&mut self) {
+        if !self.params.handover {
+            self.evidence.clear();
+            self.anchor_evidence.clear();
+        }
+    }
+
+    /// This frame's scores into every present track's evidence.
+    fn push_evidence(&mut self, obs: &[Observation]) {
+        for o in obs {
+            self.evidence.push(o.id, o.score);
+            if let Some(a) = o.anchor {
+                self.anchor_evidence.push(o.id, a);
+            }
+        }
+        self.evidence.retain(|id| obs.iter().any(|o| o.id == id));
+        self.anchor_evidence.retain(|id| obs.iter().any(|o| o.id == id));
+    }
+
+    /// `rpf` with `handover`, while tracking `target`: ByteTrack moves an id
+    /// to the person in front where two overlap, and the id then scores
+    /// between δ_sw and δ_reid for many frames while the real target, under
+    /// another id, scores above δ_reid beside it (the demo, frames 127–135 and
+    /// 217–224). A target whose own mean over its last ζ_reid scores is at or
+    /// below δ_reid is in doubt; a track that would pass re-identification now
+    /// (ζ_reid scores, mean above the threshold and above the target's, the
+    /// best such) takes its place. A target above δ_reid is never handed over,
+    /// so a confident target does not give way to a newcomer.
+    /// Returns (new target, its mean, its frames, the old target's mean).
+    fn handover(&self, target: u64) -> Option<(u64, f32, usize, f32)> {
+        let p = self.params;
+        let own = self.evidence.mean(target)?;
+        if own > p.delta_reid {
+            return None;
+        }
+        let (threshold, _) = self.reid_threshold();
+        self.evidence
+            .ids()
+            .filter(|&id| id != target)
+            .filter_map(|id| Some((id, self.evidence.mean(id)?, self.evidence.len(id))))
+            .filter(|&(_, m, n)| n >= p.zeta_reid as usize && m > threshold && m > own)
+            .filter(|&(id, _, _)| !p.anchor_reid || self.anchor_evidence.mean(id).is_none_or(|a| a > p.delta_reid))
+            .max_by(|a, b| a.1.total_cmp(&b.1).then(b.0.cmp(&a.0)))
+            .map(|(id, m, n)| (id, m, n, own))
+    }
+
     /// A frame in which the target's id is present with confidence `s`: (learn, reason).
     fn target_present(&mut self, id: u64, s: f32) -> (bool, String) {
         let p = self.params;
@@ -334,6 +395,10 @@ impl Lifecycle {
     pub fn step_observed(&mut self, obs: &[Observation]) -> Decision {
         let score_of = |id: u64| obs.iter().find(|o| o.id == id).map(|o| o.score);
         let rpf = self.params.rule == Rule::Rpf;
+        let continuous = rpf && self.params.handover;
+        if continuous {
+            self.push_evidence(obs);
+        }
         let was_training = self.state == LifecycleState::InitialTraining;
         let (learn, reason) = match self.state {
             LifecycleState::Initial => (false, "no target chosen".to_string()),
@@ -356,6 +421,15 @@ impl Lifecycle {
         };
         let mut learn = learn;
         let mut reason = reason;
+        if let (true, LifecycleState::Tracking, false, Some(target)) = (continuous, self.state, was_training, self.target.filter(|id| score_of(*id).is_some()))
+        {
+            if let Some((to, m, n, own)) = self.handover(target) {
+                self.target = Some(to);
+                learn = false;
+                reason =
+                    format!("{reason}; its mean {own:.2} ≤ δ_reid, track {to}'s over its last {n} frames {m:.2} > it and δ_reid: handed over, not learned");
+            }
+        }
         let mut negatives: Vec<u64> = obs.iter().map(|o| o.id).filter(|id| Some(*id) != self.target).collect();
         let mut occluder_negatives = Vec::new();
         if let (true, Some(target)) = (rpf, self.target.and_then(|id| obs.iter().find(|o| o.id == id))) {
@@ -410,7 +484,7 @@ impl Lifecycle {
         } else if rpf {
             self.certain = 0;
         }
-        let evidence = if rpf && self.state == LifecycleState::Reidentifying {
+        let evidence = if rpf && (self.state == LifecycleState::Reidentifying || continuous) {
             obs.iter().map(|o| (o.id, self.evidence.mean(o.id).unwrap_or(o.score))).collect()
         } else {
             obs.iter().map(|o| (o.id, o.score)).collect()
@@ -506,14 +580,9 @@ impl Lifecycle {
     /// same frames above δ_reid too.
     fn reidentify_by_evidence(&mut self, obs: &[Observation]) -> String {
         let p = self.params;
-        for o in obs {
-            self.evidence.push(o.id, o.score);
-            if let Some(a) = o.anchor {
-                self.anchor_evidence.push(o.id, a);
-            }
+        if !p.handover {
+            self.push_evidence(obs);
         }
-        self.evidence.retain(|id| obs.iter().any(|o| o.id == id));
-        self.anchor_evidence.retain(|id| obs.iter().any(|o| o.id == id));
         let mut ranked: Vec<(u64, f32, usize)> = obs.iter().filter_map(|o| self.evidence.mean(o.id).map(|m| (o.id, m, self.evidence.len(o.id)))).collect();
         ranked.sort_by(|a, b| b.1.total_cmp(&a.1).then(a.0.cmp(&b.0)));
         let Some(&(id, mean, n)) = ranked.first() else {
@@ -534,8 +603,7 @@ impl Lifecycle {
             self.target = Some(id);
             self.absent = None;
             self.state = LifecycleState::Tracking;
-            self.evidence.clear();
-            self.anchor_evidence.clear();
+            self.clear_evidence_unless_continuous();
             return format!("track {id}: mean of its last {n} scores {mean:.2} > {which} {threshold:.2}, best of {}: re-identified", ranked.len());
         }
         format!("re-identifying: best track {id} at {mean:.2} over {n} frames ({which} {threshold:.2})")
@@ -761,6 +829,74 @@ mod tests {
         l.step_observed(&[at(3, 0.2, 50.0)]);
         let d = l.step_observed(&[at(1, 0.5, 0.0), at(3, 0.2, 50.0)]);
         assert_eq!((d.state, d.target_id, d.learn), (Tracking, Some(1), true), "{}", d.reason);
+    }
+
+    #[test]
+    fn a_doubtful_target_is_handed_over_to_a_track_that_passes_reidentification_and_a_confident_one_is_not() {
+        let params = LifecycleParams { rule: Rule::Rpf, initial_training_frames: 2, handover: true, ..Default::default() };
+        let tracking = || {
+            let mut l = Lifecycle::new(params);
+            l.choose_target(1);
+            l.step_observed(&[at(1, 0.9, 0.0)]);
+            l.step_observed(&[at(1, 0.9, 0.0)]);
+            l
+        };
+        // The id has moved to someone else: it scores 0.5 (above δ_sw), while track 3 scores as the target.
+        let mut l = tracking();
+        for i in 0..4 {
+            let d = l.step_observed(&[at(1, 0.5, 0.0), at(3, 0.8, 50.0)]);
+            assert_eq!((d.state, d.target_id), (Tracking, Some(1)), "frame {i}: track 3 has {} of 5 frames: {}", i + 1, d.reason);
+        }
+        let d = l.step_observed(&[at(1, 0.5, 0.0), at(3, 0.8, 50.0)]);
+        assert_eq!((d.state, d.target_id, d.learn), (Tracking, Some(3), false), "{}", d.reason);
+        assert!(d.reason.contains("handed over"), "{}", d.reason);
+        // The new target is learned from on the next frame, and id 1 is now a negative.
+        let d = l.step_observed(&[at(1, 0.5, 0.0), at(3, 0.8, 50.0)]);
+        assert_eq!((d.target_id, d.learn, d.negatives.clone()), (Some(3), true, vec![1]), "{}", d.reason);
+
+        // A target above δ_reid keeps its place, whoever scores higher beside it.
+        let mut l = tracking();
+        for _ in 0..10 {
+            let d = l.step_observed(&[at(1, 0.75, 0.0), at(3, 0.95, 50.0)]);
+            assert_eq!(d.target_id, Some(1), "{}", d.reason);
+        }
+        // A rival whose mean is not above δ_reid does not take it.
+        let mut l = tracking();
+        for _ in 0..10 {
+            let d = l.step_observed(&[at(1, 0.4, 0.0), at(3, 0.65, 50.0)]);
+            assert_eq!(d.target_id, Some(1), "{}", d.reason);
+        }
+        // Without `handover`, the doubtful id is kept until it falls to δ_sw, as before.
+        let mut l = Lifecycle::new(LifecycleParams { handover: false, ..params });
+        l.choose_target(1);
+        l.step_observed(&[at(1, 0.9, 0.0)]);
+        l.step_observed(&[at(1, 0.9, 0.0)]);
+        for _ in 0..10 {
+            assert_eq!(l.step_observed(&[at(1, 0.5, 0.0), at(3, 0.8, 50.0)]).target_id, Some(1));
+        }
+    }
+
+    #[test]
+    fn with_handover_evidence_is_kept_while_tracking_but_starts_again_when_the_target_is_lost() {
+        let params = LifecycleParams { rule: Rule::Rpf, initial_training_frames: 2, handover: true, ..Default::default() };
+        let mut l = Lifecycle::new(params);
+        l.choose_target(1);
+        l.step_observed(&[at(1, 0.9, 0.0)]);
+        l.step_observed(&[at(1, 0.9, 0.0)]);
+        // Track 3 scores like the target for five frames beside it (a confident target is not handed over).
+        for _ in 0..5 {
+            let d = l.step_observed(&[at(1, 0.9, 0.0), at(3, 0.85, 50.0)]);
+            assert_eq!(d.target_id, Some(1), "{}", d.reason);
+        }
+        let d = l.step_observed(&[at(3, 0.85, 50.0)]);
+        assert_eq!((d.state, d.target_id), (Reidentifying, None), "{}", d.reason);
+        // The loss may be an id swap, so its scores from before do not count: five frames from here.
+        for i in 0..4 {
+            let d = l.step_observed(&[at(3, 0.85, 50.0)]);
+            assert_eq!(d.state, Reidentifying, "frame {i}: {}", d.reason);
+        }
+        let d = l.step_observed(&[at(3, 0.85, 50.0)]);
+        assert_eq!((d.state, d.target_id), (Tracking, Some(3)), "{}", d.reason);
     }
 
     #[test]

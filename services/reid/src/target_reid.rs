@@ -446,6 +446,9 @@ impl TargetReid {
         // Occluders are learned as "other" to teach the online learning the
         // look-alike; the pretrained extractor's classifiers lost by them (README).
         self.lifecycle.set_occluder_negatives(self.config.occluder_negatives && !self.frame_path_is_pretrained());
+        // A handover needs scores that tell people apart: with the pretrained
+        // extractor everyone scores 0.4-0.7, and it cost PETS09 and the demo (README).
+        self.lifecycle.set_handover(self.config.handover && !self.frame_path_is_pretrained());
         let mut decision = self.lifecycle.step_observed(&obs);
         let learns_something = decision.learn || !decision.occluder_negatives.is_empty();
         if learns_something && anchor_feats.is_none() && self.anchor.is_some() {

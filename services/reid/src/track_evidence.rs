@@ -50,6 +50,11 @@ impl TrackEvidence {
         self.scores.get(&id).map_or(0, |q| q.len())
     }
 
+    /// The tracks with evidence.
+    pub fn ids(&self) -> impl Iterator<Item = u64> + '_ {
+        self.scores.keys().copied()
+    }
+
     /// Keeps only the tracks `keep` says yes to (the tracker's present ones).
     pub fn retain(&mut self, keep: impl Fn(u64) -> bool) {
         self.scores.retain(|id, _| keep(*id));
