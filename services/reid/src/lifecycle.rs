@@ -749,6 +749,16 @@ mod tests {
         l
     }
 
+    /// A lifecycle under `params`, tracking target 1 after its initial training (two frames at 0.9).
+    fn tracking_with(params: LifecycleParams) -> Lifecycle {
+        let mut l = Lifecycle::new(params);
+        l.choose_target(1);
+        for _ in 0..params.initial_training_frames {
+            l.step_observed(&[at(1, 0.9, 0.0)]);
+        }
+        l
+    }
+
     /// A track at x (boxes 10 wide), scoring `s`.
     fn at(id: u64, s: f32, x: f32) -> Observation {
         Observation { id, score: s, bbox: BBox { x, y: 0.0, w: 10.0, h: 20.0 }, anchor: None }
@@ -798,13 +808,7 @@ mod tests {
     #[test]
     fn a_returning_target_id_is_not_taken_back_while_another_track_has_better_evidence() {
         let params = LifecycleParams { rule: Rule::Rpf, initial_training_frames: 2, contested_return: true, ..Default::default() };
-        let tracking = || {
-            let mut l = Lifecycle::new(params);
-            l.choose_target(1);
-            l.step_observed(&[at(1, 0.9, 0.0)]);
-            l.step_observed(&[at(1, 0.9, 0.0)]);
-            l
-        };
+        let tracking = || tracking_with(params);
         // Id 1 vanishes behind track 3, which then scores as the target for four frames.
         let mut l = tracking();
         assert_eq!(l.step_observed(&[at(3, 0.2, 50.0)]).state, Reidentifying);
@@ -834,13 +838,7 @@ mod tests {
     #[test]
     fn a_doubtful_target_is_handed_over_to_a_track_that_passes_reidentification_and_a_confident_one_is_not() {
         let params = LifecycleParams { rule: Rule::Rpf, initial_training_frames: 2, handover: true, ..Default::default() };
-        let tracking = || {
-            let mut l = Lifecycle::new(params);
-            l.choose_target(1);
-            l.step_observed(&[at(1, 0.9, 0.0)]);
-            l.step_observed(&[at(1, 0.9, 0.0)]);
-            l
-        };
+        let tracking = || tracking_with(params);
         // The id has moved to someone else: it scores 0.5 (above δ_sw), while track 3 scores as the target.
         let mut l = tracking();
         for i in 0..4 {
@@ -867,10 +865,7 @@ mod tests {
             assert_eq!(d.target_id, Some(1), "{}", d.reason);
         }
         // Without `handover`, the doubtful id is kept until it falls to δ_sw, as before.
-        let mut l = Lifecycle::new(LifecycleParams { handover: false, ..params });
-        l.choose_target(1);
-        l.step_observed(&[at(1, 0.9, 0.0)]);
-        l.step_observed(&[at(1, 0.9, 0.0)]);
+        let mut l = tracking_with(LifecycleParams { handover: false, ..params });
         for _ in 0..10 {
             assert_eq!(l.step_observed(&[at(1, 0.5, 0.0), at(3, 0.8, 50.0)]).target_id, Some(1));
         }
@@ -878,11 +873,7 @@ mod tests {
 
     #[test]
     fn with_handover_evidence_is_kept_while_tracking_but_starts_again_when_the_target_is_lost() {
-        let params = LifecycleParams { rule: Rule::Rpf, initial_training_frames: 2, handover: true, ..Default::default() };
-        let mut l = Lifecycle::new(params);
-        l.choose_target(1);
-        l.step_observed(&[at(1, 0.9, 0.0)]);
-        l.step_observed(&[at(1, 0.9, 0.0)]);
+        let mut l = tracking_with(LifecycleParams { rule: Rule::Rpf, initial_training_frames: 2, handover: true, ..Default::default() });
         // Track 3 scores like the target for five frames beside it (a confident target is not handed over).
         for _ in 0..5 {
             let d = l.step_observed(&[at(1, 0.9, 0.0), at(3, 0.85, 50.0)]);
