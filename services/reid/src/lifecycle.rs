@@ -181,7 +181,7 @@ pub struct Decision {
     /// The rule that decided, in words.
     pub reason: String,
     /// Per track, the confidence the decision used (its score under `paper`,
-    /// its evidence under `rpf` while re-identifying).
+    /// its evidence under `rpf` while re-identifying, and in every state with `handover`).
     pub evidence: Vec<(u64, f32)>,
 }
 
