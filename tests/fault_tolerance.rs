@@ -2,7 +2,7 @@
 //! (so "the same target" is the labelled person, id 9, present in frames
 //! 0–518): reid killed with SIGKILL and restarted; the link between the
 //! robot's and the base station's routers cut for 10 s; two robots on one
-//! router. (The trainer's SIGKILL is in trainer_service.rs.) Recovery times
+//! router; reid killed while no trainer could take its samples. (The trainer's SIGKILL is in trainer_service.rs.) Recovery times
 //! are printed. The tests take turns: each needs both cores.
 
 // The tests take a lock that runs them one at a time, and hold it across awaits on purpose.
@@ -181,6 +181,55 @@ async fn a_killed_reid_continues_on_the_same_target_from_its_snapshot() {
         "the shutdown snapshot is of the last frame"
     );
     assert!(!snap.memory.is_empty() && snap.weights.is_some(), "it holds the memory and the trainer weights");
+    std::fs::remove_dir_all(&tmp).ok();
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_killed_reid_still_sends_the_samples_no_trainer_had_acknowledged() {
+    let _turn = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
+    let tmp = temp("reidoutbox");
+    let config = tmp.join("rpf.toml");
+    std::fs::write(&config, "[reid]\nsnapshot_interval_ms = 500\n").unwrap();
+    let state = tmp.join("reid-state");
+    let (_router, ep) = router();
+    let robot = robot("reidoutbox");
+    let keys = Keys::new(&robot).unwrap();
+    let session = client(&ep).await;
+    let stats = StatsRegistry::new("test", 4);
+    let targets = Subscriber::declare(&session, &keys, TARGET, Delivery::All(1024), &stats).await.unwrap();
+    let samples = Subscriber::declare(&session, &keys, SAMPLES, Delivery::All(1024), &stats).await.unwrap();
+    let feed = Feed::new(&session, &keys, &stats).await;
+    // No trainer: every learning frame's samples wait in reid's outbox, unacknowledged.
+    let mut reid1 = Guard::spawn(&mut reid(&ep, &robot, &config, &state));
+    assert!(feed.tracks.wait_for_subscribers(Duration::from_secs(60)).await.unwrap(), "reid never subscribed");
+    tokio::time::sleep(Duration::from_millis(1500)).await;
+    let mut before = Vec::new();
+    play(&feed, 0..25, &targets, &mut before).await;
+    await_answer(24, &targets, &mut before).await;
+    let learned: BTreeSet<u64> = before.iter().filter(|a| a.state.learned).map(|a| a.state.frame_seq).collect();
+    assert!(learned.len() >= 10, "reid learned from its first frames (initial training): {learned:?}");
+    tokio::time::sleep(Duration::from_millis(700)).await;
+    sigkill(&mut reid1);
+    assert!(samples.try_recv().is_none(), "nothing was sent while no trainer was reachable");
+
+    // Restarted, it continues its session; then a trainer appears.
+    let _reid2 = Guard::spawn(&mut reid(&ep, &robot, &config, &state));
+    tokio::time::sleep(Duration::from_millis(1500)).await;
+    let _trainer = session.liveliness().declare_token(keys.liveliness("trainer", 77)).await.unwrap();
+    let mut got: BTreeMap<u64, (u64, u64)> = BTreeMap::new();
+    let until = Instant::now() + Duration::from_secs(30);
+    while !learned.iter().all(|f| got.values().any(|(frame, _)| frame == f)) {
+        let Some(m) = samples.recv_timeout(until.saturating_duration_since(Instant::now())).await.unwrap() else { break };
+        got.insert(m.msg.seq, (m.msg.frame_seq, m.header.producer));
+    }
+    let frames: BTreeSet<u64> = got.values().map(|(f, _)| *f).collect();
+    let lost: Vec<&u64> = learned.difference(&frames).collect();
+    println!("killed reid learned from {} frames with no trainer; after its restart {} samples messages came, lost {lost:?}", learned.len(), got.len());
+    assert!(lost.is_empty(), "samples of the killed reid's learning frames {lost:?} never reached the trainer");
+    let producers: BTreeSet<u64> = got.values().map(|(_, p)| *p).collect();
+    assert_eq!(producers.len(), 1, "one chain, continued under the killed reid's producer id: {producers:x?}");
+    let seqs: Vec<u64> = got.keys().copied().collect();
+    assert_eq!(seqs, (1..=seqs.len() as u64).collect::<Vec<_>>(), "numbered 1, 2, … without a gap");
     std::fs::remove_dir_all(&tmp).ok();
 }
 

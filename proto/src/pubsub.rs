@@ -97,6 +97,14 @@ impl<M: Message> Publisher<M> {
         &self.key
     }
 
+    /// The producer id its envelopes carry: by default the process's instance;
+    /// a chain of messages that outlives the process keeps its own (reid's
+    /// samples, continued from its journal after a restart).
+    pub fn with_producer(mut self, producer: u64) -> Self {
+        self.producer = producer;
+        self
+    }
+
     pub fn counters(&self) -> &TopicCounters {
         &self.counters
     }

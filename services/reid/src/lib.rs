@@ -7,7 +7,7 @@
 //! - [`short_term_memory`]: the samples the classifiers are fit on; [`classifier`]: Eq. 3;
 //! - [`target_reid`]: one frame, all of the above; [`patch`]: person patches;
 //! - [`snapshot`]: the state a restarted reid continues from;
-//! - [`sample_outbox`]: samples kept until the trainer acknowledges them;
+//! - [`sample_outbox`]: samples kept until the trainer acknowledges them; [`outbox_journal`]: the outbox on disk, continued after a restart;
 //! - [`trainer_presence`]: whether a trainer is reachable, from liveliness tokens;
 //! - [`service`]: frames and tracks in, `TargetState` and samples out, weights applied.
 
@@ -15,6 +15,7 @@ pub mod anchor;
 pub mod classifier;
 pub mod lifecycle;
 pub mod model;
+pub mod outbox_journal;
 pub mod part_features;
 pub mod patch;
 pub mod ridge;

@@ -57,20 +57,27 @@ fn initial_target(a: &Args) -> anyhow::Result<InitialTarget> {
 
 /// Continues from the newest readable snapshot of this robot, if it is recent
 /// enough to be the same session; otherwise starts over (and says why).
-fn resume(reid: &mut TargetReid, dir: &Path, robot: &str, max_age: Duration) {
+/// Whether it continues.
+fn resume(reid: &mut TargetReid, dir: &Path, robot: &str, max_age: Duration) -> bool {
     let Some((path, snap)) = snapshot::load(dir) else {
         tracing::info!(dir = %dir.display(), "no reid snapshot; starting a new session");
-        return;
+        return false;
     };
     let age = snap.age();
     if snap.robot != robot || age > max_age {
         tracing::info!(path = %path.display(), age_s = age.as_secs_f32(), robot = %snap.robot, "reid snapshot is another session; starting a new one");
-        return;
+        return false;
     }
     match reid.restore(&snap) {
-        Ok(()) => tracing::info!(path = %path.display(), age_s = age.as_secs_f32(), state = ?reid.state(), target = ?reid.target(),
-            weights_version = reid.weights_version(), "continuing from the reid snapshot"),
-        Err(e) => tracing::warn!(path = %path.display(), error = %e, "reid snapshot not usable; starting a new session"),
+        Ok(()) => {
+            tracing::info!(path = %path.display(), age_s = age.as_secs_f32(), state = ?reid.state(), target = ?reid.target(),
+                weights_version = reid.weights_version(), "continuing from the reid snapshot");
+            true
+        }
+        Err(e) => {
+            tracing::warn!(path = %path.display(), error = %e, "reid snapshot not usable; starting a new session");
+            false
+        }
     }
 }
 
@@ -97,7 +104,8 @@ async fn run(args: Args) -> anyhow::Result<()> {
     if args.fresh {
         snapshot::discard(&options.snapshot_dir)?;
     } else {
-        resume(&mut reid, &options.snapshot_dir, &args.service.robot, Duration::from_secs(config.snapshot_max_age_s));
+        // The same session continues its sample chain too (service::open_outbox).
+        options.continue_samples = resume(&mut reid, &options.snapshot_dir, &args.service.robot, Duration::from_secs(config.snapshot_max_age_s));
     }
     let service = Service::start("reid", &args.service).await?;
     let result = rpf_reid::service::run(&service, &mut reid, &options).await;

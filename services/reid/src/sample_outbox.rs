@@ -12,11 +12,16 @@
 //! `capacity` unacknowledged messages the oldest are dropped and counted; the
 //! chain then restarts from the last acknowledged message, so the trainer
 //! takes what follows instead of waiting for what is gone.
+//!
+//! With an [`OutboxJournal`] attached, every push and acknowledgement is also
+//! written to disk, so a restarted reid continues the chain ([`SampleOutbox::resume`]).
 
 use std::collections::VecDeque;
 use std::time::{Duration, Instant};
 
 use rpf_proto::TrainingSamples;
+
+use crate::outbox_journal::{OutboxJournal, RecoveredOutbox};
 
 struct Pending {
     msg: TrainingSamples,
@@ -40,6 +45,8 @@ pub struct SampleOutbox {
     resent: u64,
     /// The number the next pushed message gets.
     next_seq: u64,
+    journal: Option<OutboxJournal>,
+    journal_errors: u64,
 }
 
 impl SampleOutbox {
@@ -54,6 +61,52 @@ impl SampleOutbox {
             dropped: 0,
             resent: 0,
             next_seq: 1,
+            journal: None,
+            journal_errors: 0,
+        }
+    }
+
+    /// Continues the chain a previous process journaled: its unacknowledged
+    /// messages wait to be sent again, new ones are numbered after its last.
+    pub fn resume(capacity: usize, resend_after: Duration, recovered: &RecoveredOutbox) -> SampleOutbox {
+        let mut o = SampleOutbox::new(capacity, resend_after);
+        o.next_seq = recovered.next_seq.max(1);
+        o.acked = recovered.acked;
+        o.queue = recovered.pending.iter().map(|m| Pending { msg: m.clone(), sent_at: None, sent_before: true }).collect();
+        while o.queue.len() > o.capacity {
+            o.queue.pop_front();
+            o.dropped += 1;
+        }
+        o
+    }
+
+    /// From now on every push and acknowledgement is journaled too.
+    pub fn attach_journal(&mut self, journal: OutboxJournal) {
+        self.journal = Some(journal);
+    }
+
+    /// The unacknowledged messages, oldest first.
+    pub fn pending(&self) -> Vec<&TrainingSamples> {
+        self.queue.iter().map(|p| &p.msg).collect()
+    }
+
+    pub fn next_seq(&self) -> u64 {
+        self.next_seq
+    }
+
+    pub fn acked(&self) -> Option<u64> {
+        self.acked
+    }
+
+    /// Journal writes that failed (each logged); the outbox goes on in memory.
+    pub fn journal_errors(&self) -> u64 {
+        self.journal_errors
+    }
+
+    fn journal_result(&mut self, r: Result<(), crate::outbox_journal::OutboxJournalError>) {
+        if let Err(e) = r {
+            self.journal_errors += 1;
+            tracing::warn!(error = %e, "sample outbox not journaled: a kill now would lose these samples");
         }
     }
 
@@ -61,6 +114,10 @@ impl SampleOutbox {
     pub fn push(&mut self, mut msg: TrainingSamples) {
         msg.seq = self.next_seq;
         self.next_seq += 1;
+        if let Some(j) = self.journal.as_mut() {
+            let r = j.pushed(&msg);
+            self.journal_result(r);
+        }
         self.queue.push_back(Pending { msg, sent_at: None, sent_before: false });
         while self.queue.len() > self.capacity {
             self.queue.pop_front();
@@ -70,7 +127,8 @@ impl SampleOutbox {
 
     /// The trainer has every message up to `seq` (as of `now`).
     pub fn ack(&mut self, seq: u64, now: Instant) {
-        if self.acked.is_none_or(|a| seq > a) {
+        let forward = self.acked.is_none_or(|a| seq > a);
+        if forward {
             self.progress_at = Some(now);
             self.wait = self.resend_after;
         }
@@ -78,6 +136,13 @@ impl SampleOutbox {
             self.queue.pop_front();
         }
         self.acked = Some(self.acked.map_or(seq, |a| a.max(seq)));
+        if forward {
+            if let Some(mut j) = self.journal.take() {
+                let r = j.acked(seq, self.next_seq, &self.pending());
+                self.journal = Some(j);
+                self.journal_result(r);
+            }
+        }
     }
 
     /// What to publish now, in order, each naming its predecessor. Nothing while

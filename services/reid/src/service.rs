@@ -23,6 +23,7 @@ use rpf_proto::topics::{FRAMES, SAMPLES, SAMPLES_ACK, TARGET, TRACKS, WEIGHTS};
 use rpf_proto::{Frame, ModelWeights, TargetState, Tracks};
 use rpf_runtime::Service;
 
+use crate::outbox_journal::OutboxJournal;
 use crate::patch::RgbView;
 use crate::sample_outbox::SampleOutbox;
 use crate::snapshot::SnapshotWriter;
@@ -51,6 +52,9 @@ pub struct ServiceOptions {
     pub snapshot_interval: Duration,
     pub sample_buffer: usize,
     pub sample_resend: Duration,
+    /// Continue the sample chain journaled in the snapshot directory (the
+    /// snapshot was restored: the same session); otherwise start a new one.
+    pub continue_samples: bool,
 }
 
 impl ServiceOptions {
@@ -60,6 +64,7 @@ impl ServiceOptions {
             snapshot_interval: Duration::from_millis(c.snapshot_interval_ms),
             sample_buffer: c.sample_buffer,
             sample_resend: Duration::from_millis(c.sample_resend_ms),
+            continue_samples: false,
         }
     }
 }
@@ -86,7 +91,8 @@ pub async fn run(service: &Service, reid: &mut TargetReid, options: &ServiceOpti
     let weights = Subscriber::declare(s, k, WEIGHTS, Delivery::KeepNewest(1), st).await?;
     let acks = Subscriber::declare(s, k, SAMPLES_ACK, Delivery::KeepNewest(16), st).await?;
     let target_pub = Publisher::declare(s, k, TARGET, st).await?;
-    let samples_pub = Publisher::declare(s, k, SAMPLES, st).await?;
+    let (mut outbox, producer) = open_outbox(options, service.instance);
+    let samples_pub = Publisher::declare(s, k, SAMPLES, st).await?.with_producer(producer);
     let trainer_alive = k.service_liveliness("trainer");
     // Live trainers, by liveliness token (history: those alive now count too),
     // checked by a census after every delete (see `trainer_presence`). Samples
@@ -101,7 +107,6 @@ pub async fn run(service: &Service, reid: &mut TargetReid, options: &ServiceOpti
     let mut presence = TrainerPresence::new(TRAINER_CENSUS_PERIOD);
     let (census_tx, mut census) = tokio::sync::mpsc::channel::<Option<BTreeSet<String>>>(2);
     let (resync_tx, mut resync) = tokio::sync::mpsc::channel::<Received<ModelWeights>>(2);
-    let mut outbox = SampleOutbox::new(options.sample_buffer, options.sample_resend);
     let mut outbox_dropped = 0;
     let writer = SnapshotWriter::spawn(options.snapshot_dir.clone());
     let mut last_snapshot = Instant::now();
@@ -115,7 +120,7 @@ pub async fn run(service: &Service, reid: &mut TargetReid, options: &ServiceOpti
             _ = shutdown.wait() => break Ok(()),
             a = acks.recv() => {
                 let a = a?;
-                if a.msg.producer == service.instance {
+                if a.msg.producer == producer {
                     outbox.ack(a.msg.seq, Instant::now());
                 }
             }
@@ -222,6 +227,34 @@ pub async fn run(service: &Service, reid: &mut TargetReid, options: &ServiceOpti
     writer.finish(reid.snapshot(k.robot(), last_seq));
     tracing::info!(unacknowledged_samples = outbox.unacknowledged(), "reid state saved");
     result
+}
+
+/// The sample outbox and the producer id its chain goes under: the journaled
+/// chain of the session this reid continues, or a new one under this process's
+/// instance id. Either way journaled from here on.
+fn open_outbox(options: &ServiceOptions, instance: u64) -> (SampleOutbox, u64) {
+    let dir = &options.snapshot_dir;
+    let recovered = if options.continue_samples {
+        OutboxJournal::recover(dir, options.sample_buffer).unwrap_or_else(|e| {
+            tracing::warn!(error = %e, "sample outbox journal not readable; starting a new sample chain");
+            None
+        })
+    } else {
+        None
+    };
+    let (mut outbox, producer) = match &recovered {
+        Some(r) => {
+            tracing::info!(producer = %format!("{:016x}", r.producer), unacknowledged_samples = r.pending.len(), next_seq = r.next_seq, torn_bytes = r.torn_bytes,
+                "continuing the sample chain from the outbox journal");
+            (SampleOutbox::resume(options.sample_buffer, options.sample_resend, r), r.producer)
+        }
+        None => (SampleOutbox::new(options.sample_buffer, options.sample_resend), instance),
+    };
+    match OutboxJournal::create(dir, producer, outbox.next_seq(), outbox.acked(), &outbox.pending()) {
+        Ok(j) => outbox.attach_journal(j),
+        Err(e) => tracing::warn!(error = %e, "sample outbox not journaled: a killed reid loses what the trainer has not acknowledged"),
+    }
+    (outbox, producer)
 }
 
 /// Answers tracks reid will not decide (see the module doc).

@@ -12,6 +12,7 @@
 
 pub mod config;
 pub mod progress;
+pub mod record_log;
 pub mod shutdown;
 pub mod state_file;
 pub mod systemd_notify;

@@ -1,7 +1,7 @@
 //! The journal: every samples message taken, every change of L and every
-//! published weights version since the last checkpoint, append-only. A record
-//! is `[u32 length][u64 xxh3 of the payload][payload: bincode]`, so a tail torn
-//! by a crash is recognised and ignored; everything before it is replayed.
+//! published weights version since the last checkpoint, append-only, in
+//! [`rpf_runtime::record_log`]'s records, so a tail torn by a crash is
+//! recognised and ignored; everything before it is replayed.
 //!
 //! Durability (issue #17): a flush writes the buffer and `fdatasync`s the file.
 //! Samples are flushed as soon as they are taken, and only what a flush has
@@ -46,8 +46,6 @@ pub enum JournalError {
     Encode { path: String, reason: String },
 }
 
-const HEADER: usize = 12;
-
 pub struct JournalWriter {
     path: PathBuf,
     out: BufWriter<File>,
@@ -68,12 +66,9 @@ impl JournalWriter {
     }
 
     pub fn append(&mut self, record: &JournalRecord) -> Result<(), JournalError> {
-        let payload = bincode::serde::encode_to_vec(record, bincode::config::standard())
-            .map_err(|e| JournalError::Encode { path: self.path.display().to_string(), reason: e.to_string() })?;
-        let io = |source| JournalError::Io { path: self.path.display().to_string(), source };
-        self.out.write_all(&(payload.len() as u32).to_le_bytes()).map_err(io)?;
-        self.out.write_all(&xxhash_rust::xxh3::xxh3_64(&payload).to_le_bytes()).map_err(io)?;
-        self.out.write_all(&payload).map_err(io)?;
+        let bytes =
+            rpf_runtime::record_log::encode(record).map_err(|e| JournalError::Encode { path: self.path.display().to_string(), reason: e.to_string() })?;
+        self.out.write_all(&bytes).map_err(|source| JournalError::Io { path: self.path.display().to_string(), source })?;
         self.records += 1;
         Ok(())
     }
@@ -104,26 +99,8 @@ pub struct JournalRead {
 pub fn read(path: &Path) -> Result<JournalRead, JournalError> {
     let mut bytes = Vec::new();
     File::open(path).and_then(|mut f| f.read_to_end(&mut bytes)).map_err(|source| JournalError::Io { path: path.display().to_string(), source })?;
-    let mut out = JournalRead::default();
-    let mut at = 0;
-    while at < bytes.len() {
-        if bytes.len() - at < HEADER {
-            break;
-        }
-        let len = u32::from_le_bytes(bytes[at..at + 4].try_into().expect("4 bytes")) as usize;
-        let sum = u64::from_le_bytes(bytes[at + 4..at + 12].try_into().expect("8 bytes"));
-        let Some(payload) = bytes.get(at + HEADER..at + HEADER + len) else { break };
-        if xxhash_rust::xxh3::xxh3_64(payload) != sum {
-            break;
-        }
-        match bincode::serde::decode_from_slice::<JournalRecord, _>(payload, bincode::config::standard()) {
-            Ok((r, used)) if used == len => out.records.push(r),
-            _ => break,
-        }
-        at += HEADER + len;
-    }
-    out.torn_bytes = bytes.len() - at;
-    Ok(out)
+    let d = rpf_runtime::record_log::decode(&bytes);
+    Ok(JournalRead { records: d.records, torn_bytes: d.torn_bytes })
 }
 
 #[cfg(test)]
