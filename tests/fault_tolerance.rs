@@ -2,7 +2,8 @@
 //! (so "the same target" is the labelled person, id 9, present in frames
 //! 0–518): reid killed with SIGKILL and restarted; the link between the
 //! robot's and the base station's routers cut for 10 s; two robots on one
-//! router; reid killed while no trainer could take its samples. (The trainer's SIGKILL is in trainer_service.rs.) Recovery times
+//! router; reid killed while no trainer could take its samples; a slow link
+//! to the trainer. (The trainer's SIGKILL is in trainer_service.rs.) Recovery times
 //! are printed. The tests take turns: each needs both cores.
 
 // The tests take a lock that runs them one at a time, and hold it across awaits on purpose.
@@ -242,6 +243,11 @@ struct Link {
 
 impl Link {
     async fn new(to: &str) -> Link {
+        Self::with_rate(to, None).await
+    }
+
+    /// As [`Link::new`], carrying at most `bytes_per_s` in each direction (a slow radio link).
+    async fn with_rate(to: &str, bytes_per_s: Option<u64>) -> Link {
         let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await.unwrap();
         let endpoint = format!("tcp/{}", listener.local_addr().unwrap());
         let cut = Arc::new(AtomicBool::new(false));
@@ -257,7 +263,16 @@ impl Link {
                 let flag = flag.clone();
                 tokio::spawn(async move {
                     let Ok(mut outbound) = tokio::net::TcpStream::connect(&to).await else { return };
-                    let relay = tokio::io::copy_bidirectional(&mut inbound, &mut outbound);
+                    let relay = async {
+                        match bytes_per_s {
+                            None => drop(tokio::io::copy_bidirectional(&mut inbound, &mut outbound).await),
+                            Some(rate) => {
+                                let (mut ir, mut iw) = inbound.split();
+                                let (mut or, mut ow) = outbound.split();
+                                tokio::join!(throttled_copy(&mut ir, &mut ow, rate), throttled_copy(&mut or, &mut iw, rate));
+                            }
+                        }
+                    };
                     let cut = async {
                         while !flag.load(Ordering::SeqCst) {
                             tokio::time::sleep(Duration::from_millis(20)).await;
@@ -273,6 +288,76 @@ impl Link {
     fn set_cut(&self, cut: bool) {
         self.cut.store(cut, Ordering::SeqCst);
     }
+}
+
+/// Copies `from` to `to` at no more than `rate` bytes per second.
+async fn throttled_copy(from: &mut (impl tokio::io::AsyncRead + Unpin), to: &mut (impl tokio::io::AsyncWrite + Unpin), rate: u64) {
+    use tokio::io::{AsyncReadExt, AsyncWriteExt};
+    let mut buf = vec![0u8; 4096];
+    loop {
+        let n = match from.read(&mut buf).await {
+            Ok(0) | Err(_) => return,
+            Ok(n) => n,
+        };
+        if to.write_all(&buf[..n]).await.is_err() {
+            return;
+        }
+        tokio::time::sleep(Duration::from_secs_f64(n as f64 / rate as f64)).await;
+    }
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_slow_link_to_the_trainer_does_not_hold_up_reids_frames() {
+    let _turn = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
+    let tmp = temp("slowlink");
+    let config = tmp.join("rpf.toml");
+    std::fs::write(&config, "[reid]\nsnapshot_interval_ms = 0\n").unwrap();
+    // Reid, the test's camera and tracker on the robot's router; a trainer
+    // that takes samples across a 200 kB/s link (a radio link to the base
+    // station): a learning frame's samples (256×128 patches, about 100 kB
+    // each) take seconds to cross it, frames come every 200 ms.
+    let (_robot_router, robot_ep) = router();
+    let link = Link::with_rate(&robot_ep, Some(200_000)).await;
+    let robot = robot("slowlink");
+    let keys = Keys::new(&robot).unwrap();
+    // Without shared memory: on one host zenoh would pass the patches through it, not the link.
+    let no_shm =
+        rpf_proto::session::ZenohArgs { cfg: vec!["transport/shared_memory/enabled:false".into()], ..rpf_proto::session::ZenohArgs::client_of(&link.endpoint) };
+    let (on_robot, on_base) = (client(&robot_ep).await, no_shm.open().await.unwrap());
+    let stats = StatsRegistry::new("test", 7);
+    let targets = Subscriber::declare(&on_robot, &keys, TARGET, Delivery::All(1024), &stats).await.unwrap();
+    let crossed = Subscriber::declare(&on_base, &keys, SAMPLES, Delivery::All(1024), &stats).await.unwrap();
+    let _trainer = on_base.liveliness().declare_token(keys.liveliness("trainer", 78)).await.unwrap();
+    let feed = Feed::new(&on_robot, &keys, &stats).await;
+    let _reid = Guard::spawn(&mut reid(&robot_ep, &robot, &config, &tmp.join("reid-state")));
+    assert!(feed.tracks.wait_for_subscribers(Duration::from_secs(60)).await.unwrap(), "reid never subscribed");
+    tokio::time::sleep(Duration::from_millis(1500)).await;
+    // Frames sent at 5 fps; when each was sent and when its answer came.
+    let mut sent_at: BTreeMap<u64, Instant> = BTreeMap::new();
+    let mut answers = Vec::new();
+    for seq in 0..60 {
+        sent_at.insert(seq, Instant::now());
+        play(&feed, seq..seq + 1, &targets, &mut answers).await;
+    }
+    await_answer(59, &targets, &mut answers).await;
+    let mut delays: Vec<f64> = answers.iter().filter_map(|a| sent_at.get(&a.state.frame_seq).map(|t| a.at.duration_since(*t).as_secs_f64())).collect();
+    delays.sort_by(f64::total_cmp);
+    let learned = answers.iter().filter(|a| a.state.learned).count();
+    let (mut arrived, mut bytes) = (0, 0);
+    while let Ok(Some(m)) = crossed.recv_timeout(Duration::ZERO).await {
+        arrived += 1;
+        bytes += m.msg.samples.iter().map(|s| s.patch.rgb.len()).sum::<usize>();
+    }
+    let p = |q: f64| delays.get(((delays.len() as f64 - 1.0) * q).round() as usize).copied().unwrap_or(f64::NAN);
+    println!(
+        "slow link: {} of 60 frames answered, {learned} learned from; {arrived} samples messages ({:.1} MB of patches) crossed meanwhile; answer delay p50 {:.3} s, p95 {:.3} s, max {:.3} s",
+        delays.len(), bytes as f64 / 1e6, p(0.5), p(0.95), p(1.0)
+    );
+    assert!(learned >= 30, "reid learned from most frames (initial training, then tracking): {learned}");
+    assert!(arrived > 0 && arrived < learned, "samples kept crossing, and the link was the bottleneck: {arrived} of {learned} crossed during the frames");
+    assert_eq!(delays.len(), 60, "every frame answered");
+    assert!(p(0.95) < 0.5, "reid's answers wait behind the samples it sends: p95 {:.3} s", p(0.95));
+    std::fs::remove_dir_all(&tmp).ok();
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]

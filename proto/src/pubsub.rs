@@ -59,6 +59,7 @@ impl<M: Message> Publisher<M> {
         let builder = match qos {
             Qos::Realtime => builder.congestion_control(CongestionControl::Drop).priority(Priority::DataHigh).express(true),
             Qos::Reliable | Qos::Latched => builder.congestion_control(CongestionControl::Block).priority(Priority::Background),
+            Qos::Acknowledged => builder.congestion_control(CongestionControl::Drop).priority(Priority::Background),
         };
         let inner = builder.await.map_err(|e| zerr(&key, e))?;
         let (latest, latch) = if qos == Qos::Latched {

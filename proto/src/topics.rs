@@ -12,6 +12,12 @@ pub enum Qos {
     Realtime,
     /// Must not be lost: reliable, blocking congestion control, background priority.
     Reliable,
+    /// Must not be lost, and the sender resends what is not acknowledged:
+    /// reliable, background priority, but dropped under congestion. Blocking
+    /// would hold up everything else the publishing session sends through the
+    /// same router while a slow link drains (reid's samples to a trainer over
+    /// a radio link held its target answers for 4 s: `tests/fault_tolerance.rs`).
+    Acknowledged,
     /// As `Reliable`, and the publisher answers queries with its latest message,
     /// so a subscriber that joins late starts from the current value.
     Latched,
@@ -47,7 +53,7 @@ pub const FRAMES: Topic<Frame> = Topic::new("camera", "frames", Qos::Realtime);
 pub const DETECTIONS: Topic<Detections> = Topic::new("perception", "detections", Qos::Realtime);
 pub const TRACKS: Topic<Tracks> = Topic::new("tracker", "tracks", Qos::Realtime);
 pub const TARGET: Topic<TargetState> = Topic::new("reid", "target", Qos::Realtime);
-pub const SAMPLES: Topic<TrainingSamples> = Topic::new("reid", "samples", Qos::Reliable);
+pub const SAMPLES: Topic<TrainingSamples> = Topic::new("reid", "samples", Qos::Acknowledged);
 pub const WEIGHTS: Topic<ModelWeights> = Topic::new("trainer", "weights", Qos::Latched);
 pub const SAMPLES_ACK: Topic<SamplesAck> = Topic::new("trainer", "samples_ack", Qos::Reliable);
 pub const TRAINER_STATUS: Topic<TrainerStatus> = Topic::new("trainer", "status", Qos::Realtime);

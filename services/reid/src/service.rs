@@ -20,7 +20,7 @@ use std::time::{Duration, Instant};
 
 use rpf_proto::pubsub::{query_latest, Delivery, PubSubError, Publisher, Received, Subscriber};
 use rpf_proto::topics::{FRAMES, SAMPLES, SAMPLES_ACK, TARGET, TRACKS, WEIGHTS};
-use rpf_proto::{Frame, ModelWeights, TargetState, Tracks};
+use rpf_proto::{Frame, ModelWeights, TargetState, Tracks, TrainingSamples};
 use rpf_runtime::Service;
 
 use crate::outbox_journal::OutboxJournal;
@@ -299,11 +299,12 @@ async fn trainer_census(session: &zenoh::Session, key: &str) -> Option<BTreeSet<
 
 /// Publishes what the outbox has due, if a trainer is reachable (its
 /// liveliness token is seen, and something subscribes to the samples).
-async fn flush_samples(outbox: &mut SampleOutbox, samples_pub: &Publisher<rpf_proto::TrainingSamples>, trainer_alive: bool) -> Result<(), PubSubError> {
+async fn flush_samples(outbox: &mut SampleOutbox, samples_pub: &Publisher<TrainingSamples>, trainer_alive: bool) -> Result<(), PubSubError> {
     if outbox.unacknowledged() == 0 {
         return Ok(());
     }
     let reachable = trainer_alive && samples_pub.has_subscribers().await?;
+    // `Qos::Acknowledged`: a put does not wait for a slow link; what it drops goes again at the outbox's resend.
     for m in outbox.due(Instant::now(), reachable) {
         samples_pub.put_with_seq(&m, m.frame_seq, rpf_proto::now_ns()).await?;
     }
