@@ -105,28 +105,43 @@ async fn await_answer(last: u64, targets: &Subscriber<TargetState>, answers: &mu
     }
 }
 
+/// A [`Bus`] with the feed on its session, and a temp dir with `config` for reid.
+struct OneRouter {
+    bus: Bus,
+    tmp: std::path::PathBuf,
+    config: std::path::PathBuf,
+    state: std::path::PathBuf,
+    feed: Feed,
+}
+
+impl OneRouter {
+    async fn new(tag: &str, config: &str) -> OneRouter {
+        let tmp = temp(tag);
+        let config_path = tmp.join("rpf.toml");
+        std::fs::write(&config_path, config).unwrap();
+        let bus = Bus::new(tag).await;
+        let feed = Feed::new(&bus.session, &bus.keys, &bus.stats).await;
+        OneRouter { state: tmp.join("reid-state"), tmp, config: config_path, bus, feed }
+    }
+
+    fn reid(&self) -> Command {
+        reid(&self.bus.ep, &self.bus.robot, &self.config, &self.state)
+    }
+}
+
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn a_killed_reid_continues_on_the_same_target_from_its_snapshot() {
     let _turn = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
-    let tmp = temp("reid");
-    let config = tmp.join("rpf.toml");
-    std::fs::write(&config, "[reid]\nsnapshot_interval_ms = 500\n[trainer]\npublish_interval_ms = 500\nbatch_size = 32\n").unwrap();
-    let state = tmp.join("reid-state");
-    let (_router, ep) = router();
-    let robot = robot("reidkill");
-    let keys = Keys::new(&robot).unwrap();
-    let session = client(&ep).await;
-    let stats = StatsRegistry::new("test", 4);
-    let targets = Subscriber::declare(&session, &keys, TARGET, Delivery::All(1024), &stats).await.unwrap();
-    let feed = Feed::new(&session, &keys, &stats).await;
-    let mut reid1 = Guard::spawn(&mut reid(&ep, &robot, &config, &state));
+    let bench = OneRouter::new("reidkill", "[reid]\nsnapshot_interval_ms = 500\n[trainer]\npublish_interval_ms = 500\nbatch_size = 32\n").await;
+    let OneRouter { tmp, config, state, feed, bus: Bus { ep, robot, targets, .. } } = &bench;
+    let mut reid1 = Guard::spawn(&mut bench.reid());
     // The trainer runs too, so the snapshot holds trainer weights that the restarted reid must rebuild.
-    let _trainer = Guard::spawn(&mut trainer(&ep, &robot, &config, &tmp.join("trainer-state")));
+    let _trainer = Guard::spawn(&mut trainer(ep, robot, config, &tmp.join("trainer-state")));
     assert!(feed.tracks.wait_for_subscribers(Duration::from_secs(60)).await.unwrap(), "reid never subscribed");
     tokio::time::sleep(Duration::from_millis(1500)).await;
 
     let mut before = Vec::new();
-    play(&feed, 0..60, &targets, &mut before).await;
+    play(feed, 0..60, targets, &mut before).await;
     let last = before.last().expect("reid answers").state.clone();
     assert_eq!((last.state, last.target_id), (LifecycleState::Tracking, Some(TARGET_ID)), "tracking the labelled person before the kill");
     assert!(last.weights_version > 0, "reid uses trainer weights before the kill");
@@ -135,16 +150,16 @@ async fn a_killed_reid_continues_on_the_same_target_from_its_snapshot() {
 
     // Frames go on while reid is down; it is restarted at once (what systemd's Restart=always does).
     let restarted = Instant::now();
-    let mut reid2 = Guard::spawn(&mut reid(&ep, &robot, &config, &state));
+    let mut reid2 = Guard::spawn(&mut bench.reid());
     let mut after = Vec::new();
     let mut seq = 60;
     while after.is_empty() {
         assert!(seq < 200, "the restarted reid never answered");
-        play(&feed, seq..seq + 1, &targets, &mut after).await;
+        play(feed, seq..seq + 1, targets, &mut after).await;
         seq += 1;
     }
-    play(&feed, seq..seq + 25, &targets, &mut after).await;
-    await_answer(seq + 24, &targets, &mut after).await;
+    play(feed, seq..seq + 25, targets, &mut after).await;
+    await_answer(seq + 24, targets, &mut after).await;
     let first = &after[0];
     // The snapshot's trainer weights (at most one snapshot period older than the
     // kill), then the trainer's newest as soon as the latched topic answers.
@@ -174,7 +189,7 @@ async fn a_killed_reid_continues_on_the_same_target_from_its_snapshot() {
     // A clean stop (SIGTERM) writes the snapshot of the last frame answered.
     nix::sys::signal::kill(nix::unistd::Pid::from_raw(reid2.pid() as i32), nix::sys::signal::Signal::SIGTERM).unwrap();
     assert!(reid2.wait_timeout(Duration::from_secs(20)).expect("reid stops on SIGTERM").success());
-    let (_, snap) = rpf_reid::snapshot::load(&state).expect("a snapshot after the stop");
+    let (_, snap) = rpf_reid::snapshot::load(state).expect("a snapshot after the stop");
     let last_answer = after.last().unwrap().state.clone();
     assert_eq!(
         (snap.frame_seq, snap.lifecycle.target, snap.robot.as_str()),
@@ -182,31 +197,22 @@ async fn a_killed_reid_continues_on_the_same_target_from_its_snapshot() {
         "the shutdown snapshot is of the last frame"
     );
     assert!(!snap.memory.is_empty() && snap.weights.is_some(), "it holds the memory and the trainer weights");
-    std::fs::remove_dir_all(&tmp).ok();
+    std::fs::remove_dir_all(tmp).ok();
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn a_killed_reid_still_sends_the_samples_no_trainer_had_acknowledged() {
     let _turn = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
-    let tmp = temp("reidoutbox");
-    let config = tmp.join("rpf.toml");
-    std::fs::write(&config, "[reid]\nsnapshot_interval_ms = 500\n").unwrap();
-    let state = tmp.join("reid-state");
-    let (_router, ep) = router();
-    let robot = robot("reidoutbox");
-    let keys = Keys::new(&robot).unwrap();
-    let session = client(&ep).await;
-    let stats = StatsRegistry::new("test", 4);
-    let targets = Subscriber::declare(&session, &keys, TARGET, Delivery::All(1024), &stats).await.unwrap();
-    let samples = Subscriber::declare(&session, &keys, SAMPLES, Delivery::All(1024), &stats).await.unwrap();
-    let feed = Feed::new(&session, &keys, &stats).await;
+    let bench = OneRouter::new("reidoutbox", "[reid]\nsnapshot_interval_ms = 500\n").await;
+    let OneRouter { tmp, feed, bus: Bus { keys, session, stats, targets, .. }, .. } = &bench;
+    let samples = Subscriber::declare(session, keys, SAMPLES, Delivery::All(1024), stats).await.unwrap();
     // No trainer: every learning frame's samples wait in reid's outbox, unacknowledged.
-    let mut reid1 = Guard::spawn(&mut reid(&ep, &robot, &config, &state));
+    let mut reid1 = Guard::spawn(&mut bench.reid());
     assert!(feed.tracks.wait_for_subscribers(Duration::from_secs(60)).await.unwrap(), "reid never subscribed");
     tokio::time::sleep(Duration::from_millis(1500)).await;
     let mut before = Vec::new();
-    play(&feed, 0..25, &targets, &mut before).await;
-    await_answer(24, &targets, &mut before).await;
+    play(feed, 0..25, targets, &mut before).await;
+    await_answer(24, targets, &mut before).await;
     let learned: BTreeSet<u64> = before.iter().filter(|a| a.state.learned).map(|a| a.state.frame_seq).collect();
     assert!(learned.len() >= 10, "reid learned from its first frames (initial training): {learned:?}");
     tokio::time::sleep(Duration::from_millis(700)).await;
@@ -214,7 +220,7 @@ async fn a_killed_reid_still_sends_the_samples_no_trainer_had_acknowledged() {
     assert!(samples.try_recv().is_none(), "nothing was sent while no trainer was reachable");
 
     // Restarted, it continues its session; then a trainer appears.
-    let _reid2 = Guard::spawn(&mut reid(&ep, &robot, &config, &state));
+    let _reid2 = Guard::spawn(&mut bench.reid());
     tokio::time::sleep(Duration::from_millis(1500)).await;
     let _trainer = session.liveliness().declare_token(keys.liveliness("trainer", 77)).await.unwrap();
     let mut got: BTreeMap<u64, (u64, u64)> = BTreeMap::new();
@@ -231,7 +237,7 @@ async fn a_killed_reid_still_sends_the_samples_no_trainer_had_acknowledged() {
     assert_eq!(producers.len(), 1, "one chain, continued under the killed reid's producer id: {producers:x?}");
     let seqs: Vec<u64> = got.keys().copied().collect();
     assert_eq!(seqs, (1..=seqs.len() as u64).collect::<Vec<_>>(), "numbered 1, 2, … without a gap");
-    std::fs::remove_dir_all(&tmp).ok();
+    std::fs::remove_dir_all(tmp).ok();
 }
 
 /// A TCP relay between two routers that the test can cut: while cut, every

@@ -14,40 +14,10 @@ use std::time::{Duration, Instant};
 
 use common::*;
 use rpf_proto::pubsub::{Delivery, Publisher, Subscriber};
-use rpf_proto::stats::StatsRegistry;
-use rpf_proto::topics::{FRAMES, SAMPLES, TARGET, TRACKS, WEIGHTS};
-use rpf_proto::{Keys, Qos, Tracks};
-
-/// A router, a client session on a fresh robot name, and its `reid/target` subscriber.
-struct Bus {
-    _router: Guard,
-    ep: String,
-    robot: String,
-    keys: Keys,
-    session: zenoh::Session,
-    stats: std::sync::Arc<StatsRegistry>,
-    targets: Subscriber<rpf_proto::TargetState>,
-}
+use rpf_proto::topics::{FRAMES, SAMPLES, TRACKS, WEIGHTS};
+use rpf_proto::{Qos, Tracks};
 
 impl Bus {
-    async fn new(tag: &str) -> Bus {
-        let (router, ep) = router();
-        let robot = robot(tag);
-        let keys = Keys::new(&robot).unwrap();
-        let session = client(&ep).await;
-        let stats = StatsRegistry::new("test", 3);
-        let targets = Subscriber::declare(&session, &keys, TARGET, Delivery::All(256), &stats).await.unwrap();
-        Bus { _router: router, ep, robot, keys, session, stats, targets }
-    }
-
-    /// Closes the session before the router goes: a zenoh thread still handling the
-    /// router's death while the test process exits aborts it (zenoh's statics are gone).
-    async fn close(self) {
-        let Bus { session, _router, .. } = self;
-        session.close().await.unwrap();
-        drop(_router);
-    }
-
     /// Starts rpf-reid on the target's track id; returns it and the frames and tracks
     /// publishers once reid takes tracks (and half a second more for its frames subscriber).
     async fn start_reid(&self, target: u64) -> (Guard, Publisher<rpf_proto::Frame>, Publisher<Tracks>) {

@@ -265,3 +265,35 @@ pub fn one_at_a_time() -> std::sync::MutexGuard<'static, ()> {
     static TURN: std::sync::Mutex<()> = std::sync::Mutex::new(());
     TURN.lock().unwrap_or_else(|e| e.into_inner())
 }
+
+/// A router, a client session on a fresh robot name, and its `reid/target` subscriber.
+pub struct Bus {
+    pub _router: Guard,
+    pub ep: String,
+    pub robot: String,
+    pub keys: rpf_proto::Keys,
+    pub session: zenoh::Session,
+    pub stats: std::sync::Arc<rpf_proto::stats::StatsRegistry>,
+    pub targets: rpf_proto::pubsub::Subscriber<rpf_proto::TargetState>,
+}
+
+impl Bus {
+    pub async fn new(tag: &str) -> Bus {
+        let (router, ep) = router();
+        let robot = robot(tag);
+        let keys = rpf_proto::Keys::new(&robot).unwrap();
+        let session = client(&ep).await;
+        let stats = rpf_proto::stats::StatsRegistry::new("test", 3);
+        let targets =
+            rpf_proto::pubsub::Subscriber::declare(&session, &keys, rpf_proto::topics::TARGET, rpf_proto::pubsub::Delivery::All(1024), &stats).await.unwrap();
+        Bus { _router: router, ep, robot, keys, session, stats, targets }
+    }
+
+    /// Closes the session before the router goes: a zenoh thread still handling the
+    /// router's death while the test process exits aborts it (zenoh's statics are gone).
+    pub async fn close(self) {
+        let Bus { session, _router, .. } = self;
+        session.close().await.unwrap();
+        drop(_router);
+    }
+}
