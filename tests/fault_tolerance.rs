@@ -2,8 +2,8 @@
 //! (so "the same target" is the labelled person, id 9, present in frames
 //! 0–518): reid killed with SIGKILL and restarted; the link between the
 //! robot's and the base station's routers cut for 10 s; two robots on one
-//! router; reid killed while no trainer could take its samples; a slow link
-//! to the trainer. (The trainer's SIGKILL is in trainer_service.rs.) Recovery times
+//! router; reid killed while no trainer could take its samples, and at 20
+//! random points while one did; a slow link to the trainer. (The trainer's SIGKILL is in trainer_service.rs.) Recovery times
 //! are printed. The tests take turns: each needs both cores.
 
 // The tests take a lock that runs them one at a time, and hold it across awaits on purpose.
@@ -237,6 +237,120 @@ async fn a_killed_reid_still_sends_the_samples_no_trainer_had_acknowledged() {
     assert_eq!(producers.len(), 1, "one chain, continued under the killed reid's producer id: {producers:x?}");
     let seqs: Vec<u64> = got.keys().copied().collect();
     assert_eq!(seqs, (1..=seqs.len() as u64).collect::<Vec<_>>(), "numbered 1, 2, … without a gap");
+    std::fs::remove_dir_all(tmp).ok();
+}
+
+/// The test as the trainer: takes samples messages in chain order (as the
+/// trainer's `sample_intake` does: the one before it taken, or none named) and
+/// acknowledges the last taken; the frames taken.
+struct AckingTrainer {
+    samples: Subscriber<rpf_proto::TrainingSamples>,
+    acks: Publisher<rpf_proto::SamplesAck>,
+    last: BTreeMap<u64, u64>,
+    taken: BTreeSet<u64>,
+    alive: Option<zenoh::liveliness::LivelinessToken>,
+    session: zenoh::Session,
+    token: String,
+}
+
+impl AckingTrainer {
+    async fn new(bus: &Bus) -> AckingTrainer {
+        AckingTrainer {
+            samples: Subscriber::declare(&bus.session, &bus.keys, SAMPLES, Delivery::All(4096), &bus.stats).await.unwrap(),
+            acks: Publisher::declare(&bus.session, &bus.keys, SAMPLES_ACK, &bus.stats).await.unwrap(),
+            last: BTreeMap::new(),
+            taken: BTreeSet::new(),
+            alive: None,
+            session: bus.session.clone(),
+            token: bus.keys.liveliness("trainer", 79),
+        }
+    }
+
+    /// Holds its liveliness token or not: reid sends samples only to a trainer it sees alive.
+    async fn set_alive(&mut self, alive: bool) {
+        match (alive, self.alive.take()) {
+            (true, None) => self.alive = Some(self.session.liveliness().declare_token(self.token.clone()).await.unwrap()),
+            (true, Some(t)) => self.alive = Some(t),
+            (false, Some(t)) => t.undeclare().await.unwrap(),
+            (false, None) => {}
+        }
+    }
+
+    /// Takes and acknowledges what has arrived.
+    async fn take(&mut self) {
+        while let Some(m) = self.samples.try_recv() {
+            let producer = m.header.producer;
+            let last = self.last.get(&producer).copied();
+            if last.is_none_or(|l| m.msg.seq > l && m.msg.previous_seq.is_none_or(|p| p <= l)) {
+                self.last.insert(producer, m.msg.seq);
+                self.taken.insert(m.msg.frame_seq);
+            }
+            if let Some(&seq) = self.last.get(&producer) {
+                self.acks.put(&rpf_proto::SamplesAck { producer, seq }, rpf_proto::now_ns()).await.unwrap();
+            }
+        }
+    }
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn reid_killed_at_20_random_points_loses_no_sample() {
+    let _turn = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
+    let bench = OneRouter::new("reidkills", "[reid]\nsnapshot_interval_ms = 300\n").await;
+    let OneRouter { tmp, feed, state, bus, .. } = &bench;
+    let mut trainer = AckingTrainer::new(bus).await;
+    trainer.set_alive(true).await;
+    let mut reid = Guard::spawn(&mut bench.reid());
+    assert!(feed.tracks.wait_for_subscribers(Duration::from_secs(60)).await.unwrap(), "reid never subscribed");
+    tokio::time::sleep(Duration::from_millis(1500)).await;
+    let mut answers: Vec<TargetState> = Vec::new();
+    let mut frame = 0;
+    // Frames at 5 fps; the test takes samples between them.
+    let mut play = async |frames: u64, trainer: &mut AckingTrainer, answers: &mut Vec<TargetState>| {
+        for _ in 0..frames {
+            feed.send(frame).await;
+            frame += 1;
+            let until = Instant::now() + FRAME_PERIOD;
+            while let Some(r) = bus.targets.recv_timeout(until.saturating_duration_since(Instant::now()).min(Duration::from_millis(20))).await.unwrap() {
+                answers.push(r.msg);
+            }
+            trainer.take().await;
+            tokio::time::sleep(until.saturating_duration_since(Instant::now())).await;
+        }
+    };
+    // A session to continue first: its first snapshot.
+    play(10, &mut trainer, &mut answers).await;
+    while rpf_reid::snapshot::load(state).is_none() {
+        play(1, &mut trainer, &mut answers).await;
+    }
+    // Each kill after 1–8 frames; before each, the trainer is reachable or not
+    // (a base station coming and going), so some kills find samples waiting.
+    let mut lcg: u64 = 0x5eed;
+    let mut waiting_at_kill = 0;
+    for _ in 0..20 {
+        lcg = lcg.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+        trainer.set_alive((lcg >> 62) & 1 == 1).await;
+        play(1 + (lcg >> 33) % 8, &mut trainer, &mut answers).await;
+        waiting_at_kill += usize::from(trainer.alive.is_none());
+        sigkill(&mut reid);
+        reid = Guard::spawn(&mut bench.reid());
+    }
+    trainer.set_alive(true).await;
+    play(15, &mut trainer, &mut answers).await;
+    let learned: BTreeSet<u64> = answers.iter().filter(|a| a.learned).map(|a| a.frame_seq).collect();
+    let settle = Instant::now() + Duration::from_secs(30);
+    while !learned.is_subset(&trainer.taken) && Instant::now() < settle {
+        tokio::time::sleep(Duration::from_millis(100)).await;
+        trainer.take().await;
+    }
+    let lost: Vec<&u64> = learned.difference(&trainer.taken).collect();
+    println!(
+        "reid killed 20 times in {frame} frames, {waiting_at_kill} times with no trainer reachable: {} answers, {} of them learned from; the trainer took samples of {} frames; lost {lost:?}",
+        answers.len(), learned.len(), trainer.taken.len()
+    );
+    assert!(learned.len() >= 20, "reid learned between the kills: {}", learned.len());
+    assert!(waiting_at_kill >= 5, "some kills found samples waiting for a trainer: {waiting_at_kill}");
+    assert!(lost.is_empty(), "samples of answered learning frames {lost:?} never reached the trainer");
+    drop(reid);
     std::fs::remove_dir_all(tmp).ok();
 }
 

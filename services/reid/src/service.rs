@@ -205,10 +205,14 @@ pub async fn run(service: &Service, reid: &mut TargetReid, options: &ServiceOpti
                 };
                 let view = RgbView { width: frame.width, height: frame.height, data: &rgb };
                 let result = tokio::task::block_in_place(|| reid.process(seq, view, &t.msg.tracks));
-                target_pub.put_with_seq(&result.state, seq, t.header.capture_ns).await?;
-                last_seq = seq;
+                // Journaled before the answer goes out: an answer that says "learned" is never lost to a kill.
+                let learned = result.samples.is_some();
                 if let Some(samples) = result.samples {
                     outbox.push(samples);
+                }
+                target_pub.put_with_seq(&result.state, seq, t.header.capture_ns).await?;
+                last_seq = seq;
+                if learned {
                     flush_samples(&mut outbox, &samples_pub, presence.reachable()).await?;
                 }
                 if outbox.dropped() > outbox_dropped {
