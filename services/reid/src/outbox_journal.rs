@@ -13,8 +13,9 @@
 //! not synced per record (the frame path does not wait for a disk), so a crash
 //! of the whole host may lose the last records. The log is rewritten with only
 //! the unacknowledged messages whenever everything is acknowledged, and when it
-//! has grown to twice what is unacknowledged (messages dropped beyond the
-//! outbox's bound stay in it until then).
+//! has grown to twice what is unacknowledged (messages acknowledged, or dropped
+//! beyond the outbox's bound while no trainer is reachable, stay in it until
+//! then), so it stays bounded however long the trainer is away.
 
 use std::fs::{File, OpenOptions};
 use std::io::Write;
@@ -104,32 +105,25 @@ impl OutboxJournal {
         let Some(OutboxRecord::Chain { producer, next_seq, acked }) = records.next() else {
             return Err(OutboxJournalError { path: path.display().to_string(), reason: "does not start with its chain".into() });
         };
-        let mut out = RecoveredOutbox { producer, next_seq, acked, pending: vec![], torn_bytes: log.torn_bytes };
+        let (mut next_seq, mut acked) = (next_seq, acked);
+        let mut pending = std::collections::VecDeque::new();
         for r in records {
             match r {
                 OutboxRecord::Pushed(m) => {
-                    out.next_seq = out.next_seq.max(m.seq + 1);
-                    out.pending.push(m);
-                    if out.pending.len() > capacity.max(1) {
-                        out.pending.remove(0);
+                    next_seq = next_seq.max(m.seq + 1);
+                    pending.push_back(m);
+                    if pending.len() > capacity.max(1) {
+                        pending.pop_front();
                     }
                 }
                 OutboxRecord::Acked(seq) => {
-                    out.acked = Some(out.acked.map_or(seq, |a| a.max(seq)));
-                    out.pending.retain(|m| m.seq > seq);
+                    acked = Some(acked.map_or(seq, |a| a.max(seq)));
+                    pending.retain(|m: &TrainingSamples| m.seq > seq);
                 }
                 OutboxRecord::Chain { .. } => {}
             }
         }
-        Ok(Some(out))
-    }
-
-    pub fn producer(&self) -> u64 {
-        self.producer
-    }
-
-    pub fn path(&self) -> &Path {
-        &self.path
+        Ok(Some(RecoveredOutbox { producer, next_seq, acked, pending: pending.into(), torn_bytes: log.torn_bytes }))
     }
 
     fn append(&mut self, record: &OutboxRecord) -> Result<(), OutboxJournalError> {
@@ -144,17 +138,20 @@ impl OutboxJournal {
         self.append(&OutboxRecord::Pushed(msg.clone()))
     }
 
-    /// An acknowledgement up to `seq`, with what is still unacknowledged after
-    /// it: the log is rewritten when that is nothing, or much less than the log.
-    pub fn acked(&mut self, seq: u64, next_seq: u64, pending: &[&TrainingSamples]) -> Result<(), OutboxJournalError> {
+    /// The trainer has every message up to `seq`.
+    pub fn acked(&mut self, seq: u64) -> Result<(), OutboxJournalError> {
+        self.append(&OutboxRecord::Acked(seq))
+    }
+
+    /// Rewrites the log as the chain at `next_seq` / `acked` with only `pending`
+    /// (the unacknowledged messages) when that is nothing, or much less than the log.
+    pub fn compact_if_due(&mut self, next_seq: u64, acked: Option<u64>, pending: &[&TrainingSamples]) -> Result<(), OutboxJournalError> {
         let pending_bytes: u64 = pending.iter().map(|m| m.samples.iter().map(|s| s.patch.rgb.len() as u64).sum::<u64>()).sum();
         if pending.is_empty() || (self.bytes > COMPACT_MIN_BYTES && self.bytes > 2 * pending_bytes) {
             let dir = self.path.parent().map(Path::to_path_buf).unwrap_or_default();
-            *self = Self::create(&dir, self.producer, next_seq, Some(seq), pending)?;
-            Ok(())
-        } else {
-            self.append(&OutboxRecord::Acked(seq))
+            *self = Self::create(&dir, self.producer, next_seq, acked, pending)?;
         }
+        Ok(())
     }
 
     /// Size of the log file, bytes.
@@ -185,7 +182,8 @@ mod tests {
         for s in 1..=4 {
             j.pushed(&msg(s)).unwrap();
         }
-        j.acked(2, 5, &[&msg(3), &msg(4)]).unwrap();
+        j.acked(2).unwrap();
+        j.compact_if_due(5, Some(2), &[&msg(3), &msg(4)]).unwrap();
         j.pushed(&msg(5)).unwrap();
         // Killed here: nothing closed, nothing flushed beyond the writes.
         drop(j);
@@ -205,7 +203,8 @@ mod tests {
         j.pushed(&msg(1)).unwrap();
         j.pushed(&msg(2)).unwrap();
         let before = j.bytes();
-        j.acked(2, 3, &[]).unwrap();
+        j.acked(2).unwrap();
+        j.compact_if_due(3, Some(2), &[]).unwrap();
         assert!(j.bytes() < before, "rewritten with nothing pending: {} ≥ {before}", j.bytes());
         j.pushed(&msg(3)).unwrap();
         let r = OutboxJournal::recover(&dir, 8).unwrap().unwrap();

@@ -21,7 +21,7 @@ use std::time::{Duration, Instant};
 
 use rpf_proto::TrainingSamples;
 
-use crate::outbox_journal::{OutboxJournal, RecoveredOutbox};
+use crate::outbox_journal::{OutboxJournal, OutboxJournalError, RecoveredOutbox};
 
 struct Pending {
     msg: TrainingSamples,
@@ -46,7 +46,6 @@ pub struct SampleOutbox {
     /// The number the next pushed message gets.
     next_seq: u64,
     journal: Option<OutboxJournal>,
-    journal_errors: u64,
 }
 
 impl SampleOutbox {
@@ -62,7 +61,6 @@ impl SampleOutbox {
             resent: 0,
             next_seq: 1,
             journal: None,
-            journal_errors: 0,
         }
     }
 
@@ -98,14 +96,13 @@ impl SampleOutbox {
         self.acked
     }
 
-    /// Journal writes that failed (each logged); the outbox goes on in memory.
-    pub fn journal_errors(&self) -> u64 {
-        self.journal_errors
-    }
-
-    fn journal_result(&mut self, r: Result<(), crate::outbox_journal::OutboxJournalError>) {
-        if let Err(e) = r {
-            self.journal_errors += 1;
+    /// Writes to the journal, if one is attached, given the unacknowledged
+    /// messages, the next number and the last acknowledged; a failure is
+    /// logged and the outbox goes on in memory.
+    fn journal(&mut self, write: impl FnOnce(&mut OutboxJournal, &[&TrainingSamples], u64, Option<u64>) -> Result<(), OutboxJournalError>) {
+        let Some(j) = self.journal.as_mut() else { return };
+        let pending: Vec<&TrainingSamples> = self.queue.iter().map(|p| &p.msg).collect();
+        if let Err(e) = write(j, &pending, self.next_seq, self.acked) {
             tracing::warn!(error = %e, "sample outbox not journaled: a kill now would lose these samples");
         }
     }
@@ -114,15 +111,21 @@ impl SampleOutbox {
     pub fn push(&mut self, mut msg: TrainingSamples) {
         msg.seq = self.next_seq;
         self.next_seq += 1;
-        if let Some(j) = self.journal.as_mut() {
-            let r = j.pushed(&msg);
-            self.journal_result(r);
-        }
         self.queue.push_back(Pending { msg, sent_at: None, sent_before: false });
+        let dropped_before = self.dropped;
         while self.queue.len() > self.capacity {
             self.queue.pop_front();
             self.dropped += 1;
         }
+        let dropped = self.dropped > dropped_before;
+        self.journal(|j, pending, next_seq, acked| {
+            j.pushed(pending.last().expect("the message just pushed"))?;
+            // Nothing is acknowledged while no trainer is reachable: the log is kept bounded here.
+            if dropped {
+                j.compact_if_due(next_seq, acked, pending)?;
+            }
+            Ok(())
+        });
     }
 
     /// The trainer has every message up to `seq` (as of `now`).
@@ -137,11 +140,10 @@ impl SampleOutbox {
         }
         self.acked = Some(self.acked.map_or(seq, |a| a.max(seq)));
         if forward {
-            if let Some(mut j) = self.journal.take() {
-                let r = j.acked(seq, self.next_seq, &self.pending());
-                self.journal = Some(j);
-                self.journal_result(r);
-            }
+            self.journal(|j, pending, next_seq, acked| {
+                j.acked(seq)?;
+                j.compact_if_due(next_seq, acked, pending)
+            });
         }
     }
 
@@ -280,5 +282,37 @@ mod tests {
         o.rewind();
         assert_eq!(seqs(&o.due(t0 + Duration::from_millis(100), true)), [(2, Some(1)), (3, Some(2))], "no resend wait after a rewind");
         assert_eq!(o.resent(), 2);
+    }
+
+    #[test]
+    fn while_no_trainer_acknowledges_the_journal_holds_about_what_the_outbox_holds() {
+        let dir = std::env::temp_dir().join(format!("rpf-outbox-bounded-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        let mut o = SampleOutbox::new(4, Duration::from_secs(2));
+        o.attach_journal(OutboxJournal::create(&dir, 9, 1, None, &[]).unwrap());
+        // One 1 MB patch per message, 30 messages, nothing acknowledged: the outbox keeps 4.
+        let big = |frame: u64| {
+            let patch = rpf_proto::Patch { width: 1, height: 1, rgb: vec![7; 1 << 20] };
+            let sample = rpf_proto::TrainingSample {
+                sample_id: frame,
+                frame_seq: frame,
+                track_id: 1,
+                label: rpf_proto::SampleLabel::Target,
+                orientation: rpf_proto::Orientation::Front,
+                parts: Default::default(),
+                patch,
+            };
+            TrainingSamples { frame_seq: frame, samples: vec![sample], ..Default::default() }
+        };
+        for f in 0..30 {
+            o.push(big(f));
+        }
+        let size = std::fs::metadata(OutboxJournal::path_in(&dir)).unwrap().len();
+        // Rewritten once past 8 MB and twice what is unacknowledged (4 MB), not 30 MB.
+        assert!(size < 10 << 20, "journal of {size} bytes for 4 MB unacknowledged");
+        let r = OutboxJournal::recover(&dir, 4).unwrap().unwrap();
+        assert_eq!(r.pending.iter().map(|m| m.frame_seq).collect::<Vec<_>>(), [26, 27, 28, 29]);
+        assert_eq!(r.next_seq, 31);
+        let _ = std::fs::remove_dir_all(&dir);
     }
 }

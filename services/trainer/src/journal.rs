@@ -87,20 +87,14 @@ impl JournalWriter {
     }
 }
 
-/// What reading a journal found.
-#[derive(Debug, Default)]
-pub struct JournalRead {
-    pub records: Vec<JournalRecord>,
-    /// Bytes after the last valid record (a torn tail), 0 when the file ends cleanly.
-    pub torn_bytes: usize,
-}
+/// What reading a journal found: its valid records and the bytes of a torn tail.
+pub type JournalRead = rpf_runtime::record_log::Decoded<JournalRecord>;
 
 /// Reads every valid record; stops at the first torn or corrupt one.
 pub fn read(path: &Path) -> Result<JournalRead, JournalError> {
     let mut bytes = Vec::new();
     File::open(path).and_then(|mut f| f.read_to_end(&mut bytes)).map_err(|source| JournalError::Io { path: path.display().to_string(), source })?;
-    let d = rpf_runtime::record_log::decode(&bytes);
-    Ok(JournalRead { records: d.records, torn_bytes: d.torn_bytes })
+    Ok(rpf_runtime::record_log::decode(&bytes))
 }
 
 #[cfg(test)]
