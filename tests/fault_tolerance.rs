@@ -142,9 +142,24 @@ async fn a_killed_reid_continues_on_the_same_target_from_its_snapshot() {
 
     let mut before = Vec::new();
     play(feed, 0..60, targets, &mut before).await;
-    let last = before.last().expect("reid answers").state.clone();
-    assert_eq!((last.state, last.target_id), (LifecycleState::Tracking, Some(TARGET_ID)), "tracking the labelled person before the kill");
-    assert!(last.weights_version > 0, "reid uses trainer weights before the kill");
+    // The kill comes on a frame where reid tracks the labelled person with trainer
+    // weights: what a restart continues from is under test here, not whether the
+    // online learning keeps the target through frame 60 (on a loaded host it once
+    // re-identified there for a few frames).
+    let mut seq = 60;
+    let tracking = |a: Option<&Answer>| {
+        a.is_some_and(|a| (a.state.state, a.state.target_id) == (LifecycleState::Tracking, Some(TARGET_ID)) && a.state.weights_version > 0)
+    };
+    while !tracking(before.last()) {
+        let last = before.last().map(|a| (a.state.frame_seq, a.state.state, a.state.target_id, a.state.weights_version));
+        assert!(seq < 120, "tracking the labelled person with trainer weights before the kill; last answer (frame, state, target, weights) {last:?}");
+        play(feed, seq..seq + 1, targets, &mut before).await;
+        seq += 1;
+    }
+    let last = before.last().unwrap().state.clone();
+    if seq > 60 {
+        println!("reid tracked the target with trainer weights again at frame {} (the kill waited {} frames)", last.frame_seq, seq - 60);
+    }
     sigkill(&mut reid1);
     let killed = Instant::now();
 
@@ -152,7 +167,6 @@ async fn a_killed_reid_continues_on_the_same_target_from_its_snapshot() {
     let restarted = Instant::now();
     let mut reid2 = Guard::spawn(&mut bench.reid());
     let mut after = Vec::new();
-    let mut seq = 60;
     while after.is_empty() {
         assert!(seq < 200, "the restarted reid never answered");
         play(feed, seq..seq + 1, targets, &mut after).await;

@@ -52,7 +52,7 @@ fn a_killed_camera_is_restarted_as_a_new_instance() {
     let robot = robot("launch");
     let pets = shared().join("data/pets09_s2l1");
     let camera_args = format!("camera=--source {} --loop --fps 20", pets.display());
-    let mut launch = Guard::spawn(
+    let mut launch = Guard::spawn_group(
         Command::new(bin("rpf"))
             .args(["--log", "warn", "launch", "--services", "camera", "--robot", &robot, "--router", &ep])
             .args(["--args", &camera_args])
@@ -153,7 +153,7 @@ fn every_service_survives_the_restart_of_any_other() {
     for a in &args {
         cmd.args(["--args", a]);
     }
-    let mut launch = Guard::spawn(&mut cmd);
+    let mut launch = Guard::spawn_group(&mut cmd);
     wait_for_tcp(&ep, Duration::from_secs(15));
     let all = ["camera", "perception", "tracker", "reid", "trainer", "follower"];
     let t0 = std::time::Instant::now();
@@ -211,5 +211,157 @@ fn every_service_survives_the_restart_of_any_other() {
     println!("SIGKILL → new instance and target states and commands flowing again (monitor windows of 1 s): {}", recovery.join(", "));
     nix::sys::signal::kill(nix::unistd::Pid::from_raw(launch.pid() as i32), nix::sys::signal::Signal::SIGINT).unwrap();
     assert!(launch.wait_timeout(Duration::from_secs(30)).expect("launch exits after SIGINT").success());
+    std::fs::remove_dir_all(&state).ok();
+}
+
+/// What the test saw on the wire: every samples message (producer, seq, previous)
+/// and the furthest acknowledgement per producer.
+#[derive(Default)]
+struct SampleWire {
+    messages: std::collections::BTreeMap<(u64, u64), Option<u64>>,
+    acked: std::collections::BTreeMap<u64, u64>,
+}
+
+/// issue #17's goal: SIGKILL of any service at 20 random points of a demo run
+/// loses no acknowledged sample. The whole stack runs under `rpf launch` on the
+/// demo video (looped, at its own pace); 20 times, at a random point 0.5–3 s
+/// after the last victim came back, one service is killed (each of the six at
+/// least three times, seeded) and the launcher starts it again. Counted by the
+/// test, from every samples message and acknowledgement on the wire and from what
+/// `rpf-trainer --inspect` recovers after the run:
+/// - every acknowledged message is in what a restarted trainer recovers;
+/// - no message is missing from a chain: each names the one just before it
+///   (a message reid's outbox dropped shows as a jump), across reid's own restarts;
+/// - one chain for the whole run: a restarted reid sends on what it had not got
+///   acknowledged, under the same producer and numbering;
+/// - samples were taken after the last kill, so a restarted camera's frames
+///   (numbered from 0 again) are not taken for duplicates.
+#[tokio::test(flavor = "multi_thread")]
+// The whole-stack turn is held across awaits on purpose (see `whole_stack`).
+#[allow(clippy::await_holding_lock)]
+async fn any_service_killed_at_20_random_points_of_a_demo_run_loses_no_acknowledged_sample() {
+    use rand::seq::SliceRandom;
+    use rand::{Rng, SeedableRng};
+    use rpf_proto::pubsub::{Delivery, Subscriber};
+    use rpf_proto::topics::{SAMPLES, SAMPLES_ACK};
+    use std::io::BufRead;
+    use std::sync::{Arc, Mutex};
+
+    let _turn = whole_stack();
+    let ep = free_endpoint();
+    let robot = robot("kills");
+    let video = shared().join("data/demo/zed_following.mp4");
+    let state = std::env::temp_dir().join(format!("rpf-kills-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&state);
+    let args = [
+        format!("camera=--source {} --loop --pace realtime", video.display()),
+        format!("reid=--state-dir {}", state.join("reid").display()),
+        format!("trainer=--state-dir {}", state.join("trainer").display()),
+    ];
+    let mut cmd = Command::new(bin("rpf"));
+    cmd.args(["--log", "warn", "launch", "--robot", &robot, "--router", &ep])
+        .current_dir(env!("CARGO_MANIFEST_DIR"))
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped());
+    for a in &args {
+        cmd.args(["--args", a]);
+    }
+    let mut launch = Guard::spawn_group(&mut cmd);
+    // The launcher's "[launch] NAME: started, pid N" lines: the live pid of each service.
+    let pids: Arc<Mutex<std::collections::BTreeMap<String, u32>>> = Arc::default();
+    let stderr = launch.0.stderr.take().unwrap();
+    let seen = pids.clone();
+    std::thread::spawn(move || {
+        for line in std::io::BufReader::new(stderr).lines().map_while(Result::ok) {
+            let started = line.strip_prefix("[launch] ").and_then(|l| l.split_once(": started, pid "));
+            if let Some((name, pid)) = started.and_then(|(n, p)| Some((n.to_string(), p.trim().parse::<u32>().ok()?))) {
+                seen.lock().unwrap().insert(name, pid);
+            }
+        }
+    });
+    wait_for_tcp(&ep, Duration::from_secs(15));
+    let session = client(&ep).await;
+    let keys = rpf_proto::Keys::new(&robot).unwrap();
+    let stats = rpf_proto::stats::StatsRegistry::new("test", 5);
+    let samples = Subscriber::<rpf_proto::TrainingSamples>::declare(&session, &keys, SAMPLES, Delivery::All(4096), &stats).await.unwrap();
+    let acks = Subscriber::<rpf_proto::SamplesAck>::declare(&session, &keys, SAMPLES_ACK, Delivery::All(4096), &stats).await.unwrap();
+    let wire: Arc<Mutex<SampleWire>> = Arc::default();
+    let w = wire.clone();
+    tokio::spawn(async move {
+        while let Ok(m) = samples.recv().await {
+            w.lock().unwrap().messages.insert((m.header.producer, m.msg.seq), m.msg.previous_seq);
+        }
+    });
+    let w = wire.clone();
+    tokio::spawn(async move {
+        while let Ok(a) = acks.recv().await {
+            let mut w = w.lock().unwrap();
+            let e = w.acked.entry(a.msg.producer).or_default();
+            *e = (*e).max(a.msg.seq);
+        }
+    });
+    let acked_total = |w: &Mutex<SampleWire>| w.lock().unwrap().acked.values().sum::<u64>();
+    let t0 = std::time::Instant::now();
+    while acked_total(&wire) == 0 {
+        assert!(t0.elapsed() < Duration::from_secs(120), "no samples message was acknowledged: the pipeline did not start learning");
+        tokio::time::sleep(Duration::from_millis(200)).await;
+    }
+
+    let all = ["camera", "perception", "tracker", "reid", "trainer", "follower"];
+    let mut rng = rand::rngs::StdRng::seed_from_u64(17);
+    let mut victims: Vec<&str> = all.iter().cycle().take(18).copied().collect();
+    victims.extend((0..2).map(|_| all[rng.random_range(0..all.len())]));
+    victims.shuffle(&mut rng);
+    let mut log = Vec::new();
+    for victim in &victims {
+        tokio::time::sleep(Duration::from_millis(rng.random_range(500..3000))).await;
+        let pid = *pids.lock().unwrap().get(*victim).unwrap_or_else(|| panic!("the launcher never said it started {victim}"));
+        nix::sys::signal::kill(nix::unistd::Pid::from_raw(pid as i32), nix::sys::signal::Signal::SIGKILL).unwrap();
+        let killed = std::time::Instant::now();
+        while pids.lock().unwrap().get(*victim) == Some(&pid) {
+            assert!(killed.elapsed() < Duration::from_secs(30), "{victim} was not restarted");
+            tokio::time::sleep(Duration::from_millis(50)).await;
+        }
+        log.push(format!("{victim} ({} acknowledged so far)", acked_total(&wire)));
+    }
+    // Learning goes on after the last kill.
+    let before = acked_total(&wire);
+    let t1 = std::time::Instant::now();
+    while acked_total(&wire) <= before {
+        assert!(t1.elapsed() < Duration::from_secs(120), "no sample was taken after the last kill: {log:?}");
+        tokio::time::sleep(Duration::from_millis(200)).await;
+    }
+    nix::sys::signal::kill(nix::unistd::Pid::from_raw(launch.pid() as i32), nix::sys::signal::Signal::SIGINT).unwrap();
+    assert!(launch.wait_timeout(Duration::from_secs(30)).expect("launch exits after SIGINT").success());
+    tokio::time::sleep(Duration::from_millis(300)).await;
+
+    let recovered = inspect(&robot, &repo().join("configs/rpf.toml"), &state.join("trainer"));
+    let w = std::mem::take(&mut *wire.lock().unwrap());
+    session.close().await.unwrap();
+    let chains: std::collections::BTreeSet<u64> = w.messages.keys().map(|(p, _)| *p).collect();
+    println!(
+        "{} kills: {}; {} samples messages in {} chain(s), acknowledged up to {:?}, a restarted trainer recovers {}",
+        victims.len(),
+        log.join(", "),
+        w.messages.len(),
+        chains.len(),
+        w.acked,
+        recovered["sample_chains"]
+    );
+    for (producer, acked) in &w.acked {
+        let chain = recovered_chain(&recovered, *producer);
+        assert!(chain >= *acked, "the trainer acknowledged message {acked} of reid {producer} but a restart recovers only up to {chain}");
+    }
+    for ((producer, seq), previous) in w.messages.iter() {
+        assert!(previous.map_or(*seq == 1, |p| p + 1 == *seq), "reid {producer}'s message {seq} follows {previous:?}: the messages in between were dropped");
+    }
+    // A restarted reid continues its chain (its journal), so nothing it had not
+    // sent or the trainer had not acknowledged is left behind in an abandoned one.
+    assert_eq!(chains.len(), 1, "every reid restart continued the same chain of samples messages");
+    for producer in &chains {
+        let seqs: Vec<u64> = w.messages.keys().filter(|(p, _)| p == producer).map(|(_, s)| *s).collect();
+        assert_eq!(seqs.len() as u64, seqs.last().unwrap() - seqs[0] + 1, "the test saw every message of reid {producer}'s chain");
+    }
+    assert!(w.acked.values().sum::<u64>() >= 40, "samples were learned across the kills: {:?}", w.acked);
     std::fs::remove_dir_all(&state).ok();
 }

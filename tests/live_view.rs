@@ -145,7 +145,7 @@ fn the_live_view_shows_the_demo_in_a_real_browser() {
     let robot = robot("view");
     let out = std::env::temp_dir().join(format!("rpf-view-demo-{}", std::process::id()));
     let video = shared().join("data/demo/zed_following.mp4");
-    let mut demo = Guard::spawn(
+    let mut demo = Guard::spawn_group(
         Command::new(bin("rpf"))
             .args(["--log", "warn", "demo", "--video", video.to_str().unwrap(), "--router", &ep, "--robot", &robot])
             .args(["--max-frames", "200", "--interval", "100", "--no-video", "--out", out.to_str().unwrap()])

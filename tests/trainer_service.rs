@@ -238,26 +238,6 @@ impl LearningFrames {
     }
 }
 
-/// What `rpf-trainer --inspect` says a restart would recover.
-fn inspect(robot: &str, config: &std::path::Path, state: &std::path::Path) -> serde_json::Value {
-    let out = Command::new(bin("rpf-trainer"))
-        .args(["--robot", robot, "--log", "warn", "--inspect"])
-        .arg("--config")
-        .arg(config)
-        .arg("--state-dir")
-        .arg(state)
-        .current_dir(env!("CARGO_MANIFEST_DIR"))
-        .output()
-        .unwrap();
-    assert!(out.status.success(), "rpf-trainer --inspect: {}", String::from_utf8_lossy(&out.stderr));
-    serde_json::from_slice(&out.stdout).unwrap()
-}
-
-/// The last message of `producer` a restart recovers.
-fn recovered_chain(inspected: &serde_json::Value, producer: u64) -> u64 {
-    inspected["sample_chains"].as_array().unwrap().iter().find(|c| c["producer"] == producer).map_or(0, |c| c["seq"].as_u64().unwrap())
-}
-
 /// Waits for the first status of a trainer instance other than `previous`; returns its instance.
 async fn trainer_up(status: &Subscriber<TrainerStatus>, previous: Option<u64>) -> u64 {
     let up = Instant::now() + Duration::from_secs(60);

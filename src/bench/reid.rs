@@ -27,6 +27,10 @@ pub struct ReidBenchArgs {
     pub no_peer: bool,
     #[arg(long)]
     pub json: bool,
+    /// Where the sample outbox's journal is written for its benchmark (reid's
+    /// state directory lives on this machine's disk too).
+    #[arg(long, default_value = ".rpf/bench")]
+    pub journal_dir: PathBuf,
 }
 
 const BATCHES: [i64; 3] = [1, 4, 8];
@@ -154,6 +158,7 @@ pub fn run(args: ReidBenchArgs) -> anyhow::Result<ExitCode> {
         * time_ms(adopt_repeats, || {
             let _ = ort.featuremap(&xb).expect("ort run");
         });
+    let journal = outbox_journal_us(&args.journal_dir, args.repeats.max(20))?;
     let peer = if args.no_peer { None } else { Some(peer(args.threads, args.repeats)) };
 
     println!("OSNet x0_25 feature maps at 256×128, {} threads, median of {} runs (ms per batch)", args.threads, args.repeats);
@@ -171,8 +176,25 @@ pub fn run(args: ReidBenchArgs) -> anyhow::Result<ExitCode> {
     println!(
         "adopting a weight version: weights into the export {patch_ms:.1} ms, new ONNX Runtime session {session_ms:.1} ms, 64 memory patches extracted again {memory_ms:.1} ms"
     );
+    println!("sample outbox, a learning frame's message of n 256×128 patches (µs, median; the push is on reid's frame path):");
+    for j in &journal {
+        println!(
+            "  n = {}: push {:.0} in memory, {:.0} journaled ({:.0} MB/s of patches to {}); acknowledgement {:.0} in memory, {:.0} journaled (rewrite included)",
+            j.samples,
+            j.push_memory_us,
+            j.push_journaled_us,
+            j.bytes as f64 / j.push_journaled_us,
+            args.journal_dir.display(),
+            j.ack_memory_us,
+            j.ack_journaled_us
+        );
+    }
     if args.json {
         let v = serde_json::json!({
+            "journal": journal.iter().map(|j| serde_json::json!({
+                "samples": j.samples, "bytes": j.bytes, "push_memory_us": j.push_memory_us, "push_journaled_us": j.push_journaled_us,
+                "ack_memory_us": j.ack_memory_us, "ack_journaled_us": j.ack_journaled_us,
+            })).collect::<Vec<_>>(),
             "extract_ms_b1": rows[0].3, "extract_ms_b4": rows[1].3, "extract_ms_b8": rows[2].3,
             "extract_libtorch_ms_b1": rows[0].2, "extract_libtorch_ms_b4": rows[1].2, "extract_libtorch_ms_b8": rows[2].2,
             "extract_nchw_ms_b1": rows[0].1, "extract_nchw_ms_b4": rows[1].1, "extract_nchw_ms_b8": rows[2].1,
@@ -185,4 +207,79 @@ pub fn run(args: ReidBenchArgs) -> anyhow::Result<ExitCode> {
         println!("{v}");
     }
     Ok(ExitCode::SUCCESS)
+}
+
+/// What the outbox journal costs per learning frame (issue #17).
+struct JournalCost {
+    samples: usize,
+    bytes: u64,
+    push_memory_us: f64,
+    push_journaled_us: f64,
+    ack_memory_us: f64,
+    ack_journaled_us: f64,
+}
+
+/// Push and acknowledgement of a learning frame's samples message through reid's
+/// own outbox, without and with its journal, as the service does them: each
+/// message acknowledged before the next (a reachable trainer).
+fn outbox_journal_us(dir: &Path, messages: usize) -> anyhow::Result<Vec<JournalCost>> {
+    use rpf_proto::{Patch, SampleLabel, TrainingSample, TrainingSamples};
+    use rpf_reid::outbox_journal::OutboxJournal;
+    use rpf_reid::sample_outbox::SampleOutbox;
+    let dir = dir.join(format!("outbox-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).with_context(|| format!("creating {}", dir.display()))?;
+    let mut seed = 7u64;
+    let mut patch = || Patch {
+        width: 128,
+        height: 256,
+        rgb: (0..128 * 256 * 3)
+            .map(|_| {
+                seed = seed.wrapping_mul(6364136223846793005).wrapping_add(1);
+                (seed >> 56) as u8
+            })
+            .collect(),
+    };
+    let mut out = Vec::new();
+    for n in [1usize, 4, 8] {
+        let msg = TrainingSamples {
+            frame_seq: 1,
+            samples: (0..n)
+                .map(|i| TrainingSample {
+                    sample_id: i as u64,
+                    frame_seq: 1,
+                    track_id: i as u64,
+                    label: if i == 0 { SampleLabel::Target } else { SampleLabel::Other },
+                    orientation: rpf_proto::Orientation::Front,
+                    parts: rpf_proto::BodyParts::default(),
+                    patch: patch(),
+                })
+                .collect(),
+            ..Default::default()
+        };
+        let run = |journaled: bool| -> anyhow::Result<(f64, f64, u64)> {
+            let mut outbox = SampleOutbox::new(256, std::time::Duration::from_secs(2));
+            let _ = std::fs::remove_file(OutboxJournal::path_in(&dir));
+            if journaled {
+                outbox.attach_journal(OutboxJournal::create(&dir, 1, 1, None, &[])?);
+            }
+            let (mut push, mut ack) = (Vec::new(), Vec::new());
+            for _ in 0..messages {
+                let t = Instant::now();
+                outbox.push(msg.clone());
+                push.push(t.elapsed().as_secs_f64() * 1e6);
+                let seq = outbox.next_seq() - 1;
+                let t = Instant::now();
+                outbox.ack(seq, Instant::now());
+                ack.push(t.elapsed().as_secs_f64() * 1e6);
+            }
+            let bytes = std::fs::metadata(OutboxJournal::path_in(&dir)).map_or(0, |m| m.len());
+            Ok((median(push), median(ack), bytes))
+        };
+        let (push_memory_us, ack_memory_us, _) = run(false)?;
+        let (push_journaled_us, ack_journaled_us, _) = run(true)?;
+        let bytes = msg.samples.iter().map(|s| s.patch.rgb.len() as u64).sum();
+        out.push(JournalCost { samples: n, bytes, push_memory_us, push_journaled_us, ack_memory_us, ack_journaled_us });
+    }
+    std::fs::remove_dir_all(&dir).ok();
+    Ok(out)
 }

@@ -46,12 +46,20 @@ pub fn spawn_announced(cmd: &mut Command, ready: &str) -> Guard {
     g
 }
 
-/// A child process killed (SIGKILL) when dropped.
+/// A child process killed (SIGKILL) when dropped; with its whole process group
+/// when it leads one ([`Guard::spawn_group`]).
 pub struct Guard(pub Child);
 
 impl Guard {
     pub fn spawn(cmd: &mut Command) -> Guard {
         Guard(cmd.spawn().unwrap_or_else(|e| panic!("spawning {cmd:?}: {e}")))
+    }
+    /// A child in a process group of its own, so that everything it starts is
+    /// killed with it: a test that fails while `rpf launch` or `rpf demo` runs
+    /// must not leave six services behind, slowing every test after it.
+    pub fn spawn_group(cmd: &mut Command) -> Guard {
+        use std::os::unix::process::CommandExt;
+        Guard::spawn(cmd.process_group(0))
     }
     pub fn pid(&self) -> u32 {
         self.0.id()
@@ -71,6 +79,10 @@ impl Guard {
 
 impl Drop for Guard {
     fn drop(&mut self) {
+        let pid = nix::unistd::Pid::from_raw(self.0.id() as i32);
+        if nix::unistd::getpgid(Some(pid)) == Ok(pid) {
+            let _ = nix::sys::signal::killpg(pid, nix::sys::signal::Signal::SIGKILL);
+        }
         let _ = self.0.kill();
         let _ = self.0.wait();
     }
@@ -161,6 +173,26 @@ pub fn trainer(ep: &str, robot: &str, config: &Path, state: &Path) -> Command {
         .arg(state)
         .current_dir(env!("CARGO_MANIFEST_DIR"));
     c
+}
+
+/// What `rpf-trainer --inspect` says a restart would recover.
+pub fn inspect(robot: &str, config: &std::path::Path, state: &std::path::Path) -> serde_json::Value {
+    let out = Command::new(bin("rpf-trainer"))
+        .args(["--robot", robot, "--log", "warn", "--inspect"])
+        .arg("--config")
+        .arg(config)
+        .arg("--state-dir")
+        .arg(state)
+        .current_dir(env!("CARGO_MANIFEST_DIR"))
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "rpf-trainer --inspect: {}", String::from_utf8_lossy(&out.stderr));
+    serde_json::from_slice(&out.stdout).unwrap()
+}
+
+/// The last message of `producer` a restart recovers.
+pub fn recovered_chain(inspected: &serde_json::Value, producer: u64) -> u64 {
+    inspected["sample_chains"].as_array().unwrap().iter().find(|c| c["producer"] == producer).map_or(0, |c| c["seq"].as_u64().unwrap())
 }
 
 /// SIGKILL to a guarded child; waits until it is gone.
