@@ -21,17 +21,17 @@ pub struct MethodArgs {
     /// MOTChallenge detections to use instead of the detector (keypoints are still computed on them).
     #[arg(long)]
     pub detections: Option<PathBuf>,
-    #[arg(long, value_parser = ["bytetrack", "sort", "ocsort"])]
-    pub tracker: Option<String>,
+    #[arg(long, value_enum)]
+    pub tracker: Option<rpf_tracker::Algorithm>,
     /// ByteTrack settings (default: the config's).
-    #[arg(long, value_parser = ["reference", "oclreid"])]
-    pub preset: Option<String>,
+    #[arg(long, value_enum)]
+    pub preset: Option<rpf_tracker::Preset>,
     /// Sequence frame rate for the tracker (default: the config's).
     #[arg(long)]
     pub fps: Option<f64>,
     /// Consolidation strategy of the trainer (`--reid ocl`).
-    #[arg(long, value_parser = ["reservoir", "mir", "bioslam", "latest", "none"])]
-    pub memory: Option<String>,
+    #[arg(long, value_enum)]
+    pub memory: Option<rpf_trainer::consolidation::Strategy>,
     /// Trainer steps per frame (`--reid ocl`; fractions accumulate).
     #[arg(long, default_value_t = 0.5)]
     pub steps_per_frame: f64,
@@ -122,17 +122,17 @@ pub fn setup(mode: ReidMode, m: &MethodArgs) -> anyhow::Result<FollowSetup> {
     }
     let mut tracker: rpf_tracker::TrackerConfig = rpf_runtime::load_section(cfg, "tracker")?;
     if let Some(t) = &m.tracker {
-        tracker.algorithm = t.clone();
+        tracker.algorithm = *t;
     }
     if let Some(p) = &m.preset {
-        tracker.preset = p.clone();
+        tracker.preset = *p;
     }
     if let Some(f) = m.fps {
         tracker.fps = f;
     }
     let mut trainer: rpf_trainer::TrainerConfig = rpf_runtime::load_section(cfg, "trainer")?;
-    if let Some(mem) = &m.memory {
-        trainer.memory = mem.clone();
+    if let Some(mem) = m.memory {
+        trainer.memory = mem;
     }
     let mut reid: rpf_reid::ReidConfig = rpf_runtime::load_section(cfg, "reid")?;
     if let Some(r) = &m.rule {
@@ -328,10 +328,10 @@ pub fn follow_realtime(
     crate::realtime::write_config(
         &m.config,
         &[
-            ("tracker", "algorithm", t.algorithm.clone().into()),
-            ("tracker", "preset", t.preset.clone().into()),
+            ("tracker", "algorithm", t.algorithm.name().into()),
+            ("tracker", "preset", t.preset.name().into()),
             ("tracker", "fps", fps.into()),
-            ("trainer", "memory", setup.trainer.memory.clone().into()),
+            ("trainer", "memory", setup.trainer.memory.name().into()),
         ],
         &config,
     )?;

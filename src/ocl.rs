@@ -44,7 +44,10 @@ pub fn run(a: OclArgs) -> anyhow::Result<ExitCode> {
     std::fs::create_dir_all(&a.out)?;
     let mut results = Vec::new();
     for m in a.memory.split(',').map(str::trim) {
-        let config = (m != "fixed").then(|| rpf_trainer::TrainerConfig { memory: m.to_string(), ..trainer.clone() });
+        let config = match m {
+            "fixed" => None,
+            m => Some(rpf_trainer::TrainerConfig { memory: m.parse().map_err(anyhow::Error::msg)?, ..trainer.clone() }),
+        };
         let mut progress = rpf_runtime::progress::Progress::new(m.to_string(), 8, "segments");
         let r = evaluate(&frames, &reid, config.as_ref(), a.steps_per_frame, |i| progress.set(i as u64))?;
         progress.finish();

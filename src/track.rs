@@ -6,7 +6,7 @@ use std::process::ExitCode;
 
 use anyhow::Context;
 use rpf_motchallenge::{read_mot_file, write_mot_rows, MotRow};
-use rpf_tracker::{Detection, MultiTracker, TrackerConfig};
+use rpf_tracker::{Algorithm, Detection, MultiTracker, Preset, TrackerConfig};
 
 #[derive(Debug, Clone, clap::Args)]
 pub struct TrackArgs {
@@ -16,11 +16,11 @@ pub struct TrackArgs {
     /// Frame rate of the sequence (scales the reference preset's lost-track buffer).
     #[arg(long, default_value_t = 30.0)]
     pub fps: f64,
-    #[arg(long, value_parser = ["bytetrack", "sort", "ocsort"], default_value = "bytetrack")]
-    pub tracker: String,
+    #[arg(long, value_enum, default_value_t = Algorithm::ByteTrack)]
+    pub tracker: Algorithm,
     /// ByteTrack settings.
-    #[arg(long, value_parser = ["reference", "oclreid"], default_value = "reference")]
-    pub preset: String,
+    #[arg(long, value_enum, default_value_t = Preset::Reference)]
+    pub preset: Preset,
     /// Last frame (default: the last frame with a detection).
     #[arg(long)]
     pub frames: Option<u32>,
@@ -55,14 +55,14 @@ pub fn track_rows(dets: &[MotRow], tracker: &mut MultiTracker, last: u32, min_ar
     out
 }
 
-pub fn config_for(tracker: &str, preset: &str, fps: f64) -> TrackerConfig {
-    TrackerConfig { algorithm: tracker.into(), preset: preset.into(), fps, ..TrackerConfig::default() }
+pub fn config_for(algorithm: Algorithm, preset: Preset, fps: f64) -> TrackerConfig {
+    TrackerConfig { algorithm, preset, fps, ..TrackerConfig::default() }
 }
 
 pub fn track_file(args: &TrackArgs) -> anyhow::Result<Vec<MotRow>> {
     let dets = read_mot_file(&args.det)?;
     let last = args.frames.unwrap_or_else(|| dets.iter().map(|d| d.frame).max().unwrap_or(0));
-    let mut tracker = MultiTracker::from_config(&config_for(&args.tracker, &args.preset, args.fps))?;
+    let mut tracker = MultiTracker::from_config(&config_for(args.tracker, args.preset, args.fps))?;
     Ok(track_rows(&dets, &mut tracker, last, args.min_box_area, args.max_aspect_ratio))
 }
 

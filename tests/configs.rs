@@ -21,7 +21,7 @@ fn the_service_config_is_the_defaults() {
     assert_eq!(section::<rpf_follower::FollowerConfig>("follower"), Default::default());
     let reid: rpf_reid::ReidConfig = section("reid");
     let trainer: rpf_trainer::TrainerConfig = section("trainer");
-    // DESIGN.md §1 paper defaults.
+    // The paper's defaults (docs/architecture.md §3).
     assert_eq!((reid.delta_sw, reid.delta_reid, reid.zeta_reid, reid.ridge_lambda), (0.35, 0.7, 5, 1.0));
     assert_eq!((trainer.short_term_size, trainer.long_term_size, trainer.batch_size, trainer.delta_l), (64, 512, 64, 0.02));
 }

@@ -50,7 +50,7 @@ async fn weights_swap_between_frames_and_bad_ones_are_refused() {
     // Updates from an in-process copy of the model: valid, corrupted, wrong shape.
     let config = rpf_reid::ReidConfig {
         weights: shared().join("models/osnet_x0_25_market1501.safetensors").display().to_string(),
-        engine: "libtorch".into(),
+        engine: rpf_reid::Engine::Libtorch,
         ..Default::default()
     };
     let model = rpf_reid::target_reid::TargetReid::new(&config, rpf_reid::target_selection::InitialTarget::TrackId(0), tch::Device::Cpu).unwrap();

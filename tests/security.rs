@@ -349,7 +349,7 @@ async fn reid_applies_only_weights_signed_by_the_trainers_key() {
     // Real tensors from an in-process copy of the model, so that any of them, applied, would change reid's extractor.
     let model_config = rpf_reid::ReidConfig {
         weights: common::shared().join("models/osnet_x0_25_market1501.safetensors").display().to_string(),
-        engine: "libtorch".into(),
+        engine: rpf_reid::Engine::Libtorch,
         ..Default::default()
     };
     let model = rpf_reid::target_reid::TargetReid::new(&model_config, rpf_reid::target_selection::InitialTarget::TrackId(0), tch::Device::Cpu).unwrap();

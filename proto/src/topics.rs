@@ -5,7 +5,7 @@ use std::marker::PhantomData;
 use crate::envelope::Message;
 use crate::messages::*;
 
-/// Quality of service of a topic (DESIGN.md §3).
+/// Quality of service of a topic (docs/architecture.md §1).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Qos {
     /// Low-latency path: high priority, express, dropped under congestion (newest wins).

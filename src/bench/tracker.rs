@@ -36,10 +36,11 @@ pub fn run(args: TrackerBenchArgs) -> anyhow::Result<ExitCode> {
     }
     let frames = &frames[1..];
     let mut results = Vec::new();
-    for name in ["bytetrack", "sort", "ocsort"] {
+    use rpf_tracker::{Algorithm, Preset};
+    for name in [Algorithm::ByteTrack, Algorithm::Sort, Algorithm::OcSort] {
         let mut per_frame_us = Vec::new();
         for _ in 0..args.repeats {
-            let mut t = MultiTracker::from_config(&config_for(name, "reference", args.fps))?;
+            let mut t = MultiTracker::from_config(&config_for(name, Preset::Reference, args.fps))?;
             let start = Instant::now();
             let mut n = 0usize;
             for f in frames {

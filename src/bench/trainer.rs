@@ -102,9 +102,9 @@ fn peer(threads: usize, repeats: usize, batch: usize) -> anyhow::Result<f64> {
 pub fn run(args: TrainerBenchArgs) -> anyhow::Result<ExitCode> {
     let device = rpf_engines::torch::select_device();
     tch::set_num_threads(args.threads as i32);
-    let model = rpf_reid::ReidConfig { weights: args.shared.join("models/osnet_x0_25_market1501.safetensors").display().to_string(), ..Default::default() };
+    let model = rpf_model::ModelSpec { weights: args.shared.join("models/osnet_x0_25_market1501.safetensors").display().to_string(), ..Default::default() };
     // S large enough to hold the whole batch, L off: every step is one full batch.
-    let config = TrainerConfig { memory: "none".into(), short_term_size: args.batch * 2, batch_size: args.batch, ..Default::default() };
+    let config = TrainerConfig { memory: Strategy::None, short_term_size: args.batch * 2, batch_size: args.batch, ..Default::default() };
     let mut t = OnlineTrainer::new(&config, &model, device)?;
     let patches = crops(&args.shared, args.batch)?;
     for (i, p) in patches.into_iter().enumerate() {

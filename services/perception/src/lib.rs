@@ -11,7 +11,7 @@
 
 pub mod detection_file;
 pub mod detector;
-pub mod image;
+pub use rpf_imaging::rgb as image;
 pub mod keypoints;
 pub mod orientation;
 pub mod parts;

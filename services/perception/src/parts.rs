@@ -1,6 +1,6 @@
 //! From BlazePose landmarks to the paper's body parts and orientation.
 //!
-//! Rules (DESIGN.md §1, step 2):
+//! Rules (docs/architecture.md §2, step 2):
 //! - a landmark is *confident* when its visibility ≥ `min_visibility` and it
 //!   lies inside the image and inside the person box (with a small slack);
 //! - a part is visible when one of its landmarks is confident:

@@ -1,7 +1,7 @@
 //! The reid service ("RPF-ReID"): which track, if any, is the target, every frame.
 //!
-//! - [`model`]: the feature extractor (OSNet x0_25, ResNet18), shared with the trainer;
-//! - [`part_features`]: part features from the feature map;
+//! - [`model`] (the `rpf-model` crate): the feature extractor (OSNet x0_25, ResNet18), shared with the trainer;
+//! - [`part_features`] (in `rpf-model` too): part features from the feature map;
 //! - [`ridge`]: the per-part ridge classifier;
 //! - [`lifecycle`]: Algorithm 1's state machine (the paper's rule and rpf's); [`track_evidence`]: what rpf's rule adds; [`target_selection`]: the initial target;
 //! - [`short_term_memory`]: the samples the classifiers are fit on; [`classifier`]: Eq. 3;
@@ -14,10 +14,7 @@
 pub mod anchor;
 pub mod classifier;
 pub mod lifecycle;
-pub mod model;
 pub mod outbox_journal;
-pub mod part_features;
-pub mod patch;
 pub mod ridge;
 pub mod sample_outbox;
 pub mod service;
@@ -28,18 +25,46 @@ pub mod target_selection;
 pub mod track_evidence;
 pub mod trainer_presence;
 
+pub use rpf_imaging::patch;
+pub use rpf_model as model;
+pub use rpf_model::part_features;
+
 use serde::{Deserialize, Serialize};
+
+/// Which engine computes the frame path's feature maps: `[reid] engine`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Engine {
+    /// The OSNet export's graph with the current weights folded in (fastest on CPU).
+    OnnxRuntime,
+    Libtorch,
+}
+
+impl Engine {
+    pub fn name(self) -> &'static str {
+        match self {
+            Engine::OnnxRuntime => "onnxruntime",
+            Engine::Libtorch => "libtorch",
+        }
+    }
+}
+
+impl std::fmt::Display for Engine {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.pad(self.name())
+    }
+}
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct ReidConfig {
     /// `osnet_x0_25` or `resnet18`.
-    pub backbone: String,
+    pub backbone: rpf_model::Architecture,
     /// Pretrained weights (safetensors, torchreid tensor names).
     pub weights: String,
     /// Engine of the frame path: `onnxruntime` (the OSNet export's graph with
     /// the current weights folded in; fastest on CPU) or `libtorch`.
-    pub engine: String,
+    pub engine: Engine,
     /// The feature-map export whose graph the `onnxruntime` engine runs.
     pub onnx_featuremap: String,
     /// Intra-op threads of the frame path (both engines; with `onnxruntime` the
@@ -131,13 +156,20 @@ pub struct ReidConfig {
     pub weights_verify_key: String,
 }
 
+impl ReidConfig {
+    /// The extractor these settings name (what the trainer reads of `[reid]`).
+    pub fn model_spec(&self) -> rpf_model::ModelSpec {
+        rpf_model::ModelSpec { backbone: self.backbone, weights: self.weights.clone(), patch_width: self.patch_width, patch_height: self.patch_height }
+    }
+}
+
 impl Default for ReidConfig {
     /// The paper's defaults.
     fn default() -> Self {
         ReidConfig {
-            backbone: "osnet_x0_25".into(),
+            backbone: rpf_model::Architecture::OsNetX0_25,
             weights: "../shared/models/osnet_x0_25_market1501.safetensors".into(),
-            engine: "onnxruntime".into(),
+            engine: Engine::OnnxRuntime,
             onnx_featuremap: "../shared/models/osnet_x0_25_market1501_featuremap.onnx".into(),
             threads: 2,
             patch_height: 256,

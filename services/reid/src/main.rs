@@ -93,7 +93,7 @@ async fn run(args: Args) -> anyhow::Result<()> {
     // libtorch pools the part features (and with `engine = "libtorch"` runs the frame path).
     // Behind ONNX Runtime its ops are tiny, and its OpenMP threads spin after each one:
     // 23 % of reid's CPU on the demo (perf), taken from the trainer on a 2-core robot.
-    tch::set_num_threads(if config.engine == "libtorch" { config.threads.max(1) as i32 } else { 1 });
+    tch::set_num_threads(if config.engine == rpf_reid::Engine::Libtorch { config.threads.max(1) as i32 } else { 1 });
     let device = rpf_engines::select_device();
     let mut reid = TargetReid::new(&config, initial_target(&args)?, device)?;
     tracing::info!(backbone = %config.backbone, weights = %config.weights, ?device, "extractor loaded");

@@ -194,7 +194,7 @@ pub async fn run(service: &Service, reid: &mut TargetReid, options: &ServiceOpti
                     continue;
                 };
                 buffer.retain(|s, _| *s > seq);
-                let rgb = match rpf_camera::encoding::frame_rgb(&frame) {
+                let rgb = match rpf_imaging::encoding::frame_rgb(&frame) {
                     Ok(rgb) => rgb,
                     Err(reason) => {
                         frames.counters().count_decode_error();

@@ -14,7 +14,7 @@ use crate::anchor::{Anchor, Verdict};
 use crate::classifier::PartClassifiers;
 use crate::lifecycle::{Lifecycle, LifecycleParams, Observation};
 use crate::model::onnx_frame_path::{patched_model, read_graph, ConvGraph, FramePathError, OnnxFramePath};
-use crate::model::{preprocess, Architecture, Extractor, ModelError};
+use crate::model::{preprocess, Extractor, ModelError};
 use crate::part_features::{part_features, PartFeatures};
 use crate::patch::{crop_resize, RgbView};
 use crate::short_term_memory::{MemorySample, ShortTermMemory};
@@ -134,20 +134,19 @@ impl TargetReid {
                 Some(v)
             }
         };
-        let mut extractor = Extractor::new(Architecture::parse(&config.backbone)?, device);
+        let mut extractor = Extractor::new(config.backbone, device);
         extractor.load(Path::new(&config.weights))?;
         if device == Device::Cpu {
             extractor.use_channels_last();
         }
-        let (onnx, onnx_graph) = match config.engine.as_str() {
-            "libtorch" => (None, None),
-            "onnxruntime" => {
+        let (onnx, onnx_graph) = match config.engine {
+            crate::Engine::Libtorch => (None, None),
+            crate::Engine::OnnxRuntime => {
                 let path = Path::new(&config.onnx_featuremap);
                 let graph = read_graph(path)?;
                 let session = OnnxFramePath::from_bytes(path, &patched_model(path, &graph, &extractor)?, config.threads)?;
                 (Some(session), Some(std::sync::Arc::new(graph)))
             }
-            other => return Err(ReidError::Config(format!("[reid] engine = {other:?}: expected onnxruntime or libtorch"))),
         };
         // The anchor is part of rpf's rule: `paper` stays Algorithm 1 as published.
         let anchor = match (&onnx_graph, config.pretrained_anchor && config.rule == crate::lifecycle::Rule::Rpf) {
@@ -158,7 +157,7 @@ impl TargetReid {
                 Some(AnchorPath { anchor: Anchor::default(), pretrained: PretrainedPath::Onnx(session) })
             }
             (None, true) => {
-                let mut pretrained = Extractor::new(Architecture::parse(&config.backbone)?, device);
+                let mut pretrained = Extractor::new(config.backbone, device);
                 pretrained.load(Path::new(&config.weights))?;
                 if device == Device::Cpu {
                     pretrained.use_channels_last();
@@ -247,11 +246,11 @@ impl TargetReid {
     }
 
     /// Which engine computes the frame path's feature maps.
-    pub fn engine(&self) -> &'static str {
+    pub fn engine(&self) -> crate::Engine {
         if self.onnx.is_some() {
-            "onnxruntime"
+            crate::Engine::OnnxRuntime
         } else {
-            "libtorch"
+            crate::Engine::Libtorch
         }
     }
 

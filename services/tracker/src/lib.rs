@@ -51,11 +51,10 @@ pub enum MultiTracker {
 
 impl MultiTracker {
     pub fn from_config(config: &TrackerConfig) -> Result<MultiTracker, TrackerError> {
-        Ok(match config.algorithm.as_str() {
-            "bytetrack" => MultiTracker::ByteTrack(ByteTrack::new(config.bytetrack_params()?)),
-            "sort" => MultiTracker::Sort(Sort::new(config.sort)),
-            "ocsort" => MultiTracker::OcSort(OcSort::new(config.ocsort)),
-            other => return Err(TrackerError::Config(format!("algorithm {other:?}: expected bytetrack, sort or ocsort"))),
+        Ok(match config.algorithm {
+            Algorithm::ByteTrack => MultiTracker::ByteTrack(ByteTrack::new(config.bytetrack_params()?)),
+            Algorithm::Sort => MultiTracker::Sort(Sort::new(config.sort)),
+            Algorithm::OcSort => MultiTracker::OcSort(OcSort::new(config.ocsort)),
         })
     }
 
@@ -74,14 +73,68 @@ pub enum TrackerError {
     Config(String),
 }
 
+/// Which tracker: `[tracker] algorithm`, `--tracker`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize, clap::ValueEnum)]
+#[serde(rename_all = "lowercase")]
+pub enum Algorithm {
+    #[default]
+    #[value(name = "bytetrack")]
+    ByteTrack,
+    Sort,
+    #[value(name = "ocsort")]
+    OcSort,
+}
+
+/// ByteTrack's settings: `[tracker] preset`, `--preset`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize, clap::ValueEnum)]
+#[serde(rename_all = "lowercase")]
+pub enum Preset {
+    /// The paper authors' settings.
+    #[default]
+    Oclreid,
+    /// ByteTrack's demo settings, the lost-track buffer scaled by the frame rate.
+    Reference,
+}
+
+impl Algorithm {
+    pub fn name(self) -> &'static str {
+        match self {
+            Algorithm::ByteTrack => "bytetrack",
+            Algorithm::Sort => "sort",
+            Algorithm::OcSort => "ocsort",
+        }
+    }
+}
+
+impl Preset {
+    pub fn name(self) -> &'static str {
+        match self {
+            Preset::Oclreid => "oclreid",
+            Preset::Reference => "reference",
+        }
+    }
+}
+
+impl std::fmt::Display for Algorithm {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.pad(self.name())
+    }
+}
+
+impl std::fmt::Display for Preset {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.pad(self.name())
+    }
+}
+
 /// `[tracker]` section of the service config.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct TrackerConfig {
     /// `bytetrack`, `sort` or `ocsort`.
-    pub algorithm: String,
+    pub algorithm: Algorithm,
     /// ByteTrack settings: `oclreid` (the paper authors') or `reference` (ByteTrack's demo).
-    pub preset: String,
+    pub preset: Preset,
     /// Frame rate the lost-track buffer of the `reference` preset is scaled by.
     pub fps: f64,
     /// Per-threshold overrides of the preset.
@@ -95,8 +148,8 @@ pub struct TrackerConfig {
 impl Default for TrackerConfig {
     fn default() -> Self {
         TrackerConfig {
-            algorithm: "bytetrack".into(),
-            preset: "oclreid".into(),
+            algorithm: Algorithm::ByteTrack,
+            preset: Preset::Oclreid,
             fps: 10.0,
             bytetrack: ByteTrackOverrides::default(),
             sort: SortParams::default(),
@@ -122,10 +175,9 @@ pub struct ByteTrackOverrides {
 
 impl TrackerConfig {
     pub fn bytetrack_params(&self) -> Result<ByteTrackParams, TrackerError> {
-        let mut p = match self.preset.as_str() {
-            "oclreid" => ByteTrackParams::oclreid(),
-            "reference" => ByteTrackParams::reference(self.fps),
-            other => return Err(TrackerError::Config(format!("preset {other:?}: expected oclreid or reference"))),
+        let mut p = match self.preset {
+            Preset::Oclreid => ByteTrackParams::oclreid(),
+            Preset::Reference => ByteTrackParams::reference(self.fps),
         };
         let o = self.bytetrack;
         p.track_thresh = o.track_thresh.unwrap_or(p.track_thresh);
@@ -149,7 +201,7 @@ mod tests {
 
     #[test]
     fn overrides_replace_only_the_named_thresholds() {
-        let mut c = TrackerConfig { preset: "reference".into(), fps: 7.0, ..Default::default() };
+        let mut c = TrackerConfig { preset: Preset::Reference, fps: 7.0, ..Default::default() };
         assert_eq!(c.bytetrack_params().unwrap(), ByteTrackParams::reference(7.0));
         c.bytetrack.match_thresh = Some(0.7);
         c.bytetrack.max_time_lost = Some(3);
@@ -157,7 +209,13 @@ mod tests {
         assert_eq!((p.match_thresh, p.max_time_lost, p.track_thresh), (0.7, 3, 0.5));
         c.bytetrack.low_thresh = Some(0.6);
         assert!(c.bytetrack_params().is_err());
-        c.preset = "nope".into();
-        assert!(c.bytetrack_params().unwrap_err().to_string().contains("nope"));
+    }
+
+    #[test]
+    fn an_unknown_algorithm_or_preset_is_refused_by_name() {
+        let e = toml::from_str::<TrackerConfig>("preset = \"nope\"").unwrap_err().to_string();
+        assert!(e.contains("nope") && e.contains("reference"), "{e}");
+        let e = toml::from_str::<TrackerConfig>("algorithm = \"deepsort\"").unwrap_err().to_string();
+        assert!(e.contains("deepsort") && e.contains("ocsort"), "{e}");
     }
 }

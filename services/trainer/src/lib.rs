@@ -1,5 +1,5 @@
-//! The trainer service: online continual learning of the extractor (DESIGN.md
-//! §1 step 7), in a process of its own so it can sit on a GPU host.
+//! The trainer service: online continual learning of the extractor (docs/architecture.md
+//! §2, step 5), in a process of its own so it can sit on a GPU host.
 //!
 //! - [`sample`]: samples as the trainer keeps them; [`memory_manager`]: S, L and batches;
 //! - [`keyframe_selection`]: which targets enter L (Eq. 5);
@@ -38,7 +38,7 @@ pub struct TrainerConfig {
     /// δ_l: a target sample is a keyframe when its loss exceeds the last training loss by this.
     pub delta_l: f32,
     /// Consolidation strategy: `reservoir`, `mir`, `bioslam`, `latest` or `none`.
-    pub memory: String,
+    pub memory: consolidation::Strategy,
     /// SGD learning rate.
     pub learning_rate: f64,
     /// SGD momentum (0: plain SGD).
@@ -80,7 +80,7 @@ impl Default for TrainerConfig {
             long_term_size: 512,
             batch_size: 64,
             delta_l: 0.02,
-            memory: "reservoir".into(),
+            memory: consolidation::Strategy::Reservoir,
             learning_rate: 0.01,
             momentum: 0.0,
             label_smoothing: 0.1,

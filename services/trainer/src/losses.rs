@@ -19,7 +19,7 @@
 use tch::nn::{self, Module};
 use tch::{Kind, Reduction, Tensor};
 
-use rpf_reid::part_features::PARTS;
+use rpf_model::part_features::PARTS;
 
 /// The four 2-class heads.
 #[derive(Debug)]

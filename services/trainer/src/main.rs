@@ -6,7 +6,6 @@ use std::time::Duration;
 use anyhow::Context;
 use clap::Parser;
 use rpf_proto::weights_signature::WeightsSigner;
-use rpf_reid::ReidConfig;
 use rpf_runtime::{Service, ServiceArgs};
 use rpf_trainer::checkpoint::StateStore;
 use rpf_trainer::online_trainer::OnlineTrainer;
@@ -23,8 +22,8 @@ struct Args {
     #[arg(long)]
     state_dir: Option<PathBuf>,
     /// Consolidation strategy (overrides `[trainer] memory`).
-    #[arg(long)]
-    memory: Option<String>,
+    #[arg(long, value_enum)]
+    memory: Option<rpf_trainer::consolidation::Strategy>,
     /// Start from the pretrained weights: delete the checkpoints and journals in the
     /// state directory first (a new following session, a new target).
     #[arg(long, conflicts_with = "inspect")]
@@ -43,7 +42,8 @@ fn main() -> ExitCode {
 fn run(args: Args) -> anyhow::Result<()> {
     let cfg = args.service.config.as_deref();
     let mut config: TrainerConfig = rpf_runtime::load_section(cfg, "trainer")?;
-    let model: ReidConfig = rpf_runtime::load_section(cfg, "reid")?;
+    // The model reid runs: its `[reid]` keys (backbone, weights, patch size).
+    let model: rpf_model::ModelSpec = rpf_runtime::load_section(cfg, "reid")?;
     if let Some(m) = args.memory {
         config.memory = m;
     }

@@ -1,4 +1,4 @@
-//! The memory manager (DESIGN.md §1 step 7): every incoming sample enters the
+//! The memory manager (docs/architecture.md §3): every incoming sample enters the
 //! short-term memory S (FIFO, |S|/4 per class-and-orientation buffer);
 //! negatives are always offered to the long-term memory L; a target sample is
 //! offered only once keyframe selection has accepted it, so targets wait in

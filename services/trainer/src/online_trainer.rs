@@ -1,4 +1,4 @@
-//! Online fine-tuning of the extractor (DESIGN.md §1 step 7): samples in,
+//! Online fine-tuning of the extractor (docs/architecture.md §2, step 5): samples in,
 //! training steps on batches from S ∪ L, trainable tensors out.
 //!
 //! Stages before `trainable_from` are frozen and run in eval mode (their
@@ -11,9 +11,9 @@ use std::collections::HashMap;
 use std::path::Path;
 use std::sync::Arc;
 
+use rpf_model::part_features::{part_masks, pooled_parts};
+use rpf_model::{channels_last, preprocess, weights, Extractor, ModelError, ModelSpec};
 use rpf_proto::{ModelWeights, NamedTensor, Orientation, TrainingSamples};
-use rpf_reid::model::{channels_last, preprocess, weights, Architecture, Extractor, ModelError};
-use rpf_reid::part_features::{part_masks, pooled_parts};
 use tch::{nn, Device, Kind, Tensor};
 
 use crate::consolidation::{mir, MemoryOp, Strategy};
@@ -23,7 +23,6 @@ use crate::memory_manager::{Batch, MemoryManager};
 use crate::sample::Sample;
 use crate::sgd::Sgd;
 use crate::TrainerConfig;
-use rpf_reid::ReidConfig;
 
 #[derive(Debug, thiserror::Error)]
 pub enum TrainerError {
@@ -94,11 +93,11 @@ pub struct OnlineTrainer {
 impl OnlineTrainer {
     /// A trainer of the extractor `model` describes (backbone, pretrained
     /// weights, patch size: the reid service's own `[reid]` section).
-    pub fn new(config: &TrainerConfig, model: &ReidConfig, device: Device) -> Result<OnlineTrainer, TrainerError> {
-        let backbone = model.backbone.as_str();
-        let strategy = Strategy::parse(&config.memory).map_err(TrainerError::Config)?;
+    pub fn new(config: &TrainerConfig, model: &ModelSpec, device: Device) -> Result<OnlineTrainer, TrainerError> {
+        let backbone = model.backbone;
+        let strategy = config.memory;
         tch::manual_seed(config.seed as i64);
-        let mut extractor = Extractor::new(Architecture::parse(backbone)?, device);
+        let mut extractor = Extractor::new(backbone, device);
         extractor.load(Path::new(&model.weights))?;
         if device == Device::Cpu {
             extractor.use_channels_last();

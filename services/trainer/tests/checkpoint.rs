@@ -14,7 +14,7 @@ use rpf_trainer::TrainerConfig;
 use tch::Device;
 
 fn config() -> TrainerConfig {
-    TrainerConfig { batch_size: 16, long_term_size: 32, memory: "reservoir".into(), ..Default::default() }
+    TrainerConfig { batch_size: 16, long_term_size: 32, memory: rpf_trainer::consolidation::Strategy::Reservoir, ..Default::default() }
 }
 
 fn trainer() -> OnlineTrainer {

@@ -28,6 +28,6 @@ pub fn sample(rgb: Vec<u8>, label: SampleLabel) -> Sample {
     Sample { id: 0, label, orientation: Orientation::Unknown, parts: full_body(), frame_seq: 0, track_id: 0, width: 128, height: 256, rgb }
 }
 
-pub fn model_config() -> rpf_reid::ReidConfig {
-    rpf_reid::ReidConfig { weights: shared().join("models/osnet_x0_25_market1501.safetensors").display().to_string(), ..Default::default() }
+pub fn model_config() -> rpf_model::ModelSpec {
+    rpf_model::ModelSpec { weights: shared().join("models/osnet_x0_25_market1501.safetensors").display().to_string(), ..Default::default() }
 }

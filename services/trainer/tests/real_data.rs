@@ -33,7 +33,7 @@ fn split(id: u32) -> (Vec<Vec<u8>>, Vec<Vec<u8>>) {
 /// Whole-body features (pooled feature map, L2-normalised) of patches under the trainer's current weights.
 fn features(t: &OnlineTrainer, patches: &[Vec<u8>]) -> Vec<Vec<f32>> {
     let refs: Vec<&[u8]> = patches.iter().map(|p| p.as_slice()).collect();
-    let x = rpf_reid::model::preprocess::batch(&refs, 128, 256, Device::Cpu);
+    let x = rpf_model::preprocess::batch(&refs, 128, 256, Device::Cpu);
     let f = tch::no_grad(|| t.extractor().featuremap(&x, false)).mean_dim([2i64, 3].as_slice(), false, Kind::Float);
     let f = &f / f.norm_scalaropt_dim(2, [1i64].as_slice(), true);
     Vec::<Vec<f32>>::try_from(f).unwrap()
@@ -77,7 +77,7 @@ fn frozen_snapshot(t: &OnlineTrainer) -> Vec<(String, Tensor)> {
 fn fifty_steps_on_a_real_batch_lower_the_loss_and_help_the_classifier() {
     tch::set_num_threads(2);
     // A fixed batch: S holds 32 per class (all crops count as front views), L is off.
-    let config = TrainerConfig { memory: "none".into(), short_term_size: 128, ..Default::default() };
+    let config = TrainerConfig { memory: rpf_trainer::consolidation::Strategy::None, short_term_size: 128, ..Default::default() };
     let mut t = OnlineTrainer::new(&config, &model_config(), Device::Cpu).unwrap();
     let (target_train, target_held) = split(TARGET);
     let mut train: Vec<(Vec<u8>, bool)> = target_train.iter().take(32).map(|p| (p.clone(), true)).collect();
@@ -112,7 +112,7 @@ fn fifty_steps_on_a_real_batch_lower_the_loss_and_help_the_classifier() {
 #[test]
 fn keyframe_selection_rejects_a_repeat_and_accepts_a_new_appearance() {
     tch::set_num_threads(2);
-    let config = TrainerConfig { memory: "reservoir".into(), batch_size: 32, ..Default::default() };
+    let config = TrainerConfig { memory: rpf_trainer::consolidation::Strategy::Reservoir, batch_size: 32, ..Default::default() };
     let mut t = OnlineTrainer::new(&config, &model_config(), Device::Cpu).unwrap();
     let (target, _) = split(1);
     for p in target.iter().take(16) {
@@ -141,9 +141,10 @@ fn every_memory_strategy_trains_on_real_crops_within_its_memory_bounds() {
     tch::set_num_threads(2);
     let target = crops(1);
     let others: Vec<Vec<u8>> = [2u32, 3, 4, 5, 11, 12].iter().flat_map(|id| crops(*id).into_iter().take(8)).collect();
-    for memory in ["reservoir", "mir", "bioslam", "latest", "none"] {
+    use rpf_trainer::consolidation::Strategy;
+    for memory in [Strategy::Reservoir, Strategy::Mir, Strategy::BioSlam, Strategy::Latest, Strategy::None] {
         // |L| = 16: 4 per buffer, so every strategy has to consolidate.
-        let config = TrainerConfig { memory: memory.into(), batch_size: 16, short_term_size: 16, long_term_size: 16, ..Default::default() };
+        let config = TrainerConfig { memory, batch_size: 16, short_term_size: 16, long_term_size: 16, ..Default::default() };
         let mut t = OnlineTrainer::new(&config, &model_config(), Device::Cpu).unwrap();
         let mut steps = 0;
         for i in 0..24 {
@@ -160,7 +161,7 @@ fn every_memory_strategy_trains_on_real_crops_within_its_memory_bounds() {
         }
         let stored = t.memory.long.len();
         println!("{memory:<9} {steps} steps, L holds {stored}, keyframe acceptance {:.2}", t.keyframes.acceptance_rate());
-        if memory == "none" {
+        if memory == Strategy::None {
             assert_eq!(stored, 0);
         } else {
             assert!(t.memory.long.buffer(rpf_trainer::sample::BufferKey::OtherFront).is_full(), "{memory}: negatives fill L");

@@ -1,5 +1,5 @@
-//! Long-term memory L and how it is consolidated when full (DESIGN.md §1
-//! step 7). L is four buffers (class × orientation) of |L|/4 each; every
+//! Long-term memory L and how it is consolidated when full (docs/architecture.md
+//! §3). L is four buffers (class × orientation) of |L|/4 each; every
 //! change goes through [`Buffer`]'s three mutators, which record it as a
 //! [`MemoryOp`] so the journal can replay it exactly.
 //!
@@ -20,13 +20,30 @@ use serde::{Deserialize, Serialize};
 
 use crate::sample::{BufferKey, Sample};
 
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+/// How L is consolidated when full: `[trainer] memory` and `--memory`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize, clap::ValueEnum)]
+#[serde(rename_all = "lowercase")]
 pub enum Strategy {
+    #[default]
     Reservoir,
     Mir,
+    #[value(name = "bioslam")]
     BioSlam,
     Latest,
     None,
+}
+
+impl std::fmt::Display for Strategy {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.pad(self.name())
+    }
+}
+
+impl std::str::FromStr for Strategy {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Strategy, String> {
+        Strategy::parse(s)
+    }
 }
 
 impl Strategy {

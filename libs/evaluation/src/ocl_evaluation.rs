@@ -18,7 +18,7 @@ use rpf_perception::Perception;
 use rpf_proto::{Patch, SampleLabel, TrainingSample, TrainingSamples};
 use rpf_reid::classifier::PartClassifiers;
 use rpf_reid::model::onnx_frame_path::OnnxFramePath;
-use rpf_reid::model::{preprocess, weights, Architecture, Extractor};
+use rpf_reid::model::{preprocess, weights, Extractor};
 use rpf_reid::part_features::{part_features, PartFeatures};
 use rpf_reid::patch::{crop_resize, RgbView};
 use rpf_reid::short_term_memory::{MemorySample, ShortTermMemory};
@@ -134,10 +134,10 @@ pub fn evaluate(
     steps_per_frame: f64,
     mut progress: impl FnMut(usize),
 ) -> Result<OclResult, OclEvalError> {
-    let mut extractor = Extractor::new(Architecture::parse(&reid.backbone)?, tch::Device::Cpu);
+    let mut extractor = Extractor::new(reid.backbone, tch::Device::Cpu);
     extractor.load(Path::new(&reid.weights))?;
-    let onnx = (reid.engine == "onnxruntime").then(|| Path::new(&reid.onnx_featuremap));
-    let mut learner = trainer.map(|c| OnlineTrainer::new(c, reid, tch::Device::Cpu)).transpose()?;
+    let onnx = (reid.engine == rpf_reid::Engine::OnnxRuntime).then(|| Path::new(&reid.onnx_featuremap));
+    let mut learner = trainer.map(|c| OnlineTrainer::new(c, &reid.model_spec(), tch::Device::Cpu)).transpose()?;
     let seg_len = frames.len().div_ceil(SEGMENTS);
     let segments: Vec<&[LabelledFrame]> = frames.chunks(seg_len).collect();
     let mut matrix = Vec::new();

@@ -12,7 +12,7 @@ pub struct RgbImage {
 
 impl RgbImage {
     pub fn from_frame(frame: &Frame) -> Result<RgbImage, String> {
-        Ok(RgbImage { width: frame.width, height: frame.height, data: rpf_camera::encoding::frame_rgb(frame)? })
+        Ok(RgbImage { width: frame.width, height: frame.height, data: crate::encoding::frame_rgb(frame)? })
     }
 
     pub fn open(path: &std::path::Path) -> Result<RgbImage, String> {

@@ -178,7 +178,7 @@ impl LockstepFollower {
         let perception = (!cache_complete && (needs_detector || needs_keypoints || building)).then(|| Perception::load(&setup.perception)).transpose()?;
         let device = rpf_engines::torch::select_device();
         let reid = (setup.mode != ReidMode::None).then(|| TargetReid::new(&setup.reid, InitialTarget::TrackId(u64::MAX), device)).transpose()?;
-        let trainer = (setup.mode == ReidMode::Ocl).then(|| OnlineTrainer::new(&setup.trainer, &setup.reid, device)).transpose()?;
+        let trainer = (setup.mode == ReidMode::Ocl).then(|| OnlineTrainer::new(&setup.trainer, &setup.reid.model_spec(), device)).transpose()?;
         Ok(LockstepFollower {
             setup: setup.clone(),
             perception,

@@ -1,4 +1,4 @@
-//! Part features (DESIGN.md §1, step 4): the masked average of the feature map
+//! Part features (docs/architecture.md §3): the masked average of the feature map
 //! over each part's rows, the global average for the whole body, L2-normalised,
 //! placed in the front or the back half of the 10 parts by orientation.
 //!

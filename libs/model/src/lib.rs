@@ -5,22 +5,60 @@
 //!   so `osnet_x0_25_market1501.safetensors` loads by name;
 //! - [`resnet`]: ResNet18, tensor names as torchvision's, for users who bring weights;
 //! - [`preprocess`]: RGB patches → normalised NCHW tensors (ImageNet mean/std);
-//! - [`weights`]: tensors as `ModelWeights` on the wire, checked before they are applied.
+//! - [`weights`]: tensors as `ModelWeights` on the wire, checked before they are applied;
+//! - [`part_features`]: the paper's part features, pooled from the feature map by body part;
+//! - [`onnx_frame_path`]: reid's frame path, the OSNet export's graph with these weights folded in;
+//! - [`ModelSpec`]: which extractor, which weights, what patch size (the `[reid]` keys both read).
 
 pub mod onnx_frame_path;
 pub mod osnet;
+pub mod part_features;
 pub mod preprocess;
 pub mod resnet;
 pub mod weights;
+
+/// The extractor both reid and the trainer build: read from the `[reid]`
+/// section (its other keys are reid's own and ignored here), so the two can
+/// never disagree about the model.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(default)]
+pub struct ModelSpec {
+    /// `osnet_x0_25` or `resnet18`.
+    pub backbone: Architecture,
+    /// Pretrained weights (safetensors, torchreid tensor names).
+    pub weights: String,
+    pub patch_width: u32,
+    pub patch_height: u32,
+}
+
+impl Default for ModelSpec {
+    fn default() -> Self {
+        ModelSpec {
+            backbone: Architecture::OsNetX0_25,
+            weights: "../shared/models/osnet_x0_25_market1501.safetensors".into(),
+            patch_width: 128,
+            patch_height: 256,
+        }
+    }
+}
 
 use std::path::Path;
 
 use tch::{nn, Device, Tensor};
 
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+/// `[reid] backbone`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 pub enum Architecture {
+    #[serde(rename = "osnet_x0_25")]
     OsNetX0_25,
+    #[serde(rename = "resnet18")]
     ResNet18,
+}
+
+impl std::fmt::Display for Architecture {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.pad(self.name())
+    }
 }
 
 impl Architecture {

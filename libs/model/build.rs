@@ -1,0 +1,3 @@
+fn main() {
+    rpf_linkage::link_libtorch();
+}
