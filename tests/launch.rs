@@ -135,6 +135,24 @@ fn rate(snap: &serde_json::Value, suffix: &str) -> f64 {
     snap["topics"].as_array().unwrap().iter().find(|t| t["key"].as_str().unwrap().ends_with(suffix)).map_or(0.0, |t| t["rate_hz"].as_f64().unwrap())
 }
 
+/// `rpf launch` of all six services with `camera` as the camera's arguments,
+/// reid's and the trainer's state under `state` (emptied first), in a process
+/// group of its own; `stderr` says where the launcher's lines go.
+fn launch_whole_stack(ep: &str, robot: &str, camera: &str, state: &std::path::Path, stderr: Stdio) -> Guard {
+    let _ = std::fs::remove_dir_all(state);
+    let args = [
+        format!("camera={camera}"),
+        format!("reid=--state-dir {}", state.join("reid").display()),
+        format!("trainer=--state-dir {}", state.join("trainer").display()),
+    ];
+    let mut cmd = Command::new(bin("rpf"));
+    cmd.args(["--log", "warn", "launch", "--robot", robot, "--router", ep]).current_dir(env!("CARGO_MANIFEST_DIR")).stdout(Stdio::null()).stderr(stderr);
+    for a in &args {
+        cmd.args(["--args", a]);
+    }
+    Guard::spawn_group(&mut cmd)
+}
+
 #[test]
 fn every_service_survives_the_restart_of_any_other() {
     let _turn = whole_stack();
@@ -142,18 +160,7 @@ fn every_service_survives_the_restart_of_any_other() {
     let robot = robot("restarts");
     let pets = shared().join("data/pets09_s2l1");
     let state = std::env::temp_dir().join(format!("rpf-restarts-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&state);
-    let args = [
-        format!("camera=--source {} --loop --fps 7", pets.display()),
-        format!("reid=--state-dir {}", state.join("reid").display()),
-        format!("trainer=--state-dir {}", state.join("trainer").display()),
-    ];
-    let mut cmd = Command::new(bin("rpf"));
-    cmd.args(["--log", "warn", "launch", "--robot", &robot, "--router", &ep]).current_dir(env!("CARGO_MANIFEST_DIR")).stdout(Stdio::null());
-    for a in &args {
-        cmd.args(["--args", a]);
-    }
-    let mut launch = Guard::spawn_group(&mut cmd);
+    let mut launch = launch_whole_stack(&ep, &robot, &format!("--source {} --loop --fps 7", pets.display()), &state, Stdio::inherit());
     wait_for_tcp(&ep, Duration::from_secs(15));
     let all = ["camera", "perception", "tracker", "reid", "trainer", "follower"];
     let t0 = std::time::Instant::now();
@@ -252,21 +259,7 @@ async fn any_service_killed_at_20_random_points_of_a_demo_run_loses_no_acknowled
     let robot = robot("kills");
     let video = shared().join("data/demo/zed_following.mp4");
     let state = std::env::temp_dir().join(format!("rpf-kills-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&state);
-    let args = [
-        format!("camera=--source {} --loop --pace realtime", video.display()),
-        format!("reid=--state-dir {}", state.join("reid").display()),
-        format!("trainer=--state-dir {}", state.join("trainer").display()),
-    ];
-    let mut cmd = Command::new(bin("rpf"));
-    cmd.args(["--log", "warn", "launch", "--robot", &robot, "--router", &ep])
-        .current_dir(env!("CARGO_MANIFEST_DIR"))
-        .stdout(Stdio::null())
-        .stderr(Stdio::piped());
-    for a in &args {
-        cmd.args(["--args", a]);
-    }
-    let mut launch = Guard::spawn_group(&mut cmd);
+    let mut launch = launch_whole_stack(&ep, &robot, &format!("--source {} --loop --pace realtime", video.display()), &state, Stdio::piped());
     // The launcher's "[launch] NAME: started, pid N" lines: the live pid of each service.
     let pids: Arc<Mutex<std::collections::BTreeMap<String, u32>>> = Arc::default();
     let stderr = launch.0.stderr.take().unwrap();
