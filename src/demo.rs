@@ -102,7 +102,7 @@ pub async fn run(args: DemoArgs, log: &str) -> anyhow::Result<ExitCode> {
         record.commands.values().filter(|c| c.stop.is_none() && (c.linear_x != 0.0 || c.angular_z != 0.0)).count()
     );
     if !record.missing.is_empty() {
-        println!("demo: not implemented yet, so not in this run: {}", record.missing.join(", "));
+        println!("demo: could not start, so not in this run: {}", record.missing.join(", "));
     }
 
     let labels = args.labels.clone().or_else(|| {

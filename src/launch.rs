@@ -1,7 +1,7 @@
 //! `rpf launch`: a zenoh router and a set of services as child processes on
 //! this host. A crashed child is restarted with exponential back-off; a child
-//! that finishes (exit 0) stays finished; a service that is not implemented yet
-//! (exit 69) is reported missing. Ctrl-C / SIGTERM stops every child cleanly.
+//! that finishes (exit 0) stays finished; a service whose binary cannot be
+//! started is reported missing. Ctrl-C / SIGTERM stops every child cleanly.
 
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
@@ -39,7 +39,6 @@ pub struct LaunchArgs {
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub enum Outcome {
     Finished,
-    NotImplemented,
     Stopped,
     /// Could not be started at all (binary missing).
     Unavailable(String),
@@ -159,10 +158,8 @@ pub async fn supervise(spec: ChildSpec, mut stop: watch::Receiver<bool>, events:
             Ok(s) => s,
             Err(e) => return done(Outcome::Unavailable(e.to_string())),
         };
-        match status.code().map(|c| c as u8) {
-            Some(0) => return done(Outcome::Finished),
-            Some(rpf_runtime::EXIT_NOT_IMPLEMENTED) => return done(Outcome::NotImplemented),
-            _ => {}
+        if status.code() == Some(0) {
+            return done(Outcome::Finished);
         }
         let delay = backoff.after_crash(started.elapsed());
         let _ = events.send(Event::Exited { name: spec.name.clone(), status: describe(status), restart_in: Some(delay) });
@@ -222,7 +219,7 @@ pub struct Report {
 
 impl Report {
     pub fn missing(&self) -> Vec<&str> {
-        self.outcomes.iter().filter(|(_, o)| matches!(o, Outcome::NotImplemented | Outcome::Unavailable(_))).map(|(n, _)| n.as_str()).collect()
+        self.outcomes.iter().filter(|(_, o)| matches!(o, Outcome::Unavailable(_))).map(|(n, _)| n.as_str()).collect()
     }
 }
 
@@ -290,7 +287,6 @@ pub fn print_events(mut events: mpsc::UnboundedReceiver<Event>) -> tokio::task::
                 },
                 Event::Done { name, outcome } => match outcome {
                     Outcome::Finished => eprintln!("[launch] {name}: finished"),
-                    Outcome::NotImplemented => eprintln!("[launch] {name}: not implemented yet, not restarted"),
                     Outcome::Stopped => eprintln!("[launch] {name}: stopped"),
                     Outcome::Unavailable(why) => eprintln!("[launch] {name}: cannot start ({why})"),
                 },

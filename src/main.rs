@@ -55,7 +55,7 @@ enum Command {
     Detect(detect::DetectArgs),
     /// Run a tracker over a MOTChallenge detection file (offline; for evaluation and parity checks).
     Track(track::TrackArgs),
-    /// Evaluations: `rpf eval mot` scores tracker output against ground truth.
+    /// Evaluations: following (`follow`, `pets09`, `recording`), online learning (`ocl`), orientation, and MOT metrics (`mot`).
     Eval {
         #[command(subcommand)]
         which: eval::EvalCommand,

@@ -213,14 +213,21 @@ fn human_bytes(b: f64) -> String {
 /// The snapshot as a table for a terminal.
 pub fn render(s: &Snapshot) -> String {
     let mut out = format!("robot {}\n", s.robot);
-    out += &format!("{:<12} {:<18} {:<6} {:>8} {:>10} {:>10}\n", "SERVICE", "INSTANCE", "STATE", "PID", "P50 ms", "DEC.ERR");
+    // DROPPED: what the service skipped on purpose (stale frames under load, samples
+    // beyond reid's outbox while no trainer is reachable), summed over its topics.
+    out += &format!("{:<12} {:<18} {:<6} {:>8} {:>10} {:>10} {:>10}\n", "SERVICE", "INSTANCE", "STATE", "PID", "P50 ms", "DEC.ERR", "DROPPED");
     for sv in &s.services {
-        let (pid, p50, errs) = match &sv.stats {
-            Some(st) => (st.pid.to_string(), format!("{:.2}", st.processing_ms_p50), st.topics.iter().map(|t| t.decode_errors).sum::<u64>().to_string()),
-            None => ("-".into(), "-".into(), "-".into()),
+        let (pid, p50, errs, dropped) = match &sv.stats {
+            Some(st) => (
+                st.pid.to_string(),
+                format!("{:.2}", st.processing_ms_p50),
+                st.topics.iter().map(|t| t.decode_errors).sum::<u64>().to_string(),
+                st.topics.iter().map(|t| t.dropped).sum::<u64>().to_string(),
+            ),
+            None => ("-".into(), "-".into(), "-".into(), "-".into()),
         };
         let state = if sv.alive { "alive" } else { "gone" };
-        out += &format!("{:<12} {:<18} {:<6} {:>8} {:>10} {:>10}\n", sv.service, sv.instance, state, pid, p50, errs);
+        out += &format!("{:<12} {:<18} {:<6} {:>8} {:>10} {:>10} {:>10}\n", sv.service, sv.instance, state, pid, p50, errs, dropped);
     }
     out += &format!("{:<34} {:<16} {:>9} {:>8} {:>12} {:>9} {:>9} {:>8}\n", "TOPIC", "TYPE", "MSGS", "HZ", "BANDWIDTH", "LAT p50", "LAT p99", "DEC.ERR");
     for t in &s.topics {

@@ -57,11 +57,17 @@ fn a_trainer_with_an_unknown_memory_strategy_or_stage_says_which() {
     let out = run(&["--memory", "fifo"]);
     assert!(!out.status.success());
     let err = String::from_utf8_lossy(&out.stderr);
-    assert!(err.contains("\"fifo\"") && err.contains("reservoir"), "{err}");
+    assert!(err.contains("'fifo'") && err.contains("--memory") && err.contains("reservoir"), "{err}");
     let out = run(&["--config", path.to_str().unwrap()]);
     assert!(!out.status.success());
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(err.contains("conv9") && err.contains("conv3"), "{err}");
+    // The same strategy in the config file: the file, the section, the value and what is allowed.
+    std::fs::write(&path, "[trainer]\nmemory = \"fifo\"\n").unwrap();
+    let out = run(&["--config", path.to_str().unwrap()]);
+    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains(path.to_str().unwrap()) && err.contains("[trainer]") && err.contains("fifo") && err.contains("reservoir"), "{err}");
     std::fs::remove_file(&path).ok();
     std::fs::remove_dir_all(&state).ok();
 }

@@ -254,6 +254,44 @@ async fn a_killed_reid_still_sends_the_samples_no_trainer_had_acknowledged() {
     std::fs::remove_dir_all(tmp).ok();
 }
 
+/// issue #17, "counts of every drop": with no trainer reachable, reid keeps only
+/// `sample_buffer` messages; what it drops beyond that is counted in its stats and
+/// shown by `rpf monitor` (the DROPPED column, and the samples topic in `--json`).
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn samples_reid_drops_beyond_its_outbox_show_in_its_stats_and_rpf_monitor() {
+    let _turn = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
+    let bench = OneRouter::new("reiddrops", "[reid]\nsample_buffer = 4\n").await;
+    let OneRouter { tmp, feed, bus: Bus { ep, robot, targets, .. }, .. } = &bench;
+    let _reid = Guard::spawn(&mut bench.reid());
+    assert!(feed.tracks.wait_for_subscribers(Duration::from_secs(60)).await.unwrap(), "reid never subscribed");
+    tokio::time::sleep(Duration::from_millis(1500)).await;
+    let mut answers = Vec::new();
+    play(feed, 0..25, targets, &mut answers).await;
+    await_answer(24, targets, &mut answers).await;
+    let learned = answers.iter().filter(|a| a.state.learned).count() as u64;
+    assert!(learned > 4, "reid learned from more frames than its outbox holds: {learned}");
+    let monitor = |json: bool| {
+        let mut c = Command::new(bin("rpf"));
+        c.args(["--log", "warn", "monitor", "--robot", robot, "--mode", "client", "--connect", ep, "--duration", "1.5", "--interval", "1.5"]);
+        if json {
+            c.arg("--json");
+        }
+        let out = c.output().unwrap();
+        assert!(out.status.success(), "rpf monitor: {}", String::from_utf8_lossy(&out.stderr));
+        String::from_utf8(out.stdout).unwrap()
+    };
+    let snap: serde_json::Value = serde_json::from_str(monitor(true).lines().last().expect("a snapshot")).unwrap();
+    let reid = snap["services"].as_array().unwrap().iter().find(|s| s["service"] == "reid").expect("reid in the snapshot");
+    let topics = reid["stats"]["topics"].as_array().expect("reid answered its stats query");
+    let dropped = topics.iter().find(|t| t["key"].as_str().unwrap().ends_with("/reid/samples")).map(|t| t["dropped"].as_u64().unwrap());
+    assert_eq!(dropped, Some(learned - 4), "reid's stats count the samples messages beyond its outbox of 4");
+    let table = monitor(false);
+    let row = table.lines().find(|l| l.starts_with("reid ")).unwrap_or_else(|| panic!("a reid row in\n{table}"));
+    assert!(table.contains("DROPPED") && row.split_whitespace().last() == Some((learned - 4).to_string().as_str()), "the table shows them:\n{table}");
+    println!("{learned} learning frames, outbox of 4, no trainer: {} dropped, counted; rpf monitor:\n{table}", learned - 4);
+    std::fs::remove_dir_all(tmp).ok();
+}
+
 /// The test as the trainer: takes samples messages in chain order (as the
 /// trainer's `sample_intake` does: the one before it taken, or none named) and
 /// acknowledges the last taken; the frames taken.

@@ -105,7 +105,7 @@ fn the_demo_runs_every_service_and_writes_its_outputs() {
     let stderr = String::from_utf8_lossy(&out.stderr);
     assert!(out.status.success(), "demo failed:\n{stdout}\n{stderr}");
     assert!(stdout.contains("demo: 30 frames of"), "{stdout}");
-    assert!(!stdout.contains("not implemented yet"), "{stdout}");
+    assert!(!stdout.contains("could not start"), "{stdout}");
     // One line per frame; the person in front of the camera is picked and tracked.
     let lines: Vec<serde_json::Value> = std::fs::read_to_string(dir.join("frames.jsonl")).unwrap().lines().map(|l| serde_json::from_str(l).unwrap()).collect();
     assert_eq!(lines.len(), 30);

@@ -28,10 +28,6 @@ use zenoh::Wait;
 pub use config::{load_section, ConfigError};
 pub use shutdown::Shutdown;
 
-/// Exit code of a service binary whose logic does not exist yet (EX_UNAVAILABLE).
-/// `rpf launch` reports such a service as missing instead of restarting it.
-pub const EXIT_NOT_IMPLEMENTED: u8 = 69;
-
 /// Command-line arguments every service takes.
 #[derive(Debug, Clone, clap::Args)]
 pub struct ServiceArgs {
@@ -86,12 +82,6 @@ pub fn exit_code(binary: &str, result: anyhow::Result<()>) -> std::process::Exit
             std::process::ExitCode::FAILURE
         }
     }
-}
-
-/// Prints why a service binary cannot run yet and returns the matching exit code.
-pub fn not_implemented(service: &str, issue: u32) -> std::process::ExitCode {
-    eprintln!("rpf-{service}: not implemented yet (tracked in issue #{issue}); exiting without publishing anything");
-    std::process::ExitCode::from(EXIT_NOT_IMPLEMENTED)
 }
 
 /// A running service: its session, identity, stats and shutdown signal.
