@@ -256,7 +256,7 @@ fn outbox_journal_us(dir: &Path, messages: usize) -> anyhow::Result<Vec<JournalC
                 .collect(),
             ..Default::default()
         };
-        let run = |journaled: bool| -> anyhow::Result<(f64, f64, u64)> {
+        let run = |journaled: bool| -> anyhow::Result<(f64, f64)> {
             let mut outbox = SampleOutbox::new(256, std::time::Duration::from_secs(2));
             let _ = std::fs::remove_file(OutboxJournal::path_in(&dir));
             if journaled {
@@ -272,11 +272,10 @@ fn outbox_journal_us(dir: &Path, messages: usize) -> anyhow::Result<Vec<JournalC
                 outbox.ack(seq, Instant::now());
                 ack.push(t.elapsed().as_secs_f64() * 1e6);
             }
-            let bytes = std::fs::metadata(OutboxJournal::path_in(&dir)).map_or(0, |m| m.len());
-            Ok((median(push), median(ack), bytes))
+            Ok((median(push), median(ack)))
         };
-        let (push_memory_us, ack_memory_us, _) = run(false)?;
-        let (push_journaled_us, ack_journaled_us, _) = run(true)?;
+        let (push_memory_us, ack_memory_us) = run(false)?;
+        let (push_journaled_us, ack_journaled_us) = run(true)?;
         let bytes = msg.samples.iter().map(|s| s.patch.rgb.len() as u64).sum();
         out.push(JournalCost { samples: n, bytes, push_memory_us, push_journaled_us, ack_memory_us, ack_journaled_us });
     }

@@ -17,6 +17,10 @@ pub mod preprocess;
 pub mod resnet;
 pub mod weights;
 
+use std::path::Path;
+
+use tch::{nn, Device, Tensor};
+
 /// The extractor both reid and the trainer build: read from the `[reid]`
 /// section (its other keys are reid's own and ignored here), so the two can
 /// never disagree about the model.
@@ -42,10 +46,6 @@ impl Default for ModelSpec {
     }
 }
 
-use std::path::Path;
-
-use tch::{nn, Device, Tensor};
-
 /// `[reid] backbone`.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 pub enum Architecture {
@@ -62,14 +62,6 @@ impl std::fmt::Display for Architecture {
 }
 
 impl Architecture {
-    pub fn parse(name: &str) -> Result<Architecture, ModelError> {
-        match name {
-            "osnet_x0_25" => Ok(Architecture::OsNetX0_25),
-            "resnet18" => Ok(Architecture::ResNet18),
-            other => Err(ModelError::Architecture(other.to_string())),
-        }
-    }
-
     pub fn name(self) -> &'static str {
         match self {
             Architecture::OsNetX0_25 => "osnet_x0_25",
@@ -80,8 +72,6 @@ impl Architecture {
 
 #[derive(Debug, thiserror::Error)]
 pub enum ModelError {
-    #[error("unknown backbone {0:?}: expected osnet_x0_25 or resnet18")]
-    Architecture(String),
     #[error("weights {path}: {reason}")]
     Weights { path: String, reason: String },
 }
@@ -260,6 +250,8 @@ mod tests {
         let mut e = Extractor::new(Architecture::OsNetX0_25, Device::Cpu);
         let err = e.load(Path::new("/no/osnet.safetensors")).unwrap_err().to_string();
         assert!(err.contains("/no/osnet.safetensors") && err.contains("not found"), "{err}");
-        assert!(Architecture::parse("vgg").unwrap_err().to_string().contains("vgg"));
+        // An unknown backbone is refused where the config is read, by name.
+        let err = toml::from_str::<ModelSpec>("backbone = \"vgg\"").unwrap_err().to_string();
+        assert!(err.contains("vgg") && err.contains("osnet_x0_25"), "{err}");
     }
 }

@@ -166,14 +166,15 @@ impl ReidConfig {
 impl Default for ReidConfig {
     /// The paper's defaults.
     fn default() -> Self {
+        let model = rpf_model::ModelSpec::default();
         ReidConfig {
-            backbone: rpf_model::Architecture::OsNetX0_25,
-            weights: "../shared/models/osnet_x0_25_market1501.safetensors".into(),
+            backbone: model.backbone,
+            weights: model.weights,
             engine: Engine::OnnxRuntime,
             onnx_featuremap: "../shared/models/osnet_x0_25_market1501_featuremap.onnx".into(),
             threads: 2,
-            patch_height: 256,
-            patch_width: 128,
+            patch_height: model.patch_height,
+            patch_width: model.patch_width,
             ridge_lambda: 1.0,
             min_positive_samples: 5,
             short_term_size: 64,

@@ -245,15 +245,6 @@ impl TargetReid {
         (self.config.patch_width as usize, self.config.patch_height as usize)
     }
 
-    /// Which engine computes the frame path's feature maps.
-    pub fn engine(&self) -> crate::Engine {
-        if self.onnx.is_some() {
-            crate::Engine::OnnxRuntime
-        } else {
-            crate::Engine::Libtorch
-        }
-    }
-
     /// Part features of patches with the weights in use (the frame path's), in one batch.
     pub fn frame_path_features(&mut self, patches: &[&[u8]], tracks: &[(rpf_proto::BodyParts, rpf_proto::Orientation)]) -> Vec<PartFeatures> {
         if patches.is_empty() {
