@@ -12,7 +12,7 @@ use std::time::Duration;
 
 use anyhow::Context;
 use rpf_evaluation::following_metrics::FrameRecord;
-use rpf_evaluation::lockstep::state_name;
+use rpf_evaluation::frame_state::FrameState;
 
 use crate::realtime::{self, FrameView, RunSpec, VideoFrames};
 
@@ -154,7 +154,7 @@ pub fn write_outputs(record: &realtime::RunRecord, frames: u64, o: &Outputs<'_>)
                 gt: gt(f),
                 output: t.bbox,
                 output_track: t.target_id,
-                state: state_name(t.state),
+                state: t.state.into(),
                 confidence: t.confidence,
                 target_detected: detected(f),
                 decision: None,
@@ -165,7 +165,7 @@ pub fn write_outputs(record: &realtime::RunRecord, frames: u64, o: &Outputs<'_>)
                 gt: gt(f),
                 output: None,
                 output_track: None,
-                state: "no-output".into(),
+                state: FrameState::NoOutput,
                 confidence: 0.0,
                 target_detected: detected(f),
                 decision: None,
@@ -202,13 +202,13 @@ pub fn write_outputs(record: &realtime::RunRecord, frames: u64, o: &Outputs<'_>)
             Some(t) => FrameView {
                 target_track: t.target_id,
                 target_box: t.bbox,
-                state: state_name(t.state),
+                state: t.state.into(),
                 confidence: t.confidence,
                 weights_version: t.weights_version,
                 ground_truth: gt(f),
                 scores: t.scores.iter().map(|s| (s.track_id, s.score)).collect(),
             },
-            None => FrameView { state: "no-output".into(), ..Default::default() },
+            None => FrameView { state: FrameState::NoOutput, ..Default::default() },
         };
         let path = realtime::render_video(*frames_from, &o.out.join("annotated.mp4"), frames, &record.tracks, view)?;
         // A still for the README: the frame in the middle of the longest tracking stretch.
@@ -229,7 +229,7 @@ fn middle_of_longest_tracking(lines: &[FrameRecord]) -> Option<u64> {
     let (mut best, mut start) = (None::<(u64, u64)>, None::<u64>);
     for (i, r) in lines.iter().enumerate() {
         let i = i as u64;
-        match (r.state == "tracking", start) {
+        match (r.state == FrameState::Tracking, start) {
             (true, None) => start = Some(i),
             (false, Some(s)) => {
                 if best.is_none_or(|(a, b)| i - s > b - a) {

@@ -10,6 +10,7 @@ use anyhow::Context;
 use rpf_camera::source::{open_source, Pixels, SourceSpec};
 use rpf_evaluation::annotated_video::{annotate, Annotation, VideoWriter};
 use rpf_evaluation::following_metrics::{score, FollowMetrics, FrameDecision, FrameRecord};
+use rpf_evaluation::frame_state::FrameState;
 use rpf_evaluation::lockstep::{FollowSetup, LockstepFollower, ReidMode, StageTimes};
 use rpf_evaluation::plots;
 use rpf_evaluation::target_labels::{self, TargetLabels};
@@ -136,7 +137,7 @@ pub fn setup(mode: ReidMode, m: &MethodArgs) -> anyhow::Result<FollowSetup> {
     }
     let mut reid: rpf_reid::ReidConfig = rpf_runtime::load_section(cfg, "reid")?;
     if let Some(r) = &m.rule {
-        reid.rule = rpf_reid::lifecycle::Rule::parse(r).map_err(anyhow::Error::msg)?;
+        reid.rule = r.parse::<rpf_reid::lifecycle::Rule>().map_err(anyhow::Error::msg)?;
     }
     let cache_dir = (!m.no_cache).then(|| m.cache_dir.clone().unwrap_or_else(rpf_evaluation::sequence_cache::default_dir));
     Ok(FollowSetup { mode, tracker, perception, reid, trainer, steps_per_frame: m.steps_per_frame, publish_every: m.publish_every, cache_dir })
@@ -243,7 +244,7 @@ pub fn follow_once(
                 tracks: &out.tracks,
                 target_track: out.target_track,
                 target_box: out.bbox,
-                state: &out.state,
+                state: out.state,
                 confidence: out.confidence,
                 weights_version: out.weights_version,
                 ground_truth: labels.get(frame as usize),
@@ -252,7 +253,7 @@ pub fn follow_once(
             annotate(&mut data, img.width, img.height, &a);
             v.write(&data)?;
         }
-        locked |= out.target_track.is_some() || (out.state != "initial");
+        locked |= out.target_track.is_some() || (out.state != FrameState::Initial);
         if frame >= first {
             let gt = labels.get(frame as usize);
             records.push(FrameRecord {
@@ -396,7 +397,7 @@ pub fn follow_realtime(
                 gt,
                 output: t.map(|t| t.1),
                 output_track: t.map(|t| t.0),
-                state: if locked.is_some() { "locked" } else { "initial" }.into(),
+                state: if locked.is_some() { FrameState::Locked } else { FrameState::Initial },
                 confidence: t.map_or(0.0, |_| 1.0),
                 target_detected: None,
                 decision: None,
@@ -409,7 +410,7 @@ pub fn follow_realtime(
                     gt,
                     output: s.bbox,
                     output_track: s.target_id,
-                    state: state_name(s.state),
+                    state: s.state.into(),
                     confidence: s.confidence,
                     target_detected: None,
                     decision: Some(FrameDecision::from_state(s, tracks)),
@@ -421,7 +422,7 @@ pub fn follow_realtime(
                     gt,
                     output: None,
                     output_track: None,
-                    state: "no-output".into(),
+                    state: FrameState::NoOutput,
                     confidence: 0.0,
                     target_detected: None,
                     decision: None,
@@ -436,7 +437,7 @@ pub fn follow_realtime(
         };
         records.push(r);
     }
-    let dropped = records.iter().filter(|r| r.state == "no-output").count();
+    let dropped = records.iter().filter(|r| r.state == FrameState::NoOutput).count();
     eprintln!("realtime: {} frames scored, {dropped} without a target state (dropped under load)", records.len());
     // Where frames were lost: each stage's input frames that it published nothing for.
     let camera: Vec<u64> = (0..total).collect();
@@ -465,21 +466,17 @@ pub fn follow_realtime(
             Some(r) => crate::realtime::FrameView {
                 target_track: r.output_track,
                 target_box: r.output,
-                state: r.state.clone(),
+                state: r.state,
                 confidence: r.confidence,
                 weights_version: record.targets.get(&f).map_or(0, |t| t.weights_version),
                 ground_truth: r.gt,
                 scores: record.targets.get(&f).map_or(vec![], |t| t.scores.iter().map(|s| (s.track_id, s.score)).collect()),
             },
-            None => crate::realtime::FrameView { state: "initial".into(), ..Default::default() },
+            None => crate::realtime::FrameView::default(),
         })?;
         eprintln!("annotated video: {}", path.display());
     }
     Ok((records, times, name))
-}
-
-fn state_name(s: rpf_proto::LifecycleState) -> String {
-    rpf_evaluation::lockstep::state_name(s)
 }
 
 fn read_json(path: &Path) -> anyhow::Result<serde_json::Value> {
@@ -550,7 +547,7 @@ fn thresholds(m: &MethodArgs) -> Vec<(&'static str, f32)> {
 
 pub fn run_follow(a: FollowArgs) -> anyhow::Result<ExitCode> {
     let labels = target_labels::load(&a.labels, a.target_id)?;
-    let mode = ReidMode::parse(&a.reid).map_err(anyhow::Error::msg)?;
+    let mode = a.reid.parse::<ReidMode>().map_err(anyhow::Error::msg)?;
     let (records, times, name) = match a.mode.as_str() {
         "realtime" => follow_realtime(&a.source, &labels, mode, &a.method, a.video_out.as_deref(), &a.out)?,
         _ => follow_once(&a.source, &labels, mode, &a.method, &a.reid, a.video_out.as_deref())?,
@@ -592,7 +589,7 @@ pub fn run_pets09(a: Pets09Args) -> anyhow::Result<ExitCode> {
     let reids: Vec<&str> = a.reid.split(',').map(str::trim).collect();
     let mut all = rpf_runtime::progress::Progress::new("PETS09 tasks", (reids.len() * tasks.len()) as u64, "tasks");
     for reid in reids.iter().copied() {
-        let mode = ReidMode::parse(reid).map_err(anyhow::Error::msg)?;
+        let mode = reid.parse::<ReidMode>().map_err(anyhow::Error::msg)?;
         let mut bars = Vec::new();
         for (k, id) in tasks.iter().enumerate() {
             let labels = target_labels::mot_gt(&gt, *id)?;

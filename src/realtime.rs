@@ -349,7 +349,7 @@ pub fn write_config(base: &Path, overrides: &[(&str, &str, toml::Value)], path: 
 pub struct FrameView {
     pub target_track: Option<u64>,
     pub target_box: Option<BBox>,
-    pub state: String,
+    pub state: rpf_evaluation::frame_state::FrameState,
     pub confidence: f32,
     pub weights_version: u64,
     pub ground_truth: Option<BBox>,
@@ -391,7 +391,7 @@ pub fn render_video(
             tracks: tracks.get(&frame).unwrap_or(&none),
             target_track: v.target_track,
             target_box: v.target_box,
-            state: &v.state,
+            state: v.state,
             confidence: v.confidence,
             weights_version: v.weights_version,
             ground_truth: v.ground_truth,

@@ -17,6 +17,7 @@ use std::time::Duration;
 
 use anyhow::Context;
 use base64::Engine;
+use rpf_evaluation::frame_state::FrameState;
 use rpf_proto::pubsub::{Delivery, Subscriber};
 use rpf_proto::session::ZenohArgs;
 use rpf_proto::topics::{FRAMES, TARGET, TRACKS, TRAINER_STATUS};
@@ -68,7 +69,7 @@ fn frame_event(header: &rpf_proto::Header, f: &rpf_proto::Frame) -> anyhow::Resu
     Ok(event("frame", &serde_json::json!({ "seq": f.seq, "capture_ns": header.capture_ns, "width": f.width, "height": f.height, "jpeg": b64 })))
 }
 
-fn state_colour(state: &str) -> String {
+fn state_colour(state: FrameState) -> String {
     let c = rpf_evaluation::plots::STATE_COLOURS.iter().find(|(s, _)| *s == state).map_or((128, 128, 128), |(_, c)| (c.0, c.1, c.2));
     format!("#{:02x}{:02x}{:02x}", c.0, c.1, c.2)
 }
@@ -111,10 +112,10 @@ async fn feed(session: zenoh::Session, keys: Keys, stop: watch::Receiver<bool>) 
                 m = targets.recv() => {
                     let Ok(m) = m else { break };
                     let t = &m.msg;
-                    let state = rpf_evaluation::lockstep::state_name(t.state);
+                    let state = FrameState::from(t.state);
                     let scores: Vec<_> = t.scores.iter().map(|s| serde_json::json!({ "track_id": s.track_id, "score": s.score })).collect();
                     send("target", event("target", &serde_json::json!({
-                        "frame_seq": t.frame_seq, "capture_ns": m.header.capture_ns, "colour": state_colour(&state), "state": state,
+                        "frame_seq": t.frame_seq, "capture_ns": m.header.capture_ns, "colour": state_colour(state), "state": state,
                         "target_id": t.target_id, "bbox": t.bbox, "confidence": t.confidence, "weights_version": t.weights_version,
                         "carried": t.carried, "decision": t.decision, "scores": scores,
                     })));

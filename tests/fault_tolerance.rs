@@ -186,7 +186,7 @@ async fn a_killed_reid_continues_on_the_same_target_from_its_snapshot() {
     let frames_to_tracking = back.state.frame_seq - first_frame;
     println!(
         "reid killed at v{} weights; restarted {:.2} s later answered frame {first_frame} ({}, target {:?}, v{}); tracking the target again at frame {} = {} frames = {:.1} s of frames after its first answer; down {:.2} s in all",
-        last.weights_version, up.as_secs_f64(), rpf_evaluation::lockstep::state_name(first.state.state), first.state.target_id, first.state.weights_version,
+        last.weights_version, up.as_secs_f64(), rpf_evaluation::frame_state::FrameState::from(first.state.state), first.state.target_id, first.state.weights_version,
         back.state.frame_seq, frames_to_tracking, frames_to_tracking as f64 * FRAME_PERIOD.as_secs_f64(), back.at.duration_since(killed).as_secs_f64()
     );
     assert_eq!(

@@ -9,6 +9,7 @@
 mod common;
 
 use common::*;
+use rpf_evaluation::frame_state::FrameState;
 use rpf_follower::controller::FollowController;
 use rpf_follower::FollowerConfig;
 use rpf_proto::{BBox, LifecycleState, StopReason, TargetState, VelocityCommand};
@@ -16,14 +17,9 @@ use rpf_proto::{BBox, LifecycleState, StopReason, TargetState, VelocityCommand};
 const FPS: f64 = 7.0;
 const TICK_NS: u64 = 50_000_000;
 
-fn state_of(name: &str) -> Option<LifecycleState> {
-    Some(match name {
-        "initial" => LifecycleState::Initial,
-        "initial-training" => LifecycleState::InitialTraining,
-        "tracking" => LifecycleState::Tracking,
-        "re-identifying" => LifecycleState::Reidentifying,
-        _ => return None, // "no-output": no message arrived for this frame
-    })
+/// The lifecycle state a `frames.jsonl` line names (`None`: "no-output", no message arrived for this frame).
+fn state_of(line: &serde_json::Value) -> Option<LifecycleState> {
+    serde_json::from_value::<FrameState>(line["state"].clone()).expect("a frame state").lifecycle()
 }
 
 fn bbox(v: &serde_json::Value) -> Option<BBox> {
@@ -77,7 +73,7 @@ fn recorded_target_states_give_commands_within_limits_and_stops_within_the_timeo
             let l = &lines[next];
             let i = l["frame"].as_u64().unwrap();
             next += 1;
-            let Some(state) = state_of(l["state"].as_str().unwrap()) else { continue };
+            let Some(state) = state_of(l) else { continue };
             if gap.contains(&i) {
                 continue;
             }

@@ -6,6 +6,7 @@
 //! - [`topics`]: each topic's key, message type and quality of service.
 //! - [`session`]: opening a zenoh session from a JSON5 file plus CLI overrides.
 //! - [`weights_signature`]: the trainer's Ed25519 signature on its weights, checked by reid.
+//! - [`named_enum`]: closed sets of config values, each name written once ([`named_enum!`]).
 //! - [`pubsub`]: typed publishers and subscribers that apply the topic's QoS and
 //!   count what they send, receive and reject.
 
@@ -14,6 +15,7 @@ pub mod envelope;
 pub mod json_form;
 pub mod keys;
 pub mod messages;
+pub mod named_enum;
 pub mod pubsub;
 pub mod session;
 pub mod stats;

@@ -10,6 +10,7 @@ use std::process::{Child, ChildStdin, Command, Stdio};
 
 use rpf_proto::BBox;
 
+use crate::frame_state::FrameState;
 use crate::plots::state_colour;
 
 #[derive(Debug, thiserror::Error)]
@@ -32,7 +33,7 @@ pub struct Annotation<'a> {
     pub tracks: &'a [(u64, BBox)],
     pub target_track: Option<u64>,
     pub target_box: Option<BBox>,
-    pub state: &'a str,
+    pub state: FrameState,
     pub confidence: f32,
     pub weights_version: u64,
     pub ground_truth: Option<BBox>,
@@ -195,18 +196,18 @@ mod tests {
         let (w, h) = (200u32, 120u32);
         let mut data = vec![0u8; (w * h * 3) as usize];
         let tracks = [(3u64, BBox { x: 20.0, y: 40.0, w: 30.0, h: 60.0 }), (7, BBox { x: 120.0, y: 40.0, w: 30.0, h: 60.0 })];
-        let a = Annotation { frame: 5, tracks: &tracks, target_track: Some(7), state: "tracking", confidence: 0.8, ..Default::default() };
+        let a = Annotation { frame: 5, tracks: &tracks, target_track: Some(7), state: FrameState::Tracking, confidence: 0.8, ..Default::default() };
         annotate(&mut data, w, h, &a);
         let px = |x: u32, y: u32| -> [u8; 3] {
             let i = ((y * w + x) * 3) as usize;
             [data[i], data[i + 1], data[i + 2]]
         };
         // Target box: thick, tracking green; other track: thin white; inside untouched.
-        assert_eq!(px(121, 99), state_colour("tracking").0);
+        assert_eq!(px(121, 99), state_colour(FrameState::Tracking).0);
         assert_eq!(px(20, 70), WHITE);
         assert_eq!(px(35, 90), [0, 0, 0]);
         // The header has lit pixels in the state's colour.
-        let lit = (4..20).flat_map(|y| (4..200).map(move |x| (x, y))).filter(|&(x, y)| px(x, y) == state_colour("tracking").0).count();
+        let lit = (4..20).flat_map(|y| (4..200).map(move |x| (x, y))).filter(|&(x, y)| px(x, y) == state_colour(FrameState::Tracking).0).count();
         assert!(lit > 50, "{lit} header pixels");
     }
 }

@@ -26,8 +26,7 @@ pub struct FrameRecord {
     pub gt: Option<BBox>,
     pub output: Option<BBox>,
     pub output_track: Option<u64>,
-    /// Lifecycle state ("tracking", …; "locked" for `--reid none`).
-    pub state: String,
+    pub state: crate::frame_state::FrameState,
     pub confidence: f32,
     /// Whether a person box of this frame (detector or detection file) has IoU ≥ 0.5 with
     /// the ground truth; `None` when the target is absent or it is not known.
@@ -211,7 +210,17 @@ mod tests {
     }
 
     fn rec(frame: u64, gt: Option<BBox>, output: Option<BBox>, track: Option<u64>) -> FrameRecord {
-        FrameRecord { frame, gt, output, output_track: track, state: "tracking".into(), confidence: 0.0, target_detected: None, decision: None, ignored: false }
+        FrameRecord {
+            frame,
+            gt,
+            output,
+            output_track: track,
+            state: crate::frame_state::FrameState::Tracking,
+            confidence: 0.0,
+            target_detected: None,
+            decision: None,
+            ignored: false,
+        }
     }
 
     #[test]

@@ -1,6 +1,7 @@
 //! rpf's evaluations: following one target on recorded sequences.
 //!
 //! - [`target_labels`]: the target's ground truth (MOTChallenge + id, OCLReID, TPT-Bench);
+//! - [`frame_state`]: what a scored frame's output was (reid's lifecycle state, locked, no output);
 //! - [`following_metrics`]: success, wrong-target rate, re-acquisition, id switches;
 //! - [`lockstep`]: perception → tracker → reid (→ trainer) in one process, deterministic;
 //! - [`ocl_evaluation`]: the paper's accuracy matrix and r-mEAcc over 8 segments;
@@ -11,6 +12,7 @@
 
 pub mod annotated_video;
 pub mod following_metrics;
+pub mod frame_state;
 pub mod lockstep;
 pub mod ocl_evaluation;
 pub mod orientation_eval;

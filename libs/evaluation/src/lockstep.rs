@@ -12,6 +12,7 @@ use rpf_perception::{Perception, PerceptionConfig};
 use rpf_proto::{BBox, Detections, LifecycleState, PersonDetection, Tracks};
 
 use crate::following_metrics::FrameDecision;
+use crate::frame_state::FrameState;
 use crate::sequence_cache::{CachedFrame, SequenceCache};
 use rpf_reid::part_features::PartFeatures;
 use rpf_reid::patch::RgbView;
@@ -24,24 +25,15 @@ use rpf_trainer::online_trainer::OnlineTrainer;
 use rpf_trainer::TrainerConfig;
 use serde::Serialize;
 
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
-pub enum ReidMode {
-    /// The tracker alone, locked on the first track (never recovers).
-    None,
-    /// RPF-ReID with the pretrained extractor.
-    Fixed,
-    /// RPF-ReID with the online-continual-learning trainer.
-    Ocl,
-}
-
-impl ReidMode {
-    pub fn parse(s: &str) -> Result<ReidMode, String> {
-        match s {
-            "none" => Ok(ReidMode::None),
-            "fixed" => Ok(ReidMode::Fixed),
-            "ocl" => Ok(ReidMode::Ocl),
-            o => Err(format!("unknown --reid {o:?}: expected none, fixed or ocl")),
-        }
+rpf_proto::named_enum! {
+    /// What follows the target: `--reid`.
+    pub enum ReidMode ("--reid") {
+        /// The tracker alone, locked on the first track (never recovers).
+        None = "none",
+        /// RPF-ReID with the pretrained extractor.
+        Fixed = "fixed",
+        /// RPF-ReID with the online-continual-learning trainer.
+        Ocl = "ocl",
     }
 }
 
@@ -79,7 +71,7 @@ pub struct FollowSetup {
 pub struct FrameOutput {
     pub target_track: Option<u64>,
     pub bbox: Option<BBox>,
-    pub state: String,
+    pub state: FrameState,
     pub confidence: f32,
     pub weights_version: u64,
     /// Every track of the frame: (id, box).
@@ -96,7 +88,7 @@ impl FrameOutput {
         FrameOutput {
             target_track: None,
             bbox: None,
-            state: "initial".into(),
+            state: FrameState::Initial,
             confidence: 0.0,
             weights_version: 0,
             tracks: track_boxes(tracks),
@@ -144,17 +136,6 @@ pub struct LockstepFollower {
     /// Tracks read from the cache get their orientation here, so that the
     /// cache need not change with the orientation's settings.
     orientation: rpf_tracker::track_orientation::TrackOrientation,
-}
-
-/// The lifecycle state as `frames.jsonl` and the plots name it.
-pub fn state_name(s: LifecycleState) -> String {
-    match s {
-        LifecycleState::Initial => "initial",
-        LifecycleState::InitialTraining => "initial-training",
-        LifecycleState::Tracking => "tracking",
-        LifecycleState::Reidentifying => "re-identifying",
-    }
-    .to_string()
 }
 
 /// The track the target is locked on at start: best IoU ≥ 0.5 with its labelled box.
@@ -301,7 +282,7 @@ impl LockstepFollower {
             return Ok(FrameOutput {
                 target_track: t.map(|t| t.id),
                 bbox: t.map(|t| t.bbox),
-                state: "locked".into(),
+                state: FrameState::Locked,
                 confidence: t.map_or(0.0, |_| 1.0),
                 weights_version: 0,
                 tracks: track_boxes(&tracks),
@@ -376,7 +357,7 @@ impl LockstepFollower {
         Ok(FrameOutput {
             target_track: s.target_id,
             bbox: s.bbox,
-            state: state_name(s.state),
+            state: s.state.into(),
             confidence: s.confidence,
             weights_version: s.weights_version,
             decision: Some(FrameDecision::from_state(s, &boxes)),

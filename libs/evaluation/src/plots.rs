@@ -17,6 +17,7 @@ use plotters::coord::ranged1d::{IntoSegmentedCoord, SegmentValue};
 use plotters::prelude::*;
 
 use crate::following_metrics::{is_success, FrameRecord};
+use crate::frame_state::FrameState;
 
 #[derive(Debug, thiserror::Error)]
 pub enum PlotError {
@@ -36,15 +37,21 @@ const ORANGE: RGBColor = RGBColor(240, 140, 30);
 const BLUE_: RGBColor = RGBColor(60, 110, 220);
 
 /// The lifecycle states and their colour (also the annotated video's).
-pub const STATE_COLOURS: [(&str, RGBColor); 5] =
-    [("initial", GREY), ("initial-training", YELLOW_), ("tracking", GREEN_), ("re-identifying", ORANGE), ("locked", BLUE_)];
+/// (No output is drawn like "initial": nothing was said.)
+pub const STATE_COLOURS: [(FrameState, RGBColor); 5] = [
+    (FrameState::Initial, GREY),
+    (FrameState::InitialTraining, YELLOW_),
+    (FrameState::Tracking, GREEN_),
+    (FrameState::Reidentifying, ORANGE),
+    (FrameState::Locked, BLUE_),
+];
 
-pub(crate) fn state_colour(state: &str) -> image::Rgb<u8> {
+pub(crate) fn state_colour(state: FrameState) -> image::Rgb<u8> {
     let c = state_rgb(state);
     image::Rgb([c.0, c.1, c.2])
 }
 
-fn state_rgb(state: &str) -> RGBColor {
+fn state_rgb(state: FrameState) -> RGBColor {
     STATE_COLOURS.iter().find(|(s, _)| *s == state).map(|(_, c)| *c).unwrap_or(GREY)
 }
 
@@ -148,7 +155,7 @@ pub fn confidence_timeline(records: &[FrameRecord], thresholds: &[(&str, f32)], 
                 (Some(_), false) => RED_,
                 (None, _) => WHITE,
             };
-            [(2, state_rgb(&r.state)), (1, gt), (0, outcome)].map(move |(k, c)| {
+            [(2, state_rgb(r.state)), (1, gt), (0, outcome)].map(move |(k, c)| {
                 let (lo, hi) = row(k);
                 Rectangle::new([(x0, hi), (x1, lo)], c.filled())
             })
@@ -178,7 +185,7 @@ pub fn confidence_timeline(records: &[FrameRecord], thresholds: &[(&str, f32)], 
             .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], BLACK));
         series_legend(&mut c, SeriesLabelPosition::LowerRight)?;
 
-        let states: Vec<(&str, RGBColor)> = STATE_COLOURS.to_vec();
+        let states: Vec<(&str, RGBColor)> = STATE_COLOURS.iter().map(|(s, c)| (s.name(), *c)).collect();
         legend_row(&legend, 4, "state", &states)?;
         legend_row(
             &legend,
@@ -273,14 +280,14 @@ mod tests {
     use super::*;
     use rpf_proto::BBox;
 
-    fn record(frame: u64, state: &str, gt: bool, out: bool) -> FrameRecord {
+    fn record(frame: u64, state: FrameState, gt: bool, out: bool) -> FrameRecord {
         let b = BBox { x: 10.0, y: 10.0, w: 20.0, h: 60.0 };
         FrameRecord {
             frame,
             gt: gt.then_some(b),
             output: out.then_some(b),
             output_track: None,
-            state: state.into(),
+            state,
             confidence: (frame % 10) as f32 / 10.0,
             target_detected: None,
             decision: None,
@@ -310,11 +317,11 @@ mod tests {
                 record(
                     i,
                     if i < 10 {
-                        "initial-training"
+                        FrameState::InitialTraining
                     } else if i < 200 {
-                        "tracking"
+                        FrameState::Tracking
                     } else {
-                        "re-identifying"
+                        FrameState::Reidentifying
                     },
                     i < 250,
                     !(200..=260).contains(&i),

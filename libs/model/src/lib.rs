@@ -46,27 +46,11 @@ impl Default for ModelSpec {
     }
 }
 
-/// `[reid] backbone`.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
-pub enum Architecture {
-    #[serde(rename = "osnet_x0_25")]
-    OsNetX0_25,
-    #[serde(rename = "resnet18")]
-    ResNet18,
-}
-
-impl std::fmt::Display for Architecture {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.pad(self.name())
-    }
-}
-
-impl Architecture {
-    pub fn name(self) -> &'static str {
-        match self {
-            Architecture::OsNetX0_25 => "osnet_x0_25",
-            Architecture::ResNet18 => "resnet18",
-        }
+rpf_proto::named_enum! {
+    /// `[reid] backbone`; its name also goes with the weights on the wire.
+    pub enum Architecture ("backbone") {
+        OsNetX0_25 = "osnet_x0_25",
+        ResNet18 = "resnet18",
     }
 }
 

@@ -2,22 +2,22 @@
 
 use serde::{Deserialize, Serialize};
 
-/// How fast frames are published.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
-#[serde(rename_all = "lowercase")]
-pub enum Pace {
-    /// At the source's frame rate (a live camera paces itself); old frames may be dropped downstream.
-    Realtime,
-    /// As fast as subscribers take frames: the publisher blocks, nothing is dropped.
-    Max,
+rpf_proto::named_enum! {
+    /// How fast frames are published.
+    pub enum Pace ("pace") {
+        /// At the source's frame rate (a live camera paces itself); old frames may be dropped downstream.
+        Realtime = "realtime",
+        /// As fast as subscribers take frames: the publisher blocks, nothing is dropped.
+        Max = "max",
+    }
 }
 
-/// Pixel encoding on the wire.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
-#[serde(rename_all = "lowercase")]
-pub enum FrameEncoding {
-    Jpeg,
-    Raw,
+rpf_proto::named_enum! {
+    /// Pixel encoding on the wire.
+    pub enum FrameEncoding ("encoding") {
+        Jpeg = "jpeg",
+        Raw = "raw",
+    }
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]

@@ -31,27 +31,12 @@ pub use rpf_model::part_features;
 
 use serde::{Deserialize, Serialize};
 
-/// Which engine computes the frame path's feature maps: `[reid] engine`.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "lowercase")]
-pub enum Engine {
-    /// The OSNet export's graph with the current weights folded in (fastest on CPU).
-    OnnxRuntime,
-    Libtorch,
-}
-
-impl Engine {
-    pub fn name(self) -> &'static str {
-        match self {
-            Engine::OnnxRuntime => "onnxruntime",
-            Engine::Libtorch => "libtorch",
-        }
-    }
-}
-
-impl std::fmt::Display for Engine {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.pad(self.name())
+rpf_proto::named_enum! {
+    /// Which engine computes the frame path's feature maps: `[reid] engine`.
+    pub enum Engine ("reid engine") {
+        /// The OSNet export's graph with the current weights folded in (fastest on CPU).
+        OnnxRuntime = "onnxruntime",
+        Libtorch = "libtorch",
     }
 }
 

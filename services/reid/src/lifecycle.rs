@@ -42,37 +42,20 @@
 use std::collections::HashMap;
 
 use rpf_proto::BBox;
-use serde::{Deserialize, Serialize};
 
 use crate::track_evidence::{clean_occluders, overlap_by_others, ScoreCalibration, TrackEvidence};
 
 pub use rpf_proto::LifecycleState;
 
-/// Which re-identification rule runs (`[reid] rule`).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
-#[serde(rename_all = "lowercase")]
-pub enum Rule {
-    /// Algorithm 1 of the paper, as published.
-    Paper,
-    /// Algorithm 1 plus the occlusion guard, view-keeping memory and track evidence.
-    #[default]
-    Rpf,
-}
-
-impl Rule {
-    pub fn parse(s: &str) -> Result<Rule, String> {
-        match s {
-            "paper" => Ok(Rule::Paper),
-            "rpf" => Ok(Rule::Rpf),
-            o => Err(format!("unknown rule {o:?}: expected paper or rpf")),
-        }
-    }
-
-    pub fn name(self) -> &'static str {
-        match self {
-            Rule::Paper => "paper",
-            Rule::Rpf => "rpf",
-        }
+rpf_proto::named_enum! {
+    /// Which re-identification rule runs (`[reid] rule`).
+    #[derive(Default)]
+    pub enum Rule ("rule") {
+        /// Algorithm 1 of the paper, as published.
+        Paper = "paper",
+        /// Algorithm 1 plus the occlusion guard, view-keeping memory and track evidence.
+        #[default]
+        Rpf = "rpf",
     }
 }
 

@@ -84,153 +84,275 @@ fn take_weights(reid: &mut TargetReid, w: &Received<ModelWeights>, weights: &Sub
     }
 }
 
+/// The topics reid reads and writes.
+struct Endpoints {
+    frames: Subscriber<Frame>,
+    tracks: Subscriber<Tracks>,
+    weights: Subscriber<ModelWeights>,
+    acks: Subscriber<rpf_proto::SamplesAck>,
+    target: Publisher<TargetState>,
+    samples: Publisher<TrainingSamples>,
+    /// Key of the trainers' liveliness tokens.
+    trainer_alive: String,
+}
+
+/// The service loop's state: one handler per event that `run` waits on.
+struct ReidLoop<'a> {
+    service: &'a Service,
+    reid: &'a mut TargetReid,
+    options: &'a ServiceOptions,
+    io: Endpoints,
+    outbox: SampleOutbox,
+    /// The producer id this reid's sample chain goes under.
+    producer: u64,
+    outbox_dropped: u64,
+    presence: TrainerPresence,
+    census_tx: tokio::sync::mpsc::Sender<Option<BTreeSet<String>>>,
+    resync_tx: tokio::sync::mpsc::Sender<Received<ModelWeights>>,
+    /// Frames waiting for their tracks, by sequence number.
+    buffer: BTreeMap<u64, Frame>,
+    writer: SnapshotWriter,
+    last_snapshot: Instant,
+    last_seq: u64,
+}
+
 pub async fn run(service: &Service, reid: &mut TargetReid, options: &ServiceOptions) -> Result<(), ServiceError> {
     let (s, k, st) = (&service.session, &service.keys, &service.stats);
-    let frames = Subscriber::declare(s, k, FRAMES, Delivery::All(FRAME_BUFFER), st).await?;
-    let tracks = Subscriber::declare(s, k, TRACKS, Delivery::All(32), st).await?;
-    let weights = Subscriber::declare(s, k, WEIGHTS, Delivery::KeepNewest(1), st).await?;
-    let acks = Subscriber::declare(s, k, SAMPLES_ACK, Delivery::KeepNewest(16), st).await?;
-    let target_pub = Publisher::declare(s, k, TARGET, st).await?;
-    let (mut outbox, producer) = open_outbox(options, service.instance);
-    let samples_pub = Publisher::declare(s, k, SAMPLES, st).await?.with_producer(producer);
-    let trainer_alive = k.service_liveliness("trainer");
+    let (outbox, producer) = open_outbox(options, service.instance);
+    let io = Endpoints {
+        frames: Subscriber::declare(s, k, FRAMES, Delivery::All(FRAME_BUFFER), st).await?,
+        tracks: Subscriber::declare(s, k, TRACKS, Delivery::All(32), st).await?,
+        weights: Subscriber::declare(s, k, WEIGHTS, Delivery::KeepNewest(1), st).await?,
+        acks: Subscriber::declare(s, k, SAMPLES_ACK, Delivery::KeepNewest(16), st).await?,
+        target: Publisher::declare(s, k, TARGET, st).await?,
+        samples: Publisher::declare(s, k, SAMPLES, st).await?.with_producer(producer),
+        trainer_alive: k.service_liveliness("trainer"),
+    };
     // Live trainers, by liveliness token (history: those alive now count too),
     // checked by a census after every delete (see `trainer_presence`). Samples
     // go out only while one is reachable; any other subscriber (a monitor)
     // does not make the trainer reachable.
     let trainers = s
         .liveliness()
-        .declare_subscriber(trainer_alive.clone())
+        .declare_subscriber(io.trainer_alive.clone())
         .history(true)
         .await
-        .map_err(|e| PubSubError::Zenoh { key: trainer_alive.clone(), reason: e.to_string() })?;
-    let mut presence = TrainerPresence::new(TRAINER_CENSUS_PERIOD);
-    let (census_tx, mut census) = tokio::sync::mpsc::channel::<Option<BTreeSet<String>>>(2);
-    let (resync_tx, mut resync) = tokio::sync::mpsc::channel::<Received<ModelWeights>>(2);
-    let mut outbox_dropped = 0;
-    let writer = SnapshotWriter::spawn(options.snapshot_dir.clone());
-    let mut last_snapshot = Instant::now();
-    let mut last_seq = 0;
+        .map_err(|e| PubSubError::Zenoh { key: io.trainer_alive.clone(), reason: e.to_string() })?;
+    let (census_tx, mut census) = tokio::sync::mpsc::channel(2);
+    let (resync_tx, mut resync) = tokio::sync::mpsc::channel(2);
+    let mut l = ReidLoop {
+        service,
+        reid,
+        options,
+        io,
+        outbox,
+        producer,
+        outbox_dropped: 0,
+        presence: TrainerPresence::new(TRAINER_CENSUS_PERIOD),
+        census_tx,
+        resync_tx,
+        buffer: BTreeMap::new(),
+        writer: SnapshotWriter::spawn(options.snapshot_dir.clone()),
+        last_snapshot: Instant::now(),
+        last_seq: 0,
+    };
     let mut tick = tokio::time::interval(Duration::from_millis(500));
-    let mut buffer: BTreeMap<u64, Frame> = BTreeMap::new();
     let mut shutdown = service.shutdown.clone();
-    tracing::info!(weights_version = reid.weights_version(), state = ?reid.state(), "reid running (pretrained weights until a trainer publishes)");
+    tracing::info!(weights_version = l.reid.weights_version(), state = ?l.reid.state(), "reid running (pretrained weights until a trainer publishes)");
+    // Each arm only receives; its handler runs after the other arms' futures are dropped.
     let result = loop {
-        tokio::select! {
+        let step = tokio::select! {
             _ = shutdown.wait() => break Ok(()),
-            a = acks.recv() => {
-                let a = a?;
-                if a.msg.producer == producer {
-                    outbox.ack(a.msg.seq, Instant::now());
-                }
-            }
+            a = l.io.acks.recv() => a.map(|a| l.on_ack(&a.msg)),
             t = trainers.recv_async() => {
-                let Ok(t) = t else { continue };
-                let token = t.key_expr().as_str();
-                if t.kind() == zenoh::sample::SampleKind::Put {
-                    if presence.on_event(token, true) {
-                        trainer_appeared(token, &mut outbox, service, &weights, &resync_tx);
-                    }
-                } else {
-                    presence.on_event(token, false);
-                    tracing::info!(trainer = %token, "trainer token gone; checking which trainers are alive");
+                if let Ok(t) = t {
+                    l.on_trainer_token(t.key_expr().as_str(), t.kind() == zenoh::sample::SampleKind::Put);
                 }
+                Ok(())
             }
             c = census.recv() => {
-                let Some(c) = c else { continue };
-                for token in presence.on_census(c) {
-                    trainer_appeared(&token, &mut outbox, service, &weights, &resync_tx);
+                if let Some(c) = c {
+                    l.on_census(c);
                 }
-                if !presence.reachable() {
-                    tracing::debug!(unacknowledged_samples = outbox.unacknowledged(), "no trainer reachable; samples wait in the outbox");
-                }
+                Ok(())
             }
             w = resync.recv() => {
                 if let Some(w) = w {
-                    take_weights(reid, &w, &weights);
+                    take_weights(l.reid, &w, &l.io.weights);
                 }
+                Ok(())
             }
-            _ = tick.tick() => {
-                if presence.census_due(Instant::now()) {
-                    let (session, key, tx) = (s.clone(), trainer_alive.clone(), census_tx.clone());
-                    tokio::spawn(async move { let _ = tx.send(trainer_census(&session, &key).await).await; });
-                }
-                flush_samples(&mut outbox, &samples_pub, presence.reachable()).await?;
-            }
-            f = frames.recv() => {
-                let f = f?;
-                buffer.insert(f.msg.seq, f.msg);
-                while buffer.len() > FRAME_BUFFER {
-                    buffer.pop_first();
-                }
-            }
-            w = weights.recv() => {
-                let w = w?;
-                take_weights(reid, &w, &weights);
-            }
-            t = tracks.recv() => {
-                let mut t = t?;
-                let started = Instant::now();
-                while let Some(newer) = tracks.try_recv() {
-                    publish_carried(reid, &t, &target_pub).await?;
-                    buffer.remove(&t.msg.frame_seq);
-                    t = newer;
-                }
-                let seq = t.msg.frame_seq;
-                // Frames published before the tracks may still be in flight.
-                let mut frame = buffer.remove(&seq);
-                if frame.is_none() {
-                    while let Ok(Some(f)) = frames.recv_timeout(FRAME_WAIT).await {
-                        let fseq = f.msg.seq;
-                        if fseq == seq { frame = Some(f.msg); break; }
-                        buffer.insert(fseq, f.msg);
-                        if fseq > seq { break; }
-                    }
-                }
-                let Some(frame) = frame else {
-                    frames.counters().count_dropped(1);
-                    tracing::warn!(seq, "no frame for these tracks; the target carried from the tracker's ids");
-                    publish_carried(reid, &t, &target_pub).await?;
-                    continue;
-                };
-                buffer.retain(|s, _| *s > seq);
-                let rgb = match rpf_imaging::encoding::frame_rgb(&frame) {
-                    Ok(rgb) => rgb,
-                    Err(reason) => {
-                        frames.counters().count_decode_error();
-                        tracing::warn!(seq, %reason, "frame does not decode; the target carried from the tracker's ids");
-                        publish_carried(reid, &t, &target_pub).await?;
-                        continue;
-                    }
-                };
-                let view = RgbView { width: frame.width, height: frame.height, data: &rgb };
-                let result = tokio::task::block_in_place(|| reid.process(seq, view, &t.msg.tracks));
-                // Journaled before the answer goes out: an answer that says "learned" is never lost to a kill.
-                let learned = result.samples.is_some();
-                if let Some(samples) = result.samples {
-                    outbox.push(samples);
-                }
-                target_pub.put_with_seq(&result.state, seq, t.header.capture_ns).await?;
-                last_seq = seq;
-                if learned {
-                    flush_samples(&mut outbox, &samples_pub, presence.reachable()).await?;
-                }
-                if outbox.dropped() > outbox_dropped {
-                    samples_pub.counters().count_dropped(outbox.dropped() - outbox_dropped);
-                    tracing::warn!(dropped = outbox.dropped(), bound = options.sample_buffer, "trainer unreachable; oldest samples dropped");
-                    outbox_dropped = outbox.dropped();
-                }
-                if !options.snapshot_interval.is_zero() && last_snapshot.elapsed() >= options.snapshot_interval {
-                    writer.offer(reid.snapshot(k.robot(), seq));
-                    last_snapshot = Instant::now();
-                }
-                service.stats.record_processing(started.elapsed());
-            }
+            _ = tick.tick() => l.on_tick().await,
+            f = l.io.frames.recv() => f.map(|f| l.on_frame(f.msg)),
+            w = l.io.weights.recv() => w.map(|w| take_weights(l.reid, &w, &l.io.weights)),
+            t = l.io.tracks.recv() => match t {
+                Ok(t) => l.on_tracks(t).await,
+                Err(e) => Err(e),
+            },
+        };
+        if let Err(e) = step {
+            break Err(ServiceError::from(e));
         }
     };
-    writer.finish(reid.snapshot(k.robot(), last_seq));
-    tracing::info!(unacknowledged_samples = outbox.unacknowledged(), "reid state saved");
+    l.writer.finish(l.reid.snapshot(k.robot(), l.last_seq));
+    tracing::info!(unacknowledged_samples = l.outbox.unacknowledged(), "reid state saved");
     result
+}
+
+impl ReidLoop<'_> {
+    /// The trainer acknowledged samples up to a sequence number.
+    fn on_ack(&mut self, a: &rpf_proto::SamplesAck) {
+        if a.producer == self.producer {
+            self.outbox.ack(a.seq, Instant::now());
+        }
+    }
+
+    /// A trainer's liveliness token came (`alive`) or went.
+    fn on_trainer_token(&mut self, token: &str, alive: bool) {
+        if alive {
+            if self.presence.on_event(token, true) {
+                self.trainer_appeared(token);
+            }
+        } else {
+            self.presence.on_event(token, false);
+            tracing::info!(trainer = %token, "trainer token gone; checking which trainers are alive");
+        }
+    }
+
+    /// A census of the trainers alive came back (`None`: the query failed).
+    fn on_census(&mut self, alive: Option<BTreeSet<String>>) {
+        for token in self.presence.on_census(alive) {
+            self.trainer_appeared(&token);
+        }
+        if !self.presence.reachable() {
+            tracing::debug!(unacknowledged_samples = self.outbox.unacknowledged(), "no trainer reachable; samples wait in the outbox");
+        }
+    }
+
+    /// Periodic: a trainer census when one is due, and samples due for resending.
+    async fn on_tick(&mut self) -> Result<(), PubSubError> {
+        if self.presence.census_due(Instant::now()) {
+            let (session, key, tx) = (self.service.session.clone(), self.io.trainer_alive.clone(), self.census_tx.clone());
+            tokio::spawn(async move {
+                let _ = tx.send(trainer_census(&session, &key).await).await;
+            });
+        }
+        self.flush_samples().await
+    }
+
+    /// A frame waits for its tracks.
+    fn on_frame(&mut self, frame: Frame) {
+        self.buffer.insert(frame.seq, frame);
+        while self.buffer.len() > FRAME_BUFFER {
+            self.buffer.pop_first();
+        }
+    }
+
+    /// Tracks: decide the newest (older queued ones are carried), answer, learn, snapshot.
+    async fn on_tracks(&mut self, mut t: Received<Tracks>) -> Result<(), PubSubError> {
+        let started = Instant::now();
+        while let Some(newer) = self.io.tracks.try_recv() {
+            self.publish_carried(&t).await?;
+            self.buffer.remove(&t.msg.frame_seq);
+            t = newer;
+        }
+        let seq = t.msg.frame_seq;
+        let Some(frame) = self.frame_for(seq).await else {
+            self.io.frames.counters().count_dropped(1);
+            tracing::warn!(seq, "no frame for these tracks; the target carried from the tracker's ids");
+            return self.publish_carried(&t).await;
+        };
+        let rgb = match rpf_imaging::encoding::frame_rgb(&frame) {
+            Ok(rgb) => rgb,
+            Err(reason) => {
+                self.io.frames.counters().count_decode_error();
+                tracing::warn!(seq, %reason, "frame does not decode; the target carried from the tracker's ids");
+                return self.publish_carried(&t).await;
+            }
+        };
+        let view = RgbView { width: frame.width, height: frame.height, data: &rgb };
+        let reid = &mut *self.reid;
+        let result = tokio::task::block_in_place(|| reid.process(seq, view, &t.msg.tracks));
+        // Journaled before the answer goes out: an answer that says "learned" is never lost to a kill.
+        let learned = result.samples.is_some();
+        if let Some(samples) = result.samples {
+            self.outbox.push(samples);
+        }
+        self.io.target.put_with_seq(&result.state, seq, t.header.capture_ns).await?;
+        self.last_seq = seq;
+        if learned {
+            self.flush_samples().await?;
+        }
+        if self.outbox.dropped() > self.outbox_dropped {
+            self.io.samples.counters().count_dropped(self.outbox.dropped() - self.outbox_dropped);
+            tracing::warn!(dropped = self.outbox.dropped(), bound = self.options.sample_buffer, "trainer unreachable; oldest samples dropped");
+            self.outbox_dropped = self.outbox.dropped();
+        }
+        let interval = self.options.snapshot_interval;
+        if !interval.is_zero() && self.last_snapshot.elapsed() >= interval {
+            self.writer.offer(self.reid.snapshot(self.service.keys.robot(), seq));
+            self.last_snapshot = Instant::now();
+        }
+        self.service.stats.record_processing(started.elapsed());
+        Ok(())
+    }
+
+    /// The frame these tracks were made from: buffered, or still in flight
+    /// (published before the tracks, on another path). Older frames are dropped.
+    async fn frame_for(&mut self, seq: u64) -> Option<Frame> {
+        let mut frame = self.buffer.remove(&seq);
+        if frame.is_none() {
+            while let Ok(Some(f)) = self.io.frames.recv_timeout(FRAME_WAIT).await {
+                let fseq = f.msg.seq;
+                if fseq == seq {
+                    frame = Some(f.msg);
+                    break;
+                }
+                self.buffer.insert(fseq, f.msg);
+                if fseq > seq {
+                    break;
+                }
+            }
+        }
+        if frame.is_some() {
+            self.buffer.retain(|s, _| *s > seq);
+        }
+        frame
+    }
+
+    /// Answers tracks reid will not decide (see the module doc).
+    async fn publish_carried(&self, t: &Received<Tracks>) -> Result<(), PubSubError> {
+        let state = self.reid.carry(t.msg.frame_seq, (t.msg.image_width, t.msg.image_height), &t.msg.tracks);
+        self.io.target.put_with_seq(&state, t.msg.frame_seq, t.header.capture_ns).await
+    }
+
+    /// A trainer appeared (started, restarted, or its link is back): ask for its
+    /// latest weights, and send it everything it has not acknowledged.
+    fn trainer_appeared(&mut self, token: &str) {
+        tracing::info!(trainer = %token, unacknowledged_samples = self.outbox.unacknowledged(), "trainer reachable; asking for its latest weights");
+        self.outbox.rewind();
+        let service = self.service;
+        let (session, key, tx, counters) = (service.session.clone(), WEIGHTS.key(&service.keys), self.resync_tx.clone(), self.io.weights.counters_arc());
+        tokio::spawn(async move {
+            if let Ok(Some(w)) = query_latest::<ModelWeights>(&session, &key, Duration::from_secs(3), &counters).await {
+                let _ = tx.send(w).await;
+            }
+        });
+    }
+
+    /// Publishes what the outbox has due, if a trainer is reachable (its
+    /// liveliness token is seen, and something subscribes to the samples).
+    async fn flush_samples(&mut self) -> Result<(), PubSubError> {
+        if self.outbox.unacknowledged() == 0 {
+            return Ok(());
+        }
+        let reachable = self.presence.reachable() && self.io.samples.has_subscribers().await?;
+        // `Qos::Acknowledged`: a put does not wait for a slow link; what it drops goes again at the outbox's resend.
+        for m in self.outbox.due(Instant::now(), reachable) {
+            self.io.samples.put_with_seq(&m, m.frame_seq, rpf_proto::now_ns()).await?;
+        }
+        Ok(())
+    }
 }
 
 /// The sample outbox and the producer id its chain goes under: the journaled
@@ -261,33 +383,8 @@ fn open_outbox(options: &ServiceOptions, instance: u64) -> (SampleOutbox, u64) {
     (outbox, producer)
 }
 
-/// Answers tracks reid will not decide (see the module doc).
-async fn publish_carried(reid: &TargetReid, t: &Received<Tracks>, target_pub: &Publisher<TargetState>) -> Result<(), PubSubError> {
-    let state = reid.carry(t.msg.frame_seq, (t.msg.image_width, t.msg.image_height), &t.msg.tracks);
-    target_pub.put_with_seq(&state, t.msg.frame_seq, t.header.capture_ns).await
-}
-
 /// How often to look for a trainer while none is seen.
 const TRAINER_CENSUS_PERIOD: Duration = Duration::from_secs(2);
-
-/// A trainer appeared (started, restarted, or its link is back): ask for its
-/// latest weights, and send it everything it has not acknowledged.
-fn trainer_appeared(
-    token: &str,
-    outbox: &mut SampleOutbox,
-    service: &Service,
-    weights: &Subscriber<ModelWeights>,
-    resync_tx: &tokio::sync::mpsc::Sender<Received<ModelWeights>>,
-) {
-    tracing::info!(trainer = %token, unacknowledged_samples = outbox.unacknowledged(), "trainer reachable; asking for its latest weights");
-    outbox.rewind();
-    let (session, key, tx, counters) = (service.session.clone(), WEIGHTS.key(&service.keys), resync_tx.clone(), weights.counters_arc());
-    tokio::spawn(async move {
-        if let Ok(Some(w)) = query_latest::<ModelWeights>(&session, &key, Duration::from_secs(3), &counters).await {
-            let _ = tx.send(w).await;
-        }
-    });
-}
 
 /// The trainers' liveliness tokens alive now (`None` if the query failed).
 async fn trainer_census(session: &zenoh::Session, key: &str) -> Option<BTreeSet<String>> {
@@ -299,18 +396,4 @@ async fn trainer_census(session: &zenoh::Session, key: &str) -> Option<BTreeSet<
         }
     }
     Some(alive)
-}
-
-/// Publishes what the outbox has due, if a trainer is reachable (its
-/// liveliness token is seen, and something subscribes to the samples).
-async fn flush_samples(outbox: &mut SampleOutbox, samples_pub: &Publisher<TrainingSamples>, trainer_alive: bool) -> Result<(), PubSubError> {
-    if outbox.unacknowledged() == 0 {
-        return Ok(());
-    }
-    let reachable = trainer_alive && samples_pub.has_subscribers().await?;
-    // `Qos::Acknowledged`: a put does not wait for a slow link; what it drops goes again at the outbox's resend.
-    for m in outbox.due(Instant::now(), reachable) {
-        samples_pub.put_with_seq(&m, m.frame_seq, rpf_proto::now_ns()).await?;
-    }
-    Ok(())
 }

@@ -73,57 +73,26 @@ pub enum TrackerError {
     Config(String),
 }
 
-/// Which tracker: `[tracker] algorithm`, `--tracker`.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize, clap::ValueEnum)]
-#[serde(rename_all = "lowercase")]
-pub enum Algorithm {
-    #[default]
-    #[value(name = "bytetrack")]
-    ByteTrack,
-    Sort,
-    #[value(name = "ocsort")]
-    OcSort,
-}
-
-/// ByteTrack's settings: `[tracker] preset`, `--preset`.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize, clap::ValueEnum)]
-#[serde(rename_all = "lowercase")]
-pub enum Preset {
-    /// The paper authors' settings.
-    #[default]
-    Oclreid,
-    /// ByteTrack's demo settings, the lost-track buffer scaled by the frame rate.
-    Reference,
-}
-
-impl Algorithm {
-    pub fn name(self) -> &'static str {
-        match self {
-            Algorithm::ByteTrack => "bytetrack",
-            Algorithm::Sort => "sort",
-            Algorithm::OcSort => "ocsort",
-        }
+rpf_proto::named_enum! {
+    /// Which tracker: `[tracker] algorithm`, `--tracker`.
+    #[derive(Default)]
+    pub enum Algorithm ("tracker") {
+        #[default]
+        ByteTrack = "bytetrack",
+        Sort = "sort",
+        OcSort = "ocsort",
     }
 }
 
-impl Preset {
-    pub fn name(self) -> &'static str {
-        match self {
-            Preset::Oclreid => "oclreid",
-            Preset::Reference => "reference",
-        }
-    }
-}
-
-impl std::fmt::Display for Algorithm {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.pad(self.name())
-    }
-}
-
-impl std::fmt::Display for Preset {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.pad(self.name())
+rpf_proto::named_enum! {
+    /// ByteTrack's settings: `[tracker] preset`, `--preset`.
+    #[derive(Default)]
+    pub enum Preset ("tracker preset") {
+        /// The paper authors' settings.
+        #[default]
+        Oclreid = "oclreid",
+        /// ByteTrack's demo settings, the lost-track buffer scaled by the frame rate.
+        Reference = "reference",
     }
 }
 

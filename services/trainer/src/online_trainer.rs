@@ -18,8 +18,8 @@ use tch::{nn, Device, Kind, Tensor};
 
 use crate::consolidation::{mir, MemoryOp, Strategy};
 use crate::keyframe_selection::KeyframeSelector;
-use crate::losses::{loss_terms, Heads, LossInput};
-use crate::memory_manager::{Batch, MemoryManager};
+use crate::losses::{loss_terms, Heads, LossInput, LossTerms};
+use crate::memory_manager::MemoryManager;
 use crate::sample::Sample;
 use crate::sgd::Sgd;
 use crate::TrainerConfig;
@@ -270,76 +270,49 @@ impl OnlineTrainer {
         (Tensor::from_slice(&labels).to_device(self.device), Tensor::from_slice(&back).to_device(self.device))
     }
 
-    /// Per-sample losses of `samples` (no gradient, eval mode).
-    pub fn sample_losses(&mut self, samples: &[Arc<Sample>]) -> Vec<f32> {
+    /// The loss terms of `samples` through the trainable stages (train or eval
+    /// mode), with their global embeddings.
+    fn losses(&mut self, samples: &[Arc<Sample>], train: bool) -> (LossTerms, Tensor) {
         let frozen = self.frozen_inputs(samples);
         let (labels, back) = self.labels(samples);
+        let (global, parts, visible) = self.forward(&frozen, samples, train);
+        let input = LossInput { global: &global, parts: &parts, visible: &visible, labels: &labels, back: &back };
+        (loss_terms(&self.heads, &input, self.config.label_smoothing, self.config.triplet_margin), global)
+    }
+
+    /// Per-sample losses of `samples` (no gradient, eval mode).
+    pub fn sample_losses(&mut self, samples: &[Arc<Sample>]) -> Vec<f32> {
         tch::no_grad(|| {
-            let (global, parts, visible) = self.forward(&frozen, samples, false);
-            let input = LossInput { global: &global, parts: &parts, visible: &visible, labels: &labels, back: &back };
-            let terms = loss_terms(&self.heads, &input, self.config.label_smoothing, self.config.triplet_margin);
+            let (terms, _) = self.losses(samples, false);
             Vec::<f32>::try_from(terms.per_sample().to_kind(Kind::Float).to_device(Device::Cpu)).expect("losses")
         })
     }
 
-    /// MIR's batch: the short-term part, plus the long-term candidates whose
-    /// loss a virtual step on the short-term part raises most.
-    fn mir_batch(&mut self) -> Option<Batch> {
-        let size = self.config.batch_size;
-        let mut short = self.memory.draw_short(size / 2)?;
-        let per_class = (size - short.samples.len()) / 2;
-        let mut candidates = Vec::new();
-        for target in [true, false] {
-            let keys: Vec<_> = crate::sample::BufferKey::ALL.into_iter().filter(|k| k.is_target() == target).collect();
-            let want = per_class * mir::CANDIDATES_PER_SLOT;
-            let mut class: Vec<Arc<Sample>> = keys.iter().flat_map(|k| self.memory.long.random_entries(*k, want)).collect();
-            let in_short: std::collections::HashSet<u64> = short.samples.iter().map(|s| s.id).collect();
-            class.retain(|s| !in_short.contains(&s.id));
-            class.truncate(want);
-            candidates.push(class);
-        }
-        if candidates.iter().all(Vec::is_empty) {
-            return Some(short);
-        }
-        let context: Vec<Arc<Sample>> = short.samples.iter().cloned().chain(candidates.iter().flatten().cloned()).collect();
-        let offset = short.samples.len();
-        let before = self.sample_losses(&context);
-        // Virtual step on the short-term part, then measure, then undo.
+    /// One SGD step on `samples` that [`Self::restore_parameters`] undoes
+    /// (MIR's virtual step): returns the parameters from before it.
+    pub(crate) fn virtual_step(&mut self, samples: &[Arc<Sample>]) -> Vec<Tensor> {
         let saved = self.sgd.save_parameters();
-        let frozen = self.frozen_inputs(&short.samples);
-        let (labels, back) = self.labels(&short.samples);
-        let (global, parts, visible) = self.forward(&frozen, &short.samples, false);
-        let input = LossInput { global: &global, parts: &parts, visible: &visible, labels: &labels, back: &back };
-        let loss = loss_terms(&self.heads, &input, self.config.label_smoothing, self.config.triplet_margin).total();
+        let (terms, _) = self.losses(samples, false);
         self.sgd.zero_grad();
-        loss.backward();
+        terms.total().backward();
         self.sgd.virtual_step();
         self.sgd.zero_grad();
-        let after = self.sample_losses(&context);
-        self.sgd.restore_parameters(&saved);
-        let mut start = offset;
-        for class in &candidates {
-            let n = class.len();
-            let pick = mir::most_interfered(&before[start..start + n], &after[start..start + n], per_class);
-            short.samples.extend(pick.into_iter().map(|i| class[i].clone()));
-            start += n;
-        }
-        Some(short)
+        saved
+    }
+
+    pub(crate) fn restore_parameters(&mut self, saved: &[Tensor]) {
+        self.sgd.restore_parameters(saved);
     }
 
     /// One training step; `None` when the memories cannot make a batch yet.
     pub fn step(&mut self) -> Option<StepReport> {
         let _span = tracing::debug_span!("train_step", step = self.steps).entered();
         let batch = match self.strategy {
-            Strategy::Mir => self.mir_batch()?,
+            Strategy::Mir => mir::batch(self, self.config.batch_size)?,
             _ => self.memory.draw_batch(self.config.batch_size)?,
         };
         let samples = &batch.samples;
-        let frozen = self.frozen_inputs(samples);
-        let (labels, back) = self.labels(samples);
-        let (global, parts, visible) = self.forward(&frozen, samples, true);
-        let input = LossInput { global: &global, parts: &parts, visible: &visible, labels: &labels, back: &back };
-        let terms = loss_terms(&self.heads, &input, self.config.label_smoothing, self.config.triplet_margin);
+        let (terms, global) = self.losses(samples, true);
         let total = terms.total();
         // Keyframe decisions: these losses are under the weights of right after the last step.
         let per_sample: Vec<f32> = Vec::try_from(terms.per_sample().detach().to_device(Device::Cpu)).expect("losses");

@@ -2,8 +2,52 @@
 //! reservoir's; retrieval differs: of a random set of long-term candidates,
 //! the batch takes those whose loss would rise most under a virtual SGD step
 //! on the incoming short-term batch — the samples the update would otherwise
-//! forget. The virtual step itself is run by the trainer
-//! ([`crate::online_trainer`]); this module picks from its losses.
+//! forget. The trainer offers the primitives (per-sample losses, a step that
+//! can be undone); the retrieval is here.
+
+use std::collections::HashSet;
+use std::sync::Arc;
+
+use crate::memory_manager::Batch;
+use crate::online_trainer::OnlineTrainer;
+use crate::sample::{BufferKey, Sample};
+
+/// MIR's batch of `size`: half from the short-term memory, the rest the
+/// long-term candidates (per class: target, others) whose loss a virtual step
+/// on the short-term half raises most. `None` when the short-term memory cannot
+/// make its half yet.
+pub fn batch(trainer: &mut OnlineTrainer, size: usize) -> Option<Batch> {
+    let mut short = trainer.memory.draw_short(size / 2)?;
+    let per_class = (size - short.samples.len()) / 2;
+    let in_short: HashSet<u64> = short.samples.iter().map(|s| s.id).collect();
+    let candidates: Vec<Vec<Arc<Sample>>> = [true, false]
+        .into_iter()
+        .map(|target| {
+            let want = per_class * CANDIDATES_PER_SLOT;
+            let mut class: Vec<Arc<Sample>> =
+                BufferKey::ALL.into_iter().filter(|k| k.is_target() == target).flat_map(|k| trainer.memory.long.random_entries(k, want)).collect();
+            class.retain(|s| !in_short.contains(&s.id));
+            class.truncate(want);
+            class
+        })
+        .collect();
+    if candidates.iter().all(Vec::is_empty) {
+        return Some(short);
+    }
+    let context: Vec<Arc<Sample>> = short.samples.iter().cloned().chain(candidates.iter().flatten().cloned()).collect();
+    let before = trainer.sample_losses(&context);
+    let saved = trainer.virtual_step(&short.samples);
+    let after = trainer.sample_losses(&context);
+    trainer.restore_parameters(&saved);
+    let mut start = short.samples.len();
+    for class in &candidates {
+        let n = class.len();
+        let pick = most_interfered(&before[start..start + n], &after[start..start + n], per_class);
+        short.samples.extend(pick.into_iter().map(|i| class[i].clone()));
+        start += n;
+    }
+    Some(short)
+}
 
 /// Indices of the `k` candidates with the largest loss increase `after − before`
 /// (ties: the lower index).

@@ -20,52 +20,17 @@ use serde::{Deserialize, Serialize};
 
 use crate::sample::{BufferKey, Sample};
 
-/// How L is consolidated when full: `[trainer] memory` and `--memory`.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize, clap::ValueEnum)]
-#[serde(rename_all = "lowercase")]
-pub enum Strategy {
-    #[default]
-    Reservoir,
-    Mir,
-    #[value(name = "bioslam")]
-    BioSlam,
-    Latest,
-    None,
-}
-
-impl std::fmt::Display for Strategy {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.pad(self.name())
-    }
-}
-
-impl std::str::FromStr for Strategy {
-    type Err = String;
-    fn from_str(s: &str) -> Result<Strategy, String> {
-        Strategy::parse(s)
-    }
-}
-
-impl Strategy {
-    pub fn parse(name: &str) -> Result<Strategy, String> {
-        Ok(match name {
-            "reservoir" => Strategy::Reservoir,
-            "mir" => Strategy::Mir,
-            "bioslam" => Strategy::BioSlam,
-            "latest" => Strategy::Latest,
-            "none" => Strategy::None,
-            other => return Err(format!("unknown memory strategy {other:?}: expected reservoir, mir, bioslam, latest or none")),
-        })
-    }
-
-    pub fn name(self) -> &'static str {
-        match self {
-            Strategy::Reservoir => "reservoir",
-            Strategy::Mir => "mir",
-            Strategy::BioSlam => "bioslam",
-            Strategy::Latest => "latest",
-            Strategy::None => "none",
-        }
+rpf_proto::named_enum! {
+    /// How L is consolidated when full: `[trainer] memory` and `--memory`.
+    #[derive(Default)]
+    pub enum Strategy ("memory strategy") {
+        #[default]
+        Reservoir = "reservoir",
+        Mir = "mir",
+        BioSlam = "bioslam",
+        Latest = "latest",
+        /// L stays empty (the "w/o memory manager" ablation).
+        None = "none",
     }
 }
 
