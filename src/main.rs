@@ -1,20 +1,7 @@
-//! `rpf`: the command-line tool of the rpf person-following stack.
+//! `rpf`: the command-line tool of the rpf person-following stack. A thin
+//! CLI: each subcommand's work is in the `rpf` library (src/lib.rs).
 
-mod bench;
-mod demo;
-mod detect;
-mod doctor;
-mod eval;
-mod follow;
-mod launch;
-mod monitor;
-mod ocl;
-mod orientation;
-mod realtime;
-mod record;
-mod router;
-mod track;
-mod view;
+use rpf::{bench, demo, detect, doctor, eval, launch, monitor, record, router, track, view};
 
 use std::process::ExitCode;
 

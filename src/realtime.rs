@@ -493,3 +493,44 @@ fn recorded_fps(reader: &rpf_recording::RecordingReader) -> anyhow::Result<f64> 
 fn is_topic<M: rpf_proto::Message>(key: &str, topic: rpf_proto::Topic<M>) -> bool {
     rpf_proto::keys::split_topic_key(key).is_some_and(|(_, service, name)| (service, name) == (topic.service, topic.name))
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn status(steps: u64) -> TrainerStatus {
+        TrainerStatus { steps, ..Default::default() }
+    }
+
+    #[test]
+    fn rates_count_from_the_first_to_the_last_message_that_flowed() {
+        let mut r = RunRecord { target_arrivals: vec![1.0, 1.5, 2.0, 3.0], ..Default::default() };
+        // Four states over 2 s: three intervals.
+        assert!((r.target_hz() - 1.5).abs() < 1e-9);
+        // Statuses before the first step do not count; 30 steps in 10 s.
+        r.trainer = vec![(0.0, status(0)), (5.0, status(10)), (10.0, status(25)), (15.0, status(40))];
+        assert!((r.ocl_steps_per_s() - 3.0).abs() < 1e-9);
+        assert_eq!(RunRecord::default().target_hz(), 0.0);
+        assert_eq!(RunRecord { trainer: vec![(2.0, status(5))], ..Default::default() }.ocl_steps_per_s(), 0.0);
+    }
+
+    #[test]
+    fn a_runs_config_is_the_base_config_with_its_overrides() {
+        let base = Path::new(env!("CARGO_MANIFEST_DIR")).join("configs/rpf.toml");
+        let out = std::env::temp_dir().join(format!("rpf-realtime-config-{}", std::process::id())).join("run.toml");
+        write_config(&base, &[("trainer", "memory", "mir".into()), ("newsection", "key", 3.into())], &out).unwrap();
+        let written: toml::Table = std::fs::read_to_string(&out).unwrap().parse().unwrap();
+        let original: toml::Table = std::fs::read_to_string(&base).unwrap().parse().unwrap();
+        std::fs::remove_dir_all(out.parent().unwrap()).unwrap();
+        assert_eq!(written["trainer"]["memory"].as_str(), Some("mir"));
+        assert_eq!(written["newsection"]["key"].as_integer(), Some(3));
+        // Everything else as it was.
+        assert_eq!(written["reid"], original["reid"]);
+        assert_eq!(
+            written["trainer"].as_table().unwrap().len(),
+            original["trainer"].as_table().unwrap().len() + original["trainer"].get("memory").is_none() as usize
+        );
+        let bad = write_config(Path::new("/nonexistent/rpf.toml"), &[], &out).unwrap_err();
+        assert!(format!("{bad:#}").contains("/nonexistent/rpf.toml"), "{bad:#}");
+    }
+}

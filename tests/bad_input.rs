@@ -16,7 +16,7 @@ fn run_camera(args: &[&str]) -> (bool, String, Duration) {
 #[test]
 fn an_unreadable_source_fails_at_start_naming_it() {
     let not_video = format!("{}/configs/rpf.toml", env!("CARGO_MANIFEST_DIR"));
-    let empty_dir = std::env::temp_dir().join(format!("rpf-empty-{}", std::process::id()));
+    let empty_dir = TestDir::new("rpf-empty");
     std::fs::create_dir_all(&empty_dir).unwrap();
     for (source, why) in [
         ("/no/such/video.mp4", "No such file"),
@@ -44,7 +44,7 @@ fn a_config_typo_names_file_section_and_key() {
 fn a_trainer_with_an_unknown_memory_strategy_or_stage_says_which() {
     let path = std::env::temp_dir().join(format!("rpf-trainer-bad-{}.toml", std::process::id()));
     std::fs::write(&path, "[trainer]\ntrainable_from = \"conv9\"\n").unwrap();
-    let state = std::env::temp_dir().join(format!("rpf-trainer-bad-state-{}", std::process::id()));
+    let state = TestDir::new("rpf-trainer-bad-state");
     let run = |extra: &[&str]| {
         Command::new(bin("rpf-trainer"))
             .args(["--connect", &free_endpoint(), "--state-dir"])

@@ -12,7 +12,7 @@ use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
-use common::bin;
+use common::{bin, TestDir};
 
 /// `KEY=value` lines of a unit's sections (repeated keys kept in order).
 fn unit(path: &Path) -> BTreeMap<String, Vec<String>> {
@@ -29,9 +29,8 @@ fn unit(path: &Path) -> BTreeMap<String, Vec<String>> {
     keys
 }
 
-fn install(role: &str) -> PathBuf {
-    let dest = std::env::temp_dir().join(format!("rpf-deploy-{role}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dest);
+fn install(role: &str) -> TestDir {
+    let dest = TestDir::new(&format!("rpf-deploy-{role}"));
     let out = Command::new("bash")
         .arg(concat!(env!("CARGO_MANIFEST_DIR"), "/deploy/install.sh"))
         .arg(role)

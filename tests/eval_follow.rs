@@ -102,7 +102,7 @@ fn lockstep_ocl_runs_are_identical() {
     let gt = seq.join("gt/gt.txt");
     let runs: Vec<serde_json::Value> = (0..2)
         .map(|i| {
-            let out = std::env::temp_dir().join(format!("rpf-follow-det-{}-{i}", std::process::id()));
+            let out = TestDir::new(&format!("rpf-follow-det-{i}"));
             let video = out.join("annotated.mp4");
             let det = seq.join("det/det.txt");
             let mut args = vec![
@@ -159,7 +159,7 @@ fn lockstep_ocl_runs_are_identical() {
 #[test]
 fn ocl_evaluation_gives_the_accuracy_matrix_and_learning_beats_the_fixed_extractor() {
     let _turn = one_at_a_time();
-    let out = std::env::temp_dir().join(format!("rpf-eval-ocl-{}", std::process::id()));
+    let out = TestDir::new("rpf-eval-ocl");
     let seq = shared().join("data/pets09_s2l1");
     let printed = rpf(&[
         "eval",
@@ -256,9 +256,9 @@ fn cached_and_uncached_runs_give_the_same_frames_and_every_decision_is_written()
     let seq = shared().join("data/pets09_s2l1");
     let gt = seq.join("gt/gt.txt");
     let det = seq.join("det/det.txt");
-    let cache = std::env::temp_dir().join(format!("rpf-seqcache-test-{}", std::process::id()));
+    let cache = TestDir::new("rpf-seqcache-test");
     let run = |extra: &[&str], tag: &str| -> Vec<serde_json::Value> {
-        let out = std::env::temp_dir().join(format!("rpf-follow-cache-{}-{tag}", std::process::id()));
+        let out = TestDir::new(&format!("rpf-follow-cache-{tag}"));
         let mut args = vec![
             "eval",
             "follow",
@@ -288,7 +288,7 @@ fn cached_and_uncached_runs_give_the_same_frames_and_every_decision_is_written()
     };
     let computed = run(&["--no-cache"], "computed");
     // --max-frames 120 of 795: too short to leave a cache, so build one with a whole run first.
-    let out = std::env::temp_dir().join(format!("rpf-follow-cache-{}-build", std::process::id()));
+    let out = TestDir::new("rpf-follow-cache-build");
     rpf(&[
         "eval",
         "follow",
@@ -334,10 +334,10 @@ fn cached_and_uncached_runs_give_the_same_frames_and_every_decision_is_written()
 
 /// `rpf eval follow --reid REID` on the demo video with its labels (printed):
 /// `summary.json` and the output directory.
-fn follow_demo(reid: &str) -> (serde_json::Value, PathBuf) {
+fn follow_demo(reid: &str) -> (serde_json::Value, TestDir) {
     let labels = repo().join("tests/data/demo_zed_following_labels.txt");
     let video = shared().join("data/demo/zed_following.mp4");
-    let out = std::env::temp_dir().join(format!("rpf-follow-demo-{reid}-{}", std::process::id()));
+    let out = TestDir::new(&format!("rpf-follow-demo-{reid}"));
     let printed =
         rpf(&["eval", "follow", "--source", video.to_str().unwrap(), "--labels", labels.to_str().unwrap(), "--reid", reid, "--out", out.to_str().unwrap()]);
     println!("{printed}");
@@ -420,7 +420,7 @@ fn on_the_demo_the_online_learning_is_not_taught_the_look_alike() {
 fn track_orientation_at_the_labelled_crops_in_the_sequence() {
     let _turn = one_at_a_time();
     // Issue #15: front/back from the pose alone, read by the tracks where the crops were cut from.
-    let out = std::env::temp_dir().join(format!("rpf-orientation-{}", std::process::id()));
+    let out = TestDir::new("rpf-orientation");
     let seq = shared().join("data/pets09_s2l1");
     let printed = rpf(&["eval", "orientation", "--sequence", seq.to_str().unwrap(), "--preset", "reference", "--fps", "7", "--out", out.to_str().unwrap()]);
     println!("{printed}");

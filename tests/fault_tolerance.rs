@@ -29,11 +29,8 @@ const FRAME_PERIOD: Duration = Duration::from_millis(200);
 
 static ONE_AT_A_TIME: Mutex<()> = Mutex::new(());
 
-fn temp(tag: &str) -> std::path::PathBuf {
-    let d = std::env::temp_dir().join(format!("rpf-fault-{tag}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
+fn temp(tag: &str) -> TestDir {
+    TestDir::new(&format!("rpf-fault-{tag}"))
 }
 
 fn reid(ep: &str, robot: &str, config: &std::path::Path, state: &std::path::Path) -> Command {
@@ -108,7 +105,7 @@ async fn await_answer(last: u64, targets: &Subscriber<TargetState>, answers: &mu
 /// A [`Bus`] with the feed on its session, and a temp dir with `config` for reid.
 struct OneRouter {
     bus: Bus,
-    tmp: std::path::PathBuf,
+    tmp: TestDir,
     config: std::path::PathBuf,
     state: std::path::PathBuf,
     feed: Feed,
@@ -133,12 +130,13 @@ impl OneRouter {
 async fn a_killed_reid_continues_on_the_same_target_from_its_snapshot() {
     let _turn = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
     let bench = OneRouter::new("reidkill", "[reid]\nsnapshot_interval_ms = 500\n[trainer]\npublish_interval_ms = 500\nbatch_size = 32\n").await;
-    let OneRouter { tmp, config, state, feed, bus: Bus { ep, robot, targets, .. } } = &bench;
+    let OneRouter { tmp, config, state, feed, bus: Bus { ep, robot, targets, session, keys, .. } } = &bench;
     let mut reid1 = Guard::spawn(&mut bench.reid());
     // The trainer runs too, so the snapshot holds trainer weights that the restarted reid must rebuild.
     let _trainer = Guard::spawn(&mut trainer(ep, robot, config, &tmp.join("trainer-state")));
+    // Each subscribes to its input last: subscribed means ready.
     assert!(feed.tracks.wait_for_subscribers(Duration::from_secs(60)).await.unwrap(), "reid never subscribed");
-    tokio::time::sleep(Duration::from_millis(1500)).await;
+    wait_subscribed(session, keys, SAMPLES, "the trainer").await;
 
     let mut before = Vec::new();
     play(feed, 0..60, targets, &mut before).await;
@@ -222,8 +220,8 @@ async fn a_killed_reid_still_sends_the_samples_no_trainer_had_acknowledged() {
     let samples = Subscriber::declare(session, keys, SAMPLES, Delivery::All(1024), stats).await.unwrap();
     // No trainer: every learning frame's samples wait in reid's outbox, unacknowledged.
     let mut reid1 = Guard::spawn(&mut bench.reid());
+    // Reid subscribes to tracks last: subscribed means ready.
     assert!(feed.tracks.wait_for_subscribers(Duration::from_secs(60)).await.unwrap(), "reid never subscribed");
-    tokio::time::sleep(Duration::from_millis(1500)).await;
     let mut before = Vec::new();
     play(feed, 0..25, targets, &mut before).await;
     await_answer(24, targets, &mut before).await;
@@ -263,8 +261,8 @@ async fn samples_reid_drops_beyond_its_outbox_show_in_its_stats_and_rpf_monitor(
     let bench = OneRouter::new("reiddrops", "[reid]\nsample_buffer = 4\n").await;
     let OneRouter { tmp, feed, bus: Bus { ep, robot, targets, .. }, .. } = &bench;
     let _reid = Guard::spawn(&mut bench.reid());
+    // Reid subscribes to tracks last: subscribed means ready.
     assert!(feed.tracks.wait_for_subscribers(Duration::from_secs(60)).await.unwrap(), "reid never subscribed");
-    tokio::time::sleep(Duration::from_millis(1500)).await;
     let mut answers = Vec::new();
     play(feed, 0..25, targets, &mut answers).await;
     await_answer(24, targets, &mut answers).await;
@@ -352,8 +350,8 @@ async fn reid_killed_at_20_random_points_loses_no_sample() {
     let mut trainer = AckingTrainer::new(bus).await;
     trainer.set_alive(true).await;
     let mut reid = Guard::spawn(&mut bench.reid());
+    // Reid subscribes to tracks last: subscribed means ready.
     assert!(feed.tracks.wait_for_subscribers(Duration::from_secs(60)).await.unwrap(), "reid never subscribed");
-    tokio::time::sleep(Duration::from_millis(1500)).await;
     let mut answers: Vec<TargetState> = Vec::new();
     let mut frame = 0;
     // Frames at 5 fps; the test takes samples between them.
@@ -502,8 +500,8 @@ async fn a_slow_link_to_the_trainer_does_not_hold_up_reids_frames() {
     let _trainer = on_base.liveliness().declare_token(keys.liveliness("trainer", 78)).await.unwrap();
     let feed = Feed::new(&on_robot, &keys, &stats).await;
     let _reid = Guard::spawn(&mut reid(&robot_ep, &robot, &config, &tmp.join("reid-state")));
+    // Reid subscribes to tracks last: subscribed means ready.
     assert!(feed.tracks.wait_for_subscribers(Duration::from_secs(60)).await.unwrap(), "reid never subscribed");
-    tokio::time::sleep(Duration::from_millis(1500)).await;
     // Frames sent at 5 fps; when each was sent and when its answer came.
     let mut sent_at: BTreeMap<u64, Instant> = BTreeMap::new();
     let mut answers = Vec::new();

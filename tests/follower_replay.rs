@@ -33,7 +33,7 @@ fn bbox(v: &serde_json::Value) -> Option<BBox> {
 
 #[test]
 fn recorded_target_states_give_commands_within_limits_and_stops_within_the_timeout() {
-    let out = std::env::temp_dir().join(format!("rpf-follower-replay-{}", std::process::id()));
+    let out = TestDir::new("rpf-follower-replay");
     let seq = shared().join("data/pets09_s2l1");
     rpf(&[
         "eval",

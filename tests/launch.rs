@@ -95,7 +95,7 @@ fn the_demo_runs_every_service_and_writes_its_outputs() {
     let _turn = whole_stack();
     let ep = free_endpoint();
     let video = shared().join("data/demo/zed_following.mp4");
-    let dir = std::env::temp_dir().join(format!("rpf-demo-{}", std::process::id()));
+    let dir = TestDir::new("rpf-demo");
     let out = Command::new(bin("rpf"))
         .args(["--log", "warn", "demo", "--video", video.to_str().unwrap(), "--router", &ep, "--robot", &robot("demo")])
         .args(["--max-frames", "30", "--interval", "1", "--out", dir.to_str().unwrap()])
@@ -159,7 +159,7 @@ fn every_service_survives_the_restart_of_any_other() {
     let ep = free_endpoint();
     let robot = robot("restarts");
     let pets = shared().join("data/pets09_s2l1");
-    let state = std::env::temp_dir().join(format!("rpf-restarts-{}", std::process::id()));
+    let state = TestDir::new("rpf-restarts");
     let mut launch = launch_whole_stack(&ep, &robot, &format!("--source {} --loop --fps 7", pets.display()), &state, Stdio::inherit());
     wait_for_tcp(&ep, Duration::from_secs(15));
     let all = ["camera", "perception", "tracker", "reid", "trainer", "follower"];
@@ -258,7 +258,7 @@ async fn any_service_killed_at_20_random_points_of_a_demo_run_loses_no_acknowled
     let ep = free_endpoint();
     let robot = robot("kills");
     let video = shared().join("data/demo/zed_following.mp4");
-    let state = std::env::temp_dir().join(format!("rpf-kills-{}", std::process::id()));
+    let state = TestDir::new("rpf-kills");
     let mut launch = launch_whole_stack(&ep, &robot, &format!("--source {} --loop --pace realtime", video.display()), &state, Stdio::piped());
     // The launcher's "[launch] NAME: started, pid N" lines: the live pid of each service.
     let pids: Arc<Mutex<std::collections::BTreeMap<String, u32>>> = Arc::default();

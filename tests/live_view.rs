@@ -54,31 +54,21 @@ fn http_get(addr: &str, path: &str) -> String {
 /// Headless chromium with one page, and a DevTools connection to that page.
 struct Browser {
     _child: Guard,
-    _profile: tempdir::Dir,
+    _profile: TestDir,
     ws: tungstenite::WebSocket<TcpStream>,
     next_id: u64,
 }
 
-mod tempdir {
-    /// A directory removed when dropped.
-    pub struct Dir(pub std::path::PathBuf);
-    impl Drop for Dir {
-        fn drop(&mut self) {
-            let _ = std::fs::remove_dir_all(&self.0);
-        }
-    }
-}
-
 impl Browser {
     fn open(url: &str) -> Browser {
-        let profile = tempdir::Dir(std::env::temp_dir().join(format!("rpf-chromium-{}", std::process::id())));
+        let profile = TestDir::new("rpf-chromium");
         // The flags the machine's notes give for a closed network: without the
         // background-networking ones chromium keeps trying to reach Google.
         let mut child = Guard::spawn(
             Command::new(chromium())
                 .args(["--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run", "--disable-background-networking"])
                 .args(["--disable-component-update", "--disable-sync", "--window-size=1200,820", "--remote-debugging-port=0"])
-                .arg(format!("--user-data-dir={}", profile.0.display()))
+                .arg(format!("--user-data-dir={}", profile.display()))
                 .arg(url)
                 .stdout(Stdio::null())
                 .stderr(Stdio::piped()),
@@ -143,7 +133,7 @@ impl Browser {
 fn the_live_view_shows_the_demo_in_a_real_browser() {
     let ep = free_endpoint();
     let robot = robot("view");
-    let out = std::env::temp_dir().join(format!("rpf-view-demo-{}", std::process::id()));
+    let out = TestDir::new("rpf-view-demo");
     let video = shared().join("data/demo/zed_following.mp4");
     let mut demo = Guard::spawn_group(
         Command::new(bin("rpf"))

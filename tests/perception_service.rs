@@ -27,8 +27,8 @@ async fn a_bad_frame_is_counted_and_skipped_and_good_ones_are_detected() {
     let sub = Subscriber::declare(&session, &keys, DETECTIONS, Delivery::All(16), &stats).await.unwrap();
     let _perception = perception(&ep, &robot);
     let publ = Publisher::declare_with_qos(&session, &keys, FRAMES, Qos::Reliable, &stats).await.unwrap();
+    // Perception subscribes to frames last: subscribed means ready.
     assert!(publ.wait_for_subscribers(Duration::from_secs(30)).await.unwrap(), "perception never subscribed");
-    tokio::time::sleep(Duration::from_millis(500)).await;
     let jpeg = std::fs::read(shared().join("data/pets09_s2l1/img1/000001.jpg")).unwrap();
     let frame =
         |seq: u64, width: u32, data: Vec<u8>| Frame { seq, source_index: seq, source: "t".into(), width, height: 576, encoding: PixelEncoding::Jpeg, data };
@@ -60,7 +60,8 @@ async fn camera_perception_and_tracker_produce_tracks() {
     let sub = Subscriber::declare(&session, &keys, TRACKS, Delivery::All(64), &stats).await.unwrap();
     let _perception = perception(&ep, &robot);
     let _tracker = Guard::spawn(Command::new(bin("rpf-tracker")).args(["--robot", &robot, "--connect", &ep, "--log", "warn"]));
-    tokio::time::sleep(Duration::from_secs(2)).await;
+    wait_subscribed(&session, &keys, FRAMES, "perception").await;
+    wait_subscribed(&session, &keys, DETECTIONS, "the tracker").await;
     let video = shared().join("data/demo/zed_following.mp4");
     let _camera = Guard::spawn(camera(&ep, &robot, &["--source", video.to_str().unwrap(), "--max-frames", "40", "--fps", "5"]).stdout(Stdio::null()));
     let mut confirmed = 0;

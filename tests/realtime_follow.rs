@@ -9,7 +9,7 @@ use common::*;
 
 #[test]
 fn realtime_mode_runs_through_the_services_and_writes_the_annotated_video() {
-    let out = std::env::temp_dir().join(format!("rpf-follow-realtime-{}", std::process::id()));
+    let out = TestDir::new("rpf-follow-realtime");
     let seq = shared().join("data/pets09_s2l1");
     let gt = seq.join("gt/gt.txt");
     let video = out.join("annotated.mp4");

@@ -40,7 +40,7 @@ fn same(got: &[serde_json::Value], want: &[serde_json::Value], what: &str) {
 
 #[test]
 fn a_recorded_demo_scores_and_replays_like_the_live_run() {
-    let dir = std::env::temp_dir().join(format!("rpf-recording-{}", std::process::id()));
+    let dir = TestDir::new("rpf-recording");
     let recording = dir.join("run.mcap");
     let video = shared().join("data/demo/zed_following.mp4");
     let out = Command::new(bin("rpf"))

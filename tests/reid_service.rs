@@ -28,8 +28,8 @@ impl Bus {
         );
         let frames = Publisher::declare_with_qos(&self.session, &self.keys, FRAMES, Qos::Reliable, &self.stats).await.unwrap();
         let tracks = Publisher::declare_with_qos(&self.session, &self.keys, TRACKS, Qos::Reliable, &self.stats).await.unwrap();
+        // Reid subscribes to tracks last: subscribed means ready.
         assert!(tracks.wait_for_subscribers(Duration::from_secs(60)).await.unwrap(), "reid never subscribed");
-        tokio::time::sleep(Duration::from_millis(500)).await;
         (reid, frames, tracks)
     }
 }

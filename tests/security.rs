@@ -9,7 +9,7 @@ mod common;
 use std::io::Read;
 use std::time::Duration;
 
-use common::{free_endpoint, login, secure_router as router, Secrets};
+use common::{free_endpoint, login, secure_router as router, Secrets, TestDir};
 
 /// Puts `payload` on `key` from `session`.
 async fn put(session: &zenoh::Session, key: &str, payload: &str) {
@@ -225,7 +225,7 @@ async fn only_the_trainer_answers_for_the_weights_and_only_a_service_is_alive_as
 fn no_password_appears_in_any_log_at_any_level() {
     // zenoh's session logs its whole config at debug; a password from the environment
     // or from a zenoh config file must not reach the log, at trace either.
-    let dir = std::env::temp_dir().join(format!("rpf-log-secrets-{}", std::process::id()));
+    let dir = TestDir::new("rpf-log-secrets");
     std::fs::create_dir_all(&dir).unwrap();
     let ep = free_endpoint(); // nobody listens: the session logs its config and retries
     let config = dir.join("client.json5");
@@ -343,8 +343,8 @@ async fn reid_applies_only_weights_signed_by_the_trainers_key() {
     let tracks = Publisher::declare_with_qos(&tracker, &keys, TRACKS, Qos::Reliable, &stats).await.unwrap();
     let weights = Publisher::declare(&trainer, &keys, WEIGHTS, &stats).await.unwrap();
     let targets = Subscriber::declare(&monitor, &keys, TARGET, Delivery::All(256), &stats).await.unwrap();
+    // Reid subscribes to tracks last: subscribed means ready.
     assert!(tracks.wait_for_subscribers(Duration::from_secs(60)).await.unwrap(), "reid never subscribed");
-    tokio::time::sleep(Duration::from_millis(500)).await;
 
     // Real tensors from an in-process copy of the model, so that any of them, applied, would change reid's extractor.
     let model_config = rpf_reid::ReidConfig {

@@ -47,9 +47,8 @@ async fn the_service_tracks_every_frame_like_the_offline_tracker() {
     let _tracker =
         Guard::spawn(Command::new(bin("rpf-tracker")).args(["--robot", &robot, "--connect", &ep, "--config", cfg.to_str().unwrap(), "--log", "warn"]));
     let publ = Publisher::declare_with_qos(&session, &keys, DETECTIONS, Qos::Reliable, &stats).await.unwrap();
+    // The tracker subscribes to detections last (after declaring its tracks publisher): subscribed means ready.
     assert!(publ.wait_for_subscribers(Duration::from_secs(20)).await.unwrap(), "tracker never subscribed");
-    // Its tracks publisher must be declared too before the first frame goes out.
-    tokio::time::sleep(Duration::from_millis(500)).await;
     for (seq, persons) in &frames {
         let d = Detections { frame_seq: *seq, image_width: 768, image_height: 576, persons: persons.clone() };
         publ.put_with_seq(&d, *seq, rpf_proto::now_ns()).await.unwrap();

@@ -26,7 +26,7 @@ use rpf_proto::{Keys, Qos, Tracks, TrainerStatus};
 async fn trainer_survives_sigkill_and_resumes_from_its_journal() {
     let _turn = one_at_a_time();
     let gt = pets_gt_tracks();
-    let tmp = std::env::temp_dir().join(format!("rpf-trainer-kill-{}", std::process::id()));
+    let tmp = TestDir::new("rpf-trainer-kill");
     let _ = std::fs::remove_dir_all(&tmp);
     std::fs::create_dir_all(&tmp).unwrap();
     let config = tmp.join("rpf.toml");
@@ -51,8 +51,9 @@ async fn trainer_survives_sigkill_and_resumes_from_its_journal() {
     let mut trainer_proc = Guard::spawn(&mut trainer(&ep, &robot, &config, &state));
     let frames = Publisher::declare_with_qos(&session, &keys, FRAMES, Qos::Reliable, &stats).await.unwrap();
     let tracks = Publisher::declare_with_qos(&session, &keys, TRACKS, Qos::Reliable, &stats).await.unwrap();
+    // Each subscribes to its input last: subscribed means ready.
     assert!(tracks.wait_for_subscribers(Duration::from_secs(60)).await.unwrap(), "reid never subscribed");
-    tokio::time::sleep(Duration::from_millis(1500)).await;
+    wait_subscribed(&session, &keys, SAMPLES, "the trainer").await;
 
     let mut versions: BTreeMap<u64, u64> = BTreeMap::new();
     let mut last_status: Option<TrainerStatus> = None;
@@ -262,7 +263,7 @@ async fn no_acknowledged_sample_is_lost_when_the_trainer_is_killed_at_twenty_ran
     let _turn = one_at_a_time();
     use rand::{Rng, SeedableRng};
 
-    let tmp = std::env::temp_dir().join(format!("rpf-trainer-durable-{}", std::process::id()));
+    let tmp = TestDir::new("rpf-trainer-durable");
     let _ = std::fs::remove_dir_all(&tmp);
     std::fs::create_dir_all(&tmp).unwrap();
     let config = tmp.join("rpf.toml");
@@ -333,7 +334,7 @@ impl Drop for Tmpfs {
 #[tokio::test(flavor = "multi_thread")]
 async fn a_full_disk_stops_the_trainer_without_acknowledging_what_it_could_not_write() {
     let _turn = one_at_a_time();
-    let tmp = std::env::temp_dir().join(format!("rpf-trainer-full-{}", std::process::id()));
+    let tmp = TestDir::new("rpf-trainer-full");
     let _ = std::fs::remove_dir_all(&tmp);
     std::fs::create_dir_all(&tmp).unwrap();
     let config = tmp.join("rpf.toml");

@@ -20,16 +20,20 @@ use crate::Keys;
 
 #[derive(Debug, thiserror::Error)]
 pub enum PubSubError {
-    #[error("topic {key}: {reason}")]
-    Zenoh { key: String, reason: String },
+    #[error("topic {key}")]
+    Zenoh {
+        key: String,
+        #[source]
+        source: zenoh::Error,
+    },
     #[error("topic {key}: {source}")]
     Encode { key: String, source: envelope::EncodeError },
     #[error("topic {key}: subscriber closed")]
     Closed { key: String },
 }
 
-fn zerr(key: &str, e: impl std::fmt::Display) -> PubSubError {
-    PubSubError::Zenoh { key: key.to_string(), reason: e.to_string() }
+fn zerr(key: &str, source: zenoh::Error) -> PubSubError {
+    PubSubError::Zenoh { key: key.to_string(), source }
 }
 
 /// A publisher of one topic's messages.

@@ -31,16 +31,30 @@ pub struct ZenohArgs {
 
 #[derive(Debug, thiserror::Error)]
 pub enum SessionError {
-    #[error("zenoh config {path}: {reason}")]
-    ConfigFile { path: String, reason: String },
-    #[error("zenoh config key {key}: {reason}")]
-    ConfigKey { key: String, reason: String },
+    #[error("zenoh config {path}")]
+    ConfigFile {
+        path: String,
+        #[source]
+        source: zenoh::Error,
+    },
+    #[error("zenoh config key {key}")]
+    ConfigKey {
+        key: String,
+        #[source]
+        source: zenoh::Error,
+    },
     #[error("--zenoh-cfg {arg:?}: expected KEY:JSON5_VALUE")]
     ConfigArg { arg: String },
     #[error("zenoh user {user:?} has no password: set RPF_ZENOH_PASSWORD")]
     NoPassword { user: String },
-    #[error("cannot open zenoh session ({mode}, connect {connect:?}, listen {listen:?}): {reason}")]
-    Open { mode: String, connect: Vec<String>, listen: Vec<String>, reason: String },
+    #[error("cannot open zenoh session ({mode}, connect {connect:?}, listen {listen:?})")]
+    Open {
+        mode: String,
+        connect: Vec<String>,
+        listen: Vec<String>,
+        #[source]
+        source: zenoh::Error,
+    },
 }
 
 /// The largest message a session or router of rpf reassembles (zenoh's
@@ -63,7 +77,7 @@ pub const DEFAULT_CLIENT_CONFIG: &str = r#"{
 }"#;
 
 fn set(config: &mut zenoh::Config, key: &str, value: String) -> Result<(), SessionError> {
-    config.insert_json5(key, &value).map_err(|e| SessionError::ConfigKey { key: key.to_string(), reason: e.to_string() })
+    config.insert_json5(key, &value).map_err(|source| SessionError::ConfigKey { key: key.to_string(), source })
 }
 
 fn json_list(items: &[String]) -> String {
@@ -84,7 +98,7 @@ impl ZenohArgs {
     /// The config file, or else the JSON5 `default`, with these arguments applied.
     pub fn to_config_over(&self, default: &str) -> Result<zenoh::Config, SessionError> {
         let mut config = match &self.config {
-            Some(path) => zenoh::Config::from_file(path).map_err(|e| SessionError::ConfigFile { path: path.display().to_string(), reason: e.to_string() })?,
+            Some(path) => zenoh::Config::from_file(path).map_err(|source| SessionError::ConfigFile { path: path.display().to_string(), source })?,
             None => zenoh::Config::from_json5(default).expect("built-in config parses"),
         };
         let key = "transport/link/rx/max_message_size";
@@ -125,7 +139,7 @@ impl ZenohArgs {
         let connect = config.get_json("connect/endpoints").unwrap_or_default();
         let listen = config.get_json("listen/endpoints").unwrap_or_default();
         tracing::debug!(%mode, %connect, %listen, "opening zenoh session");
-        zenoh::open(config).await.map_err(|e| SessionError::Open { mode, connect: vec![connect], listen: vec![listen], reason: e.to_string() })
+        zenoh::open(config).await.map_err(|source| SessionError::Open { mode, connect: vec![connect], listen: vec![listen], source })
     }
 }
 

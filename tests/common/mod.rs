@@ -21,9 +21,27 @@ pub fn shared() -> PathBuf {
     p
 }
 
+/// A loopback TCP endpoint for a router (or any listener) a test starts.
+///
+/// Not `bind(0)` and drop: the kernel hands that port out again to the next
+/// outgoing connection (zenoh sessions make many), which can take it before
+/// the router binds. These ports come from below the kernel's ephemeral range
+/// (`net.ipv4.ip_local_port_range`), which outgoing connections never use;
+/// each is handed out once per test process, from a start that differs by
+/// process, and only if nothing listens on it now.
 pub fn free_endpoint() -> String {
-    let l = std::net::TcpListener::bind("127.0.0.1:0").unwrap();
-    format!("tcp/127.0.0.1:{}", l.local_addr().unwrap().port())
+    static NEXT: AtomicU32 = AtomicU32::new(0);
+    let ephemeral_low: u32 =
+        std::fs::read_to_string("/proc/sys/net/ipv4/ip_local_port_range").ok().and_then(|r| r.split_whitespace().next()?.parse().ok()).unwrap_or(32768);
+    let (low, span) = (10_000, ephemeral_low.saturating_sub(10_000).max(1));
+    let start = std::process::id().wrapping_mul(7919) % span;
+    for _ in 0..span {
+        let port = low + (start + NEXT.fetch_add(1, Ordering::Relaxed)) % span;
+        if std::net::TcpListener::bind(("127.0.0.1", port as u16)).is_ok() {
+            return format!("tcp/127.0.0.1:{port}");
+        }
+    }
+    panic!("no free loopback port in {low}..{}", low + span);
 }
 
 /// A robot name no other test uses, so tests never see each other's traffic.
@@ -327,5 +345,58 @@ impl Bus {
         let Bus { session, _router, .. } = self;
         session.close().await.unwrap();
         drop(_router);
+    }
+}
+
+/// Waits until a service subscribes to `topic`, instead of a fixed settle time: every
+/// rpf service declares its input subscription last, so a service seen subscribed has
+/// declared everything else (its outputs; a trainer its acknowledgements and weights).
+pub async fn wait_subscribed<M: rpf_proto::Message>(session: &zenoh::Session, keys: &rpf_proto::Keys, topic: rpf_proto::Topic<M>, what: &str) {
+    let stats = rpf_proto::stats::StatsRegistry::new("probe", 0);
+    let probe = rpf_proto::pubsub::Publisher::declare(session, keys, topic, &stats).await.unwrap();
+    assert!(probe.wait_for_subscribers(Duration::from_secs(60)).await.unwrap(), "{what} never subscribed to {}", topic.key(keys));
+}
+
+/// A fresh directory under the system temp dir, named for the test and this
+/// process, removed when dropped, whether the test passed or panicked (set
+/// `RPF_KEEP_TEST_DIRS=1` to keep them for a look).
+pub struct TestDir(PathBuf);
+
+impl TestDir {
+    pub fn new(name: &str) -> TestDir {
+        let p = std::env::temp_dir().join(format!("{name}-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&p);
+        std::fs::create_dir_all(&p).unwrap_or_else(|e| panic!("creating {}: {e}", p.display()));
+        TestDir(p)
+    }
+    pub fn path(&self) -> &Path {
+        &self.0
+    }
+}
+
+impl std::ops::Deref for TestDir {
+    type Target = Path;
+    fn deref(&self) -> &Path {
+        &self.0
+    }
+}
+
+impl AsRef<Path> for TestDir {
+    fn as_ref(&self) -> &Path {
+        &self.0
+    }
+}
+
+impl AsRef<std::ffi::OsStr> for TestDir {
+    fn as_ref(&self) -> &std::ffi::OsStr {
+        self.0.as_os_str()
+    }
+}
+
+impl Drop for TestDir {
+    fn drop(&mut self) {
+        if std::env::var_os("RPF_KEEP_TEST_DIRS").is_none() {
+            let _ = std::fs::remove_dir_all(&self.0);
+        }
     }
 }

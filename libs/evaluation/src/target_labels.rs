@@ -14,8 +14,16 @@ pub const MAX_FRAMES: usize = 10_000_000;
 
 #[derive(Debug, thiserror::Error)]
 pub enum LabelError {
-    #[error("{path}: {reason}")]
-    File { path: String, reason: String },
+    #[error("labels {path}")]
+    File {
+        path: String,
+        #[source]
+        source: std::io::Error,
+    },
+    #[error("labels {path}: {reason}")]
+    Content { path: String, reason: String },
+    #[error(transparent)]
+    Mot(#[from] rpf_motchallenge::MotError),
     #[error("{path}:{line}: {reason}")]
     Line { path: String, line: usize, reason: String },
 }
@@ -52,16 +60,16 @@ impl TargetLabels {
 }
 
 fn read(path: &Path) -> Result<String, LabelError> {
-    std::fs::read_to_string(path).map_err(|e| LabelError::File { path: path.display().to_string(), reason: e.to_string() })
+    std::fs::read_to_string(path).map_err(|source| LabelError::File { path: path.display().to_string(), source })
 }
 
 /// MOTChallenge ground truth of one identity.
 pub fn mot_gt(path: &Path, target_id: u64) -> Result<TargetLabels, LabelError> {
-    let rows = rpf_motchallenge::read_mot_file(path).map_err(|e| LabelError::File { path: path.display().to_string(), reason: e.to_string() })?;
+    let rows = rpf_motchallenge::read_mot_file(path)?;
     let mut labels = TargetLabels { frames: Vec::new(), ignored: Default::default() };
     // (The reader refuses frame 0 and non-finite values.)
     if let Some(r) = rows.iter().find(|r| r.frame as usize > MAX_FRAMES) {
-        return Err(LabelError::File {
+        return Err(LabelError::Content {
             path: path.display().to_string(),
             reason: format!("frame {} of id {}: MOTChallenge frames are 1 … {MAX_FRAMES}", r.frame, r.id),
         });
@@ -79,7 +87,7 @@ pub fn mot_gt(path: &Path, target_id: u64) -> Result<TargetLabels, LabelError> {
         labels.set(r.frame as usize - 1, Some(BBox { x: r.x as f32, y: r.y as f32, w: r.w as f32, h: r.h as f32 }));
     }
     if !found {
-        return Err(LabelError::File { path: path.display().to_string(), reason: format!("no counted rows of id {target_id}") });
+        return Err(LabelError::Content { path: path.display().to_string(), reason: format!("no counted rows of id {target_id}") });
     }
     Ok(labels)
 }
@@ -126,7 +134,7 @@ pub fn tpt_json(path: &Path) -> Result<TargetLabels, LabelError> {
 }
 
 pub fn parse_tpt_json(text: &str, origin: &str) -> Result<TargetLabels, LabelError> {
-    let err = |reason: String| LabelError::File { path: origin.to_string(), reason };
+    let err = |reason: String| LabelError::Content { path: origin.to_string(), reason };
     let v: serde_json::Value = serde_json::from_str(text).map_err(|e| LabelError::Line { path: origin.to_string(), line: e.line(), reason: e.to_string() })?;
     let obj = v.as_object().ok_or_else(|| err("expected an object of timestamps".into()))?;
     let mut entries: Vec<(f64, &serde_json::Value, &String)> = Vec::new();
@@ -170,7 +178,7 @@ pub fn load(path: &Path, target_id: Option<u64>) -> Result<TargetLabels, LabelEr
 
 /// The PETS09 following tasks: every identity with at least `min_frames` counted frames.
 pub fn following_tasks(gt: &Path, min_frames: usize) -> Result<Vec<u64>, LabelError> {
-    let rows = rpf_motchallenge::read_mot_file(gt).map_err(|e| LabelError::File { path: gt.display().to_string(), reason: e.to_string() })?;
+    let rows = rpf_motchallenge::read_mot_file(gt)?;
     let mut counts = std::collections::BTreeMap::<i64, usize>::new();
     for r in rows.iter().filter(|r| r.score != 0.0) {
         *counts.entry(r.id).or_default() += 1;

@@ -25,8 +25,12 @@ impl MotRow {
 
 #[derive(Debug, thiserror::Error)]
 pub enum MotError {
-    #[error("{path}: {reason}")]
-    Io { path: String, reason: String },
+    #[error("{path}")]
+    Io {
+        path: String,
+        #[source]
+        source: std::io::Error,
+    },
     #[error("{path}:{line}: {reason}")]
     Line { path: String, line: usize, reason: String },
 }
@@ -69,7 +73,7 @@ pub fn parse_mot(text: &str, origin: &str) -> Result<Vec<MotRow>, MotError> {
 }
 
 pub fn read_mot_file(path: &Path) -> Result<Vec<MotRow>, MotError> {
-    let text = std::fs::read_to_string(path).map_err(|e| MotError::Io { path: path.display().to_string(), reason: e.to_string() })?;
+    let text = std::fs::read_to_string(path).map_err(|source| MotError::Io { path: path.display().to_string(), source })?;
     parse_mot(&text, &path.display().to_string())
 }
 

@@ -11,8 +11,18 @@ use serde::de::DeserializeOwned;
 
 #[derive(Debug, thiserror::Error)]
 pub enum ConfigError {
-    #[error("config {path}: {reason}")]
-    Read { path: String, reason: String },
+    #[error("config {path}")]
+    Read {
+        path: String,
+        #[source]
+        source: std::io::Error,
+    },
+    #[error("config {path}")]
+    Parse {
+        path: String,
+        #[source]
+        source: toml::de::Error,
+    },
     #[error("config {path}, section [{section}]: {reason}")]
     Section { path: String, section: String, reason: String },
 }
@@ -22,13 +32,13 @@ pub fn load_section<T: DeserializeOwned + Default>(path: Option<&Path>, section:
     let Some(path) = path else {
         return Ok(T::default());
     };
-    let text = std::fs::read_to_string(path).map_err(|e| ConfigError::Read { path: path.display().to_string(), reason: e.to_string() })?;
+    let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Read { path: path.display().to_string(), source })?;
     parse_section(&text, &path.display().to_string(), section)
 }
 
 /// As [`load_section`], from text; `origin` names it in errors.
 pub fn parse_section<T: DeserializeOwned + Default>(text: &str, origin: &str, section: &str) -> Result<T, ConfigError> {
-    let table: toml::Table = toml::from_str(text).map_err(|e| ConfigError::Read { path: origin.to_string(), reason: e.to_string() })?;
+    let table: toml::Table = toml::from_str(text).map_err(|source| ConfigError::Parse { path: origin.to_string(), source })?;
     match table.get(section) {
         None => Ok(T::default()),
         Some(value) => {

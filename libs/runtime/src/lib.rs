@@ -50,8 +50,13 @@ pub enum RuntimeError {
     Key(#[from] KeyError),
     #[error(transparent)]
     Session(#[from] SessionError),
-    #[error("{what} on {key}: {reason}")]
-    Declare { what: &'static str, key: String, reason: String },
+    #[error("{what} on {key}")]
+    Declare {
+        what: &'static str,
+        key: String,
+        #[source]
+        source: zenoh::Error,
+    },
 }
 
 /// Installs the tracing subscriber (stderr; a non-empty `RUST_LOG` overrides `default_filter`).
@@ -108,10 +113,10 @@ impl Service {
         let stats = StatsRegistry::new(name, instance);
 
         let live_key = keys.liveliness(name, instance);
-        let liveliness = session.liveliness().declare_token(live_key.clone()).await.map_err(|e| RuntimeError::Declare {
+        let liveliness = session.liveliness().declare_token(live_key.clone()).await.map_err(|source| RuntimeError::Declare {
             what: "liveliness token",
             key: live_key.clone(),
-            reason: e.to_string(),
+            source,
         })?;
 
         let stats_key = keys.stats(name);
@@ -131,7 +136,7 @@ impl Service {
                 }
             })
             .await
-            .map_err(|e| RuntimeError::Declare { what: "stats queryable", key: stats_key.clone(), reason: e.to_string() })?;
+            .map_err(|source| RuntimeError::Declare { what: "stats queryable", key: stats_key.clone(), source })?;
 
         tracing::info!(robot = %args.robot, liveliness = %live_key, "service started");
         Ok(Service {

@@ -22,8 +22,9 @@ pub enum ServiceError {
 
 /// `boxes`: a detection file to describe instead of running the detector.
 pub async fn run(service: &Service, perception: &mut Perception, boxes: Option<&DetectionFile>) -> Result<(), ServiceError> {
-    let sub = Subscriber::declare(&service.session, &service.keys, FRAMES, Delivery::KeepNewest(1), &service.stats).await?;
+    // The input last: once perception is seen subscribed, everything it needs is declared.
     let publ = Publisher::declare(&service.session, &service.keys, DETECTIONS, &service.stats).await?;
+    let sub = Subscriber::declare(&service.session, &service.keys, FRAMES, Delivery::KeepNewest(1), &service.stats).await?;
     let mut shutdown = service.shutdown.clone();
     let mut last_seq: Option<u64> = None;
     tracing::info!(detector = %perception.config.detector_model, input = ?perception.detector.input_size(), "perception running");

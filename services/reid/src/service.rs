@@ -119,25 +119,25 @@ struct ReidLoop<'a> {
 pub async fn run(service: &Service, reid: &mut TargetReid, options: &ServiceOptions) -> Result<(), ServiceError> {
     let (s, k, st) = (&service.session, &service.keys, &service.stats);
     let (outbox, producer) = open_outbox(options, service.instance);
-    let io = Endpoints {
-        frames: Subscriber::declare(s, k, FRAMES, Delivery::All(FRAME_BUFFER), st).await?,
-        tracks: Subscriber::declare(s, k, TRACKS, Delivery::All(32), st).await?,
-        weights: Subscriber::declare(s, k, WEIGHTS, Delivery::KeepNewest(1), st).await?,
-        acks: Subscriber::declare(s, k, SAMPLES_ACK, Delivery::KeepNewest(16), st).await?,
-        target: Publisher::declare(s, k, TARGET, st).await?,
-        samples: Publisher::declare(s, k, SAMPLES, st).await?.with_producer(producer),
-        trainer_alive: k.service_liveliness("trainer"),
-    };
+    let trainer_alive = k.service_liveliness("trainer");
     // Live trainers, by liveliness token (history: those alive now count too),
     // checked by a census after every delete (see `trainer_presence`). Samples
     // go out only while one is reachable; any other subscriber (a monitor)
     // does not make the trainer reachable.
     let trainers = s
         .liveliness()
-        .declare_subscriber(io.trainer_alive.clone())
+        .declare_subscriber(trainer_alive.clone())
         .history(true)
         .await
-        .map_err(|e| PubSubError::Zenoh { key: io.trainer_alive.clone(), reason: e.to_string() })?;
+        .map_err(|source| PubSubError::Zenoh { key: trainer_alive.clone(), source })?;
+    // In order, the tracks last: once reid is seen subscribed to tracks, everything it needs is declared.
+    let target = Publisher::declare(s, k, TARGET, st).await?;
+    let samples = Publisher::declare(s, k, SAMPLES, st).await?.with_producer(producer);
+    let frames = Subscriber::declare(s, k, FRAMES, Delivery::All(FRAME_BUFFER), st).await?;
+    let weights = Subscriber::declare(s, k, WEIGHTS, Delivery::KeepNewest(1), st).await?;
+    let acks = Subscriber::declare(s, k, SAMPLES_ACK, Delivery::KeepNewest(16), st).await?;
+    let tracks = Subscriber::declare(s, k, TRACKS, Delivery::All(32), st).await?;
+    let io = Endpoints { frames, tracks, weights, acks, target, samples, trainer_alive };
     let (census_tx, mut census) = tokio::sync::mpsc::channel(2);
     let (resync_tx, mut resync) = tokio::sync::mpsc::channel(2);
     let mut l = ReidLoop {

@@ -79,8 +79,9 @@ pub enum ServiceError {
 /// Publishes `Tracks` for every `Detections` until shutdown.
 pub async fn run(service: &Service, config: &TrackerConfig) -> Result<(), ServiceError> {
     let mut node = TrackerNode::new(config)?;
-    let sub = Subscriber::declare(&service.session, &service.keys, DETECTIONS, Delivery::All(32), &service.stats).await?;
+    // The input last: once the tracker is seen subscribed, its output is declared too.
     let publ = Publisher::declare(&service.session, &service.keys, TRACKS, &service.stats).await?;
+    let sub = Subscriber::declare(&service.session, &service.keys, DETECTIONS, Delivery::All(32), &service.stats).await?;
     let mut shutdown = service.shutdown.clone();
     tracing::info!(algorithm = %config.algorithm, preset = %config.preset, "tracker running");
     loop {

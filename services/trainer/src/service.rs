@@ -14,10 +14,11 @@ use crate::worker::Worker;
 
 pub async fn run(service: &Service, worker: &mut Worker) -> Result<(), PubSubError> {
     let (s, k, st) = (&service.session, &service.keys, &service.stats);
-    let samples = Subscriber::declare(s, k, SAMPLES, Delivery::All(256), st).await?;
     let weights_pub = Publisher::declare(s, k, WEIGHTS, st).await?;
     let status_pub = Publisher::declare(s, k, TRAINER_STATUS, st).await?;
     let ack_pub = Publisher::declare(s, k, SAMPLES_ACK, st).await?;
+    // The input last: a trainer seen subscribed to samples acknowledges and publishes.
+    let samples = Subscriber::declare(s, k, SAMPLES, Delivery::All(256), st).await?;
     // What a restart recovered is taken already: a reid resending it gets it acknowledged, not taken twice.
     let mut intake = SampleIntake::from_chains(worker.durable.borrow().clone());
     let mut acked = std::collections::BTreeMap::<u64, u64>::new();
