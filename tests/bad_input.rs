@@ -17,7 +17,6 @@ fn run_camera(args: &[&str]) -> (bool, String, Duration) {
 fn an_unreadable_source_fails_at_start_naming_it() {
     let not_video = format!("{}/configs/rpf.toml", env!("CARGO_MANIFEST_DIR"));
     let empty_dir = TestDir::new("rpf-empty");
-    std::fs::create_dir_all(&empty_dir).unwrap();
     for (source, why) in [
         ("/no/such/video.mp4", "No such file"),
         (not_video.as_str(), "not a readable video"),

@@ -98,38 +98,16 @@ fn tracker_only_following_reproduces_the_040_floor_on_the_16_pets09_tasks() {
 fn lockstep_ocl_runs_are_identical() {
     let _turn = one_at_a_time();
     // Task 9 is present from the first frame; 90 frames of OCL, twice.
-    let seq = shared().join("data/pets09_s2l1");
-    let gt = seq.join("gt/gt.txt");
     let runs: Vec<serde_json::Value> = (0..2)
         .map(|i| {
             let out = TestDir::new(&format!("rpf-follow-det-{i}"));
             let video = out.join("annotated.mp4");
-            let det = seq.join("det/det.txt");
-            let mut args = vec![
-                "eval",
-                "follow",
-                "--source",
-                seq.to_str().unwrap(),
-                "--labels",
-                gt.to_str().unwrap(),
-                "--target-id",
-                "9",
-                "--reid",
-                "ocl",
-                "--detections",
-                det.to_str().unwrap(),
-                "--fps",
-                "7",
-                "--max-frames",
-                "90",
-                "--out",
-                out.to_str().unwrap(),
-            ];
+            let mut args = vec!["--fps", "7", "--max-frames", "90"];
             // The annotated video is an output only: the second run writes it, and must still match the first.
             if i == 1 {
                 args.extend(["--video-out", video.to_str().unwrap()]);
             }
-            rpf(&args);
+            follow_pets09_task9("ocl", &out, &args);
             if i == 1 {
                 assert_eq!(video_frames(&video), 90);
             }
@@ -253,34 +231,11 @@ fn cached_and_uncached_runs_give_the_same_frames_and_every_decision_is_written()
     let _turn = one_at_a_time();
     // 120 frames of task 9 with the fixed extractor: once reading the sequence
     // cache (perception, tracks, pretrained features), once computing everything.
-    let seq = shared().join("data/pets09_s2l1");
-    let gt = seq.join("gt/gt.txt");
-    let det = seq.join("det/det.txt");
     let cache = TestDir::new("rpf-seqcache-test");
     let run = |extra: &[&str], tag: &str| -> Vec<serde_json::Value> {
         let out = TestDir::new(&format!("rpf-follow-cache-{tag}"));
-        let mut args = vec![
-            "eval",
-            "follow",
-            "--source",
-            seq.to_str().unwrap(),
-            "--labels",
-            gt.to_str().unwrap(),
-            "--target-id",
-            "9",
-            "--reid",
-            "fixed",
-            "--detections",
-            det.to_str().unwrap(),
-            "--fps",
-            "7",
-            "--max-frames",
-            "120",
-            "--out",
-            out.to_str().unwrap(),
-        ];
-        args.extend(extra);
-        let printed = rpf(&args);
+        let args = [&["--fps", "7", "--max-frames", "120"], extra].concat();
+        let printed = follow_pets09_task9("fixed", &out, &args);
         assert!(printed.contains("failed frames: id switch"), "eval follow prints the failure causes: {printed}");
         let frames = std::fs::read_to_string(out.join("frames.jsonl")).unwrap();
         std::fs::remove_dir_all(&out).ok();
@@ -289,26 +244,7 @@ fn cached_and_uncached_runs_give_the_same_frames_and_every_decision_is_written()
     let computed = run(&["--no-cache"], "computed");
     // --max-frames 120 of 795: too short to leave a cache, so build one with a whole run first.
     let out = TestDir::new("rpf-follow-cache-build");
-    rpf(&[
-        "eval",
-        "follow",
-        "--source",
-        seq.to_str().unwrap(),
-        "--labels",
-        gt.to_str().unwrap(),
-        "--target-id",
-        "9",
-        "--reid",
-        "none",
-        "--detections",
-        det.to_str().unwrap(),
-        "--fps",
-        "7",
-        "--cache-dir",
-        cache.to_str().unwrap(),
-        "--out",
-        out.to_str().unwrap(),
-    ]);
+    follow_pets09_task9("none", &out, &["--fps", "7", "--cache-dir", cache.to_str().unwrap()]);
     std::fs::remove_dir_all(&out).ok();
     assert!(std::fs::read_dir(&cache).unwrap().count() == 1, "a whole run leaves one cache file");
     let cached = run(&["--cache-dir", cache.to_str().unwrap()], "cached");

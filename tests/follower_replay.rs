@@ -34,25 +34,7 @@ fn bbox(v: &serde_json::Value) -> Option<BBox> {
 #[test]
 fn recorded_target_states_give_commands_within_limits_and_stops_within_the_timeout() {
     let out = TestDir::new("rpf-follower-replay");
-    let seq = shared().join("data/pets09_s2l1");
-    rpf(&[
-        "eval",
-        "follow",
-        "--source",
-        seq.to_str().unwrap(),
-        "--labels",
-        seq.join("gt/gt.txt").to_str().unwrap(),
-        "--target-id",
-        "9",
-        "--reid",
-        "fixed",
-        "--detections",
-        seq.join("det/det.txt").to_str().unwrap(),
-        "--max-frames",
-        "300",
-        "--out",
-        out.to_str().unwrap(),
-    ]);
+    follow_pets09_task9("fixed", &out, &["--max-frames", "300"]);
     let lines: Vec<serde_json::Value> = std::fs::read_to_string(out.join("frames.jsonl")).unwrap().lines().map(|l| serde_json::from_str(l).unwrap()).collect();
     assert_eq!(lines.len(), 300);
     let config: FollowerConfig =

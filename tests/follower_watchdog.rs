@@ -25,7 +25,6 @@ fn next(sock: &UnixDatagram, wait: Duration) -> Option<String> {
 fn the_follower_is_ready_pets_the_watchdog_while_its_loop_runs_and_not_while_hung() {
     let (_router, ep) = router();
     let dir = TestDir::new("rpf-watchdog");
-    std::fs::create_dir_all(&dir).unwrap();
     let path = dir.join("notify.sock");
     let sock = UnixDatagram::bind(&path).unwrap();
     // WatchdogSec=0.4 s: pets are due every 0.2 s.

@@ -13,16 +13,7 @@ use rpf_proto::{Keys, ModelWeights, NamedTensor, TensorDtype};
 
 fn weights(version: u64) -> ModelWeights {
     let data: Vec<u8> = (0..4).flat_map(|i| (i as f32 * version as f32).to_le_bytes()).collect();
-    let mut w = ModelWeights {
-        version,
-        architecture: "osnet_x0_25".into(),
-        tensors: vec![NamedTensor { name: "fc.0.weight".into(), shape: vec![2, 2], dtype: TensorDtype::F32, data }],
-        checksum: 0,
-        signer: 0,
-        signature: vec![],
-    };
-    w.checksum = w.compute_checksum();
-    w
+    ModelWeights::checksummed(version, "osnet_x0_25", vec![NamedTensor { name: "fc.0.weight".into(), shape: vec![2, 2], dtype: TensorDtype::F32, data }])
 }
 
 #[tokio::test(flavor = "multi_thread")]

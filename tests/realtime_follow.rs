@@ -10,31 +10,8 @@ use common::*;
 #[test]
 fn realtime_mode_runs_through_the_services_and_writes_the_annotated_video() {
     let out = TestDir::new("rpf-follow-realtime");
-    let seq = shared().join("data/pets09_s2l1");
-    let gt = seq.join("gt/gt.txt");
     let video = out.join("annotated.mp4");
-    let printed = rpf(&[
-        "eval",
-        "follow",
-        "--mode",
-        "realtime",
-        "--source",
-        seq.to_str().unwrap(),
-        "--labels",
-        gt.to_str().unwrap(),
-        "--target-id",
-        "9",
-        "--reid",
-        "ocl",
-        "--detections",
-        seq.join("det/det.txt").to_str().unwrap(),
-        "--max-frames",
-        "100",
-        "--out",
-        out.to_str().unwrap(),
-        "--video-out",
-        video.to_str().unwrap(),
-    ]);
+    let printed = follow_pets09_task9("ocl", &out, &["--mode", "realtime", "--max-frames", "100", "--video-out", video.to_str().unwrap()]);
     println!("{printed}");
     let s: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
     assert_eq!(s["target_frames"], 100);

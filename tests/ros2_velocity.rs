@@ -42,7 +42,6 @@ async fn a_ros2_base_on_rmw_zenoh_gets_every_command_with_its_attachment_stamp_a
     let name = robot("ros2");
     let keys = Keys::new(&name).unwrap();
     let dir = TestDir::new("rpf-ros2");
-    std::fs::create_dir_all(&dir).unwrap();
     let config = dir.join("rpf.toml");
     std::fs::write(
         &config,

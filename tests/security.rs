@@ -9,7 +9,7 @@ mod common;
 use std::io::Read;
 use std::time::Duration;
 
-use common::{free_endpoint, login, secure_router as router, Secrets, TestDir};
+use common::{free_endpoint, login, secure_robot_router, secure_router as router, Secrets, TestDir};
 
 /// Puts `payload` on `key` from `session`.
 async fn put(session: &zenoh::Session, key: &str, payload: &str) {
@@ -27,10 +27,7 @@ async fn received(sub: &zenoh::pubsub::Subscriber<zenoh::handlers::FifoChannelHa
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn only_the_follower_commands_velocity_and_only_the_trainer_publishes_weights() {
-    let secrets = Secrets::make("acl");
-    let ep = free_endpoint();
-    let tls = format!("tls/localhost:{}", free_endpoint().rsplit(':').next().unwrap());
-    let _router = router("robot-router.json5", &[&ep, &tls], &[], &secrets.router_cfg("robot"), None);
+    let (secrets, _router, ep) = secure_robot_router("acl");
 
     // No credentials, or a wrong password: the router does not let the session in.
     assert!(login(&ep, None).await.is_err(), "a session without credentials joined");
@@ -122,10 +119,7 @@ fn ros2_keys(robot: &str) -> (Vec<String>, Vec<String>) {
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn only_the_follower_publishes_the_ros2_command_and_joins_the_ros2_graph() {
-    let secrets = Secrets::make("ros2");
-    let ep = free_endpoint();
-    let tls = format!("tls/localhost:{}", free_endpoint().rsplit(':').next().unwrap());
-    let _router = router("robot-router.json5", &[&ep, &tls], &[], &secrets.router_cfg("robot"), None);
+    let (secrets, _router, ep) = secure_robot_router("ros2");
     let pw = |u: &str| secrets.password(u);
     let (follower_pw, camera_pw, monitor_pw, ros2_pw) = (pw("follower"), pw("camera"), pw("monitor"), pw("ros2"));
     // The robot's ROS 2 side: its own router (rmw_zenohd) or zenoh-bridge-ros2dds, logged in as ros2.
@@ -171,10 +165,7 @@ async fn only_the_follower_publishes_the_ros2_command_and_joins_the_ros2_graph()
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn only_the_trainer_answers_for_the_weights_and_only_a_service_is_alive_as_itself() {
-    let secrets = Secrets::make("serve");
-    let ep = free_endpoint();
-    let tls = format!("tls/localhost:{}", free_endpoint().rsplit(':').next().unwrap());
-    let _router = router("robot-router.json5", &[&ep, &tls], &[], &secrets.router_cfg("robot"), None);
+    let (secrets, _router, ep) = secure_robot_router("serve");
     let pw = |u: &str| secrets.password(u);
     let (trainer_pw, monitor_pw, camera_pw, reid_pw) = (pw("trainer"), pw("monitor"), pw("camera"), pw("reid"));
     let trainer = login(&ep, Some(("trainer", &trainer_pw))).await.expect("trainer logs in");
@@ -226,7 +217,6 @@ fn no_password_appears_in_any_log_at_any_level() {
     // zenoh's session logs its whole config at debug; a password from the environment
     // or from a zenoh config file must not reach the log, at trace either.
     let dir = TestDir::new("rpf-log-secrets");
-    std::fs::create_dir_all(&dir).unwrap();
     let ep = free_endpoint(); // nobody listens: the session logs its config and retries
     let config = dir.join("client.json5");
     std::fs::write(
@@ -306,10 +296,7 @@ async fn reid_applies_only_weights_signed_by_the_trainers_key() {
     use rpf_proto::weights_signature::WeightsSigner;
     use rpf_proto::{Keys, Qos, Tracks};
 
-    let secrets = Secrets::make("signed");
-    let ep = free_endpoint();
-    let tls = format!("tls/localhost:{}", free_endpoint().rsplit(':').next().unwrap());
-    let _router = router("robot-router.json5", &[&ep, &tls], &[], &secrets.router_cfg("robot"), None);
+    let (secrets, _router, ep) = secure_robot_router("signed");
     let pw = |u: &str| secrets.password(u);
     let dir = &secrets.dir;
     common::script("make-weights-key.sh", &[dir.join("trainer-key").to_str().unwrap()]);

@@ -27,8 +27,6 @@ async fn trainer_survives_sigkill_and_resumes_from_its_journal() {
     let _turn = one_at_a_time();
     let gt = pets_gt_tracks();
     let tmp = TestDir::new("rpf-trainer-kill");
-    let _ = std::fs::remove_dir_all(&tmp);
-    std::fs::create_dir_all(&tmp).unwrap();
     let config = tmp.join("rpf.toml");
     std::fs::write(&config, "[trainer]\npublish_interval_ms = 500\njournal_flush_ms = 200\nbatch_size = 32\n").unwrap();
     let state = tmp.join("state");
@@ -264,8 +262,6 @@ async fn no_acknowledged_sample_is_lost_when_the_trainer_is_killed_at_twenty_ran
     use rand::{Rng, SeedableRng};
 
     let tmp = TestDir::new("rpf-trainer-durable");
-    let _ = std::fs::remove_dir_all(&tmp);
-    std::fs::create_dir_all(&tmp).unwrap();
     let config = tmp.join("rpf.toml");
     std::fs::write(&config, "[trainer]\npublish_interval_ms = 1000\ncheckpoint_interval_s = 2\njournal_flush_ms = 200\nbatch_size = 16\n").unwrap();
     let state = tmp.join("state");
@@ -335,8 +331,6 @@ impl Drop for Tmpfs {
 async fn a_full_disk_stops_the_trainer_without_acknowledging_what_it_could_not_write() {
     let _turn = one_at_a_time();
     let tmp = TestDir::new("rpf-trainer-full");
-    let _ = std::fs::remove_dir_all(&tmp);
-    std::fs::create_dir_all(&tmp).unwrap();
     let config = tmp.join("rpf.toml");
     std::fs::write(
         &config,

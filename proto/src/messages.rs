@@ -363,6 +363,13 @@ impl ModelWeights {
     }
 
     /// Recomputes the checksum and checks that every tensor's data fits its shape.
+    /// Weights with their checksum set (unsigned).
+    pub fn checksummed(version: u64, architecture: &str, tensors: Vec<NamedTensor>) -> ModelWeights {
+        let mut w = ModelWeights { version, architecture: architecture.into(), tensors, checksum: 0, signer: 0, signature: vec![] };
+        w.checksum = w.compute_checksum();
+        w
+    }
+
     pub fn verify(&self) -> Result<(), String> {
         for t in &self.tensors {
             let elems: i64 = t.shape.iter().product();

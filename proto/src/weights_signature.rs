@@ -182,16 +182,7 @@ mod tests {
 
     fn weights(version: u64) -> ModelWeights {
         let data: Vec<u8> = (0..24u8).collect();
-        let mut w = ModelWeights {
-            version,
-            architecture: "osnet_x0_25".into(),
-            tensors: vec![NamedTensor { name: "conv5.0.weight".into(), shape: vec![2, 3], dtype: TensorDtype::F32, data }],
-            checksum: 0,
-            signer: 0,
-            signature: vec![],
-        };
-        w.checksum = w.compute_checksum();
-        w
+        ModelWeights::checksummed(version, "osnet_x0_25", vec![NamedTensor { name: "conv5.0.weight".into(), shape: vec![2, 3], dtype: TensorDtype::F32, data }])
     }
 
     #[test]

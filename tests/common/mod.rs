@@ -400,3 +400,26 @@ impl Drop for TestDir {
         }
     }
 }
+
+/// `rpf eval follow` on PETS09 S2L1 following its person 9 (task 9, present from the
+/// first frame), with the shared detections, the reid mode `reid`, output to `out`,
+/// and `extra` arguments (`--fps`, `--max-frames`, `--mode realtime`, …): what it printed.
+pub fn follow_pets09_task9(reid: &str, out: &Path, extra: &[&str]) -> String {
+    let seq = shared().join("data/pets09_s2l1");
+    let (gt, det) = (seq.join("gt/gt.txt"), seq.join("det/det.txt"));
+    let mut args = vec!["eval", "follow", "--source", seq.to_str().unwrap(), "--labels", gt.to_str().unwrap(), "--target-id", "9", "--reid", reid];
+    args.extend(["--detections", det.to_str().unwrap(), "--out", out.to_str().unwrap()]);
+    args.extend(extra);
+    rpf(&args)
+}
+
+/// The robot's router as deploy/ runs it (`robot-router.json5`: access control, a TLS
+/// listener for the base station), on a fresh loopback endpoint and TLS port, with
+/// `secrets` made for `tag`: (secrets, router, the endpoint services log in at).
+pub fn secure_robot_router(tag: &str) -> (Secrets, Guard, String) {
+    let secrets = Secrets::make(tag);
+    let ep = free_endpoint();
+    let tls = format!("tls/localhost:{}", free_endpoint().rsplit(':').next().unwrap());
+    let router = secure_router("robot-router.json5", &[&ep, &tls], &[], &secrets.router_cfg("robot"), None);
+    (secrets, router, ep)
+}

@@ -28,9 +28,7 @@ pub fn from_named(t: &NamedTensor) -> Result<Tensor, String> {
 pub fn export(extractor: &Extractor, from_stage: &str, version: u64) -> ModelWeights {
     let vars = extractor.vs.variables();
     let tensors = extractor.variables_from(from_stage).into_iter().map(|name| to_named(&name, &vars[&name])).collect();
-    let mut w = ModelWeights { version, architecture: extractor.architecture.name().into(), tensors, checksum: 0, signer: 0, signature: vec![] };
-    w.checksum = w.compute_checksum();
-    w
+    ModelWeights::checksummed(version, extractor.architecture.name(), tensors)
 }
 
 /// Checks architecture, checksum, names and shapes, then copies every tensor
