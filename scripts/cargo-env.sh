@@ -8,3 +8,8 @@
 LIBTORCH=$(readlink -f .rpf/torch)
 RPF_ORT_LIB_DIR=$(readlink -f .rpf/onnxruntime)
 export LIBTORCH RPF_ORT_LIB_DIR
+# The vendored zenoh-link-tls from its copy under the cache (scripts/setup.sh says
+# why): every cargo command of the scripts, and of a shell that sourced this file.
+RPF_ZENOH_LINK_TLS=$(readlink -f .rpf/zenoh-link-tls)
+export RPF_ZENOH_LINK_TLS
+cargo() { command cargo --config "patch.crates-io.zenoh-link-tls.path=\"$RPF_ZENOH_LINK_TLS\"" "$@"; }

@@ -80,4 +80,20 @@ if [ -L "$root/target" ] || [ ! -e "$root/target" ]; then
 else
     say "keeping the existing target/ directory (not a link to $target)"
 fi
+
+# --- the vendored zenoh-link-tls, at a path that is the same for every clone -------
+# Cargo identifies a path dependency by its path, so `[patch] … path = "vendor/…"`
+# in a fresh clone is a new crate to the cached target dir: it and everything above
+# it (zenoh, every rpf crate) rebuild, minutes on two cores. A copy under the cache,
+# keyed on its files, has one path for all clones; scripts/cargo-env.sh points
+# cargo's [patch] at it (a --config patch takes precedence over the manifest's).
+vkey=$(cd "$root/vendor/zenoh-link-tls" && find . -type f -print0 | sort -z | xargs -0 sha256sum | sha256sum | cut -c1-12)
+vendored="$cache/vendor/zenoh-link-tls-$vkey"
+if [ ! -f "$vendored/.complete" ]; then
+    rm -rf "$vendored"
+    mkdir -p "$vendored"
+    cp -R "$root/vendor/zenoh-link-tls/." "$vendored/"
+    touch "$vendored/.complete"
+fi
+ln -sfn "$vendored" "$root/.rpf/zenoh-link-tls"
 say "ready: venv $venv, target $(readlink -f "$root/target")"

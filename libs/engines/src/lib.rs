@@ -19,6 +19,14 @@ pub enum EngineError {
     OnnxRuntimeLoad { path: String, reason: String },
     #[error("model {path}: {reason}")]
     Model { path: String, reason: String },
+    /// ONNX Runtime refused: what rpf was doing, and ONNX Runtime's own error.
+    #[error("model {path}: {what}")]
+    Session {
+        path: String,
+        what: &'static str,
+        #[source]
+        source: ort::Error,
+    },
     #[error("libtorch: {0}")]
     Torch(String),
 }

@@ -51,8 +51,10 @@ pub fn load_session(path: &Path, intra_threads: usize) -> Result<ort::session::S
     if !path.exists() {
         return Err(err("file not found".into()));
     }
-    let builder = ort::session::Session::builder(env).map_err(|e| err(e.to_string()))?;
-    let builder = builder.with_intra_threads(intra_threads).map_err(|e| err(e.to_string()))?;
-    let mut builder = builder.with_intra_op_spinning(false).map_err(|e| err(e.to_string()))?;
-    builder.commit_from_file(path).map_err(|e| err(format!("not a loadable ONNX model: {e}")))
+    let session_err = |what: &'static str| move |source: ort::Error| EngineError::Session { path: path.display().to_string(), what, source };
+    let builder = ort::session::Session::builder(env).map_err(session_err("no session builder"))?;
+    // These hand the builder back in their error; only the error is kept.
+    let builder = builder.with_intra_threads(intra_threads).map_err(|e| session_err("setting the thread count")(e.into()))?;
+    let mut builder = builder.with_intra_op_spinning(false).map_err(|e| session_err("setting the thread spinning")(e.into()))?;
+    builder.commit_from_file(path).map_err(session_err("not a loadable ONNX model"))
 }

@@ -58,6 +58,12 @@ rpf_proto::named_enum! {
 pub enum ModelError {
     #[error("weights {path}: {reason}")]
     Weights { path: String, reason: String },
+    #[error("weights {path}: libtorch could not load them")]
+    Load {
+        path: String,
+        #[source]
+        source: tch::TchError,
+    },
 }
 
 #[allow(clippy::large_enum_variant)] // one per extractor, built once
@@ -91,7 +97,7 @@ impl Extractor {
         if !path.is_file() {
             return Err(err("file not found".into()));
         }
-        self.vs.load(path).map_err(|e| err(e.to_string()))
+        self.vs.load(path).map_err(|source| ModelError::Load { path: path.display().to_string(), source })
     }
 
     /// Stores every 4-d variable (the conv weights) channels-last (NHWC). On

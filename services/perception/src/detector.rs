@@ -102,7 +102,7 @@ impl YoloxDetector {
     /// Person boxes at or above the score floor, after NMS, best first.
     pub fn detect(&mut self, img: &RgbImage) -> Result<Vec<PersonBox>, EngineError> {
         let (planes, r) = self.preprocess(img);
-        let err = |e: ort::Error| EngineError::Model { path: "yolox".into(), reason: e.to_string() };
+        let err = |source: ort::Error| EngineError::Session { path: "yolox".into(), what: "inference failed", source };
         let input = ort::value::Tensor::from_array(([1usize, 3, self.input_h, self.input_w], planes)).map_err(err)?;
         let outputs = self.session.run(ort::inputs![self.input_name.as_str() => input]).map_err(err)?;
         let (shape, data) = outputs[0].try_extract_tensor::<f32>().map_err(err)?;

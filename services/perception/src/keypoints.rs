@@ -95,7 +95,7 @@ impl BlazePose {
             input[i + 1] = rgb[1] / 255.0;
             input[i + 2] = rgb[2] / 255.0;
         });
-        let err = |e: ort::Error| EngineError::Model { path: "blazepose".into(), reason: e.to_string() };
+        let err = |source: ort::Error| EngineError::Session { path: "blazepose".into(), what: "inference failed", source };
         let tensor = ort::value::Tensor::from_array(([1usize, SIZE, SIZE, 3], input)).map_err(err)?;
         let outputs = self.session.run(ort::inputs![self.input_name.as_str() => tensor]).map_err(err)?;
         let (lm_at, present_at, world_at) = self.outputs;
