@@ -102,16 +102,20 @@ impl Worker {
                             Err(RecvTimeoutError::Disconnected) => break,
                         }
                     }
-                    let mut published = None;
                     if unpublished && last_publish.elapsed() >= config.publish_interval {
                         let w = trainer.export_weights();
-                        published = Some(w.version);
+                        // The version is on disk before it goes out: a trainer killed right after
+                        // publishing resumes above it and never hands reid a second, different
+                        // set of weights under a number reid has already applied.
+                        store.journal(&mut trainer, Some(w.version))?;
+                        store.flush()?;
                         tracing::info!(version = w.version, steps = trainer.steps(), "publishing weights");
                         let _ = weights_tx.send(Some(signed(w, &config.signer)));
                         last_publish = Instant::now();
                         unpublished = false;
+                    } else {
+                        store.journal(&mut trainer, None)?;
                     }
-                    store.journal(&mut trainer, published)?;
                     if store.since_flush() >= config.journal_flush {
                         store.flush()?;
                     }
@@ -141,6 +145,7 @@ impl Worker {
                 if unpublished {
                     let w = trainer.export_weights();
                     store.journal(&mut trainer, Some(w.version))?;
+                    store.flush()?;
                     let _ = weights_tx.send(Some(signed(w, &config.signer)));
                 }
                 store.checkpoint(&mut trainer)?;

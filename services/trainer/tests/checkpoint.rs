@@ -51,6 +51,29 @@ fn pool() -> Vec<(Vec<u8>, SampleLabel)> {
     t.into_iter().zip(o).flat_map(|(a, b)| [a, b]).collect()
 }
 
+/// Reid's samples message `seq` (chained to `seq - 1`), of the pool's crops `range`.
+fn message(pool: &[(Vec<u8>, SampleLabel)], seq: u64, range: std::ops::Range<usize>) -> rpf_proto::TrainingSamples {
+    rpf_proto::TrainingSamples {
+        frame_seq: seq * 10,
+        seq,
+        samples: range
+            .map(|i| {
+                let (p, l) = &pool[i % pool.len()];
+                rpf_proto::TrainingSample {
+                    sample_id: i as u64,
+                    frame_seq: seq * 10,
+                    track_id: 1,
+                    label: *l,
+                    orientation: rpf_proto::Orientation::Unknown,
+                    parts: full_body(),
+                    patch: rpf_proto::Patch { width: 128, height: 256, rgb: p.clone() },
+                }
+            })
+            .collect(),
+        previous_seq: seq.checked_sub(1),
+    }
+}
+
 #[test]
 fn resume_rebuilds_memory_and_falls_back_past_a_truncated_checkpoint() {
     tch::set_num_threads(2);
@@ -126,25 +149,7 @@ fn resume_rebuilds_the_short_term_memory_and_the_samples_chains() {
     tch::set_num_threads(2);
     let dir = state_dir("short");
     let pool = pool();
-    let message = |seq: u64, range: std::ops::Range<usize>| rpf_proto::TrainingSamples {
-        frame_seq: seq * 10,
-        seq,
-        samples: range
-            .map(|i| {
-                let (p, l) = &pool[i % pool.len()];
-                rpf_proto::TrainingSample {
-                    sample_id: i as u64,
-                    frame_seq: seq * 10,
-                    track_id: 1,
-                    label: *l,
-                    orientation: rpf_proto::Orientation::Unknown,
-                    parts: full_body(),
-                    patch: rpf_proto::Patch { width: 128, height: 256, rgb: p.clone() },
-                }
-            })
-            .collect(),
-        previous_seq: seq.checked_sub(1),
-    };
+    let message = |seq: u64, range: std::ops::Range<usize>| message(&pool, seq, range);
     let mut t = trainer();
     let mut store = StateStore::open(&dir).unwrap();
     store.resume(&mut t).unwrap();
@@ -170,4 +175,51 @@ fn resume_rebuilds_the_short_term_memory_and_the_samples_chains() {
     // New samples get ids after the recovered ones.
     let next = r.take_samples(77, &message(7, 0..1));
     assert!(next[0].id > *short.iter().max().unwrap());
+}
+
+/// A weights version is on disk before it goes out: a trainer killed right
+/// after publishing resumes above it, so reid never gets two different sets of
+/// weights under one number. The journal's own flush timer is an hour here, so
+/// only the flush that publishing does can put the version on disk.
+#[test]
+fn every_published_version_is_on_disk_before_it_goes_out() {
+    use rpf_trainer::worker::{Worker, WorkerConfig};
+    use std::time::{Duration, Instant};
+    tch::set_num_threads(2);
+    let dir = state_dir("publish");
+    let pool = pool();
+    let mut t = trainer();
+    let mut store = StateStore::open(&dir).unwrap();
+    let resume = store.resume(&mut t).unwrap();
+    let config = WorkerConfig {
+        publish_interval: Duration::ZERO,
+        checkpoint_interval: Duration::from_secs(3600),
+        journal_flush: Duration::from_secs(3600),
+        status_interval: Duration::from_secs(3600),
+        queue: 8,
+        signer: None,
+    };
+    let worker = Worker::spawn(t, store, resume, config);
+    for seq in 1..=4u64 {
+        let start = (seq as usize - 1) * 8;
+        assert!(worker.offer(77, message(&pool, seq, start..start + 8)));
+    }
+    // Versions published after the last samples arrived: no samples flush covers them.
+    let mut weights = worker.weights.clone();
+    let mut checked = 0;
+    let deadline = Instant::now() + Duration::from_secs(120);
+    while checked < 3 {
+        assert!(Instant::now() < deadline, "the worker published {checked} versions in 120 s");
+        let Some(published) = weights.borrow_and_update().as_ref().map(|w| w.version) else {
+            std::thread::sleep(Duration::from_millis(50));
+            continue;
+        };
+        let mut r = trainer();
+        let resume = StateStore::open(&dir).unwrap().recover(&mut r).unwrap();
+        println!("version {published} out; on disk: {} → version {}", resume.describe(), r.version());
+        assert!(r.version() >= published, "version {published} went out but a restart would resume at {}", r.version());
+        checked += 1;
+    }
+    worker.stop().unwrap();
+    let _ = std::fs::remove_dir_all(&dir);
 }
