@@ -32,7 +32,7 @@ pub fn to_rgb(p: Pixels) -> anyhow::Result<RgbImage> {
     Ok(match p {
         Pixels::Rgb { width, height, data } => RgbImage { width, height, data },
         Pixels::Jpeg { data, .. } => {
-            let (width, height, data) = rpf_camera::encoding::decode_jpeg(&data).map_err(|e| anyhow::anyhow!("decoding a JPEG frame: {e}"))?;
+            let (width, height, data) = rpf_camera::encoding::decode_jpeg(&data).context("decoding a JPEG frame")?;
             RgbImage { width, height, data }
         }
     })

@@ -162,7 +162,7 @@ pub fn rgb(p: Pixels) -> anyhow::Result<RgbImage> {
     Ok(match p {
         Pixels::Rgb { width, height, data } => RgbImage { width, height, data },
         Pixels::Jpeg { data, .. } => {
-            let (width, height, data) = rpf_camera::encoding::decode_jpeg(&data).map_err(anyhow::Error::msg)?;
+            let (width, height, data) = rpf_camera::encoding::decode_jpeg(&data)?;
             RgbImage { width, height, data }
         }
     })

@@ -473,7 +473,7 @@ impl<'a> Pictures<'a> {
 fn recorded_frames(reader: &rpf_recording::RecordingReader) -> anyhow::Result<FrameIter<'_>> {
     Ok(Box::new(reader.messages_on(|key| is_topic(key, rpf_proto::topics::FRAMES))?.map(|m| {
         let (_, f) = rpf_proto::decode::<rpf_proto::Frame>(&m?.envelope)?;
-        let data = rpf_camera::encoding::frame_rgb(&f).map_err(|e| anyhow::anyhow!("recorded frame {}: {e}", f.seq))?;
+        let data = rpf_camera::encoding::frame_rgb(&f).with_context(|| format!("recorded frame {}", f.seq))?;
         Ok((f.seq, rpf_perception::image::RgbImage { width: f.width, height: f.height, data }))
     })))
 }

@@ -59,7 +59,7 @@ fn frame_event(header: &rpf_proto::Header, f: &rpf_proto::Frame) -> anyhow::Resu
     let jpeg = match f.encoding {
         PixelEncoding::Jpeg => f.data.clone(),
         PixelEncoding::Rgb8 => {
-            let rgb = rpf_camera::encoding::frame_rgb(f).map_err(|e| anyhow::anyhow!("frame {}: {e}", f.seq))?;
+            let rgb = rpf_camera::encoding::frame_rgb(f).with_context(|| format!("frame {}", f.seq))?;
             let mut out = Vec::new();
             jpeg_encoder::Encoder::new(&mut out, 80).encode(&rgb, f.width as u16, f.height as u16, jpeg_encoder::ColorType::Rgb)?;
             out

@@ -1,11 +1,9 @@
 //! Bad input fails early with a message that names what is wrong.
 
-mod common;
-
 use std::process::Command;
 use std::time::{Duration, Instant};
 
-use common::*;
+use crate::common::*;
 
 fn run_camera(args: &[&str]) -> (bool, String, Duration) {
     let t0 = Instant::now();

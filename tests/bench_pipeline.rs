@@ -3,9 +3,7 @@
 //! figures depend on the frame path keeping up and on the trainer (at nice 10)
 //! getting CPU time.
 
-mod common;
-
-use common::*;
+use crate::common::*;
 
 #[test]
 fn bench_pipeline_reports_every_stage_with_ocl_running() {

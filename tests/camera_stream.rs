@@ -1,11 +1,9 @@
 //! The camera service over real zenoh on loopback: every frame in order to a
 //! blocking subscriber; only the newest to a slow keep-newest one.
 
-mod common;
-
 use std::time::Duration;
 
-use common::*;
+use crate::common::*;
 use rpf_proto::pubsub::{Delivery, Subscriber};
 use rpf_proto::stats::StatsRegistry;
 use rpf_proto::topics::FRAMES;

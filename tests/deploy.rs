@@ -6,13 +6,11 @@
 //! systemd hands each secret to its one service, no secret is readable by
 //! anyone else, and `systemd-analyze` rates every unit "OK" or better.
 
-mod common;
-
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
-use common::{bin, TestDir};
+use crate::common::{bin, TestDir};
 
 /// `KEY=value` lines of a unit's sections (repeated keys kept in order).
 fn unit(path: &Path) -> BTreeMap<String, Vec<String>> {

@@ -1,14 +1,12 @@
 //! The binaries run with an empty environment: ONNX Runtime and libtorch are
 //! found through paths baked in at build time, not through variables.
 
-mod common;
-
 use std::process::Command;
 
 #[test]
 fn doctor_passes_with_no_environment() {
-    let models = common::shared().join("models");
-    let out = Command::new(common::bin("rpf"))
+    let models = crate::common::shared().join("models");
+    let out = Command::new(crate::common::bin("rpf"))
         .env_clear()
         .env("PATH", "/usr/local/bin:/usr/bin:/bin")
         .args(["--log", "warn", "doctor", "--json", "--models", models.to_str().unwrap()])

@@ -3,11 +3,9 @@
 //! reproduced, RPF-ReID's floors hold, every output is written, lock-step runs
 //! are deterministic, and the realtime mode runs through the services.
 
-mod common;
-
 use std::path::PathBuf;
 
-use common::*;
+use crate::common::*;
 
 /// `rpf eval pets09 --reid METHODS` on the shared detections (reference preset,
 /// 7 fps) with `extra` arguments (the table is printed): `summary.json` and the output directory.

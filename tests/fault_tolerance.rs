@@ -9,15 +9,13 @@
 // The tests take a lock that runs them one at a time, and hold it across awaits on purpose.
 #![allow(clippy::await_holding_lock)]
 
-mod common;
-
 use std::collections::{BTreeMap, BTreeSet};
 use std::process::Command;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
-use common::*;
+use crate::common::*;
 use rpf_proto::pubsub::{Delivery, Publisher, Subscriber};
 use rpf_proto::stats::StatsRegistry;
 use rpf_proto::topics::{CMD_VEL, FRAMES, SAMPLES, SAMPLES_ACK, TARGET, TRACKS, TRAINER_STATUS};

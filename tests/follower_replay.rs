@@ -6,9 +6,7 @@
 //! state; a stream that goes quiet (a 10-frame gap, and its end) is a stop
 //! within the timeout.
 
-mod common;
-
-use common::*;
+use crate::common::*;
 use rpf_evaluation::frame_state::FrameState;
 use rpf_follower::controller::FollowController;
 use rpf_follower::FollowerConfig;

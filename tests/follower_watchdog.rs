@@ -4,13 +4,11 @@
 //! systemd kills and restarts it), `STOPPING=1` on a clean stop. The socket
 //! here plays systemd's part.
 
-mod common;
-
 use std::os::unix::net::UnixDatagram;
 use std::process::Command;
 use std::time::{Duration, Instant};
 
-use common::*;
+use crate::common::*;
 use nix::sys::signal::{kill, Signal};
 use nix::unistd::Pid;
 

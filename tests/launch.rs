@@ -1,12 +1,10 @@
 //! `rpf launch` and `rpf demo` as a user runs them: a killed service comes
 //! back as a new instance, the monitor sees it, Ctrl-C stops everything.
 
-mod common;
-
 use std::process::{Command, Stdio};
 use std::time::Duration;
 
-use common::*;
+use crate::common::*;
 
 /// Each test here runs the whole stack (router and six services); three at once on a
 /// 2-core machine starve the realtime path (the demo test dropped below 15 of 30
@@ -115,7 +113,7 @@ fn the_demo_runs_every_service_and_writes_its_outputs() {
     let cmds: Vec<&serde_json::Value> = lines.iter().map(|l| &l["cmd_vel"]).filter(|c| !c.is_null()).collect();
     assert!(cmds.len() >= 15, "{} commands", cmds.len());
     assert!(cmds.iter().all(|c| c["linear_x"].as_f64().unwrap().abs() <= 0.8 && c["angular_z"].as_f64().unwrap().abs() <= 1.0));
-    assert_eq!(common::video_frames(&dir.join("annotated.mp4")), 30);
+    assert_eq!(crate::common::video_frames(&dir.join("annotated.mp4")), 30);
     assert!(image::open(dir.join("frame.png")).is_ok() && image::open(dir.join("confidence.png")).is_ok());
     std::fs::remove_dir_all(&dir).ok();
 }

@@ -4,16 +4,14 @@
 //! service alive. The page's own counters (`window.rpfView.summary()`) say what
 //! arrived; a screenshot is kept as the test's artifact.
 
-mod common;
-
 use std::io::{BufRead, BufReader, Read, Write};
 use std::net::TcpStream;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
+use crate::common::*;
 use base64::Engine;
-use common::*;
 
 fn chromium() -> PathBuf {
     let p = std::env::var_os("RPF_CHROMIUM").map(PathBuf::from).unwrap_or_else(|| "/usr/bin/chromium".into());

@@ -1,11 +1,9 @@
 //! Malformed payloads on a real topic: the subscriber keeps running, delivers
 //! only the valid messages, and counts every rejected one in its stats.
 
-mod common;
-
 use std::time::Duration;
 
-use common::*;
+use crate::common::*;
 use rpf_proto::pubsub::{Delivery, Publisher, Subscriber};
 use rpf_proto::stats::StatsRegistry;
 use rpf_proto::topics::FRAMES;

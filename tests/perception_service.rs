@@ -2,12 +2,10 @@
 //! a frame that does not decode counted and skipped, and the pipeline
 //! camera → perception → tracker producing tracks.
 
-mod common;
-
 use std::process::{Command, Stdio};
 use std::time::Duration;
 
-use common::*;
+use crate::common::*;
 use rpf_proto::pubsub::{Delivery, Publisher, Subscriber};
 use rpf_proto::stats::StatsRegistry;
 use rpf_proto::topics::{DETECTIONS, FRAMES, TRACKS};

@@ -1,11 +1,9 @@
 //! QoS promises of the wire: a late subscriber of weights starts from the
 //! latest version; `rpf monitor --echo` prints decoded messages.
 
-mod common;
-
 use std::time::Duration;
 
-use common::*;
+use crate::common::*;
 use rpf_proto::pubsub::{Delivery, Publisher, Subscriber};
 use rpf_proto::stats::StatsRegistry;
 use rpf_proto::topics::WEIGHTS;
@@ -40,9 +38,9 @@ async fn a_late_weights_subscriber_gets_the_latest_version_first() {
     // A corrupted tensor is caught by the weights' own checksum.
     let mut bad = weights(5);
     bad.tensors[0].data[0] ^= 1;
-    assert!(bad.verify().unwrap_err().contains("checksum"));
+    assert!(matches!(bad.verify().unwrap_err(), rpf_proto::WeightsIntegrityError::Checksum { .. }));
     bad.tensors[0].data.pop();
-    assert!(bad.verify().unwrap_err().contains("shape"));
+    assert!(matches!(bad.verify().unwrap_err(), rpf_proto::WeightsIntegrityError::Size { .. }));
 }
 
 #[test]

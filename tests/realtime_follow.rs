@@ -3,9 +3,7 @@
 //! figures depend on the frame path keeping up and on the trainer (at nice 10)
 //! getting CPU time.
 
-mod common;
-
-use common::*;
+use crate::common::*;
 
 #[test]
 fn realtime_mode_runs_through_the_services_and_writes_the_annotated_video() {

@@ -5,12 +5,10 @@
 //! messages in the same order to `rpf monitor --echo`, and `rpf record` of
 //! that replay holds the same target states.
 
-mod common;
-
 use std::process::{Command, Stdio};
 use std::time::Duration;
 
-use common::*;
+use crate::common::*;
 
 /// `rpf monitor --echo TOPIC --count N` on `ep`, started and subscribed (it says so on stderr).
 fn echo(ep: &str, robot: &str, topic: &str, count: usize) -> Guard {

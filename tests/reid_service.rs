@@ -6,13 +6,11 @@
 // The tests take a lock that runs them one at a time, and hold it across awaits on purpose.
 #![allow(clippy::await_holding_lock)]
 
-mod common;
-
 use std::collections::BTreeMap;
 use std::process::Command;
 use std::time::{Duration, Instant};
 
-use common::*;
+use crate::common::*;
 use rpf_proto::pubsub::{Delivery, Publisher, Subscriber};
 use rpf_proto::topics::{FRAMES, SAMPLES, TRACKS, WEIGHTS};
 use rpf_proto::{Qos, Tracks};

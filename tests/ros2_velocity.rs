@@ -10,12 +10,10 @@
 //! 3411fdec149fe0c932f24d4d79ef908eb81d7482), and the payload read as a CDR
 //! `TwistStamped`.
 
-mod common;
-
 use std::process::Command;
 use std::time::Duration;
 
-use common::*;
+use crate::common::*;
 use rpf_follower::twist::decode_twist_stamped;
 use rpf_proto::pubsub::{Delivery, Publisher, Subscriber};
 use rpf_proto::stats::StatsRegistry;

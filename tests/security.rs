@@ -4,12 +4,10 @@
 //! without valid credentials cannot open; a router without a certificate from
 //! rpf's CA cannot join the robot–base-station link.
 
-mod common;
-
 use std::io::Read;
 use std::time::Duration;
 
-use common::{free_endpoint, login, secure_robot_router, secure_router as router, Secrets, TestDir};
+use crate::common::{free_endpoint, login, secure_robot_router, secure_router as router, Secrets, TestDir};
 
 /// Puts `payload` on `key` from `session`.
 async fn put(session: &zenoh::Session, key: &str, payload: &str) {
@@ -243,8 +241,8 @@ fn no_password_appears_in_any_log_at_any_level() {
         ("rpf-follower", vec!["--log".into(), "trace".into(), "--zenoh-user".into(), "alice".into(), "--connect".into(), ep.clone()]),
     ];
     for (binary, args) in runs {
-        let mut child = common::Guard::spawn(
-            std::process::Command::new(common::bin(binary))
+        let mut child = crate::common::Guard::spawn(
+            std::process::Command::new(crate::common::bin(binary))
                 .args(&args)
                 .env("RPF_ZENOH_PASSWORD", "EnvPw0815")
                 .stdout(std::process::Stdio::piped())
@@ -299,16 +297,16 @@ async fn reid_applies_only_weights_signed_by_the_trainers_key() {
     let (secrets, _router, ep) = secure_robot_router("signed");
     let pw = |u: &str| secrets.password(u);
     let dir = &secrets.dir;
-    common::script("make-weights-key.sh", &[dir.join("trainer-key").to_str().unwrap()]);
-    common::script("make-weights-key.sh", &[dir.join("forger-key").to_str().unwrap()]);
+    crate::common::script("make-weights-key.sh", &[dir.join("trainer-key").to_str().unwrap()]);
+    crate::common::script("make-weights-key.sh", &[dir.join("forger-key").to_str().unwrap()]);
     let config = dir.join("rpf.toml");
     std::fs::write(&config, format!("[reid]\nweights_verify_key = {:?}\nsnapshot_interval_ms = 0\n", dir.join("trainer-key/weights-verify.pem"))).unwrap();
 
-    let gt = common::pets_gt_tracks();
+    let gt = crate::common::pets_gt_tracks();
     let target = gt[&0][0].id;
     let log = dir.join("reid.log");
-    let _reid = common::Guard::spawn(
-        std::process::Command::new(common::bin("rpf-reid"))
+    let _reid = crate::common::Guard::spawn(
+        std::process::Command::new(crate::common::bin("rpf-reid"))
             .args(["--robot", "bot", "--connect", &ep, "--log", "warn", "--zenoh-user", "reid", "--target-id", &target.to_string()])
             .arg("--config")
             .arg(&config)
@@ -335,7 +333,7 @@ async fn reid_applies_only_weights_signed_by_the_trainers_key() {
 
     // Real tensors from an in-process copy of the model, so that any of them, applied, would change reid's extractor.
     let model_config = rpf_reid::ReidConfig {
-        weights: common::shared().join("models/osnet_x0_25_market1501.safetensors").display().to_string(),
+        weights: crate::common::shared().join("models/osnet_x0_25_market1501.safetensors").display().to_string(),
         engine: rpf_reid::Engine::Libtorch,
         ..Default::default()
     };
@@ -366,7 +364,7 @@ async fn reid_applies_only_weights_signed_by_the_trainers_key() {
             25 => weights.put(&genuine, rpf_proto::now_ns()).await.unwrap(),
             _ => 0,
         };
-        frames.put_with_seq(&common::pets_frame(seq), seq, rpf_proto::now_ns()).await.unwrap();
+        frames.put_with_seq(&crate::common::pets_frame(seq), seq, rpf_proto::now_ns()).await.unwrap();
         let t = Tracks { frame_seq: seq, image_width: 768, image_height: 576, tracks: gt.get(&seq).cloned().unwrap_or_default() };
         tracks.put_with_seq(&t, seq, rpf_proto::now_ns()).await.unwrap();
         let until = std::time::Instant::now() + Duration::from_millis(200);

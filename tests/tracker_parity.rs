@@ -1,12 +1,10 @@
 //! Trackers and MOT metrics against published reference outputs and figures.
 
-mod common;
-
 use std::collections::HashMap;
 use std::path::Path;
 use std::process::Command;
 
-use common::*;
+use crate::common::*;
 
 fn rpf(args: &[&str]) -> String {
     let out = Command::new(bin("rpf")).args(["--log", "warn"]).args(args).output().unwrap();

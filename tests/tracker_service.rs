@@ -1,13 +1,11 @@
 //! The tracker service over zenoh: `Tracks` for every `Detections`, identical
 //! to the offline tracker on the same detections.
 
-mod common;
-
 use std::collections::BTreeMap;
 use std::process::Command;
 use std::time::Duration;
 
-use common::*;
+use crate::common::*;
 use rpf_proto::pubsub::{Delivery, Publisher, Subscriber};
 use rpf_proto::stats::StatsRegistry;
 use rpf_proto::topics::{DETECTIONS, TRACKS};

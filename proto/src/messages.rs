@@ -370,19 +370,28 @@ impl ModelWeights {
         w
     }
 
-    pub fn verify(&self) -> Result<(), String> {
+    pub fn verify(&self) -> Result<(), WeightsIntegrityError> {
         for t in &self.tensors {
             let elems: i64 = t.shape.iter().product();
             if t.shape.iter().any(|d| *d < 0) || elems as usize * 4 != t.data.len() {
-                return Err(format!("tensor {} has shape {:?} but {} bytes", t.name, t.shape, t.data.len()));
+                return Err(WeightsIntegrityError::Size { tensor: t.name.clone(), shape: t.shape.clone(), bytes: t.data.len() });
             }
         }
-        let sum = self.compute_checksum();
-        if sum != self.checksum {
-            return Err(format!("checksum {:016x} does not match contents ({sum:016x})", self.checksum));
+        let computed = self.compute_checksum();
+        if computed != self.checksum {
+            return Err(WeightsIntegrityError::Checksum { stated: self.checksum, computed });
         }
         Ok(())
     }
+}
+
+/// Why [`ModelWeights::verify`] refused weights: they were damaged on the way.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum WeightsIntegrityError {
+    #[error("tensor {tensor} has shape {shape:?} but {bytes} bytes")]
+    Size { tensor: String, shape: Vec<i64>, bytes: usize },
+    #[error("checksum {stated:016x} does not match contents ({computed:016x})")]
+    Checksum { stated: u64, computed: u64 },
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize, JsonSchema)]

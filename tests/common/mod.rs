@@ -357,14 +357,15 @@ pub async fn wait_subscribed<M: rpf_proto::Message>(session: &zenoh::Session, ke
     assert!(probe.wait_for_subscribers(Duration::from_secs(60)).await.unwrap(), "{what} never subscribed to {}", topic.key(keys));
 }
 
-/// A fresh directory under the system temp dir, named for the test and this
-/// process, removed when dropped, whether the test passed or panicked (set
+/// A fresh directory under the system temp dir, named for the test, this
+/// process and a count (every test file is in one process), removed when dropped, whether the test passed or panicked (set
 /// `RPF_KEEP_TEST_DIRS=1` to keep them for a look).
 pub struct TestDir(PathBuf);
 
 impl TestDir {
     pub fn new(name: &str) -> TestDir {
-        let p = std::env::temp_dir().join(format!("{name}-{}", std::process::id()));
+        static N: AtomicU32 = AtomicU32::new(0);
+        let p = std::env::temp_dir().join(format!("{name}-{}-{}", std::process::id(), N.fetch_add(1, Ordering::Relaxed)));
         let _ = std::fs::remove_dir_all(&p);
         std::fs::create_dir_all(&p).unwrap_or_else(|e| panic!("creating {}: {e}", p.display()));
         TestDir(p)

@@ -15,10 +15,31 @@ use crate::plots::state_colour;
 
 #[derive(Debug, thiserror::Error)]
 pub enum VideoError {
-    #[error("starting ffmpeg for {path}: {reason} (install ffmpeg: scripts/setup.sh does)")]
-    Spawn { path: PathBuf, reason: String },
-    #[error("writing {path}: {reason}")]
-    Write { path: PathBuf, reason: String },
+    #[error("creating the folder of {path}")]
+    Folder {
+        path: PathBuf,
+        #[source]
+        source: std::io::Error,
+    },
+    #[error("starting ffmpeg for {path} (install ffmpeg: scripts/setup.sh does)")]
+    Spawn {
+        path: PathBuf,
+        #[source]
+        source: std::io::Error,
+    },
+    #[error("writing {path} (ffmpeg exit {exit:?})")]
+    Write {
+        path: PathBuf,
+        exit: Option<std::process::ExitStatus>,
+        #[source]
+        source: std::io::Error,
+    },
+    #[error("waiting for ffmpeg on {path}")]
+    Wait {
+        path: PathBuf,
+        #[source]
+        source: std::io::Error,
+    },
     #[error("ffmpeg failed on {path}: {stderr}")]
     Ffmpeg { path: PathBuf, stderr: String },
     #[error("{path}: frame is {got} bytes, {width}x{height} RGB is {want}")]
@@ -144,7 +165,7 @@ pub struct VideoWriter {
 impl VideoWriter {
     pub fn create(path: &Path, width: u32, height: u32, fps: f64) -> Result<VideoWriter, VideoError> {
         if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
-            std::fs::create_dir_all(dir).map_err(|e| VideoError::Spawn { path: path.into(), reason: e.to_string() })?;
+            std::fs::create_dir_all(dir).map_err(|source| VideoError::Folder { path: path.into(), source })?;
         }
         let mut child = Command::new("ffmpeg")
             .args(["-y", "-loglevel", "error", "-f", "rawvideo", "-pix_fmt", "rgb24", "-s", &format!("{width}x{height}")])
@@ -155,7 +176,7 @@ impl VideoWriter {
             .stdout(Stdio::null())
             .stderr(Stdio::piped())
             .spawn()
-            .map_err(|e| VideoError::Spawn { path: path.into(), reason: e.to_string() })?;
+            .map_err(|source| VideoError::Spawn { path: path.into(), source })?;
         let stdin = child.stdin.take();
         Ok(VideoWriter { child, stdin, path: path.into(), width, height, frames: 0 })
     }
@@ -166,11 +187,11 @@ impl VideoWriter {
             return Err(VideoError::FrameSize { path: self.path.clone(), got: rgb.len(), want, width: self.width, height: self.height });
         }
         let stdin = self.stdin.as_mut().expect("open until finish");
-        if let Err(e) = stdin.write_all(rgb) {
+        if let Err(source) = stdin.write_all(rgb) {
             // ffmpeg died: its stderr says why.
             drop(self.stdin.take());
-            let out = self.child.try_wait().ok().flatten();
-            return Err(VideoError::Write { path: self.path.clone(), reason: format!("{e} (ffmpeg exit {out:?})") });
+            let exit = self.child.try_wait().ok().flatten();
+            return Err(VideoError::Write { path: self.path.clone(), exit, source });
         }
         self.frames += 1;
         Ok(())
@@ -179,7 +200,7 @@ impl VideoWriter {
     /// Close the pipe and wait for ffmpeg to write the file.
     pub fn finish(mut self) -> Result<PathBuf, VideoError> {
         drop(self.stdin.take());
-        let out = self.child.wait_with_output().map_err(|e| VideoError::Ffmpeg { path: self.path.clone(), stderr: e.to_string() })?;
+        let out = self.child.wait_with_output().map_err(|source| VideoError::Wait { path: self.path.clone(), source })?;
         if !out.status.success() {
             return Err(VideoError::Ffmpeg { path: self.path.clone(), stderr: String::from_utf8_lossy(&out.stderr).trim().to_string() });
         }

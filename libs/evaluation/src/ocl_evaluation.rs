@@ -41,6 +41,10 @@ pub enum OclEvalError {
     FramePath(#[from] rpf_reid::model::onnx_frame_path::FramePathError),
     #[error(transparent)]
     Trainer(#[from] rpf_trainer::online_trainer::TrainerError),
+    #[error("ground truth")]
+    GroundTruth(#[from] rpf_motchallenge::MotError),
+    #[error("the trainer's weights do not fit the evaluation's extractor")]
+    Weights(#[from] rpf_reid::model::weights::WeightsError),
 }
 
 /// One sampled frame's labelled samples.
@@ -60,7 +64,7 @@ pub fn collect(
     mut progress: impl FnMut(usize, usize),
 ) -> Result<Vec<LabelledFrame>, OclEvalError> {
     let gt = seq.join("gt/gt.txt");
-    let rows = rpf_motchallenge::read_mot_file(&gt).map_err(|e| OclEvalError::Input(e.to_string()))?;
+    let rows = rpf_motchallenge::read_mot_file(&gt)?;
     let mut frames: std::collections::BTreeMap<u32, Vec<&rpf_motchallenge::MotRow>> = Default::default();
     for r in rows.iter().filter(|r| r.score != 0.0) {
         frames.entry(r.frame).or_default().push(r);
@@ -154,7 +158,7 @@ pub fn evaluate(
             }
         }
         if let Some(t) = learner.as_mut() {
-            weights::apply(&mut extractor, &t.current_weights()).map_err(OclEvalError::Input)?;
+            weights::apply(&mut extractor, &t.current_weights())?;
         }
         // Every sample seen so far, through the extractor as it is now (one pass).
         let seen: Vec<&TrainingSample> = segments[..=i].iter().flat_map(|seg| seg.iter().flat_map(|f| f.samples.samples.iter())).collect();

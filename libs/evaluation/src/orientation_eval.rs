@@ -28,15 +28,19 @@ pub struct OrientationLabel {
 
 #[derive(Debug, thiserror::Error)]
 pub enum OrientationEvalError {
-    #[error("{path}: {reason}")]
-    File { path: String, reason: String },
+    #[error("{path}")]
+    File {
+        path: String,
+        #[source]
+        source: std::io::Error,
+    },
     #[error("{path}:{line}: {reason}")]
     Line { path: String, line: usize, reason: String },
 }
 
 /// The front/back labels of a crop label file (side views and other rows are skipped).
 pub fn read_labels(path: &Path) -> Result<Vec<OrientationLabel>, OrientationEvalError> {
-    let text = std::fs::read_to_string(path).map_err(|e| OrientationEvalError::File { path: path.display().to_string(), reason: e.to_string() })?;
+    let text = std::fs::read_to_string(path).map_err(|source| OrientationEvalError::File { path: path.display().to_string(), source })?;
     let mut set = 1;
     let mut out = Vec::new();
     for (i, l) in text.lines().enumerate() {

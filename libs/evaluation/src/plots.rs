@@ -21,10 +21,18 @@ use crate::frame_state::FrameState;
 
 #[derive(Debug, thiserror::Error)]
 pub enum PlotError {
-    #[error("drawing {path}: {reason}")]
-    Draw { path: String, reason: String },
-    #[error("writing {path}: {source}")]
-    Save { path: String, source: image::ImageError },
+    #[error("drawing {path}")]
+    Draw {
+        path: String,
+        #[source]
+        source: DrawError,
+    },
+    #[error("writing {path}")]
+    Save {
+        path: String,
+        #[source]
+        source: image::ImageError,
+    },
 }
 
 const GREY: RGBColor = RGBColor(170, 170, 170);
@@ -66,44 +74,47 @@ fn register_font() {
     });
 }
 
+/// What plotters reports (its error types are generic over the backend).
+pub type DrawError = Box<dyn std::error::Error + Send + Sync>;
+
 /// Draws into a white RGB canvas of `size` and saves it as PNG.
 fn draw_png(
     path: &Path,
     size: (u32, u32),
-    draw: impl FnOnce(DrawingArea<BitMapBackend<'_>, plotters::coord::Shift>) -> Result<(), String>,
+    draw: impl FnOnce(DrawingArea<BitMapBackend<'_>, plotters::coord::Shift>) -> Result<(), DrawError>,
 ) -> Result<(), PlotError> {
     register_font();
     let mut buf = vec![255u8; size.0 as usize * size.1 as usize * 3];
     {
         let root = BitMapBackend::with_buffer(&mut buf, size).into_drawing_area();
-        draw(root.clone()).map_err(|reason| PlotError::Draw { path: path.display().to_string(), reason })?;
-        root.present().map_err(|e| PlotError::Draw { path: path.display().to_string(), reason: e.to_string() })?;
+        draw(root.clone()).map_err(|source| PlotError::Draw { path: path.display().to_string(), source })?;
+        root.present().map_err(|e| PlotError::Draw { path: path.display().to_string(), source: e.into() })?;
     }
     let img = image::RgbImage::from_raw(size.0, size.1, buf).expect("buffer of the canvas size");
     img.save(path).map_err(|source| PlotError::Save { path: path.display().to_string(), source })
-}
-
-fn s<E: std::fmt::Display>(e: E) -> String {
-    e.to_string()
 }
 
 /// The chart's series names in a framed box at `position`.
 fn series_legend<'a, X: Ranged, Y: Ranged>(
     c: &mut ChartContext<'a, BitMapBackend<'a>, Cartesian2d<X, Y>>,
     position: SeriesLabelPosition,
-) -> Result<(), String> {
-    c.configure_series_labels().position(position).background_style(WHITE.mix(0.85)).border_style(BLACK).label_font(("sans-serif", 13)).draw().map_err(s)
+) -> Result<(), DrawError> {
+    c.configure_series_labels().position(position).background_style(WHITE.mix(0.85)).border_style(BLACK).label_font(("sans-serif", 13)).draw()?;
+    Ok(())
 }
 
 /// A row of coloured boxes with their names, left to right from `x`.
-fn legend_row<DB: DrawingBackend>(area: &DrawingArea<DB, plotters::coord::Shift>, y: i32, title: &str, items: &[(&str, RGBColor)]) -> Result<(), String> {
+fn legend_row<DB: DrawingBackend>(area: &DrawingArea<DB, plotters::coord::Shift>, y: i32, title: &str, items: &[(&str, RGBColor)]) -> Result<(), DrawError>
+where
+    DB::ErrorType: 'static,
+{
     let font = ("sans-serif", 13).into_font();
-    area.draw(&Text::new(title.to_string(), (10, y), font.clone())).map_err(s)?;
+    area.draw(&Text::new(title.to_string(), (10, y), font.clone()))?;
     let mut x = 130;
     for (name, c) in items {
-        area.draw(&Rectangle::new([(x, y + 1), (x + 14, y + 13)], c.filled())).map_err(s)?;
-        area.draw(&Rectangle::new([(x, y + 1), (x + 14, y + 13)], BLACK.stroke_width(1))).map_err(s)?;
-        area.draw(&Text::new(name.to_string(), (x + 19, y), font.clone())).map_err(s)?;
+        area.draw(&Rectangle::new([(x, y + 1), (x + 14, y + 13)], c.filled()))?;
+        area.draw(&Rectangle::new([(x, y + 1), (x + 14, y + 13)], BLACK.stroke_width(1)))?;
+        area.draw(&Text::new(name.to_string(), (x + 19, y), font.clone()))?;
         x += 19 + 8 * name.len() as i32 + 22;
     }
     Ok(())
@@ -115,7 +126,7 @@ pub fn confidence_timeline(records: &[FrameRecord], thresholds: &[(&str, f32)], 
     let first = records.first().map(|r| r.frame).unwrap_or(0);
     let n = records.last().map(|r| r.frame + 1).unwrap_or(1).max(first + 1);
     draw_png(path, (1200, 560), |root| {
-        root.fill(&WHITE).map_err(s)?;
+        root.fill(&WHITE)?;
         let (charts, legend) = root.split_vertically(505);
         let (bands, plot) = charts.split_vertically(150);
         let mut b = ChartBuilder::on(&bands)
@@ -123,8 +134,7 @@ pub fn confidence_timeline(records: &[FrameRecord], thresholds: &[(&str, f32)], 
             .margin_left(10)
             .margin_right(20)
             .y_label_area_size(110)
-            .build_cartesian_2d(first..n, (0u32..2).into_segmented())
-            .map_err(s)?;
+            .build_cartesian_2d(first..n, (0u32..2).into_segmented())?;
         b.configure_mesh()
             .disable_x_mesh()
             .disable_y_mesh()
@@ -137,8 +147,7 @@ pub fn confidence_timeline(records: &[FrameRecord], thresholds: &[(&str, f32)], 
                 SegmentValue::CenterOf(0) => "outcome".into(),
                 _ => String::new(),
             })
-            .draw()
-            .map_err(s)?;
+            .draw()?;
         let row = |k: u32| (SegmentValue::Exact(k), SegmentValue::Exact(k + 1));
         b.draw_series(records.iter().flat_map(|r| {
             let (x0, x1) = (r.frame, r.frame + 1);
@@ -159,8 +168,7 @@ pub fn confidence_timeline(records: &[FrameRecord], thresholds: &[(&str, f32)], 
                 let (lo, hi) = row(k);
                 Rectangle::new([(x0, hi), (x1, lo)], c.filled())
             })
-        }))
-        .map_err(s)?;
+        }))?;
 
         let mut c = ChartBuilder::on(&plot)
             .margin_left(10)
@@ -168,19 +176,16 @@ pub fn confidence_timeline(records: &[FrameRecord], thresholds: &[(&str, f32)], 
             .margin_top(6)
             .x_label_area_size(40)
             .y_label_area_size(110)
-            .build_cartesian_2d(first..n, 0f64..1f64)
-            .map_err(s)?;
-        c.configure_mesh().x_desc("frame").y_desc("target confidence").light_line_style(LIGHT.mix(0.6)).draw().map_err(s)?;
+            .build_cartesian_2d(first..n, 0f64..1f64)?;
+        c.configure_mesh().x_desc("frame").y_desc("target confidence").light_line_style(LIGHT.mix(0.6)).draw()?;
         for (i, (name, t)) in thresholds.iter().enumerate() {
             let colour = if i == 0 { BLUE_ } else { ORANGE };
             let t = *t as f64;
-            c.draw_series(DashedLineSeries::new([(first, t), (n, t)], 8, 5, colour.stroke_width(2)))
-                .map_err(s)?
+            c.draw_series(DashedLineSeries::new([(first, t), (n, t)], 8, 5, colour.stroke_width(2)))?
                 .label(format!("{name} = {t:.2}"))
                 .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], colour.stroke_width(2)));
         }
-        c.draw_series(LineSeries::new(records.iter().map(|r| (r.frame, r.confidence.clamp(0.0, 1.0) as f64)), BLACK.stroke_width(1)))
-            .map_err(s)?
+        c.draw_series(LineSeries::new(records.iter().map(|r| (r.frame, r.confidence.clamp(0.0, 1.0) as f64)), BLACK.stroke_width(1)))?
             .label("target confidence")
             .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], BLACK));
         series_legend(&mut c, SeriesLabelPosition::LowerRight)?;
@@ -202,14 +207,13 @@ pub fn success_bars(rows: &[(String, f64, f64)], title: &str, path: &Path) -> Re
     let n = rows.len().max(1);
     let width = (160 + 46 * n as u32).max(480);
     draw_png(path, (width, 380), |root| {
-        root.fill(&WHITE).map_err(s)?;
+        root.fill(&WHITE)?;
         let mut c = ChartBuilder::on(&root)
             .caption(title, ("sans-serif", 18))
             .margin(12)
             .x_label_area_size(40)
             .y_label_area_size(60)
-            .build_cartesian_2d((0u32..n as u32 - 1).into_segmented(), 0f64..1.3f64)
-            .map_err(s)?;
+            .build_cartesian_2d((0u32..n as u32 - 1).into_segmented(), 0f64..1.3f64)?;
         let ids: Vec<String> = rows.iter().map(|r| r.0.clone()).collect();
         c.configure_mesh()
             .disable_x_mesh()
@@ -223,23 +227,18 @@ pub fn success_bars(rows: &[(String, f64, f64)], title: &str, path: &Path) -> Re
                 _ => String::new(),
             })
             .light_line_style(LIGHT.mix(0.6))
-            .draw()
-            .map_err(s)?;
+            .draw()?;
         // Each task's segment: success in its left half, wrong-target rate in its right half.
         let (left, mid, right) =
             (|i: usize| SegmentValue::Exact(i as u32), |i: usize| SegmentValue::CenterOf(i as u32), |i: usize| SegmentValue::Exact(i as u32 + 1));
-        c.draw_series(rows.iter().enumerate().map(|(i, r)| Rectangle::new([(left(i), 0.0), (mid(i), r.1.clamp(0.0, 1.0))], GREEN_.filled())))
-            .map_err(s)?
+        c.draw_series(rows.iter().enumerate().map(|(i, r)| Rectangle::new([(left(i), 0.0), (mid(i), r.1.clamp(0.0, 1.0))], GREEN_.filled())))?
             .label("success")
             .legend(|(x, y)| Rectangle::new([(x, y - 5), (x + 12, y + 5)], GREEN_.filled()));
-        c.draw_series(rows.iter().enumerate().map(|(i, r)| Rectangle::new([(mid(i), 0.0), (right(i), r.2.clamp(0.0, 1.0))], RED_.filled())))
-            .map_err(s)?
+        c.draw_series(rows.iter().enumerate().map(|(i, r)| Rectangle::new([(mid(i), 0.0), (right(i), r.2.clamp(0.0, 1.0))], RED_.filled())))?
             .label("wrong-target rate")
             .legend(|(x, y)| Rectangle::new([(x, y - 5), (x + 12, y + 5)], RED_.filled()));
-        c.draw_series(rows.iter().enumerate().map(|(i, r)| Rectangle::new([(left(i), 0.0), (right(i), r.1.max(r.2).clamp(0.0, 1.0))], WHITE.stroke_width(3))))
-            .map_err(s)?;
-        c.draw_series(DashedLineSeries::new([(left(0), 0.9), (right(n - 1), 0.9)], 8, 5, BLACK.stroke_width(1)))
-            .map_err(s)?
+        c.draw_series(rows.iter().enumerate().map(|(i, r)| Rectangle::new([(left(i), 0.0), (right(i), r.1.max(r.2).clamp(0.0, 1.0))], WHITE.stroke_width(3))))?;
+        c.draw_series(DashedLineSeries::new([(left(0), 0.9), (right(n - 1), 0.9)], 8, 5, BLACK.stroke_width(1)))?
             .label("goal 0.9")
             .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], BLACK));
         series_legend(&mut c, SeriesLabelPosition::UpperRight)?;
@@ -251,24 +250,22 @@ pub fn success_bars(rows: &[(String, f64, f64)], title: &str, path: &Path) -> Re
 pub fn ocl_curves(curves: &[(String, Vec<f64>)], path: &Path) -> Result<(), PlotError> {
     let segments = curves.iter().map(|(_, c)| c.len()).max().unwrap_or(1).max(1) as u32;
     draw_png(path, (640, 400), |root| {
-        root.fill(&WHITE).map_err(s)?;
+        root.fill(&WHITE)?;
         let lo = curves.iter().flat_map(|(_, c)| c.iter().copied()).fold(1.0f64, f64::min).min(0.5);
         let mut c = ChartBuilder::on(&root)
             .caption("OCL: accuracy on the segments seen so far", ("sans-serif", 18))
             .margin(12)
             .x_label_area_size(40)
             .y_label_area_size(60)
-            .build_cartesian_2d(1u32..segments.max(2), (lo * 10.0).floor() / 10.0..1.0f64)
-            .map_err(s)?;
-        c.configure_mesh().x_desc("segments learned").y_desc("mean accuracy").light_line_style(LIGHT.mix(0.6)).draw().map_err(s)?;
+            .build_cartesian_2d(1u32..segments.max(2), (lo * 10.0).floor() / 10.0..1.0f64)?;
+        c.configure_mesh().x_desc("segments learned").y_desc("mean accuracy").light_line_style(LIGHT.mix(0.6)).draw()?;
         for (k, (name, curve)) in curves.iter().enumerate() {
             let colour = CURVE_COLOURS[k % CURVE_COLOURS.len()];
             let points: Vec<(u32, f64)> = curve.iter().enumerate().map(|(i, a)| (i as u32 + 1, *a)).collect();
-            c.draw_series(LineSeries::new(points.clone(), colour.stroke_width(2)))
-                .map_err(s)?
+            c.draw_series(LineSeries::new(points.clone(), colour.stroke_width(2)))?
                 .label(name.clone())
                 .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], colour.stroke_width(2)));
-            c.draw_series(points.into_iter().map(|p| Circle::new(p, 3, colour.filled()))).map_err(s)?;
+            c.draw_series(points.into_iter().map(|p| Circle::new(p, 3, colour.filled())))?;
         }
         series_legend(&mut c, SeriesLabelPosition::LowerLeft)?;
         Ok(())

@@ -69,7 +69,7 @@ impl SequenceCache {
             Ok(c) if c.key == key && c.frames.len() >= frames => Some(c),
             Ok(_) => None,
             Err(e) => {
-                tracing::warn!(error = %e, "ignoring an evaluation cache that does not read; rebuilding it");
+                tracing::warn!(error = %rpf_runtime::ErrorChain(&e), "ignoring an evaluation cache that does not read; rebuilding it");
                 None
             }
         }
@@ -77,7 +77,7 @@ impl SequenceCache {
 
     pub fn save(&self, dir: &Path) -> Result<PathBuf, rpf_runtime::state_file::StateFileError> {
         let path = cache_path(dir, self.key);
-        std::fs::create_dir_all(dir).map_err(|e| rpf_runtime::state_file::StateFileError { path: dir.display().to_string(), reason: e.to_string() })?;
+        std::fs::create_dir_all(dir).map_err(|e| rpf_runtime::state_file::StateFileError::io(dir, e))?;
         let payload = rpf_runtime::state_file::encode(&path, self)?;
         rpf_runtime::state_file::write(&path, MAGIC, &payload)?;
         Ok(path)

@@ -11,12 +11,13 @@ pub struct RgbImage {
 }
 
 impl RgbImage {
-    pub fn from_frame(frame: &Frame) -> Result<RgbImage, String> {
+    pub fn from_frame(frame: &Frame) -> Result<RgbImage, crate::encoding::PixelError> {
         Ok(RgbImage { width: frame.width, height: frame.height, data: crate::encoding::frame_rgb(frame)? })
     }
 
-    pub fn open(path: &std::path::Path) -> Result<RgbImage, String> {
-        let img = image::open(path).map_err(|e| format!("{}: {e}", path.display()))?.into_rgb8();
+    /// An image file (any format `image` reads), as packed RGB.
+    pub fn open(path: &std::path::Path) -> Result<RgbImage, image::ImageError> {
+        let img = image::open(path)?.into_rgb8();
         Ok(RgbImage { width: img.width(), height: img.height(), data: img.into_raw() })
     }
 }

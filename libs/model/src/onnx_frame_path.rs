@@ -22,10 +22,28 @@ use super::Extractor;
 
 #[derive(Debug, thiserror::Error)]
 pub enum FramePathError {
+    #[error("{path}")]
+    Read {
+        path: String,
+        #[source]
+        source: std::io::Error,
+    },
+    /// The file is not the feature-map model this extractor fits.
     #[error("{path}: {reason}")]
     Model { path: String, reason: String },
-    #[error("ONNX Runtime: {0}")]
-    Runtime(String),
+    #[error("{path}: not a loadable ONNX model")]
+    Load {
+        path: String,
+        #[source]
+        source: ort::Error,
+    },
+    /// ONNX Runtime could not be loaded at all.
+    #[error("ONNX Runtime")]
+    Environment(#[source] rpf_engines::EngineError),
+    #[error("ONNX Runtime")]
+    Runtime(#[from] ort::Error),
+    #[error("libtorch")]
+    Tensor(#[from] tch::TchError),
 }
 
 /// One Conv node of the graph: its weight and (optional) bias initializer names and the weight's shape.
@@ -106,7 +124,7 @@ pub fn conv_nodes(path: &Path) -> Result<Vec<ConvNode>, FramePathError> {
 
 pub fn read_graph(path: &Path) -> Result<ConvGraph, FramePathError> {
     let err = |reason: String| FramePathError::Model { path: path.display().to_string(), reason };
-    let bytes = std::fs::read(path).map_err(|e| err(e.to_string()))?;
+    let bytes = std::fs::read(path).map_err(|source| FramePathError::Read { path: path.display().to_string(), source })?;
     let base = bytes.as_ptr() as usize;
     let mut raw_data = std::collections::HashMap::new();
     let mut graph = None;
@@ -261,7 +279,7 @@ pub fn patched_model(model: &Path, graph: &ConvGraph, extractor: &Extractor) -> 
     for (name, t) in &values {
         let range = graph.raw_data.get(name).ok_or_else(|| model_err(format!("initializer {name} has no raw data")))?;
         let t = t.detach().to_kind(Kind::Float).to_device(tch::Device::Cpu).contiguous();
-        let data: Vec<f32> = Vec::<f32>::try_from(t.flatten(0, -1)).map_err(|e| FramePathError::Runtime(e.to_string()))?;
+        let data: Vec<f32> = Vec::<f32>::try_from(t.flatten(0, -1))?;
         if data.len() * 4 != range.len() {
             return Err(model_err(format!("initializer {name} holds {} bytes, the network's tensor {}", range.len(), data.len() * 4)));
         }
@@ -281,12 +299,10 @@ impl OnnxFramePath {
 
     /// A session of patched model bytes (the slow part: run it off the frame path).
     pub fn from_bytes(model: &Path, bytes: &[u8], threads: usize) -> Result<OnnxFramePath, FramePathError> {
-        let model_err = |reason: String| FramePathError::Model { path: model.display().to_string(), reason };
-        let env = rpf_engines::onnx::environment().map_err(|e| FramePathError::Runtime(e.to_string()))?;
-        let rt = |e: ort::Error| FramePathError::Runtime(e.to_string());
-        let builder = ort::session::Session::builder(env).map_err(rt)?.with_intra_threads(threads).map_err(|e| rt(e.into()))?;
-        let mut builder = builder.with_intra_op_spinning(false).map_err(|e| rt(e.into()))?;
-        let session = builder.commit_from_memory(bytes).map_err(|e| model_err(format!("not a loadable ONNX model: {e}")))?;
+        let env = rpf_engines::onnx::environment().map_err(FramePathError::Environment)?;
+        let builder = ort::session::Session::builder(env)?.with_intra_threads(threads).map_err(ort::Error::from)?;
+        let mut builder = builder.with_intra_op_spinning(false).map_err(ort::Error::from)?;
+        let session = builder.commit_from_memory(bytes).map_err(|source| FramePathError::Load { path: model.display().to_string(), source })?;
         Ok(OnnxFramePath { session, model: model.to_path_buf() })
     }
 
@@ -298,10 +314,10 @@ impl OnnxFramePath {
     pub fn featuremap(&mut self, x: &Tensor) -> Result<Tensor, FramePathError> {
         let x = x.to_kind(Kind::Float).to_device(tch::Device::Cpu).contiguous();
         let shape: Vec<usize> = x.size().iter().map(|d| *d as usize).collect();
-        let data: Vec<f32> = Vec::<f32>::try_from(x.flatten(0, -1)).map_err(|e| FramePathError::Runtime(e.to_string()))?;
-        let input = ort::value::Tensor::from_array((shape, data)).map_err(|e| FramePathError::Runtime(e.to_string()))?;
-        let out = self.session.run(ort::inputs!["images" => input]).map_err(|e| FramePathError::Runtime(e.to_string()))?;
-        let (shape, data) = out[0].try_extract_tensor::<f32>().map_err(|e| FramePathError::Runtime(e.to_string()))?;
+        let data: Vec<f32> = Vec::<f32>::try_from(x.flatten(0, -1))?;
+        let input = ort::value::Tensor::from_array((shape, data))?;
+        let out = self.session.run(ort::inputs!["images" => input])?;
+        let (shape, data) = out[0].try_extract_tensor::<f32>()?;
         let dims: Vec<i64> = shape.iter().copied().collect();
         Ok(Tensor::from_slice(data).view(dims.as_slice()))
     }

@@ -14,11 +14,24 @@ pub fn to_named(name: &str, t: &Tensor) -> NamedTensor {
     NamedTensor { name: name.to_string(), shape: t.size(), dtype: TensorDtype::F32, data: values.iter().flat_map(|v| v.to_le_bytes()).collect() }
 }
 
+/// Why weights do not fit this extractor (nothing was changed).
+#[derive(Debug, thiserror::Error)]
+pub enum WeightsError {
+    #[error("architecture {got:?}, this model is {expected:?}")]
+    Architecture { got: String, expected: String },
+    #[error(transparent)]
+    Integrity(#[from] rpf_proto::WeightsIntegrityError),
+    #[error("unknown tensor {0}")]
+    UnknownTensor(String),
+    #[error("tensor {tensor} has shape {got:?}, the model's is {expected:?}")]
+    Shape { tensor: String, got: Vec<i64>, expected: Vec<i64> },
+}
+
 /// The tensor of a `NamedTensor` (CPU), or why its bytes do not match its shape.
-pub fn from_named(t: &NamedTensor) -> Result<Tensor, String> {
+pub fn from_named(t: &NamedTensor) -> Result<Tensor, WeightsError> {
     let n: i64 = t.shape.iter().product();
-    if t.data.len() as i64 != n * 4 {
-        return Err(format!("tensor {} has {} bytes for shape {:?}", t.name, t.data.len(), t.shape));
+    if t.shape.iter().any(|d| *d < 0) || t.data.len() as i64 != n * 4 {
+        return Err(rpf_proto::WeightsIntegrityError::Size { tensor: t.name.clone(), shape: t.shape.clone(), bytes: t.data.len() }.into());
     }
     let values: Vec<f32> = t.data.chunks_exact(4).map(|b| f32::from_le_bytes([b[0], b[1], b[2], b[3]])).collect();
     Ok(Tensor::from_slice(&values).view(t.shape.as_slice()))
@@ -33,17 +46,17 @@ pub fn export(extractor: &Extractor, from_stage: &str, version: u64) -> ModelWei
 
 /// Checks architecture, checksum, names and shapes, then copies every tensor
 /// in. On any error nothing is changed and the reason is returned.
-pub fn apply(extractor: &mut Extractor, w: &ModelWeights) -> Result<(), String> {
+pub fn apply(extractor: &mut Extractor, w: &ModelWeights) -> Result<(), WeightsError> {
     if w.architecture != extractor.architecture.name() {
-        return Err(format!("architecture {:?}, this model is {:?}", w.architecture, extractor.architecture.name()));
+        return Err(WeightsError::Architecture { got: w.architecture.clone(), expected: extractor.architecture.name().to_string() });
     }
     w.verify()?;
     let vars = extractor.vs.variables();
     let mut updates = Vec::with_capacity(w.tensors.len());
     for t in &w.tensors {
-        let Some(var) = vars.get(&t.name) else { return Err(format!("unknown tensor {}", t.name)) };
+        let Some(var) = vars.get(&t.name) else { return Err(WeightsError::UnknownTensor(t.name.clone())) };
         if var.size() != t.shape {
-            return Err(format!("tensor {} has shape {:?}, the model's is {:?}", t.name, t.shape, var.size()));
+            return Err(WeightsError::Shape { tensor: t.name.clone(), got: t.shape.clone(), expected: var.size() });
         }
         updates.push((var, from_named(t)?));
     }

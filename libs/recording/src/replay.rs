@@ -23,8 +23,12 @@ pub enum Pace {
 pub enum ReplayError {
     #[error(transparent)]
     Recording(#[from] RecordingError),
-    #[error("publishing on {key}: {reason}")]
-    Zenoh { key: String, reason: String },
+    #[error("publishing on {key}")]
+    Zenoh {
+        key: String,
+        #[source]
+        source: zenoh::Error,
+    },
 }
 
 /// What to replay and where.
@@ -74,7 +78,7 @@ pub async fn replay(session: &zenoh::Session, recording: &RecordingReader, optio
                 .declare_publisher(key.clone())
                 .congestion_control(CongestionControl::Block)
                 .await
-                .map_err(|e| ReplayError::Zenoh { key, reason: e.to_string() })?;
+                .map_err(|source| ReplayError::Zenoh { key, source })?;
             slot.insert(p);
         }
     }
@@ -82,7 +86,7 @@ pub async fn replay(session: &zenoh::Session, recording: &RecordingReader, optio
         let deadline = Instant::now() + wait;
         for (key, p) in &publishers {
             loop {
-                let matched = p.matching_status().await.map_err(|e| ReplayError::Zenoh { key: key.clone(), reason: e.to_string() })?.matching();
+                let matched = p.matching_status().await.map_err(|source| ReplayError::Zenoh { key: key.clone(), source })?.matching();
                 if matched {
                     break;
                 }
@@ -112,7 +116,7 @@ pub async fn replay(session: &zenoh::Session, recording: &RecordingReader, optio
                 report.max_lag_ms = report.max_lag_ms.max((now - due).as_secs_f64() * 1e3);
             }
         }
-        publishers[&key].put(m.envelope).await.map_err(|e| ReplayError::Zenoh { key: key.clone(), reason: e.to_string() })?;
+        publishers[&key].put(m.envelope).await.map_err(|source| ReplayError::Zenoh { key: key.clone(), source })?;
         report.messages += 1;
         *report.per_key.entry(key).or_default() += 1;
     }

@@ -6,11 +6,13 @@
 //! - [`Service`]: tracing, the zenoh session, the liveliness token
 //!   `rpf/<robot>/alive/<service>/<instance>`, the stats queryable
 //!   `rpf/<robot>/<service>/stats`, and graceful shutdown on SIGINT/SIGTERM;
+//! - [`ErrorChain`]: an error with its sources on one line, for logs;
 //! - [`progress`]: one progress display (bars on a terminal, plain lines elsewhere);
 //! - [`state_file`]: checksummed, atomically written state files (snapshots, checkpoints);
 //! - [`systemd_notify`]: readiness and the watchdog for `Type=notify` units.
 
 pub mod config;
+pub mod error_chain;
 pub mod progress;
 pub mod record_log;
 pub mod shutdown;
@@ -26,6 +28,7 @@ use rpf_proto::{KeyError, Keys};
 use zenoh::Wait;
 
 pub use config::{load_section, ConfigError};
+pub use error_chain::ErrorChain;
 pub use shutdown::Shutdown;
 
 /// Command-line arguments every service takes.
@@ -129,10 +132,10 @@ impl Service {
                 match rpf_proto::encode(&status, status.instance, 0, rpf_proto::now_ns()) {
                     Ok(bytes) => {
                         if let Err(e) = query.reply(reply_key.clone(), bytes).wait() {
-                            tracing::warn!(key = %reply_key, error = %e, "stats reply failed");
+                            tracing::warn!(key = %reply_key, error = %ErrorChain(&*e), "stats reply failed");
                         }
                     }
-                    Err(e) => tracing::error!(error = %e, "stats encode failed"),
+                    Err(e) => tracing::error!(error = %ErrorChain(&e), "stats encode failed"),
                 }
             })
             .await
@@ -161,7 +164,7 @@ impl Service {
         drop(_stats_queryable);
         let _ = _liveliness.undeclare().await;
         if let Err(e) = session.close().await {
-            tracing::warn!(error = %e, "closing the zenoh session");
+            tracing::warn!(error = %ErrorChain(&*e), "closing the zenoh session");
         }
         tracing::info!(service = %name, "service stopped");
     }

@@ -9,26 +9,55 @@ use std::io::Write;
 use std::path::Path;
 
 #[derive(Debug, thiserror::Error)]
-#[error("{path}: {reason}")]
-pub struct StateFileError {
-    pub path: String,
-    pub reason: String,
+pub enum StateFileError {
+    #[error("{path}")]
+    Io {
+        path: String,
+        #[source]
+        source: std::io::Error,
+    },
+    /// The file is there but is not a whole state file of this kind.
+    #[error("{path}: {reason}")]
+    Invalid { path: String, reason: String },
+    #[error("{path}: encoding the state")]
+    Encode {
+        path: String,
+        #[source]
+        source: bincode::error::EncodeError,
+    },
+    #[error("{path}: decoding the state")]
+    Decode {
+        path: String,
+        #[source]
+        source: bincode::error::DecodeError,
+    },
 }
 
-fn err(path: &Path, reason: impl ToString) -> StateFileError {
-    StateFileError { path: path.display().to_string(), reason: reason.to_string() }
+impl StateFileError {
+    /// An I/O error on `path` (also for a directory the state goes into).
+    pub fn io(path: &Path, source: std::io::Error) -> StateFileError {
+        StateFileError::Io { path: path.display().to_string(), source }
+    }
+}
+
+fn io(path: &Path) -> impl FnOnce(std::io::Error) -> StateFileError + '_ {
+    move |source| StateFileError::io(path, source)
+}
+
+fn invalid(path: &Path, reason: impl ToString) -> StateFileError {
+    StateFileError::Invalid { path: path.display().to_string(), reason: reason.to_string() }
 }
 
 /// Writes `payload` under `magic` to `path` atomically.
 pub fn write(path: &Path, magic: &[u8; 8], payload: &[u8]) -> Result<(), StateFileError> {
     let tmp = path.with_extension("tmp");
-    let mut f = std::fs::File::create(&tmp).map_err(|e| err(&tmp, e))?;
-    f.write_all(magic).map_err(|e| err(&tmp, e))?;
-    f.write_all(&(payload.len() as u64).to_le_bytes()).map_err(|e| err(&tmp, e))?;
-    f.write_all(&xxhash_rust::xxh3::xxh3_64(payload).to_le_bytes()).map_err(|e| err(&tmp, e))?;
-    f.write_all(payload).map_err(|e| err(&tmp, e))?;
-    f.sync_all().map_err(|e| err(&tmp, e))?;
-    std::fs::rename(&tmp, path).map_err(|e| err(path, e))?;
+    let mut f = std::fs::File::create(&tmp).map_err(io(&tmp))?;
+    f.write_all(magic).map_err(io(&tmp))?;
+    f.write_all(&(payload.len() as u64).to_le_bytes()).map_err(io(&tmp))?;
+    f.write_all(&xxhash_rust::xxh3::xxh3_64(payload).to_le_bytes()).map_err(io(&tmp))?;
+    f.write_all(payload).map_err(io(&tmp))?;
+    f.sync_all().map_err(io(&tmp))?;
+    std::fs::rename(&tmp, path).map_err(io(path))?;
     if let Some(dir) = path.parent() {
         if let Ok(d) = std::fs::File::open(dir) {
             let _ = d.sync_all();
@@ -39,32 +68,33 @@ pub fn write(path: &Path, magic: &[u8; 8], payload: &[u8]) -> Result<(), StateFi
 
 /// The verified payload of `path`; `what` names the expected kind of file in errors.
 pub fn read(path: &Path, magic: &[u8; 8], what: &str) -> Result<Vec<u8>, StateFileError> {
-    let mut bytes = std::fs::read(path).map_err(|e| err(path, e))?;
+    let mut bytes = std::fs::read(path).map_err(io(path))?;
     if bytes.len() < 24 || &bytes[..8] != magic {
-        return Err(err(path, format!("not {what} (bad magic or too short)")));
+        return Err(invalid(path, format!("not {what} (bad magic or too short)")));
     }
     let len = u64::from_le_bytes(bytes[8..16].try_into().expect("8 bytes")) as usize;
     let sum = u64::from_le_bytes(bytes[16..24].try_into().expect("8 bytes"));
     let payload = bytes.split_off(24);
     if payload.len() != len {
-        return Err(err(path, format!("truncated: {} of {len} payload bytes", payload.len())));
+        return Err(invalid(path, format!("truncated: {} of {len} payload bytes", payload.len())));
     }
     if xxhash_rust::xxh3::xxh3_64(&payload) != sum {
-        return Err(err(path, "checksum mismatch"));
+        return Err(invalid(path, "checksum mismatch"));
     }
     Ok(payload)
 }
 
 /// Decodes a bincode payload that must be used up exactly.
 pub fn decode<T: serde::de::DeserializeOwned>(path: &Path, payload: &[u8]) -> Result<T, StateFileError> {
-    let (v, used) = bincode::serde::decode_from_slice::<T, _>(payload, bincode::config::standard()).map_err(|e| err(path, e))?;
+    let (v, used) = bincode::serde::decode_from_slice::<T, _>(payload, bincode::config::standard())
+        .map_err(|source| StateFileError::Decode { path: path.display().to_string(), source })?;
     if used != payload.len() {
-        return Err(err(path, "trailing bytes after the state"));
+        return Err(invalid(path, "trailing bytes after the state"));
     }
     Ok(v)
 }
 
 /// Encodes with bincode, naming `path` if it fails.
 pub fn encode<T: serde::Serialize>(path: &Path, value: &T) -> Result<Vec<u8>, StateFileError> {
-    bincode::serde::encode_to_vec(value, bincode::config::standard()).map_err(|e| err(path, e))
+    bincode::serde::encode_to_vec(value, bincode::config::standard()).map_err(|source| StateFileError::Encode { path: path.display().to_string(), source })
 }

@@ -10,7 +10,7 @@ use crate::CameraError;
 pub use rpf_imaging::encoding::{decode_jpeg, encode_jpeg, frame_rgb};
 
 pub fn to_message(frame: SourceFrame, seq: u64, source: &str, config: &CameraConfig) -> Result<Frame, CameraError> {
-    let err = |reason: String| CameraError::Encode { source_name: source.to_string(), index: frame.index, reason };
+    let err = |e| CameraError::Encode { source_name: source.to_string(), index: frame.index, source: e };
     let (width, height, encoding, data) = match (frame.pixels.clone(), config.encoding) {
         (Pixels::Jpeg { width, height, data }, FrameEncoding::Jpeg) => (width, height, PixelEncoding::Jpeg, data),
         (Pixels::Jpeg { data, .. }, FrameEncoding::Raw) => {
@@ -46,7 +46,7 @@ mod tests {
         let frame = |width, height, data: Vec<u8>| Frame { seq: 0, source_index: 0, source: "t".into(), width, height, encoding: PixelEncoding::Rgb8, data };
         for (w, h) in [(0, 0), (0, 4), (4, 0)] {
             let e = frame_rgb(&frame(w, h, vec![])).unwrap_err();
-            assert!(e.contains("no pixels"), "{e}");
+            assert!(matches!(e, rpf_imaging::encoding::PixelError::NoPixels { .. }), "{e}");
         }
         assert_eq!(frame_rgb(&frame(1, 1, vec![1, 2, 3])).unwrap(), vec![1, 2, 3]);
     }

@@ -26,8 +26,13 @@ pub enum CameraError {
     Source(#[from] SourceError),
     #[error(transparent)]
     Publish(#[from] rpf_proto::pubsub::PubSubError),
-    #[error("frame {index} of {source_name}: {reason}")]
-    Encode { source_name: String, index: u64, reason: String },
+    #[error("frame {index} of {source_name}")]
+    Encode {
+        source_name: String,
+        index: u64,
+        #[source]
+        source: rpf_imaging::encoding::PixelError,
+    },
 }
 
 /// What a finished run did.

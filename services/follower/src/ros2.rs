@@ -196,8 +196,12 @@ pub fn attachment(sequence_number: i64, source_timestamp_ns: i64, gid: &[u8; 16]
 pub enum Ros2Error {
     #[error("[follower.ros2] {what} {value:?} is not a ROS 2 name rpf can publish under")]
     Name { what: String, value: String },
-    #[error("ROS 2 command on {key}: {reason}")]
-    Zenoh { key: String, reason: String },
+    #[error("ROS 2 command on {key}")]
+    Zenoh {
+        key: String,
+        #[source]
+        source: zenoh::Error,
+    },
 }
 
 /// The publisher of the ROS 2 command, on either transport.
@@ -225,14 +229,13 @@ impl Ros2Publisher {
                 (endpoint.key_expr(), Some(endpoint))
             }
         };
-        let err = |reason: String| Ros2Error::Zenoh { key: key.clone(), reason };
         let publisher = session
             .declare_publisher(key.clone())
             .congestion_control(zenoh::qos::CongestionControl::Drop)
             .priority(zenoh::qos::Priority::RealTime)
             .express(true)
             .await
-            .map_err(|e| err(e.to_string()))?;
+            .map_err(|source| Ros2Error::Zenoh { key: key.clone(), source })?;
         let rmw = match rmw {
             None => None,
             Some(endpoint) => {
@@ -240,7 +243,7 @@ impl Ros2Publisher {
                 let publisher_token = endpoint.publisher_token(&zid);
                 let mut tokens = Vec::new();
                 for token in [endpoint.node_token(&zid), publisher_token.clone()] {
-                    let t = session.liveliness().declare_token(token.clone()).await.map_err(|e| Ros2Error::Zenoh { key: token, reason: e.to_string() })?;
+                    let t = session.liveliness().declare_token(token.clone()).await.map_err(|source| Ros2Error::Zenoh { key: token, source })?;
                     tokens.push(t);
                 }
                 Some(RmwState { gid: gid(&publisher_token), sequence_number: 0, _tokens: tokens })
@@ -264,7 +267,7 @@ impl Ros2Publisher {
                 put.attachment(attachment(rmw.sequence_number, rpf_proto::now_ns() as i64, &rmw.gid))
             }
         };
-        put.await.map_err(|e| Ros2Error::Zenoh { key: self.key.clone(), reason: e.to_string() })
+        put.await.map_err(|source| Ros2Error::Zenoh { key: self.key.clone(), source })
     }
 }
 

@@ -43,9 +43,9 @@ pub async fn run(service: &Service, perception: &mut Perception, boxes: Option<&
         let started = Instant::now();
         let img = match RgbImage::from_frame(frame) {
             Ok(img) => img,
-            Err(reason) => {
+            Err(e) => {
                 sub.counters().count_decode_error();
-                tracing::warn!(key = %sub.key(), seq = frame.seq, %reason, "skipped a frame");
+                tracing::warn!(key = %sub.key(), seq = frame.seq, reason = %rpf_runtime::ErrorChain(&e), "skipped a frame");
                 continue;
             }
         };

@@ -75,7 +75,7 @@ fn resume(reid: &mut TargetReid, dir: &Path, robot: &str, max_age: Duration) -> 
             true
         }
         Err(e) => {
-            tracing::warn!(path = %path.display(), error = %e, "reid snapshot not usable; starting a new session");
+            tracing::warn!(path = %path.display(), error = %rpf_runtime::ErrorChain(&e), "reid snapshot not usable; starting a new session");
             false
         }
     }

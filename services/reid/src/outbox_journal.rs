@@ -42,10 +42,30 @@ pub enum OutboxRecord {
 }
 
 #[derive(Debug, thiserror::Error)]
-#[error("sample outbox journal {path}: {reason}")]
-pub struct OutboxJournalError {
-    pub path: String,
-    pub reason: String,
+pub enum OutboxJournalError {
+    #[error("sample outbox journal {path}")]
+    Io {
+        path: String,
+        #[source]
+        source: std::io::Error,
+    },
+    #[error("sample outbox journal {path}: encoding a record")]
+    Encode {
+        path: String,
+        #[source]
+        source: bincode::error::EncodeError,
+    },
+    /// The file reads but is not a journal this reid can continue.
+    #[error("sample outbox journal {path}: {reason}")]
+    Content { path: String, reason: String },
+}
+
+fn io_err(path: &Path) -> impl FnOnce(std::io::Error) -> OutboxJournalError + '_ {
+    move |source| OutboxJournalError::Io { path: path.display().to_string(), source }
+}
+
+fn encode_err(path: &Path) -> impl FnOnce(bincode::error::EncodeError) -> OutboxJournalError + '_ {
+    move |source| OutboxJournalError::Encode { path: path.display().to_string(), source }
 }
 
 /// What a journal held: the chain to continue.
@@ -77,17 +97,16 @@ impl OutboxJournal {
     /// and the messages `pending` (none for a new session).
     pub fn create(dir: &Path, producer: u64, next_seq: u64, acked: Option<u64>, pending: &[&TrainingSamples]) -> Result<OutboxJournal, OutboxJournalError> {
         let path = Self::path_in(dir);
-        let err = |reason: String| OutboxJournalError { path: path.display().to_string(), reason };
-        std::fs::create_dir_all(dir).map_err(|e| err(e.to_string()))?;
-        let mut bytes = rpf_runtime::record_log::encode(&OutboxRecord::Chain { producer, next_seq, acked }).map_err(|e| err(e.to_string()))?;
+        std::fs::create_dir_all(dir).map_err(io_err(dir))?;
+        let mut bytes = rpf_runtime::record_log::encode(&OutboxRecord::Chain { producer, next_seq, acked }).map_err(encode_err(&path))?;
         for m in pending {
-            bytes.extend(rpf_runtime::record_log::encode(&OutboxRecord::Pushed((*m).clone())).map_err(|e| err(e.to_string()))?);
+            bytes.extend(rpf_runtime::record_log::encode(&OutboxRecord::Pushed((*m).clone())).map_err(encode_err(&path))?);
         }
         // Written whole under another name and renamed: a kill mid-rewrite leaves the old log.
         let tmp = path.with_extension("tmp");
-        std::fs::write(&tmp, &bytes).map_err(|e| err(e.to_string()))?;
-        std::fs::rename(&tmp, &path).map_err(|e| err(e.to_string()))?;
-        let file = OpenOptions::new().append(true).open(&path).map_err(|e| err(e.to_string()))?;
+        std::fs::write(&tmp, &bytes).map_err(io_err(&tmp))?;
+        std::fs::rename(&tmp, &path).map_err(io_err(&path))?;
+        let file = OpenOptions::new().append(true).open(&path).map_err(io_err(&path))?;
         Ok(OutboxJournal { path, file, producer, bytes: bytes.len() as u64 })
     }
 
@@ -98,12 +117,12 @@ impl OutboxJournal {
         let bytes = match std::fs::read(&path) {
             Ok(b) => b,
             Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(None),
-            Err(e) => return Err(OutboxJournalError { path: path.display().to_string(), reason: e.to_string() }),
+            Err(e) => return Err(io_err(&path)(e)),
         };
         let log = rpf_runtime::record_log::decode::<OutboxRecord>(&bytes);
         let mut records = log.records.into_iter();
         let Some(OutboxRecord::Chain { producer, next_seq, acked }) = records.next() else {
-            return Err(OutboxJournalError { path: path.display().to_string(), reason: "does not start with its chain".into() });
+            return Err(OutboxJournalError::Content { path: path.display().to_string(), reason: "does not start with its chain".into() });
         };
         let (mut next_seq, mut acked) = (next_seq, acked);
         let mut pending = std::collections::VecDeque::new();
@@ -127,9 +146,8 @@ impl OutboxJournal {
     }
 
     fn append(&mut self, record: &OutboxRecord) -> Result<(), OutboxJournalError> {
-        let err = |reason: String| OutboxJournalError { path: self.path.display().to_string(), reason };
-        let bytes = rpf_runtime::record_log::encode(record).map_err(|e| err(e.to_string()))?;
-        self.file.write_all(&bytes).map_err(|e| err(e.to_string()))?;
+        let bytes = rpf_runtime::record_log::encode(record).map_err(encode_err(&self.path))?;
+        self.file.write_all(&bytes).map_err(io_err(&self.path))?;
         self.bytes += bytes.len() as u64;
         Ok(())
     }

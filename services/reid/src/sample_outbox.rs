@@ -103,7 +103,7 @@ impl SampleOutbox {
         let Some(j) = self.journal.as_mut() else { return };
         let pending: Vec<&TrainingSamples> = self.queue.iter().map(|p| &p.msg).collect();
         if let Err(e) = write(j, &pending, self.next_seq, self.acked) {
-            tracing::warn!(error = %e, "sample outbox not journaled: a kill now would lose these samples");
+            tracing::warn!(error = %rpf_runtime::ErrorChain(&e), "sample outbox not journaled: a kill now would lose these samples");
         }
     }
 

@@ -79,7 +79,7 @@ fn take_weights(reid: &mut TargetReid, w: &Received<ModelWeights>, weights: &Sub
         Ok(()) => tracing::info!(version = w.msg.version, "applied trainer weights"),
         Err(e) => {
             weights.counters().count_dropped(1);
-            tracing::warn!(error = %e, "kept the weights in use");
+            tracing::warn!(error = %rpf_runtime::ErrorChain(&e), "kept the weights in use");
         }
     }
 }
@@ -264,9 +264,9 @@ impl ReidLoop<'_> {
         };
         let rgb = match rpf_imaging::encoding::frame_rgb(&frame) {
             Ok(rgb) => rgb,
-            Err(reason) => {
+            Err(e) => {
                 self.io.frames.counters().count_decode_error();
-                tracing::warn!(seq, %reason, "frame does not decode; the target carried from the tracker's ids");
+                tracing::warn!(seq, reason = %rpf_runtime::ErrorChain(&e), "frame does not decode; the target carried from the tracker's ids");
                 return self.publish_carried(&t).await;
             }
         };
@@ -362,7 +362,7 @@ fn open_outbox(options: &ServiceOptions, instance: u64) -> (SampleOutbox, u64) {
     let dir = &options.snapshot_dir;
     let recovered = if options.continue_samples {
         OutboxJournal::recover(dir, options.sample_buffer).unwrap_or_else(|e| {
-            tracing::warn!(error = %e, "sample outbox journal not readable; starting a new sample chain");
+            tracing::warn!(error = %rpf_runtime::ErrorChain(&e), "sample outbox journal not readable; starting a new sample chain");
             None
         })
     } else {
@@ -378,7 +378,9 @@ fn open_outbox(options: &ServiceOptions, instance: u64) -> (SampleOutbox, u64) {
     };
     match OutboxJournal::create(dir, producer, outbox.next_seq(), outbox.acked(), &outbox.pending()) {
         Ok(j) => outbox.attach_journal(j),
-        Err(e) => tracing::warn!(error = %e, "sample outbox not journaled: a killed reid loses what the trainer has not acknowledged"),
+        Err(e) => {
+            tracing::warn!(error = %rpf_runtime::ErrorChain(&e), "sample outbox not journaled: a killed reid loses what the trainer has not acknowledged")
+        }
     }
     (outbox, producer)
 }

@@ -28,14 +28,18 @@ const PREVIOUS: &str = "snapshot.prev.bin";
 
 #[derive(Debug, thiserror::Error)]
 pub enum SnapshotError {
-    #[error("reid snapshot {path}: {reason}")]
-    File { path: String, reason: String },
-    #[error("reid snapshot {0}")]
+    #[error("reid snapshot {path}")]
+    Io {
+        path: String,
+        #[source]
+        source: std::io::Error,
+    },
+    #[error("reid snapshot")]
     StateFile(#[from] state_file::StateFileError),
 }
 
-fn file_err(path: &Path, reason: impl ToString) -> SnapshotError {
-    SnapshotError::File { path: path.display().to_string(), reason: reason.to_string() }
+fn io_err(path: &Path) -> impl FnOnce(std::io::Error) -> SnapshotError + '_ {
+    move |source| SnapshotError::Io { path: path.display().to_string(), source }
 }
 
 /// Everything a restarted reid needs to continue.
@@ -66,11 +70,11 @@ pub fn unix_ms() -> u64 {
 
 /// Writes `snapshot` into `dir` atomically, keeping the previous one.
 pub fn write(dir: &Path, snapshot: &ReidSnapshot) -> Result<(), SnapshotError> {
-    std::fs::create_dir_all(dir).map_err(|e| file_err(dir, e))?;
+    std::fs::create_dir_all(dir).map_err(io_err(dir))?;
     let current = dir.join(CURRENT);
     let payload = state_file::encode(&current, snapshot)?;
     if current.exists() {
-        std::fs::rename(&current, dir.join(PREVIOUS)).map_err(|e| file_err(&current, e))?;
+        std::fs::rename(&current, dir.join(PREVIOUS)).map_err(io_err(&current))?;
     }
     Ok(state_file::write(&current, MAGIC, &payload)?)
 }
@@ -91,7 +95,7 @@ pub fn load(dir: &Path) -> Option<(PathBuf, ReidSnapshot)> {
         }
         match read(&path) {
             Ok(s) => return Some((path, s)),
-            Err(e) => tracing::warn!(error = %e, "skipping a reid snapshot that does not read"),
+            Err(e) => tracing::warn!(error = %rpf_runtime::ErrorChain(&e), "skipping a reid snapshot that does not read"),
         }
     }
     None
@@ -102,7 +106,7 @@ pub fn discard(dir: &Path) -> Result<(), SnapshotError> {
     for name in [CURRENT, PREVIOUS] {
         let path = dir.join(name);
         if path.exists() {
-            std::fs::remove_file(&path).map_err(|e| file_err(&path, e))?;
+            std::fs::remove_file(&path).map_err(io_err(&path))?;
         }
     }
     Ok(())
@@ -123,7 +127,7 @@ impl SnapshotWriter {
             .spawn(move || {
                 while let Ok(s) = rx.recv() {
                     if let Err(e) = write(&dir, &s) {
-                        tracing::warn!(error = %e, "could not write the reid snapshot");
+                        tracing::warn!(error = %rpf_runtime::ErrorChain(&e), "could not write the reid snapshot");
                     }
                 }
             })
@@ -177,7 +181,7 @@ mod tests {
         let n = b.len() - 1;
         b[n] ^= 0xff;
         std::fs::write(&cur, &b).unwrap();
-        let err = read(&cur).unwrap_err().to_string();
+        let err = rpf_runtime::ErrorChain(&read(&cur).unwrap_err()).to_string();
         assert!(err.contains("snapshot.bin") && err.contains("checksum"), "{err}");
         let (path, s) = load(&dir).unwrap();
         assert_eq!((s.frame_seq, path.file_name().unwrap().to_str().unwrap()), (1, PREVIOUS));

@@ -30,8 +30,29 @@ pub enum ReidError {
     FramePath(#[from] FramePathError),
     #[error("config: {0}")]
     Config(String),
-    #[error("weights version {version} rejected: {reason}")]
-    Weights { version: u64, reason: String },
+    #[error("weights version {version} rejected")]
+    Weights {
+        version: u64,
+        #[source]
+        why: WeightsRejected,
+    },
+}
+
+/// Why reid did not take a weights version (what it uses stays as it was).
+#[derive(Debug, thiserror::Error)]
+pub enum WeightsRejected {
+    #[error("not newer than the version in use ({newest})")]
+    NotNewer { newest: u64 },
+    #[error(transparent)]
+    Signature(#[from] rpf_proto::weights_signature::SignatureError),
+    #[error(transparent)]
+    Weights(#[from] crate::model::weights::WeightsError),
+    #[error("the ONNX Runtime frame path")]
+    FramePath(#[from] FramePathError),
+    #[error("starting the frame path's build thread")]
+    BuildThread(#[source] std::io::Error),
+    #[error("the snapshot's weights did not build")]
+    SnapshotDidNotBuild,
 }
 
 /// What one frame produced.
@@ -208,7 +229,7 @@ impl TargetReid {
             self.apply_weights(w)?;
             self.wait_for_weights();
             if self.weights_version != w.version {
-                return Err(ReidError::Weights { version: w.version, reason: "the snapshot's weights did not build".into() });
+                return Err(ReidError::Weights { version: w.version, why: WeightsRejected::SnapshotDidNotBuild });
             }
         }
         self.memory.clear();
@@ -258,7 +279,7 @@ impl TargetReid {
             Some(Ok(f)) => f,
             other => {
                 if let Some(Err(e)) = other {
-                    tracing::warn!(error = %e, "ONNX Runtime frame path failed; this batch on libtorch");
+                    tracing::warn!(error = %rpf_runtime::ErrorChain(&e), "ONNX Runtime frame path failed; this batch on libtorch");
                 }
                 libtorch_featuremap(&self.extractor, &x)
             }
@@ -283,7 +304,7 @@ impl TargetReid {
             PretrainedPath::Onnx(session) => match session.featuremap(&preprocess::batch(patches, w, h, Device::Cpu)) {
                 Ok(f) => f,
                 Err(e) => {
-                    tracing::warn!(error = %e, "the anchor's frame path failed; no anchor for this batch");
+                    tracing::warn!(error = %rpf_runtime::ErrorChain(&e), "the anchor's frame path failed; no anchor for this batch");
                     return vec![];
                 }
             },
@@ -331,7 +352,7 @@ impl TargetReid {
                 }
                 self.refresh_memory();
             }
-            Err(e) => tracing::warn!(version, error = %e, "could not build the frame path for these weights; the previous ones stay"),
+            Err(e) => tracing::warn!(version, error = %rpf_runtime::ErrorChain(&e), "could not build the frame path for these weights; the previous ones stay"),
         }
     }
 
@@ -590,20 +611,20 @@ impl TargetReid {
     /// classifier must never score new features with a fit on old ones). On
     /// any error nothing changes.
     pub fn apply_weights(&mut self, w: &ModelWeights) -> Result<(), ReidError> {
-        let reject = |reason: String| ReidError::Weights { version: w.version, reason };
+        let reject = |why: WeightsRejected| ReidError::Weights { version: w.version, why };
         let newest = self.weights_version.max(self.pending_version().unwrap_or(0));
         if w.version <= newest {
-            return Err(reject(format!("not newer than the version in use ({newest})")));
+            return Err(reject(WeightsRejected::NotNewer { newest }));
         }
         if let Some(v) = &self.verifier {
-            v.verify(w).map_err(|e| reject(e.to_string()))?;
+            v.verify(w).map_err(|e| reject(e.into()))?;
         }
-        crate::model::weights::apply(&mut self.extractor, w).map_err(reject)?;
+        crate::model::weights::apply(&mut self.extractor, w).map_err(|e| reject(e.into()))?;
         if let Some(graph) = &self.onnx_graph {
             // A new session with these weights is built off the frame path and
             // swapped in between frames; until then the previous one runs.
             let path = std::path::PathBuf::from(&self.config.onnx_featuremap);
-            let bytes = patched_model(&path, graph, &self.extractor).map_err(|e| reject(e.to_string()))?;
+            let bytes = patched_model(&path, graph, &self.extractor).map_err(|e| reject(e.into()))?;
             let threads = self.config.threads;
             let size = self.patch_size();
             let snapshot: MemorySnapshot = self.memory.iter().map(|s| (s.id, s.patch.clone(), s.parts, s.orientation)).collect();
@@ -617,7 +638,7 @@ impl TargetReid {
                     });
                     let _ = tx.send(built);
                 })
-                .map_err(|e| reject(e.to_string()))?;
+                .map_err(|e| reject(WeightsRejected::BuildThread(e)))?;
             self.pending = Some((std::sync::Arc::new(w.clone()), rx));
             return Ok(());
         }

@@ -21,16 +21,33 @@ const MAGIC: &[u8; 8] = b"RPFCKPT2";
 
 #[derive(Debug, thiserror::Error)]
 pub enum CheckpointError {
-    #[error("{path}: {reason}")]
-    File { path: String, reason: String },
+    #[error("{path}")]
+    Io {
+        path: String,
+        #[source]
+        source: std::io::Error,
+    },
+    /// The file reads but its state does not fit this trainer.
+    #[error("{path}")]
+    State {
+        path: String,
+        #[source]
+        source: crate::online_trainer::TrainerError,
+    },
+    #[error("the training thread panicked")]
+    WorkerPanicked,
     #[error(transparent)]
     Journal(#[from] journal::JournalError),
     #[error(transparent)]
     StateFile(#[from] state_file::StateFileError),
 }
 
-fn file_err(path: &Path, reason: impl ToString) -> CheckpointError {
-    CheckpointError::File { path: path.display().to_string(), reason: reason.to_string() }
+fn io_err(path: &Path) -> impl FnOnce(std::io::Error) -> CheckpointError + '_ {
+    move |source| CheckpointError::Io { path: path.display().to_string(), source }
+}
+
+fn state_err(path: &Path) -> impl FnOnce(crate::online_trainer::TrainerError) -> CheckpointError + '_ {
+    move |source| CheckpointError::State { path: path.display().to_string(), source }
 }
 
 /// Writes `state` as checkpoint file `path` atomically.
@@ -91,17 +108,19 @@ fn numbered(dir: &Path, prefix: &str, suffix: &str) -> Vec<u64> {
 
 impl StateStore {
     pub fn open(dir: &Path) -> Result<StateStore, CheckpointError> {
-        std::fs::create_dir_all(dir).map_err(|e| file_err(dir, e))?;
+        std::fs::create_dir_all(dir).map_err(io_err(dir))?;
         Ok(StateStore { dir: dir.to_path_buf(), seq: 0, journal: None })
     }
 
     /// Deletes every checkpoint and journal in `dir` (nothing else).
     pub fn discard(dir: &Path) -> Result<(), CheckpointError> {
         for n in numbered(dir, "checkpoint-", ".bin") {
-            std::fs::remove_file(dir.join(format!("checkpoint-{n}.bin"))).map_err(|e| file_err(dir, e))?;
+            let path = dir.join(format!("checkpoint-{n}.bin"));
+            std::fs::remove_file(&path).map_err(io_err(&path))?;
         }
         for n in numbered(dir, "journal-", ".log") {
-            std::fs::remove_file(dir.join(format!("journal-{n}.log"))).map_err(|e| file_err(dir, e))?;
+            let path = dir.join(format!("journal-{n}.log"));
+            std::fs::remove_file(&path).map_err(io_err(&path))?;
         }
         Ok(())
     }
@@ -130,7 +149,7 @@ impl StateStore {
         let mut base = 0;
         for n in checkpoints.iter().rev() {
             let path = self.checkpoint_path(*n);
-            match read(&path).and_then(|s| trainer.restore(&s).map_err(|e| file_err(&path, e))) {
+            match read(&path).and_then(|s| trainer.restore(&s).map_err(state_err(&path))) {
                 Ok(()) => {
                     base = *n;
                     resume.checkpoint = Some(*n);
@@ -138,7 +157,7 @@ impl StateStore {
                     break;
                 }
                 Err(e) => {
-                    let w = format!("skipped {e}");
+                    let w = format!("skipped {}", rpf_runtime::ErrorChain(&e));
                     tracing::warn!("{w}; falling back to the checkpoint before it");
                     resume.warnings.push(w);
                 }
@@ -157,7 +176,7 @@ impl StateStore {
             }
             for r in &read.records {
                 match r {
-                    JournalRecord::Memory(op) => trainer.replay(op).map_err(|e| file_err(&path, e))?,
+                    JournalRecord::Memory(op) => trainer.replay(op).map_err(state_err(&path))?,
                     JournalRecord::Published { version, steps } => {
                         resume.last_published = resume.last_published.max(*version);
                         resume.last_steps = resume.last_steps.max(*steps);

@@ -40,10 +40,18 @@ pub enum JournalRecord {
 
 #[derive(Debug, thiserror::Error)]
 pub enum JournalError {
-    #[error("journal {path}: {source}")]
-    Io { path: String, source: std::io::Error },
-    #[error("journal {path}: {reason}")]
-    Encode { path: String, reason: String },
+    #[error("journal {path}")]
+    Io {
+        path: String,
+        #[source]
+        source: std::io::Error,
+    },
+    #[error("journal {path}: encoding a record")]
+    Encode {
+        path: String,
+        #[source]
+        source: bincode::error::EncodeError,
+    },
 }
 
 pub struct JournalWriter {
@@ -66,8 +74,7 @@ impl JournalWriter {
     }
 
     pub fn append(&mut self, record: &JournalRecord) -> Result<(), JournalError> {
-        let bytes =
-            rpf_runtime::record_log::encode(record).map_err(|e| JournalError::Encode { path: self.path.display().to_string(), reason: e.to_string() })?;
+        let bytes = rpf_runtime::record_log::encode(record).map_err(|source| JournalError::Encode { path: self.path.display().to_string(), source })?;
         self.out.write_all(&bytes).map_err(|source| JournalError::Io { path: self.path.display().to_string(), source })?;
         self.records += 1;
         Ok(())

@@ -32,6 +32,10 @@ pub enum TrainerError {
     Config(String),
     #[error("state: {0}")]
     State(String),
+    #[error("state: weights")]
+    Weights(#[from] rpf_model::weights::WeightsError),
+    #[error("state: long-term memory")]
+    Replay(#[from] crate::consolidation::ReplayError),
 }
 
 /// The loss terms of one step (batch means).
@@ -393,19 +397,19 @@ impl OnlineTrainer {
             if let Some(n) = t.name.strip_prefix("heads.") {
                 heads.push((n.to_string(), t));
             } else if let Some(n) = t.name.strip_prefix("momentum.") {
-                momentum.push((n.to_string(), weights::from_named(t).map_err(err)?.to_device(self.device)));
+                momentum.push((n.to_string(), weights::from_named(t)?.to_device(self.device)));
             } else {
                 ext.push(t.clone());
             }
         }
         let mut w = ModelWeights { version: state.version, architecture: state.architecture.clone(), tensors: ext, checksum: 0, signer: 0, signature: vec![] };
         w.checksum = w.compute_checksum();
-        weights::apply(&mut self.extractor, &w).map_err(err)?;
+        weights::apply(&mut self.extractor, &w)?;
         let head_vars = self.heads_vs.variables();
         tch::no_grad(|| -> Result<(), TrainerError> {
             for (n, t) in heads {
                 let var = head_vars.get(&n).ok_or_else(|| err(format!("unknown head tensor {n}")))?;
-                var.shallow_clone().copy_(&weights::from_named(t).map_err(err)?.to_device(self.device));
+                var.shallow_clone().copy_(&weights::from_named(t)?.to_device(self.device));
             }
             Ok(())
         })?;
@@ -420,7 +424,7 @@ impl OnlineTrainer {
         }
         let mut long = crate::consolidation::LongTermMemory::new(self.strategy, self.config.long_term_size, self.config.seed ^ state.steps);
         for op in &state.long_term {
-            long.replay(op).map_err(err)?;
+            long.replay(op)?;
         }
         self.memory.long = long;
         self.memory.clear_short();
@@ -438,7 +442,7 @@ impl OnlineTrainer {
         if let MemoryOp::Push { sample, .. } | MemoryOp::Set { sample, .. } = op {
             self.next_sample_id = self.next_sample_id.max(sample.id + 1);
         }
-        self.memory.long.replay(op).map_err(TrainerError::State)
+        Ok(self.memory.long.replay(op)?)
     }
 
     /// Changes of L since the last call, for the journal.

@@ -182,7 +182,7 @@ impl Worker {
         self.tx.take();
         match self.handle.take().map(|h| h.join()) {
             Some(Ok(r)) => r,
-            Some(Err(_)) => Err(CheckpointError::File { path: "worker".into(), reason: "the training thread panicked".into() }),
+            Some(Err(_)) => Err(CheckpointError::WorkerPanicked),
             None => Ok(()),
         }
     }

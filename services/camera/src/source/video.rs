@@ -55,7 +55,7 @@ impl FfmpegPipe {
         if let Some(mut stderr) = child.stderr.take() {
             let _ = stderr.read_to_string(&mut err);
         }
-        let status = child.wait().map_err(|e| e.to_string())?;
+        let status = child.wait().map_err(|e| format!("waiting for ffmpeg: {e}"))?;
         if status.success() {
             Ok(())
         } else {

@@ -160,18 +160,18 @@ impl Buffer {
     }
 
     /// Replays a journaled op; an op that does not fit (a slot out of range) is an error.
-    fn replay(&mut self, op: &MemoryOp) -> Result<(), String> {
+    fn replay(&mut self, op: &MemoryOp) -> Result<(), ReplayError> {
         match op {
             MemoryOp::Push { sample, .. } => self.push_entry(Entry { sample: sample.clone(), embedding: None }),
             MemoryOp::Set { slot, sample, .. } => {
                 let len = self.entries.len();
-                let e = self.entries.get_mut(*slot as usize).ok_or_else(|| format!("set of slot {slot} of {len} entries"))?;
+                let e = self.entries.get_mut(*slot as usize).ok_or(ReplayError::Set { slot: *slot, len })?;
                 *e = Entry { sample: sample.clone(), embedding: None };
                 self.embedding_changed(*slot as usize);
             }
             MemoryOp::RemoveAt { slot, .. } => {
                 if *slot as usize >= self.entries.len() {
-                    return Err(format!("removal of slot {slot} of {} entries", self.entries.len()));
+                    return Err(ReplayError::RemoveAt { slot: *slot, len: self.entries.len() });
                 }
                 self.remove_entry(*slot as usize);
             }
@@ -265,7 +265,7 @@ impl LongTermMemory {
         std::mem::take(&mut self.log)
     }
 
-    pub fn replay(&mut self, op: &MemoryOp) -> Result<(), String> {
+    pub fn replay(&mut self, op: &MemoryOp) -> Result<(), ReplayError> {
         let key = match op {
             MemoryOp::Push { buffer, .. } | MemoryOp::Set { buffer, .. } | MemoryOp::RemoveAt { buffer, .. } | MemoryOp::Seen { buffer, .. } => *buffer,
         };
@@ -287,6 +287,16 @@ impl LongTermMemory {
         let b = &self.buffers[key.index()];
         rand::seq::index::sample(&mut self.rng, b.len(), n.min(b.len())).into_iter().map(|i| b.entries[i].sample.clone()).collect()
     }
+}
+
+/// A journaled change of L that does not fit the memory it is replayed on
+/// (the journal and the checkpoint before it do not belong together).
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+pub enum ReplayError {
+    #[error("set of slot {slot} of {len} entries")]
+    Set { slot: u32, len: usize },
+    #[error("removal of slot {slot} of {len} entries")]
+    RemoveAt { slot: u32, len: usize },
 }
 
 #[cfg(test)]
