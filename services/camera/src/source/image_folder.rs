@@ -39,19 +39,21 @@ fn is_image(p: &Path) -> bool {
 
 /// Reads one image: JPEG files stay JPEG (their size read from the header), others are decoded.
 pub(crate) fn read_image(path: &Path, index: u64) -> Result<Pixels, SourceError> {
-    let bytes = std::fs::read(path).map_err(|e| SourceError::read(path.display(), index, e))?;
-    let reader = image::ImageReader::new(Cursor::new(&bytes)).with_guessed_format().map_err(|e| SourceError::read(path.display(), index, e))?;
+    let bytes = std::fs::read(path).map_err(|e| SourceError::read_because(path.display(), index, "cannot read it", e))?;
+    let reader = image::ImageReader::new(Cursor::new(&bytes))
+        .with_guessed_format()
+        .map_err(|e| SourceError::read_because(path.display(), index, "cannot tell its format", e))?;
     if reader.format() == Some(image::ImageFormat::Jpeg) {
-        let (width, height) = reader.into_dimensions().map_err(|e| SourceError::read(path.display(), index, format!("not a readable JPEG: {e}")))?;
+        let (width, height) = reader.into_dimensions().map_err(|e| SourceError::read_because(path.display(), index, "not a readable JPEG", e))?;
         return Ok(Pixels::Jpeg { width, height, data: bytes });
     }
-    let img = reader.decode().map_err(|e| SourceError::read(path.display(), index, format!("not a readable image: {e}")))?.into_rgb8();
+    let img = reader.decode().map_err(|e| SourceError::read_because(path.display(), index, "not a readable image", e))?.into_rgb8();
     Ok(Pixels::Rgb { width: img.width(), height: img.height(), data: img.into_raw() })
 }
 
 impl ImageFolderSource {
     pub fn open(dir: &Path, fps: f64) -> Result<ImageFolderSource, SourceError> {
-        let entries = std::fs::read_dir(dir).map_err(|e| SourceError::open(dir.display(), e))?;
+        let entries = std::fs::read_dir(dir).map_err(|e| SourceError::open_because(dir.display(), "cannot list the folder", e))?;
         let mut files: Vec<PathBuf> = entries.filter_map(|e| e.ok().map(|e| e.path())).filter(|p| is_image(p)).collect();
         files.sort();
         let Some(first) = files.first() else {

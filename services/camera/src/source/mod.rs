@@ -15,20 +15,44 @@ pub use mot::MotSource;
 pub use v4l2::V4l2Source;
 pub use video::VideoSource;
 
+/// What failed underneath a source error (a file, a decoder, a device).
+pub type Cause = Box<dyn std::error::Error + Send + Sync>;
+
 #[derive(Debug, thiserror::Error)]
 pub enum SourceError {
     #[error("source {source_name}: {reason}")]
-    Open { source_name: String, reason: String },
+    Open {
+        source_name: String,
+        reason: String,
+        #[source]
+        cause: Option<Cause>,
+    },
     #[error("source {source_name}, frame {index}: {reason}")]
-    Read { source_name: String, index: u64, reason: String },
+    Read {
+        source_name: String,
+        index: u64,
+        reason: String,
+        #[source]
+        cause: Option<Cause>,
+    },
 }
 
 impl SourceError {
+    /// The source cannot be used, for a reason rpf found itself.
     pub(crate) fn open(source: impl std::fmt::Display, reason: impl std::fmt::Display) -> Self {
-        SourceError::Open { source_name: source.to_string(), reason: reason.to_string() }
+        SourceError::Open { source_name: source.to_string(), reason: reason.to_string(), cause: None }
     }
+    /// The source cannot be used: `what` failed, because of `cause`.
+    pub(crate) fn open_because(source: impl std::fmt::Display, what: &str, cause: impl Into<Cause>) -> Self {
+        SourceError::Open { source_name: source.to_string(), reason: what.to_string(), cause: Some(cause.into()) }
+    }
+    /// Frame `index` cannot be read, for a reason rpf found itself (ffmpeg's own words included).
     pub(crate) fn read(source: impl std::fmt::Display, index: u64, reason: impl std::fmt::Display) -> Self {
-        SourceError::Read { source_name: source.to_string(), index, reason: reason.to_string() }
+        SourceError::Read { source_name: source.to_string(), index, reason: reason.to_string(), cause: None }
+    }
+    /// Frame `index` cannot be read: `what` failed, because of `cause`.
+    pub(crate) fn read_because(source: impl std::fmt::Display, index: u64, what: &str, cause: impl Into<Cause>) -> Self {
+        SourceError::Read { source_name: source.to_string(), index, reason: what.to_string(), cause: Some(cause.into()) }
     }
 }
 
@@ -51,7 +75,7 @@ impl SourceSpec {
             return Ok(SourceSpec::V4l2(source.into()));
         }
         let path = Path::new(source);
-        let meta = std::fs::metadata(path).map_err(|e| SourceError::open(source, e))?;
+        let meta = std::fs::metadata(path).map_err(|e| SourceError::open_because(source, "cannot read it", e))?;
         if meta.is_dir() {
             if path.join("seqinfo.ini").is_file() {
                 Ok(SourceSpec::Mot(path.into()))

@@ -23,7 +23,7 @@ pub struct SeqInfo {
 
 impl SeqInfo {
     pub fn read(path: &Path) -> Result<SeqInfo, SourceError> {
-        let text = std::fs::read_to_string(path).map_err(|e| SourceError::open(path.display(), e))?;
+        let text = std::fs::read_to_string(path).map_err(|e| SourceError::open_because(path.display(), "cannot read it", e))?;
         let get = |key: &str| -> Result<String, SourceError> {
             text.lines()
                 .filter_map(|l| l.split_once('='))

@@ -14,7 +14,7 @@ impl V4l2Source {
     pub fn open(device: &Path, width: u32, height: u32, fps: f64) -> Result<V4l2Source, SourceError> {
         let desc = device.display().to_string();
         if let Err(e) = std::fs::metadata(device) {
-            return Err(SourceError::open(&desc, format!("camera device not available: {e}")));
+            return Err(SourceError::open_because(&desc, "camera device not available", e));
         }
         let args = vec![
             "-f".into(),

@@ -34,7 +34,7 @@ impl FfmpegPipe {
             .stdin(Stdio::null())
             .stdout(Stdio::piped())
             .stderr(Stdio::piped());
-        let mut child = cmd.spawn().map_err(|e| SourceError::open(&self.description, format!("cannot run ffmpeg ({e}); scripts/setup.sh installs it")))?;
+        let mut child = cmd.spawn().map_err(|e| SourceError::open_because(&self.description, "cannot run ffmpeg (scripts/setup.sh installs it)", e))?;
         let stdout = child.stdout.take().expect("piped stdout");
         self.child = Some((child, stdout));
         self.read = 0;
@@ -76,7 +76,7 @@ impl FfmpegPipe {
                 Ok(0) => break,
                 Ok(n) => filled += n,
                 Err(e) if e.kind() == std::io::ErrorKind::Interrupted => {}
-                Err(e) => return Err(SourceError::read(&self.description, index, e)),
+                Err(e) => return Err(SourceError::read_because(&self.description, index, "reading ffmpeg's output", e)),
             }
         }
         if filled == 0 {
@@ -137,11 +137,11 @@ impl VideoSource {
             .args(["-of", "json"])
             .arg(path)
             .output()
-            .map_err(|e| SourceError::open(&desc, format!("cannot run ffprobe ({e}); scripts/setup.sh installs it")))?;
+            .map_err(|e| SourceError::open_because(&desc, "cannot run ffprobe (scripts/setup.sh installs it)", e))?;
         if !out.status.success() {
             return Err(SourceError::open(&desc, format!("not a readable video: {}", String::from_utf8_lossy(&out.stderr).trim())));
         }
-        let probe: Probe = serde_json::from_slice(&out.stdout).map_err(|e| SourceError::open(&desc, format!("unexpected ffprobe output: {e}")))?;
+        let probe: Probe = serde_json::from_slice(&out.stdout).map_err(|e| SourceError::open_because(&desc, "unexpected ffprobe output", e))?;
         let s = probe.streams.first().ok_or_else(|| SourceError::open(&desc, "no video stream"))?;
         let (Some(width), Some(height)) = (s.width, s.height) else {
             return Err(SourceError::open(&desc, "video stream without a frame size"));
