@@ -329,6 +329,17 @@ pub struct NamedTensor {
     pub data: Vec<u8>,
 }
 
+impl NamedTensor {
+    /// Whether the bytes fit the shape (f32: four per element, no negative dimension).
+    pub fn check_size(&self) -> Result<(), WeightsIntegrityError> {
+        let elems: i64 = self.shape.iter().product();
+        if self.shape.iter().any(|d| *d < 0) || elems as usize * 4 != self.data.len() {
+            return Err(WeightsIntegrityError::Size { tensor: self.name.clone(), shape: self.shape.clone(), bytes: self.data.len() });
+        }
+        Ok(())
+    }
+}
+
 /// The trainer's current trainable tensors.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
 pub struct ModelWeights {
@@ -372,10 +383,7 @@ impl ModelWeights {
 
     pub fn verify(&self) -> Result<(), WeightsIntegrityError> {
         for t in &self.tensors {
-            let elems: i64 = t.shape.iter().product();
-            if t.shape.iter().any(|d| *d < 0) || elems as usize * 4 != t.data.len() {
-                return Err(WeightsIntegrityError::Size { tensor: t.name.clone(), shape: t.shape.clone(), bytes: t.data.len() });
-            }
+            t.check_size()?;
         }
         let computed = self.compute_checksum();
         if computed != self.checksum {

@@ -29,10 +29,7 @@ pub enum WeightsError {
 
 /// The tensor of a `NamedTensor` (CPU), or why its bytes do not match its shape.
 pub fn from_named(t: &NamedTensor) -> Result<Tensor, WeightsError> {
-    let n: i64 = t.shape.iter().product();
-    if t.shape.iter().any(|d| *d < 0) || t.data.len() as i64 != n * 4 {
-        return Err(rpf_proto::WeightsIntegrityError::Size { tensor: t.name.clone(), shape: t.shape.clone(), bytes: t.data.len() }.into());
-    }
+    t.check_size()?;
     let values: Vec<f32> = t.data.chunks_exact(4).map(|b| f32::from_le_bytes([b[0], b[1], b[2], b[3]])).collect();
     Ok(Tensor::from_slice(&values).view(t.shape.as_slice()))
 }

@@ -76,6 +76,17 @@ impl Worker {
                     let kept = trainer.take_samples(producer, &msg);
                     store.journal_samples(producer, msg.seq, &kept)
                 };
+                // The next weights version, on disk before it goes out: a trainer killed right
+                // after publishing resumes above it and never hands reid a second, different
+                // set of weights under a number reid has already applied.
+                let publish = |trainer: &mut OnlineTrainer, store: &mut StateStore| -> Result<(), CheckpointError> {
+                    let w = trainer.export_weights();
+                    store.journal(trainer, Some(w.version))?;
+                    store.flush()?;
+                    tracing::info!(version = w.version, steps = trainer.steps(), "publishing weights");
+                    let _ = weights_tx.send(Some(signed(w, &config.signer)));
+                    Ok(())
+                };
                 while !stop_flag.load(Ordering::Relaxed) {
                     let mut got = 0;
                     while let Ok(m) = rx.try_recv() {
@@ -103,14 +114,7 @@ impl Worker {
                         }
                     }
                     if unpublished && last_publish.elapsed() >= config.publish_interval {
-                        let w = trainer.export_weights();
-                        // The version is on disk before it goes out: a trainer killed right after
-                        // publishing resumes above it and never hands reid a second, different
-                        // set of weights under a number reid has already applied.
-                        store.journal(&mut trainer, Some(w.version))?;
-                        store.flush()?;
-                        tracing::info!(version = w.version, steps = trainer.steps(), "publishing weights");
-                        let _ = weights_tx.send(Some(signed(w, &config.signer)));
+                        publish(&mut trainer, &mut store)?;
                         last_publish = Instant::now();
                         unpublished = false;
                     } else {
@@ -143,10 +147,7 @@ impl Worker {
                 }
                 // Shutdown: the last weights out, everything on disk.
                 if unpublished {
-                    let w = trainer.export_weights();
-                    store.journal(&mut trainer, Some(w.version))?;
-                    store.flush()?;
-                    let _ = weights_tx.send(Some(signed(w, &config.signer)));
+                    publish(&mut trainer, &mut store)?;
                 }
                 store.checkpoint(&mut trainer)?;
                 tracing::info!(checkpoint = store.seq(), steps = trainer.steps(), "trainer state saved");

@@ -206,14 +206,16 @@ fn every_published_version_is_on_disk_before_it_goes_out() {
     }
     // Versions published after the last samples arrived: no samples flush covers them.
     let mut weights = worker.weights.clone();
-    let mut checked = 0;
+    let (mut checked, mut last_checked) = (0, None);
     let deadline = Instant::now() + Duration::from_secs(120);
     while checked < 3 {
         assert!(Instant::now() < deadline, "the worker published {checked} versions in 120 s");
-        let Some(published) = weights.borrow_and_update().as_ref().map(|w| w.version) else {
+        let published = weights.borrow_and_update().as_ref().map(|w| w.version);
+        let Some(published) = published.filter(|v| Some(*v) != last_checked) else {
             std::thread::sleep(Duration::from_millis(50));
             continue;
         };
+        last_checked = Some(published);
         let mut r = trainer();
         let resume = StateStore::open(&dir).unwrap().recover(&mut r).unwrap();
         println!("version {published} out; on disk: {} → version {}", resume.describe(), r.version());
