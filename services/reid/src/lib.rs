@@ -24,6 +24,7 @@ pub mod target_reid;
 pub mod target_selection;
 pub mod track_evidence;
 pub mod trainer_presence;
+pub mod witness;
 
 pub use rpf_imaging::patch;
 pub use rpf_model as model;
@@ -114,6 +115,14 @@ pub struct ReidConfig {
     /// Off by default: on PETS09 it held back the returning target as often
     /// as newcomers (README, "The open set").
     pub anchor_reid: bool,
+    /// `rpf`: a re-identification candidate must also be vouched for by a
+    /// second fixed embedder that never learns (`witness_model`; see `witness`).
+    /// Costs one embedding per candidate above δ_sw per frame while re-identifying,
+    /// and one per memory sample. Needs the frame's patches (every mode but the
+    /// fixed extractor's cached lock-step replay).
+    pub witness: bool,
+    /// The witness's ONNX model (OpenVINO person-reidentification-retail-0248).
+    pub witness_model: String,
     /// `rpf`: re-identification asks for a quantile of the others' out-of-sample
     /// scores (while it lies below the target's) instead of δ_reid. Off by
     /// default: with the fixed extractor it doubled the wrong-target rate (README).
@@ -175,6 +184,8 @@ impl Default for ReidConfig {
             learn_when_certain: false,
             pretrained_anchor: true,
             anchor_reid: false,
+            witness: false,
+            witness_model: "../shared/models/person-reidentification-retail-0248.onnx".into(),
             calibrated_reid: false,
             calibration_quantile: 0.95,
             calibration_floor: 0.5,

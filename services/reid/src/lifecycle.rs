@@ -34,7 +34,9 @@
 //! - optionally (`calibrated_reid`), δ_reid is replaced by how high this
 //!   recording's non-targets score ([`crate::track_evidence::ScoreCalibration`]);
 //! - optionally (`anchor_reid`), the candidate's mean pretrained-anchor score
-//!   must exceed δ_reid too (both off by default: README).
+//!   must exceed δ_reid too (both off by default: README);
+//! - optionally (`witness`), a second fixed embedder must find the candidate
+//!   more like the target than the typical other ([`crate::witness`]).
 //!
 //! The rpf rule's memory keeps both views and its classifier scores a view
 //! without fits across views (`short_term_memory`, `classifier`; chosen in `target_reid`).
@@ -44,6 +46,7 @@ use std::collections::HashMap;
 use rpf_proto::BBox;
 
 use crate::track_evidence::{clean_occluders, overlap_by_others, ScoreCalibration, TrackEvidence};
+use crate::witness::Testimony;
 
 pub use rpf_proto::LifecycleState;
 
@@ -92,6 +95,9 @@ pub struct LifecycleParams {
     /// `rpf`: a candidate is re-identified only if the pretrained anchor's
     /// evidence for it is above δ_reid too (where observations carry anchor scores).
     pub anchor_reid: bool,
+    /// `rpf`: a candidate is re-identified only if the witness, where it was
+    /// asked, finds it more like the target than the typical other (see [`crate::witness`]).
+    pub witness: bool,
 }
 
 impl Default for LifecycleParams {
@@ -111,6 +117,7 @@ impl Default for LifecycleParams {
             calibration_quantile: 0.95,
             calibration_floor: 0.5,
             anchor_reid: false,
+            witness: false,
         }
     }
 }
@@ -132,6 +139,7 @@ impl From<&crate::ReidConfig> for LifecycleParams {
             calibration_quantile: c.calibration_quantile,
             calibration_floor: c.calibration_floor,
             anchor_reid: c.anchor_reid && c.pretrained_anchor,
+            witness: c.witness,
         }
     }
 }
@@ -145,6 +153,8 @@ pub struct Observation {
     pub bbox: BBox,
     /// The pretrained anchor's confidence, where it was computed (see `anchor`).
     pub anchor: Option<f32>,
+    /// The witness's testimony, where it was asked (see [`crate::witness`]).
+    pub witness: Option<Testimony>,
 }
 
 /// What the lifecycle decided for one frame.
@@ -370,7 +380,7 @@ impl Lifecycle {
 
     /// One frame with scores only (no boxes): the `paper` rule needs nothing else.
     pub fn step(&mut self, scores: &[(u64, f32)]) -> Decision {
-        let obs: Vec<Observation> = scores.iter().map(|&(id, score)| Observation { id, score, bbox: BBox::default(), anchor: None }).collect();
+        let obs: Vec<Observation> = scores.iter().map(|&(id, score)| Observation { id, score, bbox: BBox::default(), anchor: None, witness: None }).collect();
         self.step_observed(&obs)
     }
 
@@ -583,11 +593,26 @@ impl Lifecycle {
                     );
                 }
             }
+            // The online learning can be sure of a newcomer who shares the one
+            // trait that separated the target from everyone seen so far; a model
+            // that never learned is asked too (the open set).
+            if let (true, Some(t)) = (p.witness, obs.iter().find(|o| o.id == id).and_then(|o| o.witness)) {
+                if !t.vouches() {
+                    return format!(
+                        "re-identifying: best track {id} at {mean:.2} over {n} frames > {which} {threshold:.2}, but the witness finds it no more like the target than the median other ({:.2} ≤ {:.2})",
+                        t.similarity, t.others_median
+                    );
+                }
+            }
             self.target = Some(id);
             self.absent = None;
             self.state = LifecycleState::Tracking;
             self.clear_evidence_unless_continuous();
-            return format!("track {id}: mean of its last {n} scores {mean:.2} > {which} {threshold:.2}, best of {}: re-identified", ranked.len());
+            let vouched = match obs.iter().find(|o| o.id == id).and_then(|o| o.witness).filter(|_| p.witness) {
+                Some(t) => format!(", the witness vouches ({:.2} > {:.2})", t.similarity, t.others_median),
+                None => String::new(),
+            };
+            return format!("track {id}: mean of its last {n} scores {mean:.2} > {which} {threshold:.2}, best of {}{vouched}: re-identified", ranked.len());
         }
         format!("re-identifying: best track {id} at {mean:.2} over {n} frames ({which} {threshold:.2})")
     }
@@ -744,7 +769,7 @@ mod tests {
 
     /// A track at x (boxes 10 wide), scoring `s`.
     fn at(id: u64, s: f32, x: f32) -> Observation {
-        Observation { id, score: s, bbox: BBox { x, y: 0.0, w: 10.0, h: 20.0 }, anchor: None }
+        Observation { id, score: s, bbox: BBox { x, y: 0.0, w: 10.0, h: 20.0 }, anchor: None, witness: None }
     }
 
     #[test]
@@ -942,6 +967,38 @@ mod tests {
         l.step_observed(&[at(1, 0.9, 0.0)]);
         l.step_observed(&[]);
         let d = (0..5).map(|_| l.step_observed(&[at(7, 0.95, 50.0)])).last().expect("five frames");
+        assert_eq!((d.state, d.target_id), (Tracking, Some(7)), "{}", d.reason);
+    }
+
+    #[test]
+    fn a_candidate_the_witness_does_not_vouch_for_is_not_reidentified() {
+        let params = LifecycleParams { rule: Rule::Rpf, initial_training_frames: 2, witness: true, ..Default::default() };
+        let with = |id, s, similarity| Observation { witness: Some(Testimony { similarity, others_median: 0.3 }), ..at(id, s, 50.0) };
+        let mut l = Lifecycle::new(params);
+        l.choose_target(1);
+        l.step_observed(&[at(1, 0.9, 0.0)]);
+        l.step_observed(&[at(1, 0.9, 0.0)]);
+        l.step_observed(&[]);
+        // A newcomer the learned classifier is sure of and the witness is not: never re-identified.
+        for _ in 0..20 {
+            let d = l.step_observed(&[with(7, 0.95, 0.2)]);
+            assert_eq!((d.state, d.target_id), (Reidentifying, None), "{}", d.reason);
+        }
+        assert!(l.step_observed(&[with(7, 0.95, 0.3)]).reason.contains("no more like the target than the median other (0.30 ≤ 0.30)"));
+        // The returning target: the witness vouches on the frame that decides.
+        for _ in 0..4 {
+            assert_eq!(l.step_observed(&[with(8, 0.9, 0.7)]).state, Reidentifying);
+        }
+        let d = l.step_observed(&[with(8, 0.9, 0.7)]);
+        assert_eq!((d.state, d.target_id), (Tracking, Some(8)), "{}", d.reason);
+        assert!(d.reason.contains("the witness vouches (0.70 > 0.30)"), "{}", d.reason);
+        // Switched off, its testimony is ignored.
+        let mut l = Lifecycle::new(LifecycleParams { witness: false, ..params });
+        l.choose_target(1);
+        l.step_observed(&[at(1, 0.9, 0.0)]);
+        l.step_observed(&[at(1, 0.9, 0.0)]);
+        l.step_observed(&[]);
+        let d = (0..5).map(|_| l.step_observed(&[with(7, 0.95, 0.2)])).last().expect("five frames");
         assert_eq!((d.state, d.target_id), (Tracking, Some(7)), "{}", d.reason);
     }
 }

@@ -20,6 +20,7 @@ use crate::patch::{crop_resize, RgbView};
 use crate::short_term_memory::{MemorySample, ShortTermMemory};
 use crate::snapshot::ReidSnapshot;
 use crate::target_selection::InitialTarget;
+use crate::witness::{Testimony, Witness};
 use crate::ReidConfig;
 
 #[derive(Debug, thiserror::Error)]
@@ -83,6 +84,8 @@ pub struct TargetReid {
     applied: Option<std::sync::Arc<ModelWeights>>,
     /// The pretrained anchor (`[reid] pretrained_anchor`), with its own frame path.
     anchor: Option<AnchorPath>,
+    /// The re-identification witness (`[reid] witness`, rpf's rule only).
+    witness: Option<Witness>,
     /// The trainer's public key (`[reid] weights_verify_key`): weights without its
     /// signature are refused, however they came (topic, query, snapshot).
     verifier: Option<WeightsVerifier>,
@@ -186,8 +189,16 @@ impl TargetReid {
                 Some(AnchorPath { anchor: Anchor::default(), pretrained: PretrainedPath::Libtorch(pretrained) })
             }
         };
+        let witness = match config.witness && config.rule == crate::lifecycle::Rule::Rpf {
+            false => None,
+            true => Some(
+                Witness::open(Path::new(&config.witness_model), config.threads, (config.patch_width as usize, config.patch_height as usize))
+                    .map_err(|e| ReidError::Config(format!("witness_model: {}", rpf_runtime::ErrorChain(&e))))?,
+            ),
+        };
         Ok(TargetReid {
             anchor,
+            witness,
             onnx,
             onnx_graph,
             pending: None,
@@ -448,11 +459,18 @@ impl TargetReid {
             _ => None,
         };
         let mut anchor_scores = anchor_scores_of(&self.anchor, &anchor_feats);
+        let testimony = self.testimony(reidentifying, &part_scores, &patches);
         let obs: Vec<Observation> = tracks
             .iter()
             .zip(&part_scores)
             .enumerate()
-            .map(|(i, (t, p))| Observation { id: t.id, score: PartClassifiers::mean(p), bbox: t.bbox, anchor: anchor_scores.as_ref().map(|a| a[i]) })
+            .map(|(i, (t, p))| Observation {
+                id: t.id,
+                score: PartClassifiers::mean(p),
+                bbox: t.bbox,
+                anchor: anchor_scores.as_ref().map(|a| a[i]),
+                witness: testimony.get(i).copied().flatten(),
+            })
             .collect();
         // Occluders are learned as "other" to teach the online learning the
         // look-alike; the pretrained extractor's classifiers lost by them (README).
@@ -552,6 +570,30 @@ impl TargetReid {
         };
         self.last_confidence = state.confidence;
         FrameResult { state, samples }
+    }
+
+    /// While re-identifying, the witness's testimony on every track above δ_sw
+    /// (a candidate cannot pass without recent scores above δ_reid); `None`
+    /// elsewhere, and where the witness is off, has no patch or fails (logged).
+    fn testimony(&mut self, reidentifying: bool, part_scores: &[[Option<f32>; crate::part_features::PARTS]], patches: &[Vec<u8>]) -> Vec<Option<Testimony>> {
+        let mut out = vec![None; part_scores.len()];
+        let Some(witness) = self.witness.as_mut().filter(|_| reidentifying && patches.len() == part_scores.len()) else {
+            return out;
+        };
+        let asked: Vec<usize> = (0..part_scores.len()).filter(|&i| PartClassifiers::mean(&part_scores[i]) > self.config.delta_sw).collect();
+        if asked.is_empty() {
+            return out;
+        }
+        let candidates: Vec<&[u8]> = asked.iter().map(|&i| patches[i].as_slice()).collect();
+        match witness.testify(&candidates, &self.memory) {
+            Ok(said) => {
+                for (i, t) in asked.into_iter().zip(said) {
+                    out[i] = t;
+                }
+            }
+            Err(e) => tracing::warn!(error = %rpf_runtime::ErrorChain(&e), "the witness could not testify"),
+        }
+        out
     }
 
     /// The anchor's features for this frame's tracks, extracted only where

@@ -233,3 +233,68 @@ fn the_pretrained_anchor_keeps_its_features_when_the_trainer_changes_the_weights
     assert!(kept <= 1e-5, "the anchor moved with the trainer's weights: {kept}");
     assert!(moved > 1e-2, "the update did not change the learned features ({moved}), so this test shows nothing");
 }
+
+/// Every crop of `id` under `reid_crops`, as (frame, 128×256 RGB), in frame order.
+fn crops_of(id: u32) -> Vec<(u32, Vec<u8>)> {
+    let dir = shared().join(format!("data/pets09_s2l1/reid_crops/{id:03}"));
+    let mut files: Vec<_> = std::fs::read_dir(&dir).unwrap().flatten().map(|e| e.path()).collect();
+    files.sort();
+    files
+        .into_iter()
+        .map(|f| {
+            let frame: u32 = f.file_stem().unwrap().to_str().unwrap().parse().unwrap();
+            (frame, image::open(&f).unwrap().resize_exact(128, 256, image::imageops::FilterType::Triangle).into_rgb8().into_raw())
+        })
+        .collect()
+}
+
+/// PETS09 task 11's open-set failure, on the ground-truth crops: the target
+/// (id 11, a dark jacket with red shoulders) leaves, and a woman in a red
+/// jacket (id 10) enters where it left; the online learning scores her 0.92.
+/// The witness, with the target's first crops and other people's as memory,
+/// vouches for the target's later crops and not for her.
+#[test]
+fn the_witness_vouches_for_the_returning_target_and_not_for_the_woman_in_red() {
+    use rpf_proto::{BodyParts, Orientation, SampleLabel};
+    use rpf_reid::part_features::PartFeatures;
+    use rpf_reid::short_term_memory::{MemorySample, ShortTermMemory};
+    use rpf_reid::witness::Witness;
+
+    let sample = |id: u64, patch: Vec<u8>, label| MemorySample {
+        id,
+        patch,
+        parts: BodyParts::default(),
+        orientation: Orientation::Front,
+        label,
+        features: PartFeatures { features: vec![vec![0.0]; rpf_reid::part_features::PARTS], visible: [false; rpf_reid::part_features::PARTS] },
+        anchor: None,
+        version: 0,
+    };
+    let target = crops_of(11);
+    let cut = target[target.len() / 2].0;
+    let mut memory = ShortTermMemory::keeping_views(64);
+    let mut next = 0u64;
+    for (_, p) in target.iter().filter(|(f, _)| *f < cut) {
+        memory.push(sample(next, p.clone(), SampleLabel::Target));
+        next += 1;
+    }
+    // The people seen beside the target before it left (not id 10, who enters after).
+    for other in [1u32, 3, 4, 5, 6, 7, 8, 9] {
+        for (_, p) in crops_of(other).into_iter().filter(|(f, _)| *f < cut).take(4) {
+            memory.push(sample(next, p, SampleLabel::Other));
+            next += 1;
+        }
+    }
+    let mut witness = Witness::open(&shared().join("models/person-reidentification-retail-0248.onnx"), 2, (128, 256)).unwrap();
+    let share_vouched = |witness: &mut Witness, crops: &[(u32, Vec<u8>)]| {
+        let patches: Vec<&[u8]> = crops.iter().map(|(_, p)| p.as_slice()).collect();
+        let said = witness.testify(&patches, &memory).unwrap();
+        said.iter().filter(|t| t.expect("memory has both labels").vouches()).count() as f64 / said.len() as f64
+    };
+    let later: Vec<(u32, Vec<u8>)> = target.into_iter().filter(|(f, _)| *f >= cut).collect();
+    let target_share = share_vouched(&mut witness, &later);
+    let woman_share = share_vouched(&mut witness, &crops_of(10));
+    eprintln!("vouched: target's later crops {target_share:.2}, id 10 {woman_share:.2}");
+    assert!(target_share >= 0.9, "the witness vouched for only {target_share:.2} of the target's later crops");
+    assert!(woman_share <= 0.1, "the witness vouched for {woman_share:.2} of the woman's crops");
+}
