@@ -768,6 +768,16 @@ mod tests {
     }
 
     /// A track at x (boxes 10 wide), scoring `s`.
+    /// Target 1 chosen, its 2 training frames seen (`initial_training_frames: 2`), then lost: re-identifying.
+    fn lost_after_training(params: LifecycleParams) -> Lifecycle {
+        let mut l = Lifecycle::new(params);
+        l.choose_target(1);
+        l.step_observed(&[at(1, 0.9, 0.0)]);
+        l.step_observed(&[at(1, 0.9, 0.0)]);
+        l.step_observed(&[]);
+        l
+    }
+
     fn at(id: u64, s: f32, x: f32) -> Observation {
         Observation { id, score: s, bbox: BBox { x, y: 0.0, w: 10.0, h: 20.0 }, anchor: None, witness: None }
     }
@@ -943,11 +953,7 @@ mod tests {
     fn anchor_reid_needs_the_anchor_convinced_too_and_judges_its_mean() {
         let params = LifecycleParams { rule: Rule::Rpf, initial_training_frames: 2, anchor_reid: true, ..Default::default() };
         let with = |id, s, a| Observation { anchor: Some(a), ..at(id, s, 50.0) };
-        let mut l = Lifecycle::new(params);
-        l.choose_target(1);
-        l.step_observed(&[at(1, 0.9, 0.0)]);
-        l.step_observed(&[at(1, 0.9, 0.0)]);
-        l.step_observed(&[]);
+        let mut l = lost_after_training(params);
         // A newcomer the learned classifier is sure of, the anchor is not: never re-identified.
         for _ in 0..20 {
             let d = l.step_observed(&[with(7, 0.95, 0.4)]);
@@ -961,11 +967,7 @@ mod tests {
         let d = l.step_observed(&[with(8, 0.9, 0.9)]);
         assert_eq!((d.state, d.target_id), (Tracking, Some(8)), "{}", d.reason);
         // Without anchor scores (no anchor fitted, or no features) the learned evidence decides alone.
-        let mut l = Lifecycle::new(params);
-        l.choose_target(1);
-        l.step_observed(&[at(1, 0.9, 0.0)]);
-        l.step_observed(&[at(1, 0.9, 0.0)]);
-        l.step_observed(&[]);
+        let mut l = lost_after_training(params);
         let d = (0..5).map(|_| l.step_observed(&[at(7, 0.95, 50.0)])).last().expect("five frames");
         assert_eq!((d.state, d.target_id), (Tracking, Some(7)), "{}", d.reason);
     }
@@ -974,11 +976,7 @@ mod tests {
     fn a_candidate_the_witness_does_not_vouch_for_is_not_reidentified() {
         let params = LifecycleParams { rule: Rule::Rpf, initial_training_frames: 2, witness: true, ..Default::default() };
         let with = |id, s, similarity| Observation { witness: Some(Testimony { similarity, others_median: 0.3 }), ..at(id, s, 50.0) };
-        let mut l = Lifecycle::new(params);
-        l.choose_target(1);
-        l.step_observed(&[at(1, 0.9, 0.0)]);
-        l.step_observed(&[at(1, 0.9, 0.0)]);
-        l.step_observed(&[]);
+        let mut l = lost_after_training(params);
         // A newcomer the learned classifier is sure of and the witness is not: never re-identified.
         for _ in 0..20 {
             let d = l.step_observed(&[with(7, 0.95, 0.2)]);
@@ -993,11 +991,7 @@ mod tests {
         assert_eq!((d.state, d.target_id), (Tracking, Some(8)), "{}", d.reason);
         assert!(d.reason.contains("the witness vouches (0.70 > 0.30)"), "{}", d.reason);
         // Switched off, its testimony is ignored.
-        let mut l = Lifecycle::new(LifecycleParams { witness: false, ..params });
-        l.choose_target(1);
-        l.step_observed(&[at(1, 0.9, 0.0)]);
-        l.step_observed(&[at(1, 0.9, 0.0)]);
-        l.step_observed(&[]);
+        let mut l = lost_after_training(LifecycleParams { witness: false, ..params });
         let d = (0..5).map(|_| l.step_observed(&[with(7, 0.95, 0.2)])).last().expect("five frames");
         assert_eq!((d.state, d.target_id), (Tracking, Some(7)), "{}", d.reason);
     }
