@@ -596,7 +596,8 @@ impl Lifecycle {
             // The online learning can be sure of a newcomer who shares the one
             // trait that separated the target from everyone seen so far; a model
             // that never learned is asked too (the open set).
-            if let (true, Some(t)) = (p.witness, obs.iter().find(|o| o.id == id).and_then(|o| o.witness)) {
+            let testimony = obs.iter().find(|o| o.id == id).and_then(|o| o.witness).filter(|_| p.witness);
+            if let Some(t) = testimony {
                 if !t.vouches() {
                     return format!(
                         "re-identifying: best track {id} at {mean:.2} over {n} frames > {which} {threshold:.2}, but the witness finds it no more like the target than the median other ({:.2} ≤ {:.2})",
@@ -608,7 +609,7 @@ impl Lifecycle {
             self.absent = None;
             self.state = LifecycleState::Tracking;
             self.clear_evidence_unless_continuous();
-            let vouched = match obs.iter().find(|o| o.id == id).and_then(|o| o.witness).filter(|_| p.witness) {
+            let vouched = match testimony {
                 Some(t) => format!(", the witness vouches ({:.2} > {:.2})", t.similarity, t.others_median),
                 None => String::new(),
             };
@@ -767,7 +768,6 @@ mod tests {
         l
     }
 
-    /// A track at x (boxes 10 wide), scoring `s`.
     /// Target 1 chosen, its 2 training frames seen (`initial_training_frames: 2`), then lost: re-identifying.
     fn lost_after_training(params: LifecycleParams) -> Lifecycle {
         let mut l = Lifecycle::new(params);
@@ -778,6 +778,7 @@ mod tests {
         l
     }
 
+    /// A track at x (boxes 10 wide), scoring `s`.
     fn at(id: u64, s: f32, x: f32) -> Observation {
         Observation { id, score: s, bbox: BBox { x, y: 0.0, w: 10.0, h: 20.0 }, anchor: None, witness: None }
     }

@@ -459,14 +459,15 @@ impl TargetReid {
             _ => None,
         };
         let mut anchor_scores = anchor_scores_of(&self.anchor, &anchor_feats);
-        let testimony = self.testimony(reidentifying, &part_scores, &patches);
+        let scores: Vec<f32> = part_scores.iter().map(PartClassifiers::mean).collect();
+        let testimony = self.testimony(reidentifying, &scores, &patches);
         let obs: Vec<Observation> = tracks
             .iter()
-            .zip(&part_scores)
+            .zip(&scores)
             .enumerate()
-            .map(|(i, (t, p))| Observation {
+            .map(|(i, (t, &score))| Observation {
                 id: t.id,
-                score: PartClassifiers::mean(p),
+                score,
                 bbox: t.bbox,
                 anchor: anchor_scores.as_ref().map(|a| a[i]),
                 witness: testimony.get(i).copied().flatten(),
@@ -575,12 +576,12 @@ impl TargetReid {
     /// While re-identifying, the witness's testimony on every track above δ_sw
     /// (a candidate cannot pass without recent scores above δ_reid); `None`
     /// elsewhere, and where the witness is off, has no patch or fails (logged).
-    fn testimony(&mut self, reidentifying: bool, part_scores: &[[Option<f32>; crate::part_features::PARTS]], patches: &[Vec<u8>]) -> Vec<Option<Testimony>> {
-        let mut out = vec![None; part_scores.len()];
-        let Some(witness) = self.witness.as_mut().filter(|_| reidentifying && patches.len() == part_scores.len()) else {
+    fn testimony(&mut self, reidentifying: bool, scores: &[f32], patches: &[Vec<u8>]) -> Vec<Option<Testimony>> {
+        let mut out = vec![None; scores.len()];
+        let Some(witness) = self.witness.as_mut().filter(|_| reidentifying && patches.len() == scores.len()) else {
             return out;
         };
-        let asked: Vec<usize> = (0..part_scores.len()).filter(|&i| PartClassifiers::mean(&part_scores[i]) > self.config.delta_sw).collect();
+        let asked: Vec<usize> = (0..scores.len()).filter(|&i| scores[i] > self.config.delta_sw).collect();
         if asked.is_empty() {
             return out;
         }

@@ -19,7 +19,7 @@
 //! target sample. The memory's negatives so calibrate the witness for each
 //! recording and each target.
 
-use std::collections::HashMap;
+use std::collections::{HashMap, HashSet};
 use std::path::Path;
 
 use rpf_engines::EngineError;
@@ -78,30 +78,15 @@ impl Witness {
         Ok(Witness { session, path: name, input_name, embedded: HashMap::new() })
     }
 
-    /// The L2-normalised embedding of one RGB patch (`WIDTH` × `HEIGHT` × 3).
-    fn embed(&mut self, rgb: &[u8]) -> Result<Vec<f32>, EngineError> {
-        let err = |source: ort::Error| EngineError::Session { path: self.path.clone(), what: "inference failed", source };
-        if rgb.len() != WIDTH * HEIGHT * 3 {
-            return Err(EngineError::Model { path: self.path.clone(), reason: format!("a patch of {} bytes, expected {}", rgb.len(), WIDTH * HEIGHT * 3) });
-        }
-        let bgr: Vec<f32> = rgb.chunks_exact(3).flat_map(|p| [p[2] as f32, p[1] as f32, p[0] as f32]).collect();
-        let tensor = ort::value::Tensor::from_array(([1usize, HEIGHT, WIDTH, 3], bgr)).map_err(err)?;
-        let outputs = self.session.run(ort::inputs![self.input_name.as_str() => tensor]).map_err(err)?;
-        let (_, e) = outputs[0].try_extract_tensor::<f32>().map_err(err)?;
-        let norm = e.iter().map(|x| x * x).sum::<f32>().sqrt().max(1e-12);
-        Ok(e.iter().map(|x| x / norm).collect())
-    }
-
     /// Embeds the memory's samples not embedded yet and forgets those it no longer holds.
     fn update(&mut self, memory: &ShortTermMemory) -> Result<(), EngineError> {
-        self.embedded.retain(|id, _| memory.iter().any(|s| s.id == *id));
-        let missing: Vec<(u64, Vec<u8>)> = memory.iter().filter(|s| !self.embedded.contains_key(&s.id)).map(|s| (s.id, s.patch.clone())).collect();
-        for (id, patch) in missing {
-            if patch.is_empty() {
-                continue;
+        let held: HashSet<u64> = memory.iter().map(|s| s.id).collect();
+        self.embedded.retain(|id, _| held.contains(id));
+        for s in memory.iter().filter(|s| !s.patch.is_empty()) {
+            if !self.embedded.contains_key(&s.id) {
+                let e = embed(&mut self.session, &self.input_name, &self.path, &s.patch)?;
+                self.embedded.insert(s.id, e);
             }
-            let e = self.embed(&patch)?;
-            self.embedded.insert(id, e);
         }
         Ok(())
     }
@@ -111,7 +96,7 @@ impl Witness {
     pub fn testify(&mut self, candidates: &[&[u8]], memory: &ShortTermMemory) -> Result<Vec<Option<Testimony>>, EngineError> {
         self.update(memory)?;
         let embedded = &self.embedded;
-        let of = |label| -> Vec<Vec<f32>> { memory.iter().filter(|s| s.label == label).filter_map(|s| embedded.get(&s.id).cloned()).collect() };
+        let of = |label| -> Vec<&Vec<f32>> { memory.iter().filter(|s| s.label == label).filter_map(|s| embedded.get(&s.id)).collect() };
         let (targets, others) = (of(SampleLabel::Target), of(SampleLabel::Other));
         if targets.is_empty() || others.is_empty() {
             return Ok(vec![None; candidates.len()]);
@@ -120,13 +105,24 @@ impl Witness {
         let mut reference: Vec<f32> = others.iter().map(|o| nearest(o)).collect();
         reference.sort_by(f32::total_cmp);
         let others_median = median(&reference);
-        let mut out = Vec::with_capacity(candidates.len());
-        for c in candidates {
-            let e = self.embed(c)?;
-            out.push(Some(Testimony { similarity: nearest(&e), others_median }));
-        }
-        Ok(out)
+        let similarities: Vec<f32> =
+            candidates.iter().map(|c| embed(&mut self.session, &self.input_name, &self.path, c).map(|e| nearest(&e))).collect::<Result<_, _>>()?;
+        Ok(similarities.into_iter().map(|similarity| Some(Testimony { similarity, others_median })).collect())
     }
+}
+
+/// The L2-normalised embedding of one RGB patch (`WIDTH` × `HEIGHT` × 3); `path` names the model in errors.
+fn embed(session: &mut ort::session::Session, input: &str, path: &str, rgb: &[u8]) -> Result<Vec<f32>, EngineError> {
+    let err = |source: ort::Error| EngineError::Session { path: path.to_string(), what: "inference failed", source };
+    if rgb.len() != WIDTH * HEIGHT * 3 {
+        return Err(EngineError::Model { path: path.to_string(), reason: format!("a patch of {} bytes, expected {}", rgb.len(), WIDTH * HEIGHT * 3) });
+    }
+    let bgr: Vec<f32> = rgb.chunks_exact(3).flat_map(|p| [p[2] as f32, p[1] as f32, p[0] as f32]).collect();
+    let tensor = ort::value::Tensor::from_array(([1usize, HEIGHT, WIDTH, 3], bgr)).map_err(err)?;
+    let outputs = session.run(ort::inputs![input => tensor]).map_err(err)?;
+    let (_, e) = outputs[0].try_extract_tensor::<f32>().map_err(err)?;
+    let norm = e.iter().map(|x| x * x).sum::<f32>().sqrt().max(1e-12);
+    Ok(e.iter().map(|x| x / norm).collect())
 }
 
 fn dot(a: &[f32], b: &[f32]) -> f32 {
