@@ -440,15 +440,7 @@ pub fn follow_realtime(
     let dropped = records.iter().filter(|r| r.state == FrameState::NoOutput).count();
     eprintln!("realtime: {} frames scored, {dropped} without a target state (dropped under load)", records.len());
     // Where frames were lost: each stage's input frames that it published nothing for.
-    let camera: Vec<u64> = (0..total).collect();
-    let lost = |inputs: &mut dyn Iterator<Item = u64>, outputs: &dyn Fn(u64) -> bool| inputs.filter(|f| !outputs(*f)).count();
-    let drops = serde_json::json!({
-        "perception": lost(&mut camera.iter().copied(), &|f| record.detections.contains_key(&f)),
-        "tracker": lost(&mut record.detections.keys().copied(), &|f| record.tracks.contains_key(&f)),
-        "reid": lost(&mut record.tracks.keys().copied(), &|f| record.targets.contains_key(&f)),
-        // Answered, but from the tracker's ids: reid had no pixels for them or was behind (`TargetReid::carry`).
-        "reid_carried": record.targets.values().filter(|s| s.carried).count(),
-    });
+    let drops = serde_json::to_value(record.stage_drops(total))?;
     eprintln!("realtime: frames dropped per stage (of the frames it was given), and those reid carried without deciding: {drops}");
     std::fs::create_dir_all(out)?;
     std::fs::write(out.join("drops.json"), serde_json::to_string_pretty(&drops)? + "\n")?;

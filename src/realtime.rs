@@ -63,12 +63,36 @@ pub struct RunRecord {
     pub frames_published: u64,
 }
 
+/// Where frames were lost in a run (see [`RunRecord::stage_drops`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
+pub struct StageDrops {
+    pub perception: u64,
+    pub tracker: u64,
+    pub reid: u64,
+    pub reid_carried: u64,
+}
+
 impl RunRecord {
     /// Target states per second while they flowed (first to last).
     pub fn target_hz(&self) -> f64 {
         match (self.target_arrivals.first(), self.target_arrivals.last()) {
             (Some(a), Some(b)) if b > a => (self.target_arrivals.len() - 1) as f64 / (b - a),
             _ => 0.0,
+        }
+    }
+
+    /// Frames each stage was given and published nothing for, of the camera's
+    /// frames `0..camera_frames`: perception (frames without detections), the
+    /// tracker (detections without tracks), reid (tracks without a target
+    /// state); and the target states reid carried from the tracker's ids
+    /// without deciding (no pixels, or behind: `TargetReid::carry`).
+    pub fn stage_drops(&self, camera_frames: u64) -> StageDrops {
+        let lost = |inputs: &mut dyn Iterator<Item = u64>, outputs: &dyn Fn(u64) -> bool| inputs.filter(|f| !outputs(*f)).count() as u64;
+        StageDrops {
+            perception: lost(&mut (0..camera_frames), &|f| self.detections.contains_key(&f)),
+            tracker: lost(&mut self.detections.keys().copied(), &|f| self.tracks.contains_key(&f)),
+            reid: lost(&mut self.tracks.keys().copied(), &|f| self.targets.contains_key(&f)),
+            reid_carried: self.targets.values().filter(|s| s.carried).count() as u64,
         }
     }
 

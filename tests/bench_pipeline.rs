@@ -22,6 +22,21 @@ fn bench_pipeline_reports_every_stage_with_ocl_running() {
             let x = s[k].as_f64().unwrap_or_else(|| panic!("{name}: {k} missing"));
             assert!(x > 0.0, "{name}: {k} = {x}");
         }
+        // Each stage's p99 is reported beside its median, and is not below it.
+        for k in ["perception_ms", "tracking_ms", "reid_ms"] {
+            let (p50, p99) = (s[k].as_f64().unwrap(), s[format!("{k}_p99").as_str()].as_f64().unwrap_or_else(|| panic!("{name}: {k}_p99 missing")));
+            assert!(p99 >= p50, "{name}: {k} p99 {p99} below its median {p50}");
+        }
+        // Frames lost per stage, of the camera's frames: perception keeps the newest and
+        // skips the rest while it is busy; every stage after it answers what it was given
+        // (the main path's rate is what reid answered).
+        let published = s["frames_published"].as_u64().unwrap();
+        let dropped = &s["dropped"];
+        let perception = dropped["perception"].as_u64().unwrap_or_else(|| panic!("{name}: dropped.perception missing"));
+        assert!(published > 0 && perception < published, "{name}: perception dropped {perception} of {published}");
+        let answered = s["target_states"].as_u64().unwrap();
+        let lost_after = dropped["tracker"].as_u64().unwrap() + dropped["reid"].as_u64().unwrap();
+        assert!(answered + perception + lost_after >= published, "{name}: {answered} answered + {perception} + {lost_after} dropped < {published} published");
         // Steps/s is a figure, reported for each source (0 when the trainer, at nice 10 behind a
         // frame path that takes both cores, did not step twice in the run).
         assert!(s["ocl_steps_per_s"].as_f64().is_some_and(|x| x >= 0.0), "{name}: ocl_steps_per_s");

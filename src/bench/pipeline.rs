@@ -5,7 +5,9 @@
 //! processing time), peak resident memory (VmHWM of its process); the main
 //! path's rate is `TargetState`s per second out of reid; the trainer's steps/s
 //! come from its status, and ms per OCL step is their inverse (it steps back
-//! to back while it has samples).
+//! to back while it has samples). Also per stage: p99 ms per message (does it
+//! hold under load, or oscillate) and the frames it was given and published
+//! nothing for.
 
 use std::process::ExitCode;
 use std::time::Duration;
@@ -35,8 +37,13 @@ pub struct PipelineBenchArgs {
 
 fn figures(source: &str, r: &RunRecord, offered: u64) -> serde_json::Value {
     let ms = |s: &str| r.stats.get(s).map_or(f64::NAN, |st| st.processing_ms_p50);
+    let p99 = |s: &str| r.stats.get(s).map_or(f64::NAN, |st| st.processing_ms_p99);
     let mib = |s: &str| r.peak_rss_kib.get(s).map_or(f64::NAN, |k| *k as f64 / 1024.0);
     let steps = r.ocl_steps_per_s();
+    // The camera's count is from its last stats answer, which can be a few frames
+    // old when the run ends: the frames seen downstream count too.
+    let last_seen = [r.detections.keys().last(), r.tracks.keys().last(), r.targets.keys().last()].into_iter().flatten().max().map_or(0, |f| f + 1);
+    let published = r.frames_published.max(last_seen);
     serde_json::json!({
         "source": source,
         "frames_offered": offered,
@@ -45,6 +52,13 @@ fn figures(source: &str, r: &RunRecord, offered: u64) -> serde_json::Value {
         "perception_ms": ms("perception"),
         "tracking_ms": ms("tracker"),
         "reid_ms": ms("reid"),
+        "perception_ms_p99": p99("perception"),
+        "tracking_ms_p99": p99("tracker"),
+        "reid_ms_p99": p99("reid"),
+        // Of the frames the camera published: the main path runs flat out, so
+        // perception's are the frames it could not take (it keeps the newest).
+        "frames_published": published,
+        "dropped": r.stage_drops(published),
         "ocl_steps_per_s": steps,
         "ocl_step_ms": if steps > 0.0 { 1e3 / steps } else { f64::NAN },
         "weights_version": r.targets.values().map(|t| t.weights_version).max().unwrap_or(0),
@@ -53,6 +67,12 @@ fn figures(source: &str, r: &RunRecord, offered: u64) -> serde_json::Value {
             "reid": mib("reid"), "trainer": mib("trainer"),
         },
     })
+}
+
+/// "p50/p99" of a stage's `<key>` and `<key>_p99` figures.
+fn p50_p99(r: &serde_json::Value, key: &str, decimals: usize) -> String {
+    let v = |k: &str| r[k].as_f64().unwrap_or(f64::NAN);
+    format!("{:.*}/{:.*}", decimals, v(key), decimals, v(&format!("{key}_p99")))
 }
 
 pub async fn run(a: PipelineBenchArgs) -> anyhow::Result<ExitCode> {
@@ -87,18 +107,27 @@ pub async fn run(a: PipelineBenchArgs) -> anyhow::Result<ExitCode> {
         rows.push(figures(source, &record, a.frames));
     }
     println!(
-        "{:<44} {:>8} {:>11} {:>9} {:>8} {:>9} {:>9} {:>26}",
-        "source", "main Hz", "percept ms", "track ms", "reid ms", "OCL st/s", "OCL ms", "peak MiB perc/trk/reid/trn"
+        "{:<44} {:>8} {:>15} {:>13} {:>13} {:>9} {:>9} {:>26} {:>22}",
+        "source",
+        "main Hz",
+        "percept ms p50/99",
+        "track ms p50/99",
+        "reid ms p50/99",
+        "OCL st/s",
+        "OCL ms",
+        "peak MiB perc/trk/reid/trn",
+        "dropped perc/trk/reid"
     );
     for r in &rows {
         let m = &r["peak_rss_mib"];
+        let d = &r["dropped"];
         println!(
-            "{:<44} {:>8.1} {:>11.1} {:>9.2} {:>8.1} {:>9.2} {:>9.0} {:>26}",
+            "{:<44} {:>8.1} {:>17} {:>15} {:>14} {:>9.2} {:>9.0} {:>26} {:>22}",
             r["source"].as_str().unwrap_or(""),
             r["main_hz"].as_f64().unwrap_or(f64::NAN),
-            r["perception_ms"].as_f64().unwrap_or(f64::NAN),
-            r["tracking_ms"].as_f64().unwrap_or(f64::NAN),
-            r["reid_ms"].as_f64().unwrap_or(f64::NAN),
+            p50_p99(r, "perception_ms", 1),
+            p50_p99(r, "tracking_ms", 2),
+            p50_p99(r, "reid_ms", 1),
             r["ocl_steps_per_s"].as_f64().unwrap_or(f64::NAN),
             r["ocl_step_ms"].as_f64().unwrap_or(f64::NAN),
             format!(
@@ -108,6 +137,7 @@ pub async fn run(a: PipelineBenchArgs) -> anyhow::Result<ExitCode> {
                 m["reid"].as_f64().unwrap_or(f64::NAN),
                 m["trainer"].as_f64().unwrap_or(f64::NAN)
             ),
+            format!("{}/{}/{} of {}", d["perception"], d["tracker"], d["reid"], r["frames_published"]),
         );
     }
     if a.json {
