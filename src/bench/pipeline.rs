@@ -107,7 +107,7 @@ pub async fn run(a: PipelineBenchArgs) -> anyhow::Result<ExitCode> {
         rows.push(figures(source, &record, a.frames));
     }
     println!(
-        "{:<44} {:>8} {:>15} {:>13} {:>13} {:>9} {:>9} {:>26} {:>22}",
+        "{:<44} {:>8} {:>17} {:>15} {:>14} {:>9} {:>9} {:>26} {:>22}",
         "source",
         "main Hz",
         "percept ms p50/99",
