@@ -90,9 +90,7 @@ pub async fn run(args: DemoArgs, log: &str) -> anyhow::Result<ExitCode> {
         record: args.record.clone(),
     };
     let record = realtime::run(&spec, Duration::from_secs(10)).await?;
-    // The camera's last stats answer may predate its last frames.
-    let last_seen = record.targets.keys().chain(record.tracks.keys()).max().map_or(0, |f| f + 1);
-    let frames = record.frames_published.max(last_seen);
+    let frames = record.camera_frames();
     println!(
         "demo: {frames} frames of {video} went through the pipeline at {:.1} Hz (target states per second); reid said where the target is in {} of them ({} carried from the tracker's ids while reid was behind); the follower commanded {} of them ({} moving)",
         record.target_hz(),

@@ -81,6 +81,13 @@ impl RunRecord {
         }
     }
 
+    /// The camera's frames: its count from its last stats answer, which may
+    /// predate its last frames, or more where later frames were seen downstream.
+    pub fn camera_frames(&self) -> u64 {
+        let last_seen = self.targets.keys().chain(self.tracks.keys()).max().map_or(0, |f| f + 1);
+        self.frames_published.max(last_seen)
+    }
+
     /// Frames each stage was given and published nothing for, of the camera's
     /// frames `0..camera_frames`: perception (frames without detections), the
     /// tracker (detections without tracks), reid (tracks without a target

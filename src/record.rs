@@ -136,8 +136,7 @@ pub struct EvalRecordingArgs {
 pub fn eval_recording(args: EvalRecordingArgs) -> anyhow::Result<ExitCode> {
     let reader = RecordingReader::open(&args.recording)?;
     let record = crate::realtime::RunRecord::from_recording(&reader)?;
-    let last_seen = record.targets.keys().chain(record.tracks.keys()).max().map_or(0, |f| f + 1);
-    let frames = record.frames_published.max(last_seen);
+    let frames = record.camera_frames();
     println!(
         "recording: {frames} frames in {}; reid said where the target is in {} of them; the follower commanded {}",
         args.recording.display(),

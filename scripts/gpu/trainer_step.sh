@@ -27,9 +27,10 @@ if "$python" -c 'import torch, sys; sys.exit(0 if torch.cuda.is_available() else
     nvidia-smi --query-gpu=name,memory.total,driver_version --format=csv,noheader >> "$out/gpu.txt" || true
 fi
 for d in $devices; do
-    for batch in 64 256; do
+    # Batch 64 only on the CPU: it is the peer's figure there, and slow.
+    case $d in cuda) batches="64 256" ;; *) batches="64" ;; esac
+    for batch in $batches; do
         "$python" scripts/peer/torch_osnet_train.py --osnet "$osnet" --device "$d" --threads 2 --batch "$batch" --repeats 20 \
             | tee -a "$out/trainer_step.jsonl"
-        [ "$d" = cpu ] && break  # batch 64 only on the CPU: it is the peer's figure, and slow
     done
 done

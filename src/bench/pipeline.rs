@@ -40,10 +40,7 @@ fn figures(source: &str, r: &RunRecord, offered: u64) -> serde_json::Value {
     let p99 = |s: &str| r.stats.get(s).map_or(f64::NAN, |st| st.processing_ms_p99);
     let mib = |s: &str| r.peak_rss_kib.get(s).map_or(f64::NAN, |k| *k as f64 / 1024.0);
     let steps = r.ocl_steps_per_s();
-    // The camera's count is from its last stats answer, which can be a few frames
-    // old when the run ends: the frames seen downstream count too.
-    let last_seen = [r.detections.keys().last(), r.tracks.keys().last(), r.targets.keys().last()].into_iter().flatten().max().map_or(0, |f| f + 1);
-    let published = r.frames_published.max(last_seen);
+    let published = r.camera_frames();
     serde_json::json!({
         "source": source,
         "frames_offered": offered,
