@@ -109,6 +109,10 @@ pub struct Pets09Args {
     /// `--out` must come from the same method and config.
     #[arg(long)]
     pub resume: bool,
+    /// `lockstep`: every stage in this process, deterministic; `realtime`: each task through the
+    /// services over zenoh at `--fps` (default: the sequence's), the trainer asynchronous as deployed.
+    #[arg(long, default_value = "lockstep", value_parser = ["lockstep", "realtime"])]
+    pub mode: String,
     #[command(flatten)]
     pub method: MethodArgs,
     #[arg(long)]
@@ -294,7 +298,9 @@ pub fn sequence_key(source: &str, s: &FollowSetup, detections: Option<&Path>, fr
     let reid = format!("{} {} {} {} {}x{}", r.backbone, r.weights, r.engine, r.onnx_featuremap, r.patch_width, r.patch_height);
     // Tracks read from the cache get their orientation afresh (`LockstepFollower`): its settings are not part of the key.
     let tracker = rpf_tracker::TrackerConfig { orientation: Default::default(), ..s.tracker.clone() };
-    Ok(rpf_evaluation::sequence_cache::cache_key(&[&src, &det, &format!("{:?}", s.perception), &format!("{:?}", tracker), &reid, &frames.to_string()]))
+    // ONNX Runtime gives the same outputs, to the bit, whatever its thread count: a thread budget is not part of the key.
+    let perception = rpf_perception::PerceptionConfig { intra_threads: 0, keypoint_threads: 0, ..s.perception.clone() };
+    Ok(rpf_evaluation::sequence_cache::cache_key(&[&src, &det, &format!("{:?}", perception), &format!("{:?}", tracker), &reid, &frames.to_string()]))
 }
 
 /// The services over zenoh at the source's frame rate, the trainer asynchronous as deployed.
@@ -592,6 +598,10 @@ pub fn run_pets09(a: Pets09Args) -> anyhow::Result<ExitCode> {
             }
             let (records, times, name) = if a.rescore || resumed {
                 rescored(&dir, file_boxes.as_ref(), &labels)?
+            } else if a.mode == "realtime" {
+                tracing::info!(task = id, method = reid, "realtime: {} of {} tasks", k + 1, tasks.len());
+                std::fs::create_dir_all(&dir)?;
+                follow_realtime(&source, &labels, mode, &a.method, None, &dir)?
             } else {
                 follow_once(&source, &labels, mode, &a.method, &format!("{reid} task {id} ({}/{})", k + 1, tasks.len()), None)?
             };

@@ -40,6 +40,19 @@ pub fn service_binary(service: &str) -> anyhow::Result<PathBuf> {
     Ok(exe.with_file_name(format!("rpf-{service}")))
 }
 
+/// Fails, naming the path looked at, unless every service's binary is there.
+pub fn ensure_binaries<'a>(services: impl IntoIterator<Item = &'a str>) -> anyhow::Result<()> {
+    for service in services {
+        let path = service_binary(service)?;
+        anyhow::ensure!(
+            path.is_file(),
+            "the {service} service's binary is not at {} (services are looked for next to the rpf binary; build them with `cargo build --release --workspace --bins`)",
+            path.display()
+        );
+    }
+    Ok(())
+}
+
 /// Extra arguments per service from `SERVICE=ARGS` strings.
 pub fn parse_extra(extra: &[String]) -> anyhow::Result<Vec<(String, Vec<String>)>> {
     extra
@@ -132,5 +145,14 @@ mod tests {
         let e = parse_extra(&["camera=--source 'my video.mp4' --loop".into()]).unwrap();
         assert_eq!(e, vec![("camera".to_string(), vec!["--source".into(), "my video.mp4".into(), "--loop".into()])]);
         assert!(parse_extra(&["camera".into()]).is_err());
+    }
+
+    #[test]
+    fn a_missing_service_binary_is_named_with_where_it_was_looked_for() {
+        // This test runs from target/…/deps, where no `rpf-camera` lies.
+        let e = ensure_binaries(["camera"]).unwrap_err().to_string();
+        let looked = service_binary("camera").unwrap();
+        assert!(e.contains(&looked.display().to_string()) && e.contains("camera service"), "{e}");
+        assert!(ensure_binaries([]).is_ok());
     }
 }

@@ -225,6 +225,9 @@ pub async fn run(spec: &RunSpec, drain: Duration) -> anyhow::Result<RunRecord> {
         },
         &spec.log,
     )?;
+    // A run is meaningless without every service (and the camera): say which binary is missing
+    // now, instead of waiting for services that will never announce themselves.
+    launch::ensure_binaries(spec.services.iter().map(String::as_str).chain(["camera"]))?;
     let pipeline = tokio::spawn(launch::run_plan(services, Some(spec.router.clone()), stop_rx.clone(), tx.clone(), None));
     let result = collect(spec, &keys, stop_rx, tx, drain, &ended).await;
     let _ = stop_tx.send(true);

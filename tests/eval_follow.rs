@@ -3,33 +3,7 @@
 //! reproduced, RPF-ReID's floors hold, every output is written, lock-step runs
 //! are deterministic, and the realtime mode runs through the services.
 
-use std::path::PathBuf;
-
 use crate::common::*;
-
-/// `rpf eval pets09 --reid METHODS` on the shared detections (reference preset,
-/// 7 fps) with `extra` arguments (the table is printed): `summary.json` and the output directory.
-fn pets09(methods: &str, extra: &[&str]) -> (serde_json::Value, PathBuf) {
-    let det = shared().join("data/pets09_s2l1/det/det.txt");
-    pets09_on(Some(&det), methods, extra)
-}
-
-/// As [`pets09`], on `detections` (`None`: rpf's own detector).
-fn pets09_on(detections: Option<&std::path::Path>, methods: &str, extra: &[&str]) -> (serde_json::Value, PathBuf) {
-    let tag = if detections.is_some() { "det" } else { "rpfdet" };
-    let out = std::env::temp_dir().join(format!("rpf-pets09-{tag}-{}-{}", methods.replace(',', "-"), std::process::id()));
-    let seq = shared().join("data/pets09_s2l1");
-    let mut args =
-        vec!["eval", "pets09", "--reid", methods, "--preset", "reference", "--fps", "7", "--sequence", seq.to_str().unwrap(), "--out", out.to_str().unwrap()];
-    if let Some(d) = detections {
-        args.extend(["--detections", d.to_str().unwrap()]);
-    }
-    args.extend(extra);
-    let table = rpf(&args);
-    println!("{table}");
-    let summary = serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
-    (summary, out)
-}
 
 #[test]
 fn tracker_only_following_reproduces_the_040_floor_on_the_16_pets09_tasks() {

@@ -29,3 +29,26 @@ fn realtime_mode_runs_through_the_services_and_writes_the_annotated_video() {
     assert_eq!(video_frames(&video), 100);
     std::fs::remove_dir_all(&out).ok();
 }
+
+/// `rpf eval pets09 --mode realtime`: each task through the services, scored like lock-step.
+/// With the fixed extractor nothing learns at its own pace, so realtime should give
+/// lock-step's figures unless the frame path drops frames (task 5 measured equal to the frame).
+#[test]
+fn the_pets09_table_runs_in_realtime_and_the_fixed_extractor_matches_lock_step() {
+    let _turn = one_at_a_time();
+    let table = |mode: &str| {
+        let (summary, out) = pets09("fixed", &["--mode", mode, "--tasks", "9", "--max-frames", "100"]);
+        let task: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(out.join("fixed/task09/summary.json")).unwrap()).unwrap();
+        let frames = std::fs::read_to_string(out.join("fixed/task09/frames.jsonl")).unwrap().lines().count();
+        let drops = out.join("fixed/task09/drops.json").is_file();
+        std::fs::remove_dir_all(&out).ok();
+        (summary["fixed"]["mean_success_rate"].as_f64().unwrap(), task, frames, drops)
+    };
+    let (realtime, task, frames, drops) = table("realtime");
+    assert!(task["method"].as_str().unwrap().contains("realtime"), "{task}");
+    assert_eq!(frames, 100);
+    assert!(drops, "drops.json: the frames each stage dropped");
+    let (lockstep, task, _, drops) = table("lockstep");
+    assert!(!task["method"].as_str().unwrap().contains("realtime") && !drops);
+    assert!((realtime - lockstep).abs() <= 0.10, "fixed extractor: realtime {realtime:.3} against lock-step {lockstep:.3}");
+}

@@ -424,3 +424,29 @@ pub fn secure_robot_router(tag: &str) -> (Secrets, Guard, String) {
     let router = secure_router("robot-router.json5", &[&ep, &tls], &[], &secrets.router_cfg("robot"), None);
     (secrets, router, ep)
 }
+
+/// `rpf eval pets09 --reid METHODS` on the shared detections (reference preset,
+/// 7 fps) with `extra` arguments (the table is printed): `summary.json` and the output directory.
+#[allow(dead_code)]
+pub fn pets09(methods: &str, extra: &[&str]) -> (serde_json::Value, PathBuf) {
+    let det = shared().join("data/pets09_s2l1/det/det.txt");
+    pets09_on(Some(&det), methods, extra)
+}
+
+/// As [`pets09`], on `detections` (`None`: rpf's own detector).
+#[allow(dead_code)]
+pub fn pets09_on(detections: Option<&std::path::Path>, methods: &str, extra: &[&str]) -> (serde_json::Value, PathBuf) {
+    let tag = if detections.is_some() { "det" } else { "rpfdet" };
+    let out = std::env::temp_dir().join(format!("rpf-pets09-{tag}-{}-{}", methods.replace(',', "-"), std::process::id()));
+    let seq = shared().join("data/pets09_s2l1");
+    let mut args =
+        vec!["eval", "pets09", "--reid", methods, "--preset", "reference", "--fps", "7", "--sequence", seq.to_str().unwrap(), "--out", out.to_str().unwrap()];
+    if let Some(d) = detections {
+        args.extend(["--detections", d.to_str().unwrap()]);
+    }
+    args.extend(extra);
+    let table = rpf(&args);
+    println!("{table}");
+    let summary = serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
+    (summary, out)
+}

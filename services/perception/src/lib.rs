@@ -52,8 +52,11 @@ pub struct PerceptionConfig {
     pub keypoint_margin: f32,
     /// A landmark counts when its visibility is at least this.
     pub min_visibility: f32,
-    /// ONNX Runtime intra-op threads.
+    /// ONNX Runtime intra-op threads (the detector's, and BlazePose's unless `keypoint_threads` says otherwise).
     pub intra_threads: usize,
+    /// BlazePose's own intra-op threads; 0: `intra_threads`. Alone, BlazePose full runs no
+    /// faster on two threads than on one, while YOLOX does (README, "A thread budget").
+    pub keypoint_threads: usize,
     /// A computed pose is carried to the next frames' overlapping box for at most this many frames (0: every box every frame).
     pub pose_reuse_frames: u32,
     /// IoU with the previous frame's box needed to carry its pose over.
@@ -73,6 +76,7 @@ impl Default for PerceptionConfig {
             keypoint_margin: 1.25,
             min_visibility: 0.5,
             intra_threads: 2,
+            keypoint_threads: 0,
             pose_reuse_frames: 0,
             pose_reuse_iou: 0.7,
         }
@@ -93,7 +97,8 @@ pub struct Perception {
 impl Perception {
     pub fn load(config: &PerceptionConfig) -> Result<Perception, EngineError> {
         let detector = YoloxDetector::load(Path::new(&config.detector_model), config.intra_threads, config.score_floor, config.nms_iou)?;
-        let mut keypoints = BlazePose::load(Path::new(&config.keypoint_model), config.intra_threads)?;
+        let keypoint_threads = if config.keypoint_threads == 0 { config.intra_threads } else { config.keypoint_threads };
+        let mut keypoints = BlazePose::load(Path::new(&config.keypoint_model), keypoint_threads)?;
         keypoints.margin = config.keypoint_margin;
         if !keypoints.has_world_landmarks() {
             // Orientation then rests on the shoulder order alone (no face-depth cue).

@@ -100,6 +100,11 @@ pub struct ReidConfig {
     /// are in use: with the pretrained extractor everyone scores alike, and it
     /// lost on PETS09 and the demo (README, "Handing a doubtful target over").
     pub handover: bool,
+    /// `rpf`: while the classifier is still in initial training, a target id the
+    /// tracker drops is continued by a new track on the target's last box instead
+    /// of re-identification, which an untrained classifier cannot do (everyone
+    /// scores alike). See `lifecycle::Lifecycle::relock`.
+    pub initial_relock: bool,
     /// `rpf`: learn only after ζ_reid consecutive certain frames (above δ_reid,
     /// not overlapped, not outscored), not from every frame above δ_sw.
     pub learn_when_certain: bool,
@@ -181,6 +186,7 @@ impl Default for ReidConfig {
             occluder_negatives: true,
             contested_return: false,
             handover: true,
+            initial_relock: true,
             learn_when_certain: false,
             pretrained_anchor: true,
             anchor_reid: false,

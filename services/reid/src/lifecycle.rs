@@ -84,6 +84,9 @@ pub struct LifecycleParams {
     /// `rpf`: evidence is kept in every state, and a doubtful target is handed
     /// over to a track that passes re-identification (see [`Lifecycle::handover`]).
     pub handover: bool,
+    /// `rpf`: a target id lost during initial training is continued by a new
+    /// track on its last box (see [`Lifecycle::relock`]).
+    pub initial_relock: bool,
     /// `rpf`: learn only from a target certain for ζ_reid frames (see [`Lifecycle::certain_frames`]).
     pub learn_when_certain: bool,
     /// `rpf`: re-identify above the others' calibrated scores instead of δ_reid (see [`ScoreCalibration`]).
@@ -112,6 +115,7 @@ impl Default for LifecycleParams {
             occluder_negatives: false,
             contested_return: false,
             handover: false,
+            initial_relock: false,
             learn_when_certain: false,
             calibrated_reid: false,
             calibration_quantile: 0.95,
@@ -134,6 +138,7 @@ impl From<&crate::ReidConfig> for LifecycleParams {
             occluder_negatives: c.occluder_negatives,
             contested_return: c.contested_return,
             handover: c.handover,
+            initial_relock: c.initial_relock,
             learn_when_certain: c.learn_when_certain,
             calibrated_reid: c.calibrated_reid,
             calibration_quantile: c.calibration_quantile,
@@ -196,6 +201,9 @@ pub struct Lifecycle {
     calibration: ScoreCalibration,
     /// `rpf`: consecutive frames the target has been certain (see [`Lifecycle::certain_frames`]).
     certain: u32,
+    /// The target's box in the last frame it was present, and the ids of that frame's tracks
+    /// (for [`Lifecycle::relock`]).
+    last_seen: Option<(BBox, Vec<u64>)>,
 }
 
 /// The lifecycle's state without its parameters: what a reid snapshot keeps
@@ -229,6 +237,7 @@ impl Lifecycle {
             calibration: ScoreCalibration::default(),
             // Not persisted: after a restart the target must be certain again before it is learned.
             certain: 0,
+            last_seen: None,
         }
     }
 
@@ -244,6 +253,7 @@ impl Lifecycle {
             anchor_evidence: TrackEvidence::new(params.zeta_reid as usize),
             calibration: ScoreCalibration::default(),
             certain: 0,
+            last_seen: None,
         }
     }
 
@@ -278,6 +288,7 @@ impl Lifecycle {
     /// The target is chosen (by box, id or the nearest-centre rule, outside this machine).
     pub fn choose_target(&mut self, id: u64) {
         self.target = Some(id);
+        self.last_seen = None;
         self.state = LifecycleState::InitialTraining;
         self.training_frames = 0;
         self.absent = None;
@@ -328,6 +339,24 @@ impl Lifecycle {
         }
         self.evidence.retain(|id| obs.iter().any(|o| o.id == id));
         self.anchor_evidence.retain(|id| obs.iter().any(|o| o.id == id));
+    }
+
+    /// `rpf` with `initial_relock`, in initial training, the target's id `lost`
+    /// gone: the classifier is not trained yet, so re-identification would wait
+    /// for a score above δ_reid that nobody gets (everyone scores alike; PETS09
+    /// task 17 in realtime followed nobody for 143 frames after a dropped frame
+    /// made ByteTrack restart the target's track). The chosen box vouches for the
+    /// target during initial training, so the person on the target's last box
+    /// continues it: the track best overlapping that box (IoU ≥ the lock-on IoU),
+    /// if it is new, i.e. was not beside the target in its last frame (such a
+    /// track is another person walking through). Returns (new id, its IoU).
+    fn relock(&self, obs: &[Observation]) -> Option<(u64, f32)> {
+        let (last, beside) = self.last_seen.as_ref()?;
+        obs.iter()
+            .filter(|o| !beside.contains(&o.id))
+            .map(|o| (o.id, o.bbox.iou(last)))
+            .filter(|&(_, v)| v >= crate::target_selection::LOCK_ON_IOU)
+            .max_by(|a, b| a.1.total_cmp(&b.1))
     }
 
     /// `rpf` with `handover`, while tracking `target`: ByteTrack moves an id
@@ -397,6 +426,12 @@ impl Lifecycle {
             LifecycleState::Initial => (false, "no target chosen".to_string()),
             LifecycleState::InitialTraining | LifecycleState::Tracking => match self.target {
                 Some(id) if score_of(id).is_some() => self.target_present(id, score_of(id).expect("checked")),
+                Some(id) if rpf && self.params.initial_relock && self.state == LifecycleState::InitialTraining && self.relock(obs).is_some() => {
+                    let (to, iou) = self.relock(obs).expect("checked");
+                    self.target = Some(to);
+                    let (learn, r) = self.target_present(to, score_of(to).expect("an observed track"));
+                    (learn, format!("target id {id} absent, new track {to} on its last box (IoU {iou:.2}) continues it; {r}"))
+                }
                 Some(id) => {
                     self.target_absent();
                     (false, format!("target id {id} absent: kept, re-identifying"))
@@ -482,6 +517,9 @@ impl Lifecycle {
         } else {
             obs.iter().map(|o| (o.id, o.score)).collect()
         };
+        if let Some(t) = self.target.and_then(|id| obs.iter().find(|o| o.id == id)) {
+            self.last_seen = Some((t.bbox, obs.iter().map(|o| o.id).filter(|id| *id != t.id).collect()));
+        }
         Decision { state: self.state, target_id: self.target, learn, negatives, occluder_negatives, reason, evidence }
     }
 
@@ -781,6 +819,38 @@ mod tests {
     /// A track at x (boxes 10 wide), scoring `s`.
     fn at(id: u64, s: f32, x: f32) -> Observation {
         Observation { id, score: s, bbox: BBox { x, y: 0.0, w: 10.0, h: 20.0 }, anchor: None, witness: None }
+    }
+
+    #[test]
+    fn a_target_id_lost_in_initial_training_is_continued_by_a_new_track_on_its_last_box() {
+        let params = LifecycleParams { rule: Rule::Rpf, initial_training_frames: 4, initial_relock: true, ..Default::default() };
+        // Target 1 at x 0, track 2 beside it at x 30; everyone scores alike (untrained).
+        let mut l = Lifecycle::new(params);
+        l.choose_target(1);
+        l.step_observed(&[at(1, 0.5, 0.0), at(2, 0.5, 30.0)]);
+        l.step_observed(&[at(1, 0.5, 1.0), at(2, 0.5, 30.0)]);
+        // The tracker restarts the target as track 3, a step further on.
+        let d = l.step_observed(&[at(3, 0.5, 2.0), at(2, 0.5, 30.0)]);
+        assert_eq!((d.state, d.target_id, d.learn), (InitialTraining, Some(3), true), "{}", d.reason);
+        assert!(d.reason.contains("new track 3 on its last box"), "{}", d.reason);
+        let d = l.step_observed(&[at(3, 0.5, 3.0), at(2, 0.5, 30.0)]);
+        assert_eq!((d.state, d.target_id), (Tracking, Some(3)), "the training goes on to its end: {}", d.reason);
+
+        // A track that was beside the target does not continue it, even on its box.
+        let mut l = Lifecycle::new(params);
+        l.choose_target(1);
+        l.step_observed(&[at(1, 0.5, 0.0), at(2, 0.5, 5.0)]);
+        let d = l.step_observed(&[at(2, 0.5, 0.0)]);
+        assert_eq!((d.state, d.target_id), (Reidentifying, None), "{}", d.reason);
+
+        // Nor does a new track away from its last box; and the paper's rule re-identifies as Algorithm 1 does.
+        for (params, frame) in [(params, at(3, 0.5, 40.0)), (LifecycleParams { rule: Rule::Paper, ..params }, at(3, 0.5, 1.0))] {
+            let mut l = Lifecycle::new(params);
+            l.choose_target(1);
+            l.step_observed(&[at(1, 0.5, 0.0)]);
+            let d = l.step_observed(&[frame]);
+            assert_eq!((d.state, d.target_id), (Reidentifying, None), "{}", d.reason);
+        }
     }
 
     #[test]
