@@ -1,5 +1,7 @@
 //! The tracker service over zenoh: `Tracks` for every `Detections`, identical
 //! to the offline tracker on the same detections.
+// The heavy-test turn (`one_at_a_time`) is a std mutex held for the whole async test on purpose.
+#![allow(clippy::await_holding_lock)]
 
 use std::collections::BTreeMap;
 use std::process::Command;
@@ -13,6 +15,9 @@ use rpf_proto::{BBox, Detections, Keys, PersonDetection, Qos};
 
 #[tokio::test(flavor = "multi_thread")]
 async fn the_service_tracks_every_frame_like_the_offline_tracker() {
+    // Every frame arrives only while the tracker keeps up (its queue holds 32 detections, sent
+    // 2 ms apart): a whole-stack test beside it stalled it past that once (frame 210 lost).
+    let _turn = one_at_a_time();
     let data = shared().join("data/pets09_s2l1");
     let det_path = data.join("det/det.txt");
     let offline = Command::new(bin("rpf"))
