@@ -341,8 +341,8 @@ impl Lifecycle {
         self.anchor_evidence.retain(|id| obs.iter().any(|o| o.id == id));
     }
 
-    /// `rpf` with `initial_relock`, in initial training, the target's id `lost`
-    /// gone: the classifier is not trained yet, so re-identification would wait
+    /// `rpf` with `initial_relock`, in initial training, the target's id gone
+    /// from this frame: the classifier is not trained yet, so re-identification would wait
     /// for a score above δ_reid that nobody gets (everyone scores alike; PETS09
     /// task 17 in realtime followed nobody for 143 frames after a dropped frame
     /// made ByteTrack restart the target's track). The chosen box vouches for the
@@ -422,12 +422,13 @@ impl Lifecycle {
             self.push_evidence(obs);
         }
         let was_training = self.state == LifecycleState::InitialTraining;
+        let target_gone = self.target.is_some_and(|id| score_of(id).is_none());
+        let relock = (rpf && self.params.initial_relock && was_training && target_gone).then(|| self.relock(obs)).flatten();
         let (learn, reason) = match self.state {
             LifecycleState::Initial => (false, "no target chosen".to_string()),
             LifecycleState::InitialTraining | LifecycleState::Tracking => match self.target {
                 Some(id) if score_of(id).is_some() => self.target_present(id, score_of(id).expect("checked")),
-                Some(id) if rpf && self.params.initial_relock && self.state == LifecycleState::InitialTraining && self.relock(obs).is_some() => {
-                    let (to, iou) = self.relock(obs).expect("checked");
+                Some(id) if let Some((to, iou)) = relock => {
                     self.target = Some(to);
                     let (learn, r) = self.target_present(to, score_of(to).expect("an observed track"));
                     (learn, format!("target id {id} absent, new track {to} on its last box (IoU {iou:.2}) continues it; {r}"))
