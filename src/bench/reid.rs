@@ -158,6 +158,29 @@ pub fn run(args: ReidBenchArgs) -> anyhow::Result<ExitCode> {
         * time_ms(adopt_repeats, || {
             let _ = ort.featuremap(&xb).expect("ort run");
         });
+    // The same where the frame path is cut before conv3 (reid's default): the tail's
+    // session from the patched model, and the memory's tails on cached heads.
+    let split_ms = time_ms(adopt_repeats, || {
+        std::hint::black_box(
+            rpf_reid::model::onnx_frame_path::split_model(&featuremap, &bytes, rpf_reid::target_reid::CUT_STAGE, Some(&[64, 32, 16])).expect("split"),
+        );
+    });
+    let split = rpf_reid::model::onnx_frame_path::split_model(&featuremap, &bytes, rpf_reid::target_reid::CUT_STAGE, Some(&[64, 32, 16]))?;
+    let tail_session_ms = time_ms(adopt_repeats, || {
+        std::hint::black_box(
+            rpf_reid::model::onnx_frame_path::OnnxFramePath::part_from_bytes(&featuremap, &split.tail, args.threads, &split.boundary).expect("tail session"),
+        );
+    });
+    let mut head = rpf_reid::model::onnx_frame_path::OnnxFramePath::part_from_bytes(&featuremap, &split.head, args.threads, "images")?;
+    let mut tail = rpf_reid::model::onnx_frame_path::OnnxFramePath::part_from_bytes(&featuremap, &split.tail, args.threads, &split.boundary)?;
+    let heads = head.featuremap(&xb)?;
+    let head_ms = time_ms(adopt_repeats, || {
+        let _ = head.featuremap(&xb).expect("head run");
+    }) / batch as f64;
+    let tails_ms = 64usize.div_ceil(batch) as f64
+        * time_ms(adopt_repeats, || {
+            let _ = tail.featuremap(&heads).expect("tail run");
+        });
     let journal = outbox_journal_us(&args.journal_dir, args.repeats.max(20))?;
     let peer = if args.no_peer { None } else { Some(peer(args.threads, args.repeats)) };
 
@@ -174,7 +197,11 @@ pub fn run(args: ReidBenchArgs) -> anyhow::Result<ExitCode> {
     }
     println!("ridge fit (64 × 128) {fit_us:.0} µs, predict {predict_us:.2} µs per sample");
     println!(
-        "adopting a weight version: weights into the export {patch_ms:.1} ms, new ONNX Runtime session {session_ms:.1} ms, 64 memory patches extracted again {memory_ms:.1} ms"
+        "adopting a weight version, whole graph: weights into the export {patch_ms:.1} ms, new ONNX Runtime session {session_ms:.1} ms, 64 memory patches extracted again {memory_ms:.1} ms"
+    );
+    println!(
+        "adopting a weight version, cut before {} (reid's default): the tail cut out {split_ms:.1} ms, its session {tail_session_ms:.1} ms, 64 memory tails on cached heads {tails_ms:.1} ms; a head, once per sample, {head_ms:.2} ms",
+        rpf_reid::target_reid::CUT_STAGE
     );
     println!("sample outbox, a learning frame's message of n 256×128 patches (µs, median; the push is on reid's frame path):");
     for j in &journal {
@@ -203,6 +230,7 @@ pub fn run(args: ReidBenchArgs) -> anyhow::Result<ExitCode> {
             "peer_torch_ms_b1": peer_ms(1), "peer_torch_ms_b4": peer_ms(4), "peer_torch_ms_b8": peer_ms(8),
             "ridge_fit_us": fit_us, "ridge_predict_us": predict_us, "threads": args.threads,
             "adopt_patch_ms": patch_ms, "adopt_session_ms": session_ms, "adopt_memory_ms": memory_ms,
+            "adopt_cut_split_ms": split_ms, "adopt_cut_session_ms": tail_session_ms, "adopt_cut_memory_ms": tails_ms, "head_ms_per_patch": head_ms,
         });
         println!("{v}");
     }

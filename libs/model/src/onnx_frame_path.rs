@@ -238,10 +238,193 @@ pub fn fold(weight: &Tensor, gamma: &Tensor, beta: &Tensor, mean: &Tensor, var: 
     (w.to_kind(Kind::Float).contiguous(), b.to_kind(Kind::Float).contiguous())
 }
 
-/// An ONNX Runtime session of the feature-map graph with the extractor's current weights.
+/// An ONNX Runtime session of the feature-map graph with the extractor's current
+/// weights, or of one part of it ([`split_model`]): it runs its one input to its first output.
 pub struct OnnxFramePath {
     pub session: ort::session::Session,
     model: PathBuf,
+    input: String,
+}
+
+// --- cutting the graph in two: the frozen stages (head) and the trainable ones (tail) ---
+
+fn put_varint(out: &mut Vec<u8>, mut v: u64) {
+    while v >= 0x80 {
+        out.push((v as u8) | 0x80);
+        v >>= 7;
+    }
+    out.push(v as u8);
+}
+
+/// A length-delimited field.
+fn put_bytes(out: &mut Vec<u8>, num: u64, payload: &[u8]) {
+    put_varint(out, num << 3 | 2);
+    put_varint(out, payload.len() as u64);
+    out.extend_from_slice(payload);
+}
+
+/// A ValueInfoProto: a float tensor `[batch, dims…]`, or of unknown shape.
+fn float_tensor_info(name: &str, dims: Option<&[i64]>) -> Vec<u8> {
+    let mut shape = Vec::new();
+    let mut batch = Vec::new();
+    put_bytes(&mut batch, 2, b"batch"); // Dimension.dim_param
+    put_bytes(&mut shape, 1, &batch);
+    for d in dims.unwrap_or_default() {
+        let mut dim = Vec::new();
+        put_varint(&mut dim, 1 << 3); // Dimension.dim_value
+        put_varint(&mut dim, *d as u64);
+        put_bytes(&mut shape, 1, &dim);
+    }
+    let mut tensor = Vec::new();
+    put_varint(&mut tensor, 1 << 3); // elem_type
+    put_varint(&mut tensor, 1); // FLOAT
+    if dims.is_some() {
+        put_bytes(&mut tensor, 2, &shape);
+    }
+    let mut ty = Vec::new();
+    put_bytes(&mut ty, 1, &tensor); // TypeProto.tensor_type
+    let mut info = Vec::new();
+    put_bytes(&mut info, 1, name.as_bytes());
+    put_bytes(&mut info, 2, &ty);
+    info
+}
+
+/// The feature-map model cut before the first node of a stage.
+#[derive(Debug, Clone)]
+pub struct SplitModel {
+    /// `images` → the boundary tensor: the stages before the cut.
+    pub head: Vec<u8>,
+    /// The boundary tensor → `featuremap`: the stage of the cut and those after it.
+    pub tail: Vec<u8>,
+    /// The boundary tensor's name: the tail's input.
+    pub boundary: String,
+}
+
+/// Cuts a feature-map model (the export's bytes, patched or not) before the
+/// first node named under `/{stage}/` (torchreid's export names nodes by module,
+/// e.g. `/conv3/conv3.0/conv1/conv/Conv`). The trainer never changes the stages
+/// before its first trainable one, so their output can be computed once per
+/// patch and the tail alone run again for each new weight version (README,
+/// "Adopting a version from cached frozen stages"). `boundary_dims`: the
+/// boundary tensor's dims after the batch (e.g. `[64, 32, 16]`), its declared
+/// shape in both parts: ONNX Runtime plans the tail's layout from it (the tail
+/// ran 1.7× slower without it). `None` declares no shape (to find it out from the head).
+/// The graph must be a chain at the cut: no tail node may read a head tensor
+/// other than the boundary.
+pub fn split_model(model: &Path, bytes: &[u8], stage: &str, boundary_dims: Option<&[i64]>) -> Result<SplitModel, FramePathError> {
+    let err = |reason: String| FramePathError::Model { path: model.display().to_string(), reason };
+    struct Node<'a> {
+        raw: &'a [u8],
+        name: String,
+        inputs: Vec<String>,
+        outputs: Vec<String>,
+    }
+    let mut model_fields: Vec<(u64, &[u8])> = Vec::new();
+    let mut graph = None;
+    let mut r = fields(bytes);
+    while let Some((num, payload, _)) = r.field().map_err(err)? {
+        match num {
+            7 => graph = Some(payload),
+            // The varints (ir_version, model_version): ir_version is written again below.
+            1 | 5 => {}
+            _ => model_fields.push((num, payload)),
+        }
+    }
+    let graph = graph.ok_or_else(|| err("no graph".into()))?;
+    let (mut nodes, mut initializers, mut inputs, mut outputs, mut rest) = (Vec::new(), Vec::new(), Vec::new(), Vec::new(), Vec::new());
+    let mut r = fields(graph);
+    while let Some((num, payload, _)) = r.field().map_err(err)? {
+        match num {
+            1 => {
+                let mut node = Node { raw: payload, name: String::new(), inputs: vec![], outputs: vec![] };
+                let mut n = fields(payload);
+                while let Some((f, p, _)) = n.field().map_err(err)? {
+                    match f {
+                        1 => node.inputs.push(String::from_utf8_lossy(p).into_owned()),
+                        2 => node.outputs.push(String::from_utf8_lossy(p).into_owned()),
+                        3 => node.name = String::from_utf8_lossy(p).into_owned(),
+                        _ => {}
+                    }
+                }
+                nodes.push(node);
+            }
+            5 => {
+                let mut name = String::new();
+                let mut t = fields(payload);
+                while let Some((f, p, _)) = t.field().map_err(err)? {
+                    if f == 8 {
+                        name = String::from_utf8_lossy(p).into_owned();
+                    }
+                }
+                initializers.push((name, payload));
+            }
+            11 => inputs.push(payload),
+            12 => outputs.push(payload),
+            // value_info (13) is left out: it would name tensors of the other part.
+            13 => {}
+            _ => rest.push((num, payload)),
+        }
+    }
+    let prefix = format!("/{stage}/");
+    let cut = nodes.iter().position(|n| n.name.starts_with(&prefix)).ok_or_else(|| err(format!("no node of stage {stage} (named {prefix}…)")))?;
+    let boundary = nodes[cut].inputs.first().cloned().ok_or_else(|| err(format!("{} has no input", nodes[cut].name)))?;
+    let init_names: std::collections::HashSet<&str> = initializers.iter().map(|(n, _)| n.as_str()).collect();
+    let mut known: std::collections::HashSet<&str> = [boundary.as_str(), ""].into();
+    for n in &nodes[cut..] {
+        if let Some(i) = n.inputs.iter().find(|i| !known.contains(i.as_str()) && !init_names.contains(i.as_str())) {
+            return Err(err(format!("not a chain at stage {stage}: {} reads {i} from before the cut", n.name)));
+        }
+        known.extend(n.outputs.iter().map(|o| o.as_str()));
+    }
+    let part = |nodes: &[Node], input: Vec<u8>, output: Vec<u8>| -> Vec<u8> {
+        let used: std::collections::HashSet<&str> = nodes.iter().flat_map(|n| n.inputs.iter().map(|i| i.as_str())).collect();
+        let mut g = Vec::new();
+        for n in nodes {
+            put_bytes(&mut g, 1, n.raw);
+        }
+        for (num, payload) in &rest {
+            put_bytes(&mut g, *num, payload);
+        }
+        for (name, payload) in &initializers {
+            if used.contains(name.as_str()) {
+                put_bytes(&mut g, 5, payload);
+            }
+        }
+        put_bytes(&mut g, 11, &input);
+        put_bytes(&mut g, 12, &output);
+        let mut m = Vec::new();
+        for (num, payload) in &model_fields {
+            put_bytes(&mut m, *num, payload);
+        }
+        put_bytes(&mut m, 7, &g);
+        m
+    };
+    let (input, output) = match (inputs.first(), outputs.first()) {
+        (Some(i), Some(o)) if inputs.len() == 1 && outputs.len() == 1 => (i.to_vec(), o.to_vec()),
+        _ => return Err(err(format!("{} graph inputs and {} outputs; the feature-map model has one of each", inputs.len(), outputs.len()))),
+    };
+    let info = float_tensor_info(&boundary, boundary_dims);
+    let (mut head, mut tail) = (part(&nodes[..cut], input, info.clone()), part(&nodes[cut..], info, output));
+    let ir = ir_version(bytes).map_err(err)?;
+    for m in [&mut head, &mut tail] {
+        let mut v = Vec::new();
+        put_varint(&mut v, 1 << 3);
+        put_varint(&mut v, ir);
+        v.append(m);
+        *m = v;
+    }
+    Ok(SplitModel { head, tail, boundary })
+}
+
+/// ModelProto.ir_version (field 1, a varint).
+fn ir_version(bytes: &[u8]) -> Result<u64, String> {
+    let mut r = fields(bytes);
+    while let Some((num, payload, v)) = r.field()? {
+        if num == 1 && payload.is_empty() {
+            return Ok(v);
+        }
+    }
+    Err("no ir_version".into())
 }
 
 /// The model's bytes with every conv initializer overwritten by the values
@@ -303,20 +486,26 @@ impl OnnxFramePath {
         let builder = ort::session::Session::builder(env)?.with_intra_threads(threads).map_err(ort::Error::from)?;
         let mut builder = builder.with_intra_op_spinning(false).map_err(ort::Error::from)?;
         let session = builder.commit_from_memory(bytes).map_err(|source| FramePathError::Load { path: model.display().to_string(), source })?;
-        Ok(OnnxFramePath { session, model: model.to_path_buf() })
+        Ok(OnnxFramePath { session, model: model.to_path_buf(), input: "images".into() })
+    }
+
+    /// A session of one part of a [`split_model`]: `input` is the name of the part's input.
+    pub fn part_from_bytes(model: &Path, bytes: &[u8], threads: usize, input: &str) -> Result<OnnxFramePath, FramePathError> {
+        Ok(OnnxFramePath { input: input.to_string(), ..OnnxFramePath::from_bytes(model, bytes, threads)? })
     }
 
     pub fn model(&self) -> &Path {
         &self.model
     }
 
-    /// Feature map `[B, C, H, W]` of normalised images `[B, 3, H, W]`.
+    /// Feature map `[B, C, H, W]` of normalised images `[B, 3, H, W]` (a head part:
+    /// its boundary tensor; a tail part: the feature map of boundary tensors).
     pub fn featuremap(&mut self, x: &Tensor) -> Result<Tensor, FramePathError> {
         let x = x.to_kind(Kind::Float).to_device(tch::Device::Cpu).contiguous();
         let shape: Vec<usize> = x.size().iter().map(|d| *d as usize).collect();
         let data: Vec<f32> = Vec::<f32>::try_from(x.flatten(0, -1))?;
         let input = ort::value::Tensor::from_array((shape, data))?;
-        let out = self.session.run(ort::inputs!["images" => input])?;
+        let out = self.session.run(ort::inputs![self.input.as_str() => input])?;
         let (shape, data) = out[0].try_extract_tensor::<f32>()?;
         let dims: Vec<i64> = shape.iter().copied().collect();
         Ok(Tensor::from_slice(data).view(dims.as_slice()))

@@ -13,7 +13,7 @@ use tch::Device;
 use crate::anchor::{Anchor, Verdict};
 use crate::classifier::PartClassifiers;
 use crate::lifecycle::{Lifecycle, LifecycleParams, Observation};
-use crate::model::onnx_frame_path::{patched_model, read_graph, ConvGraph, FramePathError, OnnxFramePath};
+use crate::model::onnx_frame_path::{patched_model, read_graph, split_model, ConvGraph, FramePathError, OnnxFramePath};
 use crate::model::{preprocess, Extractor, ModelError};
 use crate::part_features::{part_features, PartFeatures};
 use crate::patch::{crop_resize, RgbView};
@@ -89,6 +89,87 @@ pub struct TargetReid {
     /// The trainer's public key (`[reid] weights_verify_key`): weights without its
     /// signature are refused, however they came (topic, query, snapshot).
     verifier: Option<WeightsVerifier>,
+    /// The ONNX Runtime frame path cut before the trainable stages (`None`: the whole graph).
+    cut: Option<CutPath>,
+    /// Head outputs of the last [`TargetReid::frame_features`] call's tracks, for `decide`.
+    frame_heads: Vec<Head>,
+}
+
+/// The stage the frame path is cut before: the trainer's first trainable stage
+/// (`[trainer] trainable_from`'s default). Weights that change an earlier stage
+/// end the cut, since the heads would be stale, and reid goes back to the whole graph.
+pub const CUT_STAGE: &str = "conv3";
+
+/// The output of the frozen stages for one patch (`[C, H, W]` floats), computed once.
+type Head = std::sync::Arc<Vec<f32>>;
+
+/// The frame path on ONNX Runtime cut before [`CUT_STAGE`]: the frozen stages
+/// (head) run once per patch, the learned ones (tail) with the weights in use.
+/// A new weight version then costs a tail session and the memory's tails on
+/// their cached heads, not a whole session and every memory patch again
+/// (README, "Adopting a version from cached frozen stages"). The two parts
+/// compute the whole graph's feature map to the bit.
+struct CutPath {
+    head: OnnxFramePath,
+    /// The head's twin for the builder thread (heads of memory samples that have none).
+    builder_head: std::sync::Arc<std::sync::Mutex<OnnxFramePath>>,
+    tail: OnnxFramePath,
+    /// The pretrained tail: the anchor's features from the same heads.
+    pretrained_tail: Option<OnnxFramePath>,
+    /// The boundary tensor's name: the tail's input (each version's tail is cut from the patched whole model).
+    boundary: String,
+    /// The boundary tensor's dims after the batch.
+    dims: Vec<i64>,
+    /// Heads of the memory's samples, by sample id.
+    heads: std::collections::HashMap<u64, Head>,
+}
+
+impl CutPath {
+    /// The cut of the whole model `bytes` (patched with `extractor`'s weights), or why not.
+    fn new(path: &Path, bytes: &[u8], threads: usize, patch: (usize, usize), anchor: bool) -> Result<CutPath, FramePathError> {
+        // The boundary's dims, from the head on one blank patch.
+        let probe = split_model(path, bytes, CUT_STAGE, None)?;
+        let mut head = OnnxFramePath::part_from_bytes(path, &probe.head, threads, "images")?;
+        let blank = vec![0u8; patch.0 * patch.1 * 3];
+        let out = head.featuremap(&preprocess::batch(&[blank.as_slice()], patch.0, patch.1, Device::Cpu))?;
+        let dims = out.size()[1..].to_vec();
+        let split = split_model(path, bytes, CUT_STAGE, Some(&dims))?;
+        let head = OnnxFramePath::part_from_bytes(path, &split.head, threads, "images")?;
+        let builder_head = OnnxFramePath::part_from_bytes(path, &split.head, threads, "images")?;
+        let tail = OnnxFramePath::part_from_bytes(path, &split.tail, threads, &split.boundary)?;
+        let pretrained_tail = match anchor {
+            true => Some(OnnxFramePath::part_from_bytes(path, &split.tail, threads, &split.boundary)?),
+            false => None,
+        };
+        Ok(CutPath {
+            head,
+            builder_head: std::sync::Arc::new(std::sync::Mutex::new(builder_head)),
+            tail,
+            pretrained_tail,
+            boundary: split.boundary,
+            dims,
+            heads: Default::default(),
+        })
+    }
+
+    /// Heads of normalised images `[B, 3, H, W]`, one per image.
+    fn heads_of(head: &mut OnnxFramePath, x: &tch::Tensor) -> Result<Vec<Head>, FramePathError> {
+        let h = head.featuremap(x)?;
+        let n = h.size()[0];
+        (0..n).map(|i| Ok(std::sync::Arc::new(Vec::<f32>::try_from(h.get(i).flatten(0, -1))?))).collect()
+    }
+
+    /// The batch `[B, C, H, W]` of some heads.
+    fn batch(&self, heads: &[&Head]) -> tch::Tensor {
+        heads_batch(&self.dims, heads)
+    }
+}
+
+fn heads_batch(dims: &[i64], heads: &[&Head]) -> tch::Tensor {
+    let data: Vec<f32> = heads.iter().flat_map(|h| h.iter().copied()).collect();
+    let mut shape = vec![heads.len() as i64];
+    shape.extend_from_slice(dims);
+    tch::Tensor::from_slice(&data).view(shape.as_slice())
 }
 
 /// The anchor's classifiers and the pretrained extractor that feeds them once
@@ -124,28 +205,62 @@ fn part_features_of(fmap: &tch::Tensor, tracks: &[(rpf_proto::BodyParts, rpf_pro
 /// Memory samples re-extracted per batch after a weight update.
 pub const REFRESH_BATCH: usize = 16;
 
-/// What the builder thread hands back for new weights: the session, and the
-/// memory's features (by sample id) as of when the weights came, computed with it.
+/// What the builder thread hands back for new weights: the session (the whole
+/// graph, or the tail where the frame path is cut), the memory's features (by
+/// sample id) as of when the weights came, computed with it, and the heads it
+/// computed for samples that had none.
 struct Rebuilt {
     session: OnnxFramePath,
+    tail: bool,
     features: Vec<(u64, PartFeatures)>,
+    heads: Vec<(u64, Head)>,
 }
 
-/// The memory as of a weight update: (sample id, patch, parts, orientation).
-type MemorySnapshot = Vec<(u64, Vec<u8>, rpf_proto::BodyParts, rpf_proto::Orientation)>;
+/// The memory as of a weight update: (sample id, patch, parts, orientation, cached head).
+type MemorySnapshot = Vec<(u64, Vec<u8>, rpf_proto::BodyParts, rpf_proto::Orientation, Option<Head>)>;
 
-/// Off the frame path: the memory's part features with a new session, in batches.
+/// Off the frame path: the memory's part features with a new whole-graph session, in batches.
 fn extract_snapshot(session: &mut OnnxFramePath, snapshot: &MemorySnapshot, (w, h): (usize, usize)) -> Result<Vec<(u64, PartFeatures)>, FramePathError> {
     let mut out = Vec::with_capacity(snapshot.len());
     for chunk in snapshot.chunks(REFRESH_BATCH) {
-        let refs: Vec<&[u8]> = chunk.iter().map(|(_, p, _, _)| p.as_slice()).collect();
+        let refs: Vec<&[u8]> = chunk.iter().map(|(_, p, ..)| p.as_slice()).collect();
         let x = preprocess::batch(&refs, w, h, Device::Cpu);
         let fmap = session.featuremap(&x)?;
-        let parts: Vec<_> = chunk.iter().map(|(_, _, p, _)| *p).collect();
-        let orientations: Vec<_> = chunk.iter().map(|(_, _, _, o)| *o).collect();
+        let parts: Vec<_> = chunk.iter().map(|(_, _, p, ..)| *p).collect();
+        let orientations: Vec<_> = chunk.iter().map(|(_, _, _, o, _)| *o).collect();
         out.extend(chunk.iter().map(|(id, ..)| *id).zip(part_features(&fmap, &parts, &orientations)));
     }
     Ok(out)
+}
+
+/// Off the frame path, where the frame path is cut: heads for the samples that
+/// have none (with the builder's head), then every sample's tail with the new
+/// tail session, in batches. Returns the features and the new heads.
+#[allow(clippy::type_complexity)]
+fn extract_snapshot_tails(
+    tail: &mut OnnxFramePath,
+    head: &std::sync::Mutex<OnnxFramePath>,
+    dims: &[i64],
+    snapshot: &MemorySnapshot,
+    (w, h): (usize, usize),
+) -> Result<(Vec<(u64, PartFeatures)>, Vec<(u64, Head)>), FramePathError> {
+    let missing: Vec<&(u64, Vec<u8>, rpf_proto::BodyParts, rpf_proto::Orientation, Option<Head>)> = snapshot.iter().filter(|s| s.4.is_none()).collect();
+    let mut new_heads: std::collections::HashMap<u64, Head> = std::collections::HashMap::new();
+    for chunk in missing.chunks(REFRESH_BATCH) {
+        let refs: Vec<&[u8]> = chunk.iter().map(|(_, p, ..)| p.as_slice()).collect();
+        let x = preprocess::batch(&refs, w, h, Device::Cpu);
+        let heads = CutPath::heads_of(&mut head.lock().unwrap_or_else(std::sync::PoisonError::into_inner), &x)?;
+        new_heads.extend(chunk.iter().map(|(id, ..)| *id).zip(heads));
+    }
+    let mut out = Vec::with_capacity(snapshot.len());
+    for chunk in snapshot.chunks(REFRESH_BATCH) {
+        let heads: Vec<&Head> = chunk.iter().map(|(id, _, _, _, head)| head.as_ref().unwrap_or_else(|| &new_heads[id])).collect();
+        let fmap = tail.featuremap(&heads_batch(dims, &heads))?;
+        let parts: Vec<_> = chunk.iter().map(|(_, _, p, ..)| *p).collect();
+        let orientations: Vec<_> = chunk.iter().map(|(_, _, _, o, _)| *o).collect();
+        out.extend(chunk.iter().map(|(id, ..)| *id).zip(part_features(&fmap, &parts, &orientations)));
+    }
+    Ok((out, new_heads.into_iter().collect()))
 }
 
 impl TargetReid {
@@ -163,17 +278,34 @@ impl TargetReid {
         if device == Device::Cpu {
             extractor.use_channels_last();
         }
-        let (onnx, onnx_graph) = match config.engine {
-            crate::Engine::Libtorch => (None, None),
+        let anchored = config.pretrained_anchor && config.rule == crate::lifecycle::Rule::Rpf;
+        let patch = (config.patch_width as usize, config.patch_height as usize);
+        let (onnx, onnx_graph, cut) = match config.engine {
+            crate::Engine::Libtorch => (None, None, None),
             crate::Engine::OnnxRuntime => {
                 let path = Path::new(&config.onnx_featuremap);
                 let graph = read_graph(path)?;
-                let session = OnnxFramePath::from_bytes(path, &patched_model(path, &graph, &extractor)?, config.threads)?;
-                (Some(session), Some(std::sync::Arc::new(graph)))
+                let bytes = patched_model(path, &graph, &extractor)?;
+                let cut = match extractor.stage_index(CUT_STAGE) {
+                    None => None,
+                    Some(_) => match CutPath::new(path, &bytes, config.threads, patch, anchored) {
+                        Ok(c) => Some(c),
+                        Err(e) => {
+                            tracing::warn!(error = %rpf_runtime::ErrorChain(&e), "the frame path could not be cut before {CUT_STAGE}; it runs the whole graph");
+                            None
+                        }
+                    },
+                };
+                // The whole graph only where it is not cut (a cut that ends later falls back to libtorch until the whole graph's next build).
+                let session = match cut {
+                    Some(_) => None,
+                    None => Some(OnnxFramePath::from_bytes(path, &bytes, config.threads)?),
+                };
+                (session, Some(std::sync::Arc::new(graph)), cut)
             }
         };
         // The anchor is part of rpf's rule: `paper` stays Algorithm 1 as published.
-        let anchor = match (&onnx_graph, config.pretrained_anchor && config.rule == crate::lifecycle::Rule::Rpf) {
+        let anchor = match (&onnx_graph, anchored) {
             (_, false) => None,
             (Some(graph), true) => {
                 let path = Path::new(&config.onnx_featuremap);
@@ -216,6 +348,8 @@ impl TargetReid {
             last_confidence: 0.0,
             applied: None,
             verifier,
+            cut,
+            frame_heads: Vec::new(),
         })
     }
 
@@ -269,6 +403,11 @@ impl TargetReid {
         self.weights_version
     }
 
+    /// Memory samples whose frozen-stage output is cached (`None`: the frame path is not cut).
+    pub fn cached_heads(&self) -> Option<usize> {
+        self.cut.as_ref().map(|c| c.heads.len())
+    }
+
     pub fn state(&self) -> LifecycleState {
         self.lifecycle.state()
     }
@@ -279,12 +418,37 @@ impl TargetReid {
 
     /// Part features of patches with the weights in use (the frame path's), in one batch.
     pub fn frame_path_features(&mut self, patches: &[&[u8]], tracks: &[(rpf_proto::BodyParts, rpf_proto::Orientation)]) -> Vec<PartFeatures> {
+        self.features_and_heads(patches, tracks).0
+    }
+
+    /// The frame path's part features, and the heads where the frame path is cut (else empty).
+    fn features_and_heads(&mut self, patches: &[&[u8]], tracks: &[(rpf_proto::BodyParts, rpf_proto::Orientation)]) -> (Vec<PartFeatures>, Vec<Head>) {
         if patches.is_empty() {
-            return vec![];
+            return (vec![], vec![]);
         }
         let (w, h) = self.patch_size();
         let device = self.extractor.vs.device();
         let x = preprocess::batch(patches, w, h, device);
+        if let Some(cut) = self.cut.as_mut() {
+            let cut_run = CutPath::heads_of(&mut cut.head, &x).and_then(|heads| {
+                let refs: Vec<&Head> = heads.iter().collect();
+                let fmap = cut.tail.featuremap(&cut.batch(&refs))?;
+                Ok((fmap, heads))
+            });
+            match cut_run {
+                Ok((fmap, heads)) => return (part_features_of(&fmap, tracks), heads),
+                Err(e) => {
+                    tracing::warn!(error = %rpf_runtime::ErrorChain(&e), "the cut frame path failed; this batch on libtorch");
+                    return (part_features_of(&libtorch_featuremap(&self.extractor, &x), tracks), vec![]);
+                }
+            }
+        }
+        (self.whole_graph_features(&x, tracks), vec![])
+    }
+
+    /// Part features of a preprocessed batch on the whole graph (ONNX Runtime, else libtorch).
+    fn whole_graph_features(&mut self, x: &tch::Tensor, tracks: &[(rpf_proto::BodyParts, rpf_proto::Orientation)]) -> Vec<PartFeatures> {
+        let x = x.shallow_clone();
         let from_onnx = self.onnx.as_mut().map(|o| o.featuremap(&x));
         let fmap = match from_onnx {
             Some(Ok(f)) => f,
@@ -350,8 +514,16 @@ impl TargetReid {
     fn install(&mut self, weights: std::sync::Arc<ModelWeights>, built: Result<Rebuilt, FramePathError>) {
         let version = weights.version;
         match built {
-            Ok(Rebuilt { session, features }) => {
-                self.onnx = Some(session);
+            Ok(Rebuilt { session, tail, features, heads }) => {
+                match (tail, self.cut.as_mut()) {
+                    (true, Some(cut)) => {
+                        cut.tail = session;
+                        cut.heads.extend(heads);
+                    }
+                    // A tail built for a cut that has ended since: the whole graph's build comes next.
+                    (true, None) => return,
+                    (false, _) => self.onnx = Some(session),
+                }
                 self.weights_version = version;
                 self.applied = Some(weights);
                 let by_id: std::collections::HashMap<u64, PartFeatures> = features.into_iter().collect();
@@ -407,7 +579,9 @@ impl TargetReid {
         let patches: Vec<Vec<u8>> = tracks.iter().map(|t| crop_resize(image, &t.bbox, w, h)).collect();
         let refs: Vec<&[u8]> = patches.iter().map(|p| p.as_slice()).collect();
         let meta: Vec<_> = tracks.iter().map(|t| (t.detection.parts, t.orientation)).collect();
-        let feats = self.frame_path_features(&refs, &meta);
+        let (feats, heads) = self.features_and_heads(&refs, &meta);
+        // Kept for `decide`: a sample learned from this frame keeps its head.
+        self.frame_heads = heads;
         (patches, feats)
     }
 
@@ -440,6 +614,8 @@ impl TargetReid {
         anchor_feats: Option<Vec<PartFeatures>>,
     ) -> FrameResult {
         let (w, h) = self.patch_size();
+        // The heads of these tracks, when `frame_features` computed them for this frame.
+        let heads = Some(std::mem::take(&mut self.frame_heads)).filter(|h| h.len() == tracks.len() && !h.is_empty());
         let across_views = self.config.rule == crate::lifecycle::Rule::Rpf;
         let part_scores: Vec<[Option<f32>; crate::part_features::PARTS]> =
             feats.iter().map(|f| if across_views { self.classifiers.part_scores_across_views(f) } else { self.classifiers.part_scores(f) }).collect();
@@ -452,7 +628,7 @@ impl TargetReid {
         let mut anchor_feats = anchor_feats.filter(|a| a.len() == tracks.len());
         let reidentifying = self.lifecycle.state() == LifecycleState::Reidentifying;
         if anchor_feats.is_none() && self.config.anchor_reid && reidentifying && self.anchor.is_some() {
-            anchor_feats = self.anchor_features_of_frame(tracks, &patches, &feats);
+            anchor_feats = self.anchor_features_of_frame(tracks, &patches, &feats, heads.as_deref());
         }
         let anchor_scores_of = |anchor: &Option<AnchorPath>, feats: &Option<Vec<PartFeatures>>| match (anchor, feats) {
             (Some(a), Some(f)) if a.anchor.fitted() => Some(a.anchor.scores(f)),
@@ -482,7 +658,7 @@ impl TargetReid {
         let mut decision = self.lifecycle.step_observed(&obs);
         let learns_something = decision.learn || !decision.occluder_negatives.is_empty();
         if learns_something && anchor_feats.is_none() && self.anchor.is_some() {
-            anchor_feats = self.anchor_features_of_frame(tracks, &patches, &feats);
+            anchor_feats = self.anchor_features_of_frame(tracks, &patches, &feats, heads.as_deref());
             // For the published scores only: the decision is taken.
             anchor_scores = anchor_scores_of(&self.anchor, &anchor_feats);
         }
@@ -515,6 +691,9 @@ impl TargetReid {
                 } else {
                     continue;
                 };
+                if let (Some(cut), Some(heads)) = (self.cut.as_mut(), &heads) {
+                    cut.heads.insert(self.next_sample_id, heads[k].clone());
+                }
                 self.memory.push(MemorySample {
                     id: self.next_sample_id,
                     patch: patch.clone(),
@@ -599,9 +778,22 @@ impl TargetReid {
 
     /// The anchor's features for this frame's tracks, extracted only where
     /// the frame path's are not already the pretrained ones.
-    fn anchor_features_of_frame(&mut self, tracks: &[Track], patches: &[Vec<u8>], feats: &[PartFeatures]) -> Option<Vec<PartFeatures>> {
+    fn anchor_features_of_frame(&mut self, tracks: &[Track], patches: &[Vec<u8>], feats: &[PartFeatures], heads: Option<&[Head]>) -> Option<Vec<PartFeatures>> {
         if self.frame_path_is_pretrained() {
             return Some(feats.to_vec());
+        }
+        // Where the frame path is cut, the pretrained tail on this frame's heads.
+        if let (Some(cut), Some(heads), true) = (self.cut.as_mut(), heads, self.anchor.is_some()) {
+            if let Some(pretrained) = cut.pretrained_tail.as_mut() {
+                let refs: Vec<&Head> = heads.iter().collect();
+                match pretrained.featuremap(&heads_batch(&cut.dims, &refs)) {
+                    Ok(fmap) => {
+                        let meta: Vec<_> = tracks.iter().map(|t| (t.detection.parts, t.orientation)).collect();
+                        return Some(part_features_of(&fmap, &meta));
+                    }
+                    Err(e) => tracing::warn!(error = %rpf_runtime::ErrorChain(&e), "the anchor's tail failed; the whole pretrained graph instead"),
+                }
+            }
         }
         if patches.len() != tracks.len() {
             return None;
@@ -642,6 +834,10 @@ impl TargetReid {
     }
 
     fn refit(&mut self) {
+        if let Some(cut) = self.cut.as_mut() {
+            let ids: std::collections::HashSet<u64> = self.memory.iter().map(|s| s.id).collect();
+            cut.heads.retain(|id, _| ids.contains(id));
+        }
         self.classifiers = PartClassifiers::fit(&self.memory, self.config.ridge_lambda, self.config.min_positive_samples);
         if let Some(a) = self.anchor.as_mut() {
             a.anchor.refit(&self.memory, self.config.ridge_lambda, self.config.min_positive_samples);
@@ -663,6 +859,35 @@ impl TargetReid {
             v.verify(w).map_err(|e| reject(e.into()))?;
         }
         crate::model::weights::apply(&mut self.extractor, w).map_err(|e| reject(e.into()))?;
+        if let Some(cut_at) = self.extractor.stage_index(CUT_STAGE).filter(|_| self.cut.is_some()) {
+            let stage_of = |name: &str| self.extractor.stage_index(name.split('.').next().unwrap_or_default());
+            if let Some(t) = w.tensors.iter().find(|t| stage_of(&t.name).is_some_and(|i| i < cut_at)) {
+                tracing::warn!(version = w.version, tensor = %t.name, "these weights change a stage before {CUT_STAGE}: the frame path is no longer cut");
+                self.cut = None;
+            }
+        }
+        if let (Some(graph), Some(cut)) = (&self.onnx_graph, &self.cut) {
+            // Only the tail is rebuilt; the memory's tails run on their cached heads.
+            let path = std::path::PathBuf::from(&self.config.onnx_featuremap);
+            let bytes = patched_model(&path, graph, &self.extractor).map_err(|e| reject(e.into()))?;
+            let split = split_model(&path, &bytes, CUT_STAGE, Some(&cut.dims)).map_err(|e| reject(e.into()))?;
+            let (threads, size, dims, boundary) = (self.config.threads, self.patch_size(), cut.dims.clone(), cut.boundary.clone());
+            let head = cut.builder_head.clone();
+            let snapshot: MemorySnapshot = self.memory.iter().map(|s| (s.id, s.patch.clone(), s.parts, s.orientation, cut.heads.get(&s.id).cloned())).collect();
+            let (tx, rx) = std::sync::mpsc::channel();
+            std::thread::Builder::new()
+                .name("rpf-reid-onnx-build".into())
+                .spawn(move || {
+                    let built = OnnxFramePath::part_from_bytes(&path, &split.tail, threads, &boundary).and_then(|mut session| {
+                        let (features, heads) = extract_snapshot_tails(&mut session, &head, &dims, &snapshot, size)?;
+                        Ok(Rebuilt { session, tail: true, features, heads })
+                    });
+                    let _ = tx.send(built);
+                })
+                .map_err(|e| reject(WeightsRejected::BuildThread(e)))?;
+            self.pending = Some((std::sync::Arc::new(w.clone()), rx));
+            return Ok(());
+        }
         if let Some(graph) = &self.onnx_graph {
             // A new session with these weights is built off the frame path and
             // swapped in between frames; until then the previous one runs.
@@ -670,14 +895,14 @@ impl TargetReid {
             let bytes = patched_model(&path, graph, &self.extractor).map_err(|e| reject(e.into()))?;
             let threads = self.config.threads;
             let size = self.patch_size();
-            let snapshot: MemorySnapshot = self.memory.iter().map(|s| (s.id, s.patch.clone(), s.parts, s.orientation)).collect();
+            let snapshot: MemorySnapshot = self.memory.iter().map(|s| (s.id, s.patch.clone(), s.parts, s.orientation, None)).collect();
             let (tx, rx) = std::sync::mpsc::channel();
             std::thread::Builder::new()
                 .name("rpf-reid-onnx-build".into())
                 .spawn(move || {
                     let built = OnnxFramePath::from_bytes(&path, &bytes, threads).and_then(|mut session| {
                         let features = extract_snapshot(&mut session, &snapshot, size)?;
-                        Ok(Rebuilt { session, features })
+                        Ok(Rebuilt { session, tail: false, features, heads: vec![] })
                     });
                     let _ = tx.send(built);
                 })
@@ -699,14 +924,24 @@ impl TargetReid {
     fn refresh_memory(&mut self) {
         let version = self.weights_version;
         loop {
-            let stale: Vec<(Vec<u8>, rpf_proto::BodyParts, rpf_proto::Orientation)> =
-                self.memory.stale_mut(version).take(REFRESH_BATCH).map(|s| (s.patch.clone(), s.parts, s.orientation)).collect();
+            let stale: Vec<(u64, Vec<u8>, rpf_proto::BodyParts, rpf_proto::Orientation)> =
+                self.memory.stale_mut(version).take(REFRESH_BATCH).map(|s| (s.id, s.patch.clone(), s.parts, s.orientation)).collect();
             if stale.is_empty() {
                 break;
             }
-            let refs: Vec<&[u8]> = stale.iter().map(|(p, _, _)| p.as_slice()).collect();
-            let meta: Vec<_> = stale.iter().map(|(_, p, o)| (*p, *o)).collect();
-            let feats = self.frame_path_features(&refs, &meta);
+            let meta: Vec<_> = stale.iter().map(|(_, _, p, o)| (*p, *o)).collect();
+            // Where the frame path is cut and every head is cached, the tail alone.
+            let from_heads = self.cut.as_mut().and_then(|cut| {
+                let heads: Option<Vec<&Head>> = stale.iter().map(|(id, ..)| cut.heads.get(id)).collect();
+                heads.and_then(|h| cut.tail.featuremap(&heads_batch(&cut.dims, &h)).ok())
+            });
+            let feats = match from_heads {
+                Some(fmap) => part_features_of(&fmap, &meta),
+                None => {
+                    let refs: Vec<&[u8]> = stale.iter().map(|(_, p, ..)| p.as_slice()).collect();
+                    self.frame_path_features(&refs, &meta)
+                }
+            };
             for (s, f) in self.memory.stale_mut(version).zip(feats) {
                 s.features = f;
                 s.version = version;

@@ -36,6 +36,21 @@ fn extractor() -> Extractor {
     e
 }
 
+/// Every tensor from conv3 on changed, as the trainer would change them (BN statistics included).
+fn perturb_from_conv3(e: &Extractor, seed: i64) {
+    tch::manual_seed(seed);
+    tch::no_grad(|| {
+        for name in e.variables_from("conv3") {
+            let mut v = e.vs.variables()[&name].shallow_clone();
+            let noise = v.randn_like() * 0.05 * v.abs().mean(Kind::Float);
+            let _ = v.f_add_(&noise).unwrap();
+            if name.ends_with("running_var") {
+                let _ = v.f_abs_().unwrap();
+            }
+        }
+    });
+}
+
 fn ort_run(model: &str, input: &[f32], batch: usize) -> Vec<f32> {
     let mut s = rpf_engines::onnx::load_session(&shared().join("models").join(model), 2).unwrap();
     let t = ort::value::Tensor::from_array(([batch, 3, 256, 128], input.to_vec())).unwrap();
@@ -151,6 +166,46 @@ fn retrieval_on_pets09_crops_beats_its_floors() {
     }
 }
 
+/// The frame path cut before conv3 (the trainer's first trainable stage): the
+/// head's output of a crop, run through the tail, is the whole graph's feature
+/// map to the bit, with the pretrained weights and with changed conv3+ weights,
+/// and whatever batch the heads were computed in.
+#[test]
+fn the_frame_path_cut_before_the_trainable_stages_computes_the_whole_graph() {
+    use rpf_reid::model::onnx_frame_path::{patched_model, read_graph, split_model, OnnxFramePath};
+    let all = crops();
+    let batch: Vec<&[u8]> = all.iter().step_by(all.len() / 8).take(8).map(|(_, p)| p.as_slice()).collect();
+    let x = preprocess::batch(&batch, 128, 256, Device::Cpu);
+    let model = shared().join("models/osnet_x0_25_market1501_featuremap.onnx");
+    let graph = read_graph(&model).unwrap();
+    let e = extractor();
+    let check = |e: &Extractor, what: &str| {
+        let bytes = patched_model(&model, &graph, e).unwrap();
+        let split = split_model(&model, &bytes, "conv3", Some(&[64, 32, 16])).unwrap();
+        let mut whole = OnnxFramePath::from_bytes(&model, &bytes, 2).unwrap();
+        let mut head = OnnxFramePath::part_from_bytes(&model, &split.head, 2, "images").unwrap();
+        let mut tail = OnnxFramePath::part_from_bytes(&model, &split.tail, 2, &split.boundary).unwrap();
+        let expected = whole.featuremap(&x).unwrap();
+        let heads = head.featuremap(&x).unwrap();
+        assert_eq!(heads.size(), [8, 64, 32, 16]);
+        // Heads one at a time, as samples enter the memory.
+        let one_by_one = Tensor::cat(&(0..8).map(|i| head.featuremap(&x.narrow(0, i, 1)).unwrap()).collect::<Vec<_>>(), 0);
+        for (h, how) in [(&heads, "heads in one batch"), (&one_by_one, "heads one by one")] {
+            let got = tail.featuremap(h).unwrap();
+            let d = (&got - &expected).abs().max().double_value(&[]);
+            println!("{what}, {how}: max |Δ| against the whole graph {d:.2e}");
+            assert_eq!(d, 0.0, "{what}, {how}");
+        }
+    };
+    check(&e, "pretrained weights");
+    perturb_from_conv3(&e, 11);
+    check(&e, "perturbed conv3+ weights");
+    // A stage the graph does not have, and a cut where the graph is not a chain, are errors naming the file.
+    let bytes = patched_model(&model, &graph, &e).unwrap();
+    let e1 = split_model(&model, &bytes, "conv9", None).err().unwrap().to_string();
+    assert!(e1.contains("conv9") && e1.contains("featuremap.onnx"), "{e1}");
+}
+
 // First honest measurement less 0.03, as (rank-1, mAP): measured 0.648/0.543,
 // 0.630/0.537 and 0.658/0.543 (pretrained Market-1501 OSNet x0_25).
 const FLOOR_GLOBAL: (f64, f64) = (0.618, 0.513);
@@ -175,17 +230,7 @@ fn onnx_frame_path_computes_the_libtorch_network_also_with_changed_weights() {
     };
     check(&e, "pretrained weights");
     // As the trainer would change them: every tensor from conv3 on, BN statistics included.
-    tch::manual_seed(7);
-    tch::no_grad(|| {
-        for name in e.variables_from("conv3") {
-            let mut v = e.vs.variables()[&name].shallow_clone();
-            let noise = v.randn_like() * 0.05 * v.abs().mean(Kind::Float);
-            let _ = v.f_add_(&noise).unwrap();
-            if name.ends_with("running_var") {
-                let _ = v.f_abs_().unwrap();
-            }
-        }
-    });
+    perturb_from_conv3(&e, 7);
     check(&e, "perturbed conv3+ weights");
 }
 
@@ -232,6 +277,85 @@ fn the_pretrained_anchor_keeps_its_features_when_the_trainer_changes_the_weights
     println!("anchor features before/after the update: max |Δ| {kept:.2e}; learned frame path against pretrained: {moved:.2e}");
     assert!(kept <= 1e-5, "the anchor moved with the trainer's weights: {kept}");
     assert!(moved > 1e-2, "the update did not change the learned features ({moved}), so this test shows nothing");
+}
+
+/// A weight version adopted where the frame path is cut: the memory's features
+/// come from the tails of its cached heads (computed once per sample, by the
+/// first build that finds none) and are what the libtorch network computes from
+/// the patches with the same weights.
+#[test]
+fn a_weight_version_recomputes_the_memory_from_its_cached_heads_like_from_its_patches() {
+    use rpf_proto::{BodyParts, Orientation, SampleLabel, TensorDtype};
+    use rpf_reid::part_features::PartFeatures;
+    use rpf_reid::short_term_memory::MemorySample;
+    use rpf_reid::target_reid::TargetReid;
+    use rpf_reid::target_selection::InitialTarget;
+    let all = crops();
+    let picked: Vec<&(u32, Vec<u8>)> = all.iter().step_by(all.len() / 20).take(20).collect();
+    let config = rpf_reid::ReidConfig {
+        weights: shared().join("models/osnet_x0_25_market1501.safetensors").display().to_string(),
+        onnx_featuremap: shared().join("models/osnet_x0_25_market1501_featuremap.onnx").display().to_string(),
+        ..Default::default()
+    };
+    let versions: Vec<_> = (1..=2u64)
+        .map(|v| {
+            let mut w = TargetReid::new(&config, InitialTarget::TrackId(1), Device::Cpu).unwrap().export_weights("conv3", v);
+            for (i, t) in w.tensors.iter_mut().enumerate().filter(|(_, t)| t.name.ends_with(".weight") && t.dtype == TensorDtype::F32) {
+                for (k, c) in t.data.chunks_exact_mut(4).enumerate() {
+                    let x = f32::from_le_bytes([c[0], c[1], c[2], c[3]]) * (1.0 + 0.2 * ((v as usize * 7 + i * 31 + k) as f32).sin());
+                    c.copy_from_slice(&x.to_le_bytes());
+                }
+            }
+            w.checksum = w.compute_checksum();
+            w
+        })
+        .collect();
+    // The same memory in both engines, restored (no heads cached), then both versions applied.
+    let run = |engine: rpf_reid::Engine| {
+        let mut reid = TargetReid::new(&rpf_reid::ReidConfig { engine, ..config.clone() }, InitialTarget::TrackId(1), Device::Cpu).unwrap();
+        let mut snap = reid.snapshot("test", 0);
+        snap.memory = picked
+            .iter()
+            .enumerate()
+            .map(|(i, (id, patch))| MemorySample {
+                id: i as u64,
+                patch: patch.clone(),
+                parts: BodyParts::default(),
+                orientation: Orientation::Unknown,
+                label: if *id == picked[0].0 { SampleLabel::Target } else { SampleLabel::Other },
+                features: PartFeatures { features: vec![], visible: Default::default() },
+                anchor: None,
+                version: u64::MAX,
+            })
+            .collect();
+        reid.restore(&snap).unwrap();
+        let mut heads = vec![reid.cached_heads()];
+        let pretrained = reid.snapshot("test", 0).memory;
+        for w in &versions {
+            reid.apply_weights(w).unwrap();
+            reid.wait_for_weights();
+            heads.push(reid.cached_heads());
+        }
+        assert_eq!(reid.weights_version(), 2);
+        (pretrained, reid.snapshot("test", 0).memory, heads)
+    };
+    let (pretrained, cut, heads) = run(rpf_reid::Engine::OnnxRuntime);
+    let n = cut.len();
+    assert!(n >= 10, "the memory holds {n} samples");
+    assert_eq!(heads, vec![Some(0), Some(n), Some(n)], "heads are computed by the first build and kept");
+    let (_, reference, libtorch_heads) = run(rpf_reid::Engine::Libtorch);
+    assert_eq!(libtorch_heads[0], None, "libtorch is not cut");
+    let max_diff = |a: &[MemorySample], b: &[MemorySample]| {
+        a.iter()
+            .zip(b)
+            .flat_map(|(x, y)| x.features.features.iter().flatten().zip(y.features.features.iter().flatten()).map(|(p, q)| (p - q).abs()))
+            .fold(0f32, f32::max)
+    };
+    assert!(cut.iter().zip(&reference).all(|(a, b)| a.id == b.id && a.version == 2 && b.version == 2));
+    let (same, moved) = (max_diff(&cut, &reference), max_diff(&cut, &pretrained));
+    println!("memory after two versions, cut ONNX Runtime against libtorch from the patches: max |Δ| {same:.2e}; against the pretrained features {moved:.2e}");
+    assert!(same <= 1e-4, "{same}");
+    assert!(moved > 1e-2, "the versions did not change the memory's features ({moved}), so this test shows nothing");
 }
 
 /// Every crop of `id` under `reid_crops`, as (frame, 128×256 RGB), in frame order.
