@@ -64,6 +64,16 @@ pub struct MethodArgs {
     pub keypoint_model: Option<PathBuf>,
 }
 
+rpf_proto::named_enum! {
+    /// How `rpf eval follow` and `rpf eval pets09` run the pipeline: `--mode`.
+    pub enum RunMode ("--mode") {
+        /// Every stage in this process, in lock-step: deterministic.
+        Lockstep = "lockstep",
+        /// The services over zenoh at the recorded frame rate, the trainer asynchronous as deployed.
+        Realtime = "realtime",
+    }
+}
+
 #[derive(Debug, Clone, clap::Args)]
 pub struct FollowArgs {
     /// A video file, a MOTChallenge folder or an image folder.
@@ -79,8 +89,8 @@ pub struct FollowArgs {
     #[command(flatten)]
     pub method: MethodArgs,
     /// `lockstep`: every stage in this process, deterministic; `realtime`: the services over zenoh at the recorded frame rate.
-    #[arg(long, default_value = "lockstep", value_parser = ["lockstep", "realtime"])]
-    pub mode: String,
+    #[arg(long, value_enum, default_value_t = RunMode::Lockstep)]
+    pub mode: RunMode,
     /// Also write the annotated video (all tracks, the target, its state and confidence) here (.mp4).
     #[arg(long)]
     pub video_out: Option<PathBuf>,
@@ -111,8 +121,8 @@ pub struct Pets09Args {
     pub resume: bool,
     /// `lockstep`: every stage in this process, deterministic; `realtime`: each task through the
     /// services over zenoh at `--fps` (default: the sequence's), the trainer asynchronous as deployed.
-    #[arg(long, default_value = "lockstep", value_parser = ["lockstep", "realtime"])]
-    pub mode: String,
+    #[arg(long, value_enum, default_value_t = RunMode::Lockstep)]
+    pub mode: RunMode,
     #[command(flatten)]
     pub method: MethodArgs,
     #[arg(long)]
@@ -546,9 +556,9 @@ fn thresholds(m: &MethodArgs) -> Vec<(&'static str, f32)> {
 pub fn run_follow(a: FollowArgs) -> anyhow::Result<ExitCode> {
     let labels = target_labels::load(&a.labels, a.target_id)?;
     let mode = a.reid.parse::<ReidMode>().map_err(anyhow::Error::msg)?;
-    let (records, times, name) = match a.mode.as_str() {
-        "realtime" => follow_realtime(&a.source, &labels, mode, &a.method, a.video_out.as_deref(), &a.out)?,
-        _ => follow_once(&a.source, &labels, mode, &a.method, &a.reid, a.video_out.as_deref())?,
+    let (records, times, name) = match a.mode {
+        RunMode::Realtime => follow_realtime(&a.source, &labels, mode, &a.method, a.video_out.as_deref(), &a.out)?,
+        RunMode::Lockstep => follow_once(&a.source, &labels, mode, &a.method, &a.reid, a.video_out.as_deref())?,
     };
     let m = score(&records);
     let s = summary(&m, &name, &times);
@@ -598,7 +608,7 @@ pub fn run_pets09(a: Pets09Args) -> anyhow::Result<ExitCode> {
             }
             let (records, times, name) = if a.rescore || resumed {
                 rescored(&dir, file_boxes.as_ref(), &labels)?
-            } else if a.mode == "realtime" {
+            } else if a.mode == RunMode::Realtime {
                 tracing::info!(task = id, method = reid, "realtime: {} of {} tasks", k + 1, tasks.len());
                 std::fs::create_dir_all(&dir)?;
                 follow_realtime(&source, &labels, mode, &a.method, None, &dir)?
