@@ -127,15 +127,15 @@ struct CutPath {
 impl CutPath {
     /// The cut of the whole model `bytes` (patched with `extractor`'s weights), or why not.
     fn new(path: &Path, bytes: &[u8], threads: usize, patch: (usize, usize), anchor: bool) -> Result<CutPath, FramePathError> {
-        // The boundary's dims, from the head on one blank patch.
+        // The boundary's dims, from the head on one blank patch (the head needs no declared
+        // output shape; the tail's input shape is what ONNX Runtime plans with).
         let probe = split_model(path, bytes, CUT_STAGE, None)?;
         let mut head = OnnxFramePath::part_from_bytes(path, &probe.head, threads, "images")?;
         let blank = vec![0u8; patch.0 * patch.1 * 3];
         let out = head.featuremap(&preprocess::batch(&[blank.as_slice()], patch.0, patch.1, Device::Cpu))?;
         let dims = out.size()[1..].to_vec();
         let split = split_model(path, bytes, CUT_STAGE, Some(&dims))?;
-        let head = OnnxFramePath::part_from_bytes(path, &split.head, threads, "images")?;
-        let builder_head = OnnxFramePath::part_from_bytes(path, &split.head, threads, "images")?;
+        let builder_head = OnnxFramePath::part_from_bytes(path, &probe.head, threads, "images")?;
         let tail = OnnxFramePath::part_from_bytes(path, &split.tail, threads, &split.boundary)?;
         let pretrained_tail = match anchor {
             true => Some(OnnxFramePath::part_from_bytes(path, &split.tail, threads, &split.boundary)?),
