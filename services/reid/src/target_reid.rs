@@ -111,11 +111,16 @@ type Head = std::sync::Arc<Vec<f32>>;
 /// compute the whole graph's feature map to the bit.
 struct CutPath {
     head: OnnxFramePath,
-    /// The head's twin for the builder thread (heads of memory samples that have none).
-    builder_head: std::sync::Arc<std::sync::Mutex<OnnxFramePath>>,
+    /// The head's model, and its twin for the builder thread (heads of memory samples
+    /// that have none), made by the first build that needs it: reid starts no slower.
+    head_model: std::sync::Arc<Vec<u8>>,
+    builder_head: std::sync::Arc<std::sync::Mutex<Option<OnnxFramePath>>>,
     tail: OnnxFramePath,
-    /// The pretrained tail: the anchor's features from the same heads.
+    /// The pretrained tail (the anchor's features from the same heads), made by the
+    /// first weight version's build: before it, the frame path is the pretrained one.
     pretrained_tail: Option<OnnxFramePath>,
+    /// Whether the anchor wants the pretrained tail.
+    anchored: bool,
     /// The boundary tensor's name: the tail's input (each version's tail is cut from the patched whole model).
     boundary: String,
     /// The boundary tensor's dims after the batch.
@@ -135,17 +140,14 @@ impl CutPath {
         let out = head.featuremap(&preprocess::batch(&[blank.as_slice()], patch.0, patch.1, Device::Cpu))?;
         let dims = out.size()[1..].to_vec();
         let split = split_model(path, bytes, CUT_STAGE, Some(&dims))?;
-        let builder_head = OnnxFramePath::part_from_bytes(path, &probe.head, threads, "images")?;
         let tail = OnnxFramePath::part_from_bytes(path, &split.tail, threads, &split.boundary)?;
-        let pretrained_tail = match anchor {
-            true => Some(OnnxFramePath::part_from_bytes(path, &split.tail, threads, &split.boundary)?),
-            false => None,
-        };
         Ok(CutPath {
             head,
-            builder_head: std::sync::Arc::new(std::sync::Mutex::new(builder_head)),
+            head_model: std::sync::Arc::new(probe.head),
+            builder_head: Default::default(),
             tail,
-            pretrained_tail,
+            pretrained_tail: None,
+            anchored: anchor,
             boundary: split.boundary,
             dims,
             heads: Default::default(),
@@ -212,6 +214,8 @@ pub const REFRESH_BATCH: usize = 16;
 struct Rebuilt {
     session: OnnxFramePath,
     tail: bool,
+    /// The pretrained tail, when the cut wanted one and had none yet.
+    pretrained_tail: Option<OnnxFramePath>,
     features: Vec<(u64, PartFeatures)>,
     heads: Vec<(u64, Head)>,
 }
@@ -239,7 +243,8 @@ fn extract_snapshot(session: &mut OnnxFramePath, snapshot: &MemorySnapshot, (w, 
 #[allow(clippy::type_complexity)]
 fn extract_snapshot_tails(
     tail: &mut OnnxFramePath,
-    head: &std::sync::Mutex<OnnxFramePath>,
+    head: &std::sync::Mutex<Option<OnnxFramePath>>,
+    head_model: &(std::path::PathBuf, std::sync::Arc<Vec<u8>>, usize),
     dims: &[i64],
     snapshot: &MemorySnapshot,
     (w, h): (usize, usize),
@@ -249,7 +254,12 @@ fn extract_snapshot_tails(
     for chunk in missing.chunks(REFRESH_BATCH) {
         let refs: Vec<&[u8]> = chunk.iter().map(|(_, p, ..)| p.as_slice()).collect();
         let x = preprocess::batch(&refs, w, h, Device::Cpu);
-        let heads = CutPath::heads_of(&mut head.lock().unwrap_or_else(std::sync::PoisonError::into_inner), &x)?;
+        let mut head = head.lock().unwrap_or_else(std::sync::PoisonError::into_inner);
+        if head.is_none() {
+            let (path, bytes, threads) = head_model;
+            *head = Some(OnnxFramePath::part_from_bytes(path, bytes, *threads, "images")?);
+        }
+        let heads = CutPath::heads_of(head.as_mut().expect("made above"), &x)?;
         new_heads.extend(chunk.iter().map(|(id, ..)| *id).zip(heads));
     }
     let mut out = Vec::with_capacity(snapshot.len());
@@ -514,11 +524,14 @@ impl TargetReid {
     fn install(&mut self, weights: std::sync::Arc<ModelWeights>, built: Result<Rebuilt, FramePathError>) {
         let version = weights.version;
         match built {
-            Ok(Rebuilt { session, tail, features, heads }) => {
+            Ok(Rebuilt { session, tail, pretrained_tail, features, heads }) => {
                 match (tail, self.cut.as_mut()) {
                     (true, Some(cut)) => {
                         cut.tail = session;
                         cut.heads.extend(heads);
+                        if cut.pretrained_tail.is_none() {
+                            cut.pretrained_tail = pretrained_tail;
+                        }
                     }
                     // A tail built for a cut that has ended since: the whole graph's build comes next.
                     (true, None) => return,
@@ -873,14 +886,28 @@ impl TargetReid {
             let split = split_model(&path, &bytes, CUT_STAGE, Some(&cut.dims)).map_err(|e| reject(e.into()))?;
             let (threads, size, dims, boundary) = (self.config.threads, self.patch_size(), cut.dims.clone(), cut.boundary.clone());
             let head = cut.builder_head.clone();
+            let head_model = (path.clone(), cut.head_model.clone(), threads);
+            // The pretrained tail, from the pretrained weights' split, if the anchor wants it and it is not made yet.
+            let pretrained_tail_model = match (cut.anchored && cut.pretrained_tail.is_none(), &self.anchor) {
+                (true, Some(AnchorPath { pretrained: PretrainedPath::Onnx(_), .. })) => {
+                    let mut pretrained = Extractor::new(self.config.backbone, Device::Cpu);
+                    pretrained
+                        .load(Path::new(&self.config.weights))
+                        .map_err(|e| reject(WeightsRejected::FramePath(FramePathError::Model { path: self.config.weights.clone(), reason: e.to_string() })))?;
+                    let bytes = patched_model(&path, graph, &pretrained).map_err(|e| reject(e.into()))?;
+                    Some(split_model(&path, &bytes, CUT_STAGE, Some(&cut.dims)).map_err(|e| reject(e.into()))?.tail)
+                }
+                _ => None,
+            };
             let snapshot: MemorySnapshot = self.memory.iter().map(|s| (s.id, s.patch.clone(), s.parts, s.orientation, cut.heads.get(&s.id).cloned())).collect();
             let (tx, rx) = std::sync::mpsc::channel();
             std::thread::Builder::new()
                 .name("rpf-reid-onnx-build".into())
                 .spawn(move || {
                     let built = OnnxFramePath::part_from_bytes(&path, &split.tail, threads, &boundary).and_then(|mut session| {
-                        let (features, heads) = extract_snapshot_tails(&mut session, &head, &dims, &snapshot, size)?;
-                        Ok(Rebuilt { session, tail: true, features, heads })
+                        let (features, heads) = extract_snapshot_tails(&mut session, &head, &head_model, &dims, &snapshot, size)?;
+                        let pretrained_tail = pretrained_tail_model.map(|m| OnnxFramePath::part_from_bytes(&path, &m, threads, &boundary)).transpose()?;
+                        Ok(Rebuilt { session, tail: true, pretrained_tail, features, heads })
                     });
                     let _ = tx.send(built);
                 })
@@ -902,7 +929,7 @@ impl TargetReid {
                 .spawn(move || {
                     let built = OnnxFramePath::from_bytes(&path, &bytes, threads).and_then(|mut session| {
                         let features = extract_snapshot(&mut session, &snapshot, size)?;
-                        Ok(Rebuilt { session, tail: false, features, heads: vec![] })
+                        Ok(Rebuilt { session, tail: false, pretrained_tail: None, features, heads: vec![] })
                     });
                     let _ = tx.send(built);
                 })
