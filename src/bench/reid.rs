@@ -158,22 +158,23 @@ pub fn run(args: ReidBenchArgs) -> anyhow::Result<ExitCode> {
         * time_ms(adopt_repeats, || {
             let _ = ort.featuremap(&xb).expect("ort run");
         });
-    // The same where the frame path is cut before conv3 (reid's default): the tail's
-    // session from the patched model, and the memory's tails on cached heads.
-    let split_ms = time_ms(adopt_repeats, || {
-        std::hint::black_box(
-            rpf_reid::model::onnx_frame_path::split_model(&featuremap, &bytes, rpf_reid::target_reid::CUT_STAGE, Some(&[64, 32, 16])).expect("split"),
-        );
-    });
-    let split = rpf_reid::model::onnx_frame_path::split_model(&featuremap, &bytes, rpf_reid::target_reid::CUT_STAGE, Some(&[64, 32, 16]))?;
-    let tail_session_ms = time_ms(adopt_repeats, || {
-        std::hint::black_box(
-            rpf_reid::model::onnx_frame_path::OnnxFramePath::part_from_bytes(&featuremap, &split.tail, args.threads, &split.boundary).expect("tail session"),
-        );
-    });
-    let mut head = rpf_reid::model::onnx_frame_path::OnnxFramePath::part_from_bytes(&featuremap, &split.head, args.threads, "images")?;
-    let mut tail = rpf_reid::model::onnx_frame_path::OnnxFramePath::part_from_bytes(&featuremap, &split.tail, args.threads, &split.boundary)?;
+    // The same where the frame path is cut before conv3 (reid's default), made as reid makes
+    // it (`target_reid::CutPath`): the head, whose output gives the boundary's dims, then per
+    // version the tail cut out, its session, and the memory's tails on cached heads.
+    use rpf_reid::model::onnx_frame_path::{split_model, OnnxFramePath};
+    let stage = rpf_reid::target_reid::CUT_STAGE;
+    let probe = split_model(&featuremap, &bytes, stage, None)?;
+    let mut head = OnnxFramePath::part_from_bytes(&featuremap, &probe.head, args.threads, "images")?;
     let heads = head.featuremap(&xb)?;
+    let dims = heads.size()[1..].to_vec();
+    let split_ms = time_ms(adopt_repeats, || {
+        std::hint::black_box(split_model(&featuremap, &bytes, stage, Some(&dims)).expect("split"));
+    });
+    let split = split_model(&featuremap, &bytes, stage, Some(&dims))?;
+    let tail_session_ms = time_ms(adopt_repeats, || {
+        std::hint::black_box(OnnxFramePath::part_from_bytes(&featuremap, &split.tail, args.threads, &split.boundary).expect("tail session"));
+    });
+    let mut tail = OnnxFramePath::part_from_bytes(&featuremap, &split.tail, args.threads, &split.boundary)?;
     let head_ms = time_ms(adopt_repeats, || {
         let _ = head.featuremap(&xb).expect("head run");
     }) / batch as f64;
@@ -200,8 +201,7 @@ pub fn run(args: ReidBenchArgs) -> anyhow::Result<ExitCode> {
         "adopting a weight version, whole graph: weights into the export {patch_ms:.1} ms, new ONNX Runtime session {session_ms:.1} ms, 64 memory patches extracted again {memory_ms:.1} ms"
     );
     println!(
-        "adopting a weight version, cut before {} (reid's default): the tail cut out {split_ms:.1} ms, its session {tail_session_ms:.1} ms, 64 memory tails on cached heads {tails_ms:.1} ms; a head, once per sample, {head_ms:.2} ms",
-        rpf_reid::target_reid::CUT_STAGE
+        "adopting a weight version, cut before {stage} (reid's default): the tail cut out {split_ms:.1} ms, its session {tail_session_ms:.1} ms, 64 memory tails on cached heads {tails_ms:.1} ms; a head, once per sample, {head_ms:.2} ms"
     );
     println!("sample outbox, a learning frame's message of n 256×128 patches (µs, median; the push is on reid's frame path):");
     for j in &journal {

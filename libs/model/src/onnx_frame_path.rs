@@ -320,17 +320,19 @@ pub fn split_model(model: &Path, bytes: &[u8], stage: &str, boundary_dims: Optio
         outputs: Vec<String>,
     }
     let mut model_fields: Vec<(u64, &[u8])> = Vec::new();
-    let mut graph = None;
+    let (mut graph, mut ir) = (None, None);
     let mut r = fields(bytes);
-    while let Some((num, payload, _)) = r.field().map_err(err)? {
+    while let Some((num, payload, v)) = r.field().map_err(err)? {
         match num {
             7 => graph = Some(payload),
             // The varints (ir_version, model_version): ir_version is written again below.
-            1 | 5 => {}
+            1 => ir = Some(v),
+            5 => {}
             _ => model_fields.push((num, payload)),
         }
     }
     let graph = graph.ok_or_else(|| err("no graph".into()))?;
+    let ir = ir.ok_or_else(|| err("no ir_version".into()))?;
     let (mut nodes, mut initializers, mut inputs, mut outputs, mut rest) = (Vec::new(), Vec::new(), Vec::new(), Vec::new(), Vec::new());
     let mut r = fields(graph);
     while let Some((num, payload, _)) = r.field().map_err(err)? {
@@ -405,7 +407,6 @@ pub fn split_model(model: &Path, bytes: &[u8], stage: &str, boundary_dims: Optio
     };
     let info = float_tensor_info(&boundary, boundary_dims);
     let (mut head, mut tail) = (part(&nodes[..cut], input, info.clone()), part(&nodes[cut..], info, output));
-    let ir = ir_version(bytes).map_err(err)?;
     for m in [&mut head, &mut tail] {
         let mut v = Vec::new();
         put_varint(&mut v, 1 << 3);
@@ -414,17 +415,6 @@ pub fn split_model(model: &Path, bytes: &[u8], stage: &str, boundary_dims: Optio
         *m = v;
     }
     Ok(SplitModel { head, tail, boundary })
-}
-
-/// ModelProto.ir_version (field 1, a varint).
-fn ir_version(bytes: &[u8]) -> Result<u64, String> {
-    let mut r = fields(bytes);
-    while let Some((num, payload, v)) = r.field()? {
-        if num == 1 && payload.is_empty() {
-            return Ok(v);
-        }
-    }
-    Err("no ir_version".into())
 }
 
 /// The model's bytes with every conv initializer overwritten by the values

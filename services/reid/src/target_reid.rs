@@ -119,8 +119,8 @@ struct CutPath {
     /// The pretrained tail (the anchor's features from the same heads), made by the
     /// first weight version's build: before it, the frame path is the pretrained one.
     pretrained_tail: Option<OnnxFramePath>,
-    /// Whether the anchor wants the pretrained tail.
-    anchored: bool,
+    /// Its model, cut at start from the pretrained graph, where the anchor runs.
+    pretrained_tail_model: Option<std::sync::Arc<Vec<u8>>>,
     /// The boundary tensor's name: the tail's input (each version's tail is cut from the patched whole model).
     boundary: String,
     /// The boundary tensor's dims after the batch.
@@ -130,7 +130,7 @@ struct CutPath {
 }
 
 impl CutPath {
-    /// The cut of the whole model `bytes` (patched with `extractor`'s weights), or why not.
+    /// The cut of the whole model `bytes` (patched with the pretrained weights), or why not.
     fn new(path: &Path, bytes: &[u8], threads: usize, patch: (usize, usize), anchor: bool) -> Result<CutPath, FramePathError> {
         // The boundary's dims, from the head on one blank patch (the head needs no declared
         // output shape; the tail's input shape is what ONNX Runtime plans with).
@@ -145,9 +145,9 @@ impl CutPath {
             head,
             head_model: std::sync::Arc::new(probe.head),
             builder_head: Default::default(),
-            tail,
             pretrained_tail: None,
-            anchored: anchor,
+            pretrained_tail_model: anchor.then(|| std::sync::Arc::new(split.tail.clone())),
+            tail,
             boundary: split.boundary,
             dims,
             heads: Default::default(),
@@ -160,13 +160,9 @@ impl CutPath {
         let n = h.size()[0];
         (0..n).map(|i| Ok(std::sync::Arc::new(Vec::<f32>::try_from(h.get(i).flatten(0, -1))?))).collect()
     }
-
-    /// The batch `[B, C, H, W]` of some heads.
-    fn batch(&self, heads: &[&Head]) -> tch::Tensor {
-        heads_batch(&self.dims, heads)
-    }
 }
 
+/// The batch `[B, C, H, W]` of some heads (`dims`: C, H, W).
 fn heads_batch(dims: &[i64], heads: &[&Head]) -> tch::Tensor {
     let data: Vec<f32> = heads.iter().flat_map(|h| h.iter().copied()).collect();
     let mut shape = vec![heads.len() as i64];
@@ -220,8 +216,11 @@ struct Rebuilt {
     heads: Vec<(u64, Head)>,
 }
 
-/// The memory as of a weight update: (sample id, patch, parts, orientation, cached head).
-type MemorySnapshot = Vec<(u64, Vec<u8>, rpf_proto::BodyParts, rpf_proto::Orientation, Option<Head>)>;
+/// A memory sample as of a weight update: (sample id, patch, parts, orientation, cached head).
+type SnapshotSample = (u64, Vec<u8>, rpf_proto::BodyParts, rpf_proto::Orientation, Option<Head>);
+
+/// The memory as of a weight update.
+type MemorySnapshot = Vec<SnapshotSample>;
 
 /// Off the frame path: the memory's part features with a new whole-graph session, in batches.
 fn extract_snapshot(session: &mut OnnxFramePath, snapshot: &MemorySnapshot, (w, h): (usize, usize)) -> Result<Vec<(u64, PartFeatures)>, FramePathError> {
@@ -230,11 +229,14 @@ fn extract_snapshot(session: &mut OnnxFramePath, snapshot: &MemorySnapshot, (w, 
         let refs: Vec<&[u8]> = chunk.iter().map(|(_, p, ..)| p.as_slice()).collect();
         let x = preprocess::batch(&refs, w, h, Device::Cpu);
         let fmap = session.featuremap(&x)?;
-        let parts: Vec<_> = chunk.iter().map(|(_, _, p, ..)| *p).collect();
-        let orientations: Vec<_> = chunk.iter().map(|(_, _, _, o, _)| *o).collect();
-        out.extend(chunk.iter().map(|(id, ..)| *id).zip(part_features(&fmap, &parts, &orientations)));
+        out.extend(chunk.iter().map(|(id, ..)| *id).zip(part_features_of(&fmap, &snapshot_meta(chunk))));
     }
     Ok(out)
+}
+
+/// (parts, orientation) of memory-snapshot samples, as `part_features_of` takes them.
+fn snapshot_meta(chunk: &[SnapshotSample]) -> Vec<(rpf_proto::BodyParts, rpf_proto::Orientation)> {
+    chunk.iter().map(|(_, _, p, o, _)| (*p, *o)).collect()
 }
 
 /// Off the frame path, where the frame path is cut: heads for the samples that
@@ -249,7 +251,7 @@ fn extract_snapshot_tails(
     snapshot: &MemorySnapshot,
     (w, h): (usize, usize),
 ) -> Result<(Vec<(u64, PartFeatures)>, Vec<(u64, Head)>), FramePathError> {
-    let missing: Vec<&(u64, Vec<u8>, rpf_proto::BodyParts, rpf_proto::Orientation, Option<Head>)> = snapshot.iter().filter(|s| s.4.is_none()).collect();
+    let missing: Vec<&SnapshotSample> = snapshot.iter().filter(|s| s.4.is_none()).collect();
     let mut new_heads: std::collections::HashMap<u64, Head> = std::collections::HashMap::new();
     for chunk in missing.chunks(REFRESH_BATCH) {
         let refs: Vec<&[u8]> = chunk.iter().map(|(_, p, ..)| p.as_slice()).collect();
@@ -266,9 +268,7 @@ fn extract_snapshot_tails(
     for chunk in snapshot.chunks(REFRESH_BATCH) {
         let heads: Vec<&Head> = chunk.iter().map(|(id, _, _, _, head)| head.as_ref().unwrap_or_else(|| &new_heads[id])).collect();
         let fmap = tail.featuremap(&heads_batch(dims, &heads))?;
-        let parts: Vec<_> = chunk.iter().map(|(_, _, p, ..)| *p).collect();
-        let orientations: Vec<_> = chunk.iter().map(|(_, _, _, o, _)| *o).collect();
-        out.extend(chunk.iter().map(|(id, ..)| *id).zip(part_features(&fmap, &parts, &orientations)));
+        out.extend(chunk.iter().map(|(id, ..)| *id).zip(part_features_of(&fmap, &snapshot_meta(chunk))));
     }
     Ok((out, new_heads.into_iter().collect()))
 }
@@ -290,8 +290,9 @@ impl TargetReid {
         }
         let anchored = config.pretrained_anchor && config.rule == crate::lifecycle::Rule::Rpf;
         let patch = (config.patch_width as usize, config.patch_height as usize);
-        let (onnx, onnx_graph, cut) = match config.engine {
-            crate::Engine::Libtorch => (None, None, None),
+        // `pretrained_bytes`: the export patched with the pretrained weights, which the anchor's session reuses.
+        let (onnx, onnx_graph, cut, pretrained_bytes) = match config.engine {
+            crate::Engine::Libtorch => (None, None, None, None),
             crate::Engine::OnnxRuntime => {
                 let path = Path::new(&config.onnx_featuremap);
                 let graph = read_graph(path)?;
@@ -311,15 +312,14 @@ impl TargetReid {
                     Some(_) => None,
                     None => Some(OnnxFramePath::from_bytes(path, &bytes, config.threads)?),
                 };
-                (session, Some(std::sync::Arc::new(graph)), cut)
+                (session, Some(std::sync::Arc::new(graph)), cut, Some(bytes))
             }
         };
         // The anchor is part of rpf's rule: `paper` stays Algorithm 1 as published.
-        let anchor = match (&onnx_graph, anchored) {
+        let anchor = match (&pretrained_bytes, anchored) {
             (_, false) => None,
-            (Some(graph), true) => {
-                let path = Path::new(&config.onnx_featuremap);
-                let session = OnnxFramePath::from_bytes(path, &patched_model(path, graph, &extractor)?, config.threads)?;
+            (Some(bytes), true) => {
+                let session = OnnxFramePath::from_bytes(Path::new(&config.onnx_featuremap), bytes, config.threads)?;
                 Some(AnchorPath { anchor: Anchor::default(), pretrained: PretrainedPath::Onnx(session) })
             }
             (None, true) => {
@@ -442,7 +442,7 @@ impl TargetReid {
         if let Some(cut) = self.cut.as_mut() {
             let cut_run = CutPath::heads_of(&mut cut.head, &x).and_then(|heads| {
                 let refs: Vec<&Head> = heads.iter().collect();
-                let fmap = cut.tail.featuremap(&cut.batch(&refs))?;
+                let fmap = cut.tail.featuremap(&heads_batch(&cut.dims, &refs))?;
                 Ok((fmap, heads))
             });
             match cut_run {
@@ -887,18 +887,8 @@ impl TargetReid {
             let (threads, size, dims, boundary) = (self.config.threads, self.patch_size(), cut.dims.clone(), cut.boundary.clone());
             let head = cut.builder_head.clone();
             let head_model = (path.clone(), cut.head_model.clone(), threads);
-            // The pretrained tail, from the pretrained weights' split, if the anchor wants it and it is not made yet.
-            let pretrained_tail_model = match (cut.anchored && cut.pretrained_tail.is_none(), &self.anchor) {
-                (true, Some(AnchorPath { pretrained: PretrainedPath::Onnx(_), .. })) => {
-                    let mut pretrained = Extractor::new(self.config.backbone, Device::Cpu);
-                    pretrained
-                        .load(Path::new(&self.config.weights))
-                        .map_err(|e| reject(WeightsRejected::FramePath(FramePathError::Model { path: self.config.weights.clone(), reason: e.to_string() })))?;
-                    let bytes = patched_model(&path, graph, &pretrained).map_err(|e| reject(e.into()))?;
-                    Some(split_model(&path, &bytes, CUT_STAGE, Some(&cut.dims)).map_err(|e| reject(e.into()))?.tail)
-                }
-                _ => None,
-            };
+            // The pretrained tail's session, if the anchor wants one and it is not made yet.
+            let pretrained_tail_model = cut.pretrained_tail_model.clone().filter(|_| cut.pretrained_tail.is_none());
             let snapshot: MemorySnapshot = self.memory.iter().map(|s| (s.id, s.patch.clone(), s.parts, s.orientation, cut.heads.get(&s.id).cloned())).collect();
             let (tx, rx) = std::sync::mpsc::channel();
             std::thread::Builder::new()
