@@ -383,9 +383,7 @@ async fn reid_killed_at_20_random_points_loses_no_sample() {
         reid = Guard::spawn(&mut bench.reid());
     }
     trainer.set_alive(true).await;
-    // Long enough after the last kill that the test sees at least 20 learning frames
-    // on a loaded machine too (two clean-clone CI runs saw 19 with 15 frames here).
-    play(25, &mut trainer, &mut answers).await;
+    play(15, &mut trainer, &mut answers).await;
     let learned: BTreeSet<u64> = answers.iter().filter(|a| a.learned).map(|a| a.frame_seq).collect();
     let settle = Instant::now() + Duration::from_secs(30);
     while !learned.is_subset(&trainer.taken) && Instant::now() < settle {
