@@ -370,14 +370,24 @@ async fn reid_killed_at_20_random_points_loses_no_sample() {
     while rpf_reid::snapshot::load(state).is_none() {
         play(1, &mut trainer, &mut answers).await;
     }
-    // Each kill after 1–8 frames; before each, the trainer is reachable or not
-    // (a base station coming and going), so some kills find samples waiting.
+    // Each kill once this life of reid has answered 1–8 frames: counted in
+    // answers, not frames sent, so every life does some work however long its
+    // start takes on a loaded machine (counted in frames sent, a CI run's lives
+    // answered 42–49 of 120 frames, and one alone 51). Before each kill the
+    // trainer is reachable or not (a base station coming and going), so some
+    // kills find samples waiting.
     let mut lcg: u64 = 0x5eed;
     let mut waiting_at_kill = 0;
-    for _ in 0..20 {
+    for kill in 0..20 {
         lcg = lcg.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
         trainer.set_alive((lcg >> 62) & 1 == 1).await;
-        play(1 + (lcg >> 33) % 8, &mut trainer, &mut answers).await;
+        let (before, wanted) = (answers.len(), 1 + (lcg >> 33) as usize % 8);
+        let mut sent = 0;
+        while answers.len() - before < wanted {
+            assert!(sent < 150, "life {kill} of reid answered {} of the {sent} frames since its start", answers.len() - before);
+            play(1, &mut trainer, &mut answers).await;
+            sent += 1;
+        }
         waiting_at_kill += usize::from(trainer.alive.is_none());
         sigkill(&mut reid);
         reid = Guard::spawn(&mut bench.reid());
