@@ -1,12 +1,14 @@
-//! `rpf eval follow --mode realtime`: the services over zenoh at the recorded frame rate. Alone in its test binary (test binaries run one after another)
-//! so that no lock-step evaluation competes with it for the 2 cores: its
-//! figures depend on the frame path keeping up and on the trainer (at nice 10)
-//! getting CPU time.
+//! `rpf eval follow --mode realtime`: the services over zenoh at the recorded frame rate.
+//! Each test takes the heavy-test turn so that no lock-step evaluation or other
+//! whole stack competes with it for the 2 cores: its figures depend on the frame
+//! path keeping up and on the trainer (at nice 10) getting CPU time.
 
 use crate::common::*;
 
 #[test]
 fn realtime_mode_runs_through_the_services_and_writes_the_annotated_video() {
+    // The whole stack in realtime: it keeps up at 7 fps only with the cores to itself.
+    let _turn = one_at_a_time();
     let out = TestDir::new("rpf-follow-realtime");
     let video = out.join("annotated.mp4");
     let printed = follow_pets09_task9("ocl", &out, &["--mode", "realtime", "--max-frames", "100", "--video-out", video.to_str().unwrap()]);
