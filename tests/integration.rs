@@ -10,6 +10,7 @@ mod common;
 
 mod bad_input;
 mod bench_pipeline;
+mod bench_transport;
 mod camera_stream;
 mod configs;
 mod deploy;

@@ -35,6 +35,10 @@ pub struct TransportArgs {
     /// Repeats of each run; medians are reported.
     #[arg(long, default_value_t = 3)]
     pub repeats: usize,
+    /// A zenoh config key for the router and both clients, `KEY:VALUE` (repeatable),
+    /// e.g. `transport/shared_memory/enabled:false` to measure without shared memory.
+    #[arg(long = "zenoh-cfg", value_name = "KEY:VALUE")]
+    pub zenoh_cfg: Vec<String>,
     #[arg(long)]
     pub json: bool,
 }
@@ -68,10 +72,12 @@ fn run_keys() -> anyhow::Result<Keys> {
     Ok(Keys::new(&format!("bench{}", RUN.fetch_add(1, std::sync::atomic::Ordering::Relaxed)))?)
 }
 
-async fn link() -> anyhow::Result<Link> {
+async fn link(cfg: &[String]) -> anyhow::Result<Link> {
     let endpoint = free_tcp_endpoint()?;
-    let router = zenoh::open(rpf_proto::session::router_config(std::slice::from_ref(&endpoint), &[])?).await.map_err(|e| anyhow::anyhow!("{e}"))?;
-    let client = rpf_proto::session::ZenohArgs::client_of(&endpoint);
+    let mut router = rpf_proto::session::router_config(std::slice::from_ref(&endpoint), &[])?;
+    rpf_proto::session::ZenohArgs { cfg: cfg.to_vec(), ..Default::default() }.apply_overrides(&mut router)?;
+    let router = zenoh::open(router).await.map_err(|e| anyhow::anyhow!("{e}"))?;
+    let client = rpf_proto::session::ZenohArgs { cfg: cfg.to_vec(), ..rpf_proto::session::ZenohArgs::client_of(&endpoint) };
     Ok(Link { _router: router, publisher_session: client.open().await?, subscriber_session: client.open().await?, stats: StatsRegistry::new("bench", 1) })
 }
 
@@ -128,9 +134,24 @@ async fn latency(link: &Link, frames: &[Frame], n: usize, rate: f64) -> anyhow::
     Ok(receiver.await?)
 }
 
+/// The envelope alone, no zenoh: ms to encode and to decode one frame (medians).
+fn codec(frames: &[Frame], n: usize) -> anyhow::Result<(f64, f64)> {
+    let (mut enc, mut dec) = (Vec::new(), Vec::new());
+    for i in 0..n {
+        let t = Instant::now();
+        let bytes = rpf_proto::envelope::encode(&frames[i % frames.len()], 1, i as u64, 0)?;
+        enc.push(t.elapsed().as_secs_f64() * 1e3);
+        let t = Instant::now();
+        let (_, f): (_, Frame) = rpf_proto::envelope::decode(&bytes)?;
+        dec.push(t.elapsed().as_secs_f64() * 1e3);
+        std::hint::black_box(f);
+    }
+    Ok((median(enc), median(dec)))
+}
+
 pub async fn run(args: TransportArgs) -> anyhow::Result<ExitCode> {
     let (jpeg, raw) = load_frames(&args.frames_from, 50)?;
-    let link = link().await?;
+    let link = link(&args.zenoh_cfg).await?;
     let mut rows = Vec::new();
     for (name, frames) in [("raw", &raw), ("jpeg", &jpeg)] {
         let mut fps = Vec::new();
@@ -141,17 +162,20 @@ pub async fn run(args: TransportArgs) -> anyhow::Result<ExitCode> {
             lat.extend(latency(&link, frames, args.latency_frames, args.rate).await?);
         }
         let bytes = frames.iter().map(|f| f.data.len()).sum::<usize>() as f64 / frames.len() as f64;
-        rows.push((name, median(fps), percentile(lat.clone(), 50.0), percentile(lat, 99.0), bytes));
+        let (enc, dec) = codec(frames, args.latency_frames)?;
+        rows.push((name, median(fps), percentile(lat.clone(), 50.0), percentile(lat, 99.0), bytes, enc, dec));
     }
     println!("frames 768x576 through zenoh on loopback (router + 2 clients, one process), medians of {} runs", args.repeats);
-    println!("{:<6} {:>12} {:>10} {:>14} {:>14}", "FORMAT", "FRAME BYTES", "FPS", "LAT p50 ms", "LAT p99 ms");
-    for (name, fps, p50, p99, bytes) in &rows {
-        println!("{name:<6} {bytes:>12.0} {fps:>10.1} {p50:>14.3} {p99:>14.3}");
+    println!("{:<6} {:>12} {:>10} {:>14} {:>14} {:>14} {:>14}", "FORMAT", "FRAME BYTES", "FPS", "LAT p50 ms", "LAT p99 ms", "ENCODE ms", "DECODE ms");
+    for (name, fps, p50, p99, bytes, enc, dec) in &rows {
+        println!("{name:<6} {bytes:>12.0} {fps:>10.1} {p50:>14.3} {p99:>14.3} {enc:>14.3} {dec:>14.3}");
     }
     if args.json {
         let v = serde_json::json!({
             "raw_fps": rows[0].1, "raw_latency_ms_p50": rows[0].2, "raw_latency_ms_p99": rows[0].3, "raw_frame_bytes": rows[0].4,
             "jpeg_fps": rows[1].1, "jpeg_latency_ms_p50": rows[1].2, "jpeg_latency_ms_p99": rows[1].3, "jpeg_frame_bytes": rows[1].4,
+            "raw_encode_ms": rows[0].5, "raw_decode_ms": rows[0].6, "jpeg_encode_ms": rows[1].5, "jpeg_decode_ms": rows[1].6,
+            "zenoh_cfg": args.zenoh_cfg,
             "latency_rate_hz": args.rate, "repeats": args.repeats,
         });
         println!("{v}");
