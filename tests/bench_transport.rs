@@ -1,11 +1,15 @@
 //! `rpf bench transport`: PETS09 frames through zenoh on loopback, with zenoh's
 //! shared memory on (its default) and off through `--zenoh-cfg`, and the envelope's
-//! own encode and decode times beside them (issue #19, "decode once, copy never").
+//! own encode and decode times beside them (issue #19, "decode once, copy never"),
+//! with the subscriber in this process and in a second one.
 
 use crate::common::*;
 
-fn transport(cfg: &[&str]) -> serde_json::Value {
+fn transport(cfg: &[&str], separate: bool) -> serde_json::Value {
     let mut args = vec!["bench", "transport", "--frames", "30", "--latency-frames", "20", "--repeats", "1", "--json"];
+    if separate {
+        args.push("--separate-processes");
+    }
     for c in cfg {
         args.extend(["--zenoh-cfg", c]);
     }
@@ -14,10 +18,11 @@ fn transport(cfg: &[&str]) -> serde_json::Value {
 }
 
 #[test]
-fn raw_and_jpeg_frames_cross_with_and_without_shared_memory_and_the_envelope_is_timed() {
-    for cfg in [&[][..], &["transport/shared_memory/enabled:false"][..]] {
-        let v = transport(cfg);
+fn raw_and_jpeg_frames_cross_with_and_without_shared_memory_and_between_processes() {
+    for (cfg, separate) in [(&[][..], false), (&["transport/shared_memory/enabled:false"][..], false), (&[][..], true)] {
+        let v = transport(cfg, separate);
         assert_eq!(v["zenoh_cfg"], serde_json::json!(cfg), "the zenoh keys the run used are reported");
+        assert_eq!(v["separate_processes"], separate);
         assert_eq!(v["raw_frame_bytes"], 768.0 * 576.0 * 3.0, "raw frames are RGB8 768×576");
         for k in ["raw", "jpeg"] {
             for m in ["fps", "latency_ms_p50", "latency_ms_p99", "encode_ms", "decode_ms"] {
