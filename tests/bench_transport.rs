@@ -5,6 +5,14 @@
 
 use crate::common::*;
 
+/// The bench runs both cores flat out and floods loopback with 1.3 MB frames: it takes
+/// the heavy-test turn and the kill tests' turn (in that order; nothing takes them the
+/// other way round), so that no timing-sensitive test runs beside it.
+fn turns() -> (std::sync::MutexGuard<'static, ()>, std::sync::MutexGuard<'static, ()>) {
+    let heavy = one_at_a_time();
+    (heavy, crate::fault_tolerance::ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner()))
+}
+
 fn transport(cfg: &[&str], separate: bool) -> serde_json::Value {
     let mut args = vec!["bench", "transport", "--frames", "30", "--latency-frames", "20", "--repeats", "1", "--json"];
     if separate {
@@ -19,6 +27,7 @@ fn transport(cfg: &[&str], separate: bool) -> serde_json::Value {
 
 #[test]
 fn raw_and_jpeg_frames_cross_with_and_without_shared_memory_and_between_processes() {
+    let _turns = turns();
     for (cfg, separate) in [(&[][..], false), (&["transport/shared_memory/enabled:false"][..], false), (&[][..], true)] {
         let v = transport(cfg, separate);
         assert_eq!(v["zenoh_cfg"], serde_json::json!(cfg), "the zenoh keys the run used are reported");

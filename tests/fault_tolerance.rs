@@ -25,7 +25,9 @@ const TARGET_ID: u64 = 9;
 /// Frames are sent at 5 fps.
 const FRAME_PERIOD: Duration = Duration::from_millis(200);
 
-static ONE_AT_A_TIME: Mutex<()> = Mutex::new(());
+/// The kill tests' own turn, so that they run one after another (and beside the
+/// common heavy-test turn). `bench_transport` takes it too.
+pub(crate) static ONE_AT_A_TIME: Mutex<()> = Mutex::new(());
 
 fn temp(tag: &str) -> TestDir {
     TestDir::new(&format!("rpf-fault-{tag}"))
