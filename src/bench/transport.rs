@@ -84,10 +84,9 @@ struct Link {
 
 /// Fresh keys per run, so a run's publisher never matches the previous run's
 /// subscriber while that one is still being undeclared.
-fn run_keys() -> anyhow::Result<(String, Keys)> {
+fn run_keys() -> anyhow::Result<Keys> {
     static RUN: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(0);
-    let robot = format!("bench{}-{}", std::process::id(), RUN.fetch_add(1, std::sync::atomic::Ordering::Relaxed));
-    Ok((robot.clone(), Keys::new(&robot)?))
+    Ok(Keys::new(&format!("bench{}-{}", std::process::id(), RUN.fetch_add(1, std::sync::atomic::Ordering::Relaxed)))?)
 }
 
 async fn link(cfg: &[String]) -> anyhow::Result<Link> {
@@ -126,14 +125,14 @@ enum Sink {
 }
 
 async fn sink(link: &Link, separate: bool, n: usize) -> anyhow::Result<(Keys, Sink)> {
-    let (robot, keys) = run_keys()?;
+    let keys = run_keys()?;
     if !separate {
         let sub = Subscriber::declare(&link.subscriber_session, &keys, FRAMES, Delivery::All(16), &link.stats).await?;
         return Ok((keys, Sink::Task(tokio::spawn(receive(sub, n)))));
     }
     let exe = std::env::current_exe().context("finding this binary for the subscriber process")?;
     let mut cmd = std::process::Command::new(&exe);
-    cmd.args(["--log", "warn", "bench", "transport", "--sink", &link.endpoint, "--sink-robot", &robot, "--sink-count", &n.to_string()]);
+    cmd.args(["--log", "warn", "bench", "transport", "--sink", &link.endpoint, "--sink-robot", keys.robot(), "--sink-count", &n.to_string()]);
     for c in &link.cfg {
         cmd.args(["--zenoh-cfg", c]);
     }
