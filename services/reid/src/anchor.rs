@@ -15,6 +15,14 @@
 //! the same on every recording. The anchor decides nothing else: outputs and
 //! re-identification stay with the learned extractor, which is what the online
 //! learning is for.
+//!
+//! A target alone in view cannot be compared with anyone, so the anchor's
+//! relative test says nothing there. With `[reid] anchor_contradiction`, an id
+//! the anchor has once found less like the target than another track in view
+//! stays unlearned while it is alone, until the anchor prefers it over someone
+//! again or re-identification confirms it: the realtime demo runs learned the
+//! look-alike, alone, right after the anchor had named the real target (README,
+//! "The anchor's contradiction kept").
 
 use crate::classifier::PartClassifiers;
 use crate::part_features::PartFeatures;
@@ -24,6 +32,9 @@ use crate::short_term_memory::ShortTermMemory;
 #[derive(Debug, Clone, Default)]
 pub struct Anchor {
     classifiers: PartClassifiers,
+    /// Ids the anchor found less like the target than another track in view,
+    /// and has not preferred over anyone since.
+    contradicted: std::collections::BTreeSet<u64>,
 }
 
 /// What the anchor says about a frame the lifecycle would learn from.
@@ -58,6 +69,42 @@ impl Anchor {
             return Verdict::Agrees;
         }
         Self::verdict_on_scores(ids, &self.scores(features), target, delta_sw)
+    }
+
+    /// [`Self::verdict_on_scores`], remembering contradictions: a target that
+    /// another track outscores is marked, a target that outscores a track in
+    /// view is cleared, and a marked target alone in view is refused.
+    pub fn judge(&mut self, ids: &[u64], scores: &[f32], target: usize, delta_sw: f32) -> Verdict {
+        let id = ids[target];
+        let verdict = Self::verdict_on_scores(ids, scores, target, delta_sw);
+        let rivals = scores.len() > 1;
+        let outscored = scores.iter().enumerate().any(|(i, s)| i != target && *s > scores[target]);
+        if outscored {
+            self.contradicted.insert(id);
+        } else if rivals && verdict == Verdict::Agrees {
+            self.contradicted.remove(&id);
+        }
+        match verdict {
+            Verdict::Agrees if !rivals && self.contradicted.contains(&id) => {
+                Verdict::Disagrees("the pretrained anchor preferred another track over it and nobody is in view to compare it with".into())
+            }
+            v => v,
+        }
+    }
+
+    /// The ids it holds contradicted (for the snapshot).
+    pub fn contradicted(&self) -> Vec<u64> {
+        self.contradicted.iter().copied().collect()
+    }
+
+    /// Restores what [`Self::contradicted`] returned.
+    pub fn restore_contradicted(&mut self, ids: &[u64]) {
+        self.contradicted = ids.iter().copied().collect();
+    }
+
+    /// Re-identification confirmed `id` as the target: an earlier contradiction no longer holds.
+    pub fn confirmed(&mut self, id: u64) {
+        self.contradicted.remove(&id);
     }
 
     /// [`Self::verdict`] on the scores [`Self::scores`] gave (a fitted anchor's).
@@ -125,6 +172,30 @@ mod tests {
         assert_eq!(a.verdict(&[7, 8], &[features(0.95), features(0.1)], 0, 0.35), Verdict::Agrees);
         // A rival above δ_sw but below the target: agrees.
         assert_eq!(a.verdict(&[7, 8], &[features(0.95), features(0.6)], 0, 0.35), Verdict::Agrees);
+    }
+
+    #[test]
+    fn an_id_the_anchor_contradicted_is_not_learned_alone_until_it_wins_a_comparison_or_is_confirmed() {
+        let mut a = Anchor::default();
+        // Alone and never contradicted: learned.
+        assert_eq!(a.judge(&[4], &[0.6], 0, 0.35), Verdict::Agrees);
+        // Track 3 looks more like the target than id 4: refused, and remembered.
+        assert!(matches!(a.judge(&[4, 3], &[0.5, 0.6], 0, 0.35), Verdict::Disagrees(r) if r.contains("track 3")));
+        // Track 3 leaves; id 4 alone is still refused.
+        assert!(matches!(a.judge(&[4], &[0.6], 0, 0.35), Verdict::Disagrees(r) if r.contains("nobody is in view")));
+        // Another id alone is not affected.
+        assert_eq!(a.judge(&[9], &[0.6], 0, 0.35), Verdict::Agrees);
+        // Id 4 outscores someone in view: cleared, learned alone again.
+        assert_eq!(a.judge(&[4, 5], &[0.6, 0.4], 0, 0.35), Verdict::Agrees);
+        assert_eq!(a.judge(&[4], &[0.6], 0, 0.35), Verdict::Agrees);
+        // Contradicted again, then confirmed by re-identification: cleared.
+        assert!(matches!(a.judge(&[4, 3], &[0.5, 0.6], 0, 0.35), Verdict::Disagrees(_)));
+        a.confirmed(4);
+        assert_eq!(a.judge(&[4], &[0.6], 0, 0.35), Verdict::Agrees);
+        // Refitting keeps what the anchor remembers.
+        assert!(matches!(a.judge(&[4, 3], &[0.5, 0.6], 0, 0.35), Verdict::Disagrees(_)));
+        a.refit(&memory(1.0, 0.0), 0.1, 5);
+        assert!(matches!(a.judge(&[4], &[0.6], 0, 0.35), Verdict::Disagrees(_)));
     }
 
     #[test]

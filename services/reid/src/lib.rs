@@ -113,6 +113,11 @@ pub struct ReidConfig {
     /// learning cannot bend after an id switch. Costs a second extraction per
     /// learning frame once the trainer's weights are in use. Ignored under `paper`.
     pub pretrained_anchor: bool,
+    /// `rpf`, with `pretrained_anchor`: a target id the anchor has found less
+    /// like the target than another track in view is not learned while it is
+    /// alone, until the anchor prefers it over a track in view or
+    /// re-identification confirms it (see `anchor`).
+    pub anchor_contradiction: bool,
     /// `rpf`, with `pretrained_anchor`: a re-identification candidate needs the
     /// anchor's mean score over its evidence frames above δ_reid as well (the
     /// open set: the learned extractor is sure of newcomers it never saw as
@@ -189,6 +194,7 @@ impl Default for ReidConfig {
             initial_relock: true,
             learn_when_certain: false,
             pretrained_anchor: true,
+            anchor_contradiction: true,
             anchor_reid: false,
             witness: false,
             witness_model: "../shared/models/person-reidentification-retail-0248.onnx".into(),

@@ -8,7 +8,7 @@
 //! is complete (temporary file, sync, rename); the previous snapshot is kept as
 //! `snapshot.prev.bin`, and a corrupt newest one falls back to it.
 //!
-//! File: [`rpf_runtime::state_file`] with magic `RPFREID2`, bincode payload.
+//! File: [`rpf_runtime::state_file`] with magic `RPFREID3`, bincode payload.
 
 use std::path::{Path, PathBuf};
 use std::sync::mpsc;
@@ -22,7 +22,8 @@ use crate::lifecycle::LifecycleSnapshot;
 use crate::short_term_memory::MemorySample;
 
 // 2: weights carry their signer and signature (wire schema 7).
-const MAGIC: &[u8; 8] = b"RPFREID2";
+// 3: the ids the pretrained anchor holds contradicted.
+const MAGIC: &[u8; 8] = b"RPFREID3";
 const CURRENT: &str = "snapshot.bin";
 const PREVIOUS: &str = "snapshot.prev.bin";
 
@@ -53,6 +54,9 @@ pub struct ReidSnapshot {
     pub weights: Option<ModelWeights>,
     pub memory: Vec<MemorySample>,
     pub lifecycle: LifecycleSnapshot,
+    /// Track ids the pretrained anchor found less like the target than another
+    /// track and has not cleared (`anchor::Anchor::judge`).
+    pub anchor_contradicted: Vec<u64>,
     pub next_sample_id: u64,
     /// The last frame it answered.
     pub frame_seq: u64,
@@ -162,6 +166,7 @@ mod tests {
             weights: None,
             memory: vec![],
             lifecycle: LifecycleSnapshot { state: rpf_proto::LifecycleState::Tracking, target: Some(3), training_frames: 10, absent: None, streaks: vec![] },
+            anchor_contradicted: vec![4],
             next_sample_id: 7,
             frame_seq: seq,
         }

@@ -371,6 +371,7 @@ impl TargetReid {
             weights: self.applied.as_deref().cloned(),
             memory: self.memory.iter().cloned().collect(),
             lifecycle: self.lifecycle.snapshot(),
+            anchor_contradicted: self.anchor.as_ref().map(|a| a.anchor.contradicted()).unwrap_or_default(),
             next_sample_id: self.next_sample_id,
             frame_seq,
         }
@@ -395,6 +396,9 @@ impl TargetReid {
         self.fill_anchor_features();
         self.refresh_memory();
         self.lifecycle = Lifecycle::restore(LifecycleParams::from(&self.config), &s.lifecycle);
+        if let Some(a) = self.anchor.as_mut() {
+            a.anchor.restore_contradicted(&s.anchor_contradicted);
+        }
         self.next_sample_id = s.next_sample_id;
         Ok(())
     }
@@ -675,13 +679,20 @@ impl TargetReid {
             // For the published scores only: the decision is taken.
             anchor_scores = anchor_scores_of(&self.anchor, &anchor_feats);
         }
+        if let (true, LifecycleState::Tracking, Some(id), Some(a)) = (reidentifying, decision.state, decision.target_id, self.anchor.as_mut()) {
+            a.anchor.confirmed(id);
+        }
         // The scores above are the verdict's input (an unfitted anchor has none: it cannot disagree).
         if let (Some(scores), Some(target)) = (&anchor_scores, decision.target_id) {
             // Initial training learns from the chosen box, which vouches for itself.
             if learns_something && decision.state == LifecycleState::Tracking {
                 if let Some(i) = tracks.iter().position(|t| t.id == target) {
                     let ids: Vec<u64> = tracks.iter().map(|t| t.id).collect();
-                    if let Verdict::Disagrees(why) = Anchor::verdict_on_scores(&ids, scores, i, self.config.delta_sw) {
+                    let verdict = match self.anchor.as_mut() {
+                        Some(a) if self.config.anchor_contradiction => a.anchor.judge(&ids, scores, i, self.config.delta_sw),
+                        _ => Anchor::verdict_on_scores(&ids, scores, i, self.config.delta_sw),
+                    };
+                    if let Verdict::Disagrees(why) = verdict {
                         decision.learn = false;
                         decision.occluder_negatives.clear();
                         decision.reason = format!("{}; {why}: not learned", decision.reason);

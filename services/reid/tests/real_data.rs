@@ -277,6 +277,12 @@ fn the_pretrained_anchor_keeps_its_features_when_the_trainer_changes_the_weights
     println!("anchor features before/after the update: max |Δ| {kept:.2e}; learned frame path against pretrained: {moved:.2e}");
     assert!(kept <= 1e-5, "the anchor moved with the trainer's weights: {kept}");
     assert!(moved > 1e-2, "the update did not change the learned features ({moved}), so this test shows nothing");
+    // What the anchor holds against track ids survives a restart with the rest of the snapshot.
+    let mut snap = reid.snapshot("test", 0);
+    snap.anchor_contradicted = vec![4, 9];
+    let mut restarted = TargetReid::new(&config, InitialTarget::TrackId(1), Device::Cpu).unwrap();
+    restarted.restore(&snap).unwrap();
+    assert_eq!(restarted.snapshot("test", 0).anchor_contradicted, vec![4, 9]);
 }
 
 /// A weight version adopted where the frame path is cut: the memory's features
