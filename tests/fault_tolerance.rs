@@ -141,16 +141,24 @@ async fn a_killed_reid_continues_on_the_same_target_from_its_snapshot() {
     let mut before = Vec::new();
     play(feed, 0..60, targets, &mut before).await;
     // The kill comes on a frame where reid tracks the labelled person with trainer
-    // weights: what a restart continues from is under test here, not whether the
-    // online learning keeps the target through frame 60 (on a loaded host it once
-    // re-identified there for a few frames).
+    // weights, and its snapshot on disk says so too: what a restart continues from
+    // is under test here, not whether the online learning keeps the target through
+    // frame 60 (on a loaded host it re-identified there for a few frames, and the
+    // snapshot, up to one period older than the kill, was taken then).
     let mut seq = 60;
     let tracking = |a: Option<&Answer>| {
         a.is_some_and(|a| (a.state.state, a.state.target_id) == (LifecycleState::Tracking, Some(TARGET_ID)) && a.state.weights_version > 0)
     };
-    while !tracking(before.last()) {
+    let snapshot_tracks = || {
+        rpf_reid::snapshot::load(state)
+            .is_some_and(|(_, s)| (s.lifecycle.state, s.lifecycle.target) == (LifecycleState::Tracking, Some(TARGET_ID)) && s.weights.is_some())
+    };
+    while !(tracking(before.last()) && snapshot_tracks()) {
         let last = before.last().map(|a| (a.state.frame_seq, a.state.state, a.state.target_id, a.state.weights_version));
-        assert!(seq < 120, "tracking the labelled person with trainer weights before the kill; last answer (frame, state, target, weights) {last:?}");
+        assert!(
+            seq < 120,
+            "tracking the labelled person with trainer weights, in the answers and the snapshot, before the kill; last answer (frame, state, target, weights) {last:?}"
+        );
         play(feed, seq..seq + 1, targets, &mut before).await;
         seq += 1;
     }
