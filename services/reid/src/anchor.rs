@@ -78,8 +78,7 @@ impl Anchor {
         let id = ids[target];
         let verdict = Self::verdict_on_scores(ids, scores, target, delta_sw);
         let rivals = scores.len() > 1;
-        let outscored = scores.iter().enumerate().any(|(i, s)| i != target && *s > scores[target]);
-        if outscored {
+        if Self::best_rival(scores, target).is_some_and(|(_, s)| s > scores[target]) {
             self.contradicted.insert(id);
         } else if rivals && verdict == Verdict::Agrees {
             self.contradicted.remove(&id);
@@ -107,15 +106,19 @@ impl Anchor {
         self.contradicted.remove(&id);
     }
 
+    /// The highest-scoring track other than `target`, and its score.
+    fn best_rival(scores: &[f32], target: usize) -> Option<(usize, f32)> {
+        scores.iter().copied().enumerate().filter(|(i, _)| *i != target).max_by(|a, b| a.1.total_cmp(&b.1))
+    }
+
     /// [`Self::verdict`] on the scores [`Self::scores`] gave (a fitted anchor's).
     pub fn verdict_on_scores(ids: &[u64], scores: &[f32], target: usize, delta_sw: f32) -> Verdict {
         let own = scores[target];
         if own <= delta_sw {
             return Verdict::Disagrees(format!("the pretrained anchor scores it {own:.2} ≤ δ_sw"));
         }
-        let rival = scores.iter().enumerate().filter(|(i, _)| *i != target).max_by(|a, b| a.1.total_cmp(b.1));
-        match rival {
-            Some((i, s)) if *s > own => Verdict::Disagrees(format!("the pretrained anchor prefers track {} ({s:.2} > {own:.2})", ids[i])),
+        match Self::best_rival(scores, target) {
+            Some((i, s)) if s > own => Verdict::Disagrees(format!("the pretrained anchor prefers track {} ({s:.2} > {own:.2})", ids[i])),
             _ => Verdict::Agrees,
         }
     }
