@@ -9,6 +9,7 @@
 mod common;
 
 mod bad_input;
+mod bench_imaging;
 mod bench_pipeline;
 mod bench_transport;
 mod camera_stream;

@@ -1,6 +1,7 @@
 //! `rpf bench …`: benchmarks that print a table, and with `--json` one JSON
 //! object as their last line. Figures are medians over repeats.
 
+mod imaging;
 mod perception;
 mod pipeline;
 mod reid;
@@ -16,6 +17,8 @@ pub enum BenchCommand {
     Transport(transport::TransportArgs),
     /// ms per frame of person detection and per person of keypoints, at 640×360 and 768×576.
     Perception(perception::PerceptionBenchArgs),
+    /// ms of the frame path's resamplers (letterbox, keypoint crop, ReID patch) against their plain forms, on PETS09.
+    Imaging(imaging::ImagingBenchArgs),
     /// ms of OSNet feature maps for 1/4/8 patches (libtorch fp32 and bf16, ONNX Runtime, PyTorch peer), ridge µs.
     Reid(reid::ReidBenchArgs),
     /// µs per frame of ByteTrack, SORT and OC-SORT over a MOT detection file.
@@ -31,6 +34,7 @@ pub async fn run(which: BenchCommand) -> anyhow::Result<ExitCode> {
         BenchCommand::Transport(a) => transport::run(a).await,
         BenchCommand::Tracker(a) => tracker::run(a),
         BenchCommand::Perception(a) => perception::run(a),
+        BenchCommand::Imaging(a) => imaging::run(a),
         BenchCommand::Reid(a) => reid::run(a),
         BenchCommand::Trainer(a) => trainer::run(a),
         BenchCommand::Pipeline(a) => pipeline::run(a).await,

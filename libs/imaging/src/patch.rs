@@ -12,6 +12,11 @@ pub struct RgbView<'a> {
 }
 
 /// The box resampled to `w × h` (outside the frame: edge pixels repeat).
+///
+/// The same f64 arithmetic as the plain per-pixel form ([`crate::reference::crop_resize`]),
+/// to the bit: each column's source index and weight are computed once, pixels whose
+/// four neighbours lie in the frame are read directly, and the rounding avoids
+/// `f64::round` (a libm call on the x86-64 baseline, 98 304 of them per patch).
 pub fn crop_resize(img: RgbView<'_>, b: &BBox, w: usize, h: usize) -> Vec<u8> {
     let (iw, ih) = (img.width as i64, img.height as i64);
     let mut out = vec![0u8; w * h * 3];
@@ -21,25 +26,66 @@ pub fn crop_resize(img: RgbView<'_>, b: &BBox, w: usize, h: usize) -> Vec<u8> {
     }
     let (sx, sy) = (b.w as f64 / w as f64, b.h as f64 / h as f64);
     let px = |x: i64, y: i64, c: usize| img.data[((y.clamp(0, ih - 1) * iw + x.clamp(0, iw - 1)) * 3) as usize + c] as f64;
-    for j in 0..h {
+    let cols: Vec<(i64, f64)> = (0..w)
+        .map(|i| {
+            let fx = b.x as f64 + (i as f64 + 0.5) * sx - 0.5;
+            (fx.floor() as i64, fx - fx.floor())
+        })
+        .collect();
+    let stride = (iw * 3) as usize;
+    for (j, out_row) in out.chunks_exact_mut(w * 3).enumerate() {
         let fy = b.y as f64 + (j as f64 + 0.5) * sy - 0.5;
         let (y0, wy) = (fy.floor() as i64, fy - fy.floor());
-        for i in 0..w {
-            let fx = b.x as f64 + (i as f64 + 0.5) * sx - 0.5;
-            let (x0, wx) = (fx.floor() as i64, fx - fx.floor());
-            for c in 0..3 {
-                let top = px(x0, y0, c) * (1.0 - wx) + px(x0 + 1, y0, c) * wx;
-                let bottom = px(x0, y0 + 1, c) * (1.0 - wx) + px(x0 + 1, y0 + 1, c) * wx;
-                out[(j * w + i) * 3 + c] = (top * (1.0 - wy) + bottom * wy).round().clamp(0.0, 255.0) as u8;
+        let row_inside = y0 >= 0 && y0 + 1 < ih;
+        for (&(x0, wx), o) in cols.iter().zip(out_row.chunks_exact_mut(3)) {
+            if row_inside && x0 >= 0 && x0 + 1 < iw {
+                let k = y0 as usize * stride + x0 as usize * 3;
+                let (p00, p10) = (&img.data[k..k + 3], &img.data[k + 3..k + 6]);
+                let (p01, p11) = (&img.data[k + stride..k + stride + 3], &img.data[k + stride + 3..k + stride + 6]);
+                for c in 0..3 {
+                    let top = p00[c] as f64 * (1.0 - wx) + p10[c] as f64 * wx;
+                    let bottom = p01[c] as f64 * (1.0 - wx) + p11[c] as f64 * wx;
+                    o[c] = round_to_u8(top * (1.0 - wy) + bottom * wy);
+                }
+            } else {
+                for c in 0..3 {
+                    let top = px(x0, y0, c) * (1.0 - wx) + px(x0 + 1, y0, c) * wx;
+                    let bottom = px(x0, y0 + 1, c) * (1.0 - wx) + px(x0 + 1, y0 + 1, c) * wx;
+                    o[c] = round_to_u8(top * (1.0 - wy) + bottom * wy);
+                }
             }
         }
     }
     out
 }
 
+/// `v.round().clamp(0.0, 255.0) as u8`, to the bit (see `crate::rgb`'s f32 twin):
+/// clamping first changes nothing, and on [0, 255] truncation and fraction are exact.
+#[inline]
+fn round_to_u8(v: f64) -> u8 {
+    let v = v.clamp(0.0, 255.0);
+    let whole = v as u32;
+    (whole + u32::from(v - whole as f64 >= 0.5)) as u8
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_fast_patch_equals_the_plain_one_to_the_bit() {
+        let (iw, ih) = (768u32, 576u32);
+        let data: Vec<u8> = (0..iw * ih * 3).map(|i| ((i.wrapping_mul(2_654_435_761) >> 7) ^ (i / 3)) as u8).collect();
+        let img = RgbView { width: iw, height: ih, data: &data };
+        // Inside, across each edge and corner, larger than the frame, fractional boxes.
+        for b in [(300.2, 100.7, 60.3, 170.9), (-20.0, 500.0, 50.0, 120.0), (740.5, -30.5, 45.0, 100.0), (-50.0, -50.0, 900.0, 700.0), (10.0, 10.0, 1.5, 2.5)] {
+            let b = BBox { x: b.0, y: b.1, w: b.2, h: b.3 };
+            assert_eq!(crop_resize(img, &b, 128, 256), crate::reference::crop_resize(img, &b, 128, 256), "{b:?}");
+        }
+        for v in [-1.0f64, 0.49999999999999994, 0.5, 1.5, 2.5, 254.5, 254.49999999999997, 255.5, 300.0, f64::NAN] {
+            assert_eq!(round_to_u8(v), v.round().clamp(0.0, 255.0) as u8, "{v}");
+        }
+    }
 
     #[test]
     fn a_box_of_the_target_size_is_copied() {
