@@ -131,6 +131,10 @@ pub struct ReidConfig {
     /// and one per memory sample. Needs the frame's patches (every mode but the
     /// fixed extractor's cached lock-step replay).
     pub witness: bool,
+    /// `rpf`: a tracked target is not dropped for a low score in a view (front or
+    /// back) the memory holds fewer than `min_positive_samples` target samples of,
+    /// while no track overlaps or outscores it (`Lifecycle::unfamiliar_view`; README).
+    pub unfamiliar_view: bool,
     /// The witness's ONNX model (OpenVINO person-reidentification-retail-0248).
     pub witness_model: String,
     /// `rpf`: re-identification asks for a quantile of the others' out-of-sample
@@ -197,6 +201,7 @@ impl Default for ReidConfig {
             anchor_contradiction: true,
             anchor_reid: false,
             witness: false,
+            unfamiliar_view: false,
             witness_model: "../shared/models/person-reidentification-retail-0248.onnx".into(),
             calibrated_reid: false,
             calibration_quantile: 0.95,

@@ -101,6 +101,12 @@ pub struct LifecycleParams {
     /// `rpf`: a candidate is re-identified only if the witness, where it was
     /// asked, finds it more like the target than the typical other (see [`crate::witness`]).
     pub witness: bool,
+    /// `rpf`: a tracked target is not dropped for a low score in a view the
+    /// memory holds fewer than `min_view_samples` target samples of, while no
+    /// track overlaps or outscores it (see [`Lifecycle::unfamiliar_view`]).
+    pub unfamiliar_view: bool,
+    /// The samples of a view below which the classifiers cannot judge it (`min_positive_samples`).
+    pub min_view_samples: usize,
 }
 
 impl Default for LifecycleParams {
@@ -122,6 +128,8 @@ impl Default for LifecycleParams {
             calibration_floor: 0.5,
             anchor_reid: false,
             witness: false,
+            unfamiliar_view: false,
+            min_view_samples: 5,
         }
     }
 }
@@ -145,6 +153,8 @@ impl From<&crate::ReidConfig> for LifecycleParams {
             calibration_floor: c.calibration_floor,
             anchor_reid: c.anchor_reid && c.pretrained_anchor,
             witness: c.witness,
+            unfamiliar_view: c.unfamiliar_view,
+            min_view_samples: c.min_positive_samples,
         }
     }
 }
@@ -160,6 +170,9 @@ pub struct Observation {
     pub anchor: Option<f32>,
     /// The witness's testimony, where it was asked (see [`crate::witness`]).
     pub witness: Option<Testimony>,
+    /// How many target samples the memory holds of the view (front or back) this
+    /// track is seen in; `None` when its orientation is unknown or not given.
+    pub view_samples: Option<usize>,
 }
 
 /// What the lifecycle decided for one frame.
@@ -386,6 +399,40 @@ impl Lifecycle {
             .map(|(id, m, n)| (id, m, n, own))
     }
 
+    /// `rpf`: the tracked target's score fell to δ_sw or below, but it is seen in
+    /// a view (front or back) the memory holds fewer than `min_view_samples`
+    /// target samples of, so that view's classifiers cannot judge it yet: a target
+    /// turning towards the camera after being followed from behind scores low
+    /// because it is new to them, not because it is someone else. While no track
+    /// overlaps its box (where trackers swap ids) and none outscores it, the
+    /// tracker's id is trusted as in tracking: the target is kept, and learning
+    /// goes on under the usual guards, which is how that view gets its samples.
+    /// `None`: the rule does not apply, and the frame is judged as usual.
+    fn unfamiliar_view(&mut self, obs: &[Observation], id: u64) -> Option<(bool, String)> {
+        let p = self.params;
+        if !(p.rule == Rule::Rpf && p.unfamiliar_view && self.state == LifecycleState::Tracking) {
+            return None;
+        }
+        let target = obs.iter().find(|o| o.id == id)?;
+        let samples = target.view_samples.filter(|&n| n < p.min_view_samples)?;
+        if target.score > p.delta_sw {
+            return None;
+        }
+        let overlapped = overlap_by_others(target, obs).iter().any(|(_, share)| *share > p.overlap_guard);
+        let outscored = obs.iter().any(|o| o.id != id && o.score > target.score);
+        if overlapped || outscored {
+            return None;
+        }
+        Some((
+            true,
+            format!(
+                "target id {id} at {:.2} ≤ δ_sw, in a view the memory holds {samples} target sample{} of, no track overlapping or outscoring it: kept",
+                target.score,
+                if samples == 1 { "" } else { "s" }
+            ),
+        ))
+    }
+
     /// A frame in which the target's id is present with confidence `s`: (learn, reason).
     fn target_present(&mut self, id: u64, s: f32) -> (bool, String) {
         let p = self.params;
@@ -409,7 +456,8 @@ impl Lifecycle {
 
     /// One frame with scores only (no boxes): the `paper` rule needs nothing else.
     pub fn step(&mut self, scores: &[(u64, f32)]) -> Decision {
-        let obs: Vec<Observation> = scores.iter().map(|&(id, score)| Observation { id, score, bbox: BBox::default(), anchor: None, witness: None }).collect();
+        let obs: Vec<Observation> =
+            scores.iter().map(|&(id, score)| Observation { id, score, bbox: BBox::default(), anchor: None, witness: None, view_samples: None }).collect();
         self.step_observed(&obs)
     }
 
@@ -427,7 +475,10 @@ impl Lifecycle {
         let (learn, reason) = match self.state {
             LifecycleState::Initial => (false, "no target chosen".to_string()),
             LifecycleState::InitialTraining | LifecycleState::Tracking => match self.target {
-                Some(id) if score_of(id).is_some() => self.target_present(id, score_of(id).expect("checked")),
+                Some(id) if score_of(id).is_some() => match self.unfamiliar_view(obs, id) {
+                    Some(kept) => kept,
+                    None => self.target_present(id, score_of(id).expect("checked")),
+                },
                 Some(id) if let Some((to, iou)) = relock => {
                     self.target = Some(to);
                     let (learn, r) = self.target_present(to, score_of(to).expect("an observed track"));
@@ -819,7 +870,7 @@ mod tests {
 
     /// A track at x (boxes 10 wide), scoring `s`.
     fn at(id: u64, s: f32, x: f32) -> Observation {
-        Observation { id, score: s, bbox: BBox { x, y: 0.0, w: 10.0, h: 20.0 }, anchor: None, witness: None }
+        Observation { id, score: s, bbox: BBox { x, y: 0.0, w: 10.0, h: 20.0 }, anchor: None, witness: None, view_samples: None }
     }
 
     #[test]
@@ -1019,6 +1070,43 @@ mod tests {
         // Above δ_sw but not above δ_reid: tracked, not certain, not learned.
         let d = l.step_observed(&[at(1, 0.5, 0.0)]);
         assert_eq!((d.state, d.learn, l.certain_frames()), (Tracking, false, 0));
+    }
+
+    #[test]
+    fn a_target_new_to_the_memory_in_its_view_is_kept_while_nobody_overlaps_or_outscores_it() {
+        let params = LifecycleParams { rule: Rule::Rpf, initial_training_frames: 2, unfamiliar_view: true, min_view_samples: 5, ..Default::default() };
+        let in_view = |id, s, x, n| Observation { view_samples: Some(n), ..at(id, s, x) };
+        let tracked = |params| {
+            let mut l = Lifecycle::new(params);
+            l.choose_target(1);
+            for _ in 0..3 {
+                l.step_observed(&[at(1, 0.9, 0.0), at(2, 0.2, 50.0)]);
+            }
+            l
+        };
+        // It turns into a view the memory holds 1 sample of and scores 0.30 ≤ δ_sw: kept, and learned from.
+        let mut l = tracked(params);
+        let d = l.step_observed(&[in_view(1, 0.3, 0.0, 1), in_view(2, 0.2, 50.0, 1)]);
+        assert_eq!((d.state, d.target_id, d.learn), (Tracking, Some(1), true), "{}", d.reason);
+        assert!(d.reason.contains("a view the memory holds 1 target sample of"), "{}", d.reason);
+        // In a view the memory knows (5 samples), the same score drops it, as in Algorithm 1.
+        let mut l = tracked(params);
+        let d = l.step_observed(&[in_view(1, 0.3, 0.0, 5), in_view(2, 0.2, 50.0, 5)]);
+        assert_eq!((d.state, d.target_id), (Reidentifying, None), "{}", d.reason);
+        // So does another track outscoring it, or overlapping its box (where ids swap), or an unknown orientation.
+        for frame in
+            [[in_view(1, 0.3, 0.0, 1), in_view(2, 0.4, 50.0, 1)], [in_view(1, 0.3, 0.0, 1), in_view(2, 0.1, 4.0, 1)], [at(1, 0.3, 0.0), at(2, 0.2, 50.0)]]
+        {
+            let mut l = tracked(params);
+            let d = l.step_observed(&frame);
+            assert_eq!((d.state, d.target_id), (Reidentifying, None), "{}", d.reason);
+        }
+        // Off, and under the paper's rule, it is dropped.
+        for params in [LifecycleParams { unfamiliar_view: false, ..params }, LifecycleParams { rule: Rule::Paper, ..params }] {
+            let mut l = tracked(params);
+            let d = l.step_observed(&[in_view(1, 0.3, 0.0, 1), in_view(2, 0.2, 50.0, 1)]);
+            assert_eq!((d.state, d.target_id), (Reidentifying, None), "{}", d.reason);
+        }
     }
 
     #[test]

@@ -654,6 +654,7 @@ impl TargetReid {
         let mut anchor_scores = anchor_scores_of(&self.anchor, &anchor_feats);
         let scores: Vec<f32> = part_scores.iter().map(PartClassifiers::mean).collect();
         let testimony = self.testimony(reidentifying, &scores, &patches);
+        let composition = self.memory.composition();
         let obs: Vec<Observation> = tracks
             .iter()
             .zip(&scores)
@@ -664,6 +665,7 @@ impl TargetReid {
                 bbox: t.bbox,
                 anchor: anchor_scores.as_ref().map(|a| a[i]),
                 witness: testimony.get(i).copied().flatten(),
+                view_samples: feats.get(i).and_then(|f| view_samples(f, &composition)),
             })
             .collect();
         // Occluders are learned as "other" to teach the online learning the
@@ -981,5 +983,18 @@ impl TargetReid {
     /// The trainable tensors from `stage` on, as the trainer would publish them.
     pub fn export_weights(&self, from_stage: &str, version: u64) -> ModelWeights {
         crate::model::weights::export(&self.extractor, from_stage, version)
+    }
+}
+
+/// The memory's target samples of the view `f` is seen in: front parts only,
+/// back parts only, or `None` for an unknown orientation (both halves filled)
+/// and for a person with no visible part.
+fn view_samples(f: &PartFeatures, memory: &rpf_proto::MemoryComposition) -> Option<usize> {
+    let half = crate::part_features::PARTS / 2;
+    let (front, back) = (f.visible[..half].iter().any(|v| *v), f.visible[half..].iter().any(|v| *v));
+    match (front, back) {
+        (true, false) => Some(memory.target_front as usize),
+        (false, true) => Some(memory.target_back as usize),
+        _ => None,
     }
 }

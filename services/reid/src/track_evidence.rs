@@ -212,7 +212,7 @@ mod tests {
 
     #[test]
     fn clean_occluders_are_the_covering_tracks_in_front_that_nobody_covers() {
-        let o = |id, x, y, h| Observation { id, score: 0.0, bbox: BBox { x, y, w: 10.0, h }, anchor: None, witness: None };
+        let o = |id, x, y, h| Observation { id, score: 0.0, bbox: BBox { x, y, w: 10.0, h }, anchor: None, witness: None, view_samples: None };
         // The target's feet at 20. Track 2 covers half of it with its feet at 25 (nearer): clean.
         // Track 3 covers it as much but stands behind (feet at 15): its crop shows the target.
         let target = o(1, 0.0, 0.0, 20.0);
@@ -225,7 +225,7 @@ mod tests {
 
     #[test]
     fn overlap_is_the_share_of_the_target_box_covered() {
-        let o = |id, x| Observation { id, score: 0.0, bbox: BBox { x, y: 0.0, w: 10.0, h: 20.0 }, anchor: None, witness: None };
+        let o = |id, x| Observation { id, score: 0.0, bbox: BBox { x, y: 0.0, w: 10.0, h: 20.0 }, anchor: None, witness: None, view_samples: None };
         let v = overlap_by_others(&o(1, 0.0), &[o(1, 0.0), o(2, 5.0), o(3, 40.0)]);
         assert_eq!(v, vec![(2, 0.5), (3, 0.0)]);
     }
