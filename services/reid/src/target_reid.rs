@@ -654,7 +654,8 @@ impl TargetReid {
         let mut anchor_scores = anchor_scores_of(&self.anchor, &anchor_feats);
         let scores: Vec<f32> = part_scores.iter().map(PartClassifiers::mean).collect();
         let testimony = self.testimony(reidentifying, &scores, &patches);
-        let composition = self.memory.composition();
+        // Only `unfamiliar_view` reads it: off, no per-frame count of the memory.
+        let composition = self.config.unfamiliar_view.then(|| self.memory.composition());
         let obs: Vec<Observation> = tracks
             .iter()
             .zip(&scores)
@@ -665,7 +666,7 @@ impl TargetReid {
                 bbox: t.bbox,
                 anchor: anchor_scores.as_ref().map(|a| a[i]),
                 witness: testimony.get(i).copied().flatten(),
-                view_samples: feats.get(i).and_then(|f| view_samples(f, &composition)),
+                view_samples: composition.as_ref().zip(feats.get(i)).and_then(|(c, f)| view_samples(f, c)),
             })
             .collect();
         // Occluders are learned as "other" to teach the online learning the
