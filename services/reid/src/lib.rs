@@ -133,7 +133,8 @@ pub struct ReidConfig {
     pub witness: bool,
     /// `rpf`: a tracked target is not dropped for a low score in a view (front or
     /// back) the memory holds fewer than `min_positive_samples` target samples of,
-    /// while no track overlaps or outscores it (`Lifecycle::unfamiliar_view`; README).
+    /// while no track overlaps or outscores it and it has been certain since its id
+    /// last could have moved (`Lifecycle::unfamiliar_view`; README).
     pub unfamiliar_view: bool,
     /// The witness's ONNX model (OpenVINO person-reidentification-retail-0248).
     pub witness_model: String,

@@ -103,7 +103,8 @@ pub struct LifecycleParams {
     pub witness: bool,
     /// `rpf`: a tracked target is not dropped for a low score in a view the
     /// memory holds fewer than `min_view_samples` target samples of, while no
-    /// track overlaps or outscores it (see [`Lifecycle::unfamiliar_view`]).
+    /// track overlaps or outscores it and it has been certain since its id last
+    /// could have moved (see [`Lifecycle::unfamiliar_view`]).
     pub unfamiliar_view: bool,
     /// The samples of a view below which the classifiers cannot judge it (`min_positive_samples`).
     pub min_view_samples: usize,
@@ -214,6 +215,10 @@ pub struct Lifecycle {
     calibration: ScoreCalibration,
     /// `rpf`: consecutive frames the target has been certain (see [`Lifecycle::certain_frames`]).
     certain: u32,
+    /// `rpf`: the target's id has been certain at least once since it last could have
+    /// moved to someone else (an overlap, a re-identification, a return, a relock, a
+    /// handover); [`Lifecycle::unfamiliar_view`] trusts the tracker's id only then.
+    confirmed: bool,
     /// The target's box in the last frame it was present, and the ids of that frame's tracks
     /// (for [`Lifecycle::relock`]).
     last_seen: Option<(BBox, Vec<u64>)>,
@@ -250,6 +255,7 @@ impl Lifecycle {
             calibration: ScoreCalibration::default(),
             // Not persisted: after a restart the target must be certain again before it is learned.
             certain: 0,
+            confirmed: false,
             last_seen: None,
         }
     }
@@ -266,6 +272,7 @@ impl Lifecycle {
             anchor_evidence: TrackEvidence::new(params.zeta_reid as usize),
             calibration: ScoreCalibration::default(),
             certain: 0,
+            confirmed: false,
             last_seen: None,
         }
     }
@@ -404,13 +411,16 @@ impl Lifecycle {
     /// target samples of, so that view's classifiers cannot judge it yet: a target
     /// turning towards the camera after being followed from behind scores low
     /// because it is new to them, not because it is someone else. While no track
-    /// overlaps its box (where trackers swap ids) and none outscores it, the
-    /// tracker's id is trusted as in tracking: the target is kept, and learning
-    /// goes on under the usual guards, which is how that view gets its samples.
+    /// overlaps its box (where trackers swap ids) and none outscores it, and the
+    /// target has been certain since its id last could have moved to someone else
+    /// (an id switch happens inside an overlap, and the wrong person, seen from the
+    /// front, would otherwise be kept here once the boxes part), the tracker's id
+    /// is trusted as in tracking: the target is kept, and learning goes on under
+    /// the usual guards, which is how that view gets its samples.
     /// `None`: the rule does not apply, and the frame is judged as usual.
     fn unfamiliar_view(&mut self, obs: &[Observation], id: u64) -> Option<(bool, String)> {
         let p = self.params;
-        if !(p.rule == Rule::Rpf && p.unfamiliar_view && self.state == LifecycleState::Tracking) {
+        if !(p.rule == Rule::Rpf && p.unfamiliar_view && self.state == LifecycleState::Tracking && self.confirmed) {
             return None;
         }
         let target = obs.iter().find(|o| o.id == id)?;
@@ -426,7 +436,7 @@ impl Lifecycle {
         Some((
             true,
             format!(
-                "target id {id} at {:.2} ≤ δ_sw, in a view the memory holds {samples} target sample{} of, no track overlapping or outscoring it: kept",
+                "target id {id} at {:.2} ≤ δ_sw, in a view the memory holds {samples} target sample{} of, certain since its id last could have moved, no track overlapping or outscoring it: kept",
                 target.score,
                 if samples == 1 { "" } else { "s" }
             ),
@@ -470,6 +480,8 @@ impl Lifecycle {
             self.push_evidence(obs);
         }
         let was_training = self.state == LifecycleState::InitialTraining;
+        let was_tracking = self.state == LifecycleState::Tracking;
+        let previous_target = self.target;
         let target_gone = self.target.is_some_and(|id| score_of(id).is_none());
         let relock = (rpf && self.params.initial_relock && was_training && target_gone).then(|| self.relock(obs)).flatten();
         let (learn, reason) = match self.state {
@@ -561,8 +573,14 @@ impl Lifecycle {
                 }
                 _ => self.certain = 0,
             }
+            // Where boxes overlap, or the id is new to being the target, it may be someone else's.
+            let continued = self.target == previous_target && (was_tracking || was_training);
+            let overlapped_now = overlaps.iter().any(|(_, share)| *share > self.params.overlap_guard);
+            let held = matches!(self.state, LifecycleState::Tracking | LifecycleState::InitialTraining);
+            self.confirmed = continued && held && !overlapped_now && (self.confirmed || self.certain > 0);
         } else if rpf {
             self.certain = 0;
+            self.confirmed = false;
         }
         let evidence = if rpf && (self.state == LifecycleState::Reidentifying || continuous) {
             obs.iter().map(|o| (o.id, self.evidence.mean(o.id).unwrap_or(o.score))).collect()
@@ -1101,6 +1119,40 @@ mod tests {
             let d = l.step_observed(&frame);
             assert_eq!((d.state, d.target_id), (Reidentifying, None), "{}", d.reason);
         }
+        // After an overlap, until the target is certain again: ids swap inside an overlap,
+        // and the person now on the target's id may be the one who crossed.
+        let mut l = tracked(params);
+        l.step_observed(&[at(1, 0.9, 0.0), at(2, 0.2, 4.0)]);
+        let d = l.step_observed(&[in_view(1, 0.3, 0.0, 1), in_view(2, 0.2, 50.0, 1)]);
+        assert_eq!((d.state, d.target_id), (Reidentifying, None), "{}", d.reason);
+        let mut l = tracked(params);
+        l.step_observed(&[at(1, 0.9, 0.0), at(2, 0.2, 4.0)]);
+        for s in [0.5, 0.9] {
+            // Parted at 0.50: tracked, not certain; then certain at 0.90.
+            l.step_observed(&[at(1, s, 0.0), at(2, 0.2, 50.0)]);
+        }
+        let d = l.step_observed(&[in_view(1, 0.3, 0.0, 1), in_view(2, 0.2, 50.0, 1)]);
+        assert_eq!((d.state, d.target_id), (Tracking, Some(1)), "{}", d.reason);
+        // Not after a parting without a certain frame.
+        let mut l = tracked(params);
+        l.step_observed(&[at(1, 0.9, 0.0), at(2, 0.2, 4.0)]);
+        l.step_observed(&[at(1, 0.5, 0.0), at(2, 0.2, 50.0)]);
+        let d = l.step_observed(&[in_view(1, 0.3, 0.0, 1), in_view(2, 0.2, 50.0, 1)]);
+        assert_eq!((d.state, d.target_id), (Reidentifying, None), "{}", d.reason);
+        // Nor right after a re-identification: until the new target has been certain once.
+        let mut l = lost_after_training(params);
+        for _ in 0..5 {
+            l.step_observed(&[at(7, 0.9, 50.0)]);
+        }
+        assert_eq!((l.state(), l.target()), (Tracking, Some(7)));
+        let d = l.step_observed(&[in_view(7, 0.3, 50.0, 1)]);
+        assert_eq!((d.state, d.target_id), (Reidentifying, None), "{}", d.reason);
+        let mut l = lost_after_training(params);
+        for _ in 0..6 {
+            l.step_observed(&[at(7, 0.9, 50.0)]);
+        }
+        let d = l.step_observed(&[in_view(7, 0.3, 50.0, 1)]);
+        assert_eq!((d.state, d.target_id), (Tracking, Some(7)), "{}", d.reason);
         // Off, and under the paper's rule, it is dropped.
         for params in [LifecycleParams { unfamiliar_view: false, ..params }, LifecycleParams { rule: Rule::Paper, ..params }] {
             let mut l = tracked(params);
