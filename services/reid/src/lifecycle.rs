@@ -317,6 +317,7 @@ impl Lifecycle {
         self.anchor_evidence.clear();
         self.calibration.clear();
         self.certain = 0;
+        self.confirmed = false;
     }
 
     /// The target's id is not in this frame: re-identify, but take the id back if it returns.
@@ -480,7 +481,6 @@ impl Lifecycle {
             self.push_evidence(obs);
         }
         let was_training = self.state == LifecycleState::InitialTraining;
-        let was_tracking = self.state == LifecycleState::Tracking;
         let previous_target = self.target;
         let target_gone = self.target.is_some_and(|id| score_of(id).is_none());
         let relock = (rpf && self.params.initial_relock && was_training && target_gone).then(|| self.relock(obs)).flatten();
@@ -574,10 +574,11 @@ impl Lifecycle {
                 _ => self.certain = 0,
             }
             // Where boxes overlap, or the id is new to being the target, it may be someone else's.
-            let continued = self.target == previous_target && (was_tracking || was_training);
+            // A loss clears the target, so a re-identification, a return, a relock or a
+            // handover each makes it differ from the frame's start.
+            let continued = self.target == previous_target;
             let overlapped_now = overlaps.iter().any(|(_, share)| *share > self.params.overlap_guard);
-            let held = matches!(self.state, LifecycleState::Tracking | LifecycleState::InitialTraining);
-            self.confirmed = continued && held && !overlapped_now && (self.confirmed || self.certain > 0);
+            self.confirmed = continued && !overlapped_now && (self.confirmed || self.certain > 0);
         } else if rpf {
             self.certain = 0;
             self.confirmed = false;
