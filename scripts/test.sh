@@ -36,4 +36,15 @@ cargo clippy --release --workspace --all-targets -- -D warnings
 # Multi-process tests spawn the service binaries, so they are built first.
 # --all-targets builds the bins with the same feature set as the tests, so nothing builds twice.
 cargo build --release --workspace --all-targets
-cargo test --release --workspace --no-fail-fast "${args[@]}" "${slow[@]}"
+# A failing run's output is long, and a reader of its tail (CI shows one) would miss
+# why a test failed: the failures' messages are repeated at the end.
+log=$(mktemp -t rpf-test.XXXXXX)
+status=0
+cargo test --release --workspace --no-fail-fast "${args[@]}" "${slow[@]}" 2>&1 | tee "$log" || status=$?
+if [ "$status" -ne 0 ]; then
+  echo "[test] failed (exit $status); the failing tests and their messages again:" >&2
+  grep -E "^test .* FAILED$|^---- .* ----$" "$log" >&2 || true
+  grep -B 2 -A 12 "panicked at" "$log" | tail -n 150 >&2 || true
+fi
+rm -f "$log"
+exit "$status"

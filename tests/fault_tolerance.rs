@@ -260,6 +260,80 @@ async fn a_killed_reid_still_sends_the_samples_no_trainer_had_acknowledged() {
     std::fs::remove_dir_all(tmp).ok();
 }
 
+/// A reid that is alive while no frames come keeps its session current: killed
+/// after an outage longer than `snapshot_max_age_s` (the camera or the tracker
+/// down; in the whole-stack kill test, several services restarting in a row on a
+/// loaded host), it continues on the same target and the same sample chain, as
+/// it would after a short one. Before, the snapshot was written only after a
+/// frame, so the restarted reid took it for a past session and began a new chain.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_reid_killed_after_an_outage_longer_than_the_snapshot_age_continues_its_session() {
+    let _turn = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
+    let bench = OneRouter::new("reidoutage", "[reid]\nsnapshot_interval_ms = 500\nsnapshot_max_age_s = 3\n").await;
+    let OneRouter { tmp, state, feed, bus: Bus { keys, session, stats, targets, .. }, .. } = &bench;
+    let samples = Subscriber::declare(session, keys, SAMPLES, Delivery::All(1024), stats).await.unwrap();
+    // No trainer: the learning frames' samples wait in reid's outbox.
+    let mut reid1 = Guard::spawn(&mut bench.reid());
+    assert!(feed.tracks.wait_for_subscribers(Duration::from_secs(60)).await.unwrap(), "reid never subscribed");
+    let mut before = Vec::new();
+    play(feed, 0..25, targets, &mut before).await;
+    await_answer(24, targets, &mut before).await;
+    let last = before.last().expect("answers before the outage").state.clone();
+    assert_eq!((last.state, last.target_id), (LifecycleState::Tracking, Some(TARGET_ID)), "tracking the labelled person before the outage");
+    let learned: BTreeSet<u64> = before.iter().filter(|a| a.state.learned).map(|a| a.state.frame_seq).collect();
+    assert!(!learned.is_empty(), "reid learned before the outage");
+    // The outage: no frames for twice the snapshot's age limit.
+    tokio::time::sleep(Duration::from_secs(6)).await;
+    let age = rpf_reid::snapshot::load(state).expect("a snapshot").1.age();
+    assert!(age < Duration::from_secs(3), "the idle reid keeps its snapshot current: {:.1} s old after 6 s without frames", age.as_secs_f64());
+    sigkill(&mut reid1);
+
+    let _reid2 = Guard::spawn(&mut bench.reid());
+    let mut after = Vec::new();
+    let mut seq = 25;
+    while after.is_empty() {
+        assert!(seq < 200, "the restarted reid never answered");
+        play(feed, seq..seq + 1, targets, &mut after).await;
+        seq += 1;
+    }
+    // Continued, it is where the killed one was: tracking the labelled person or, as
+    // the same reid unkilled is a few frames on (PETS09 frame 28, pretrained weights
+    // only), looking for them again. A new session starts in initial training.
+    let first = after[0].state.clone();
+    assert!(
+        matches!(first.state, LifecycleState::Tracking | LifecycleState::Reidentifying) && first.target_id.is_none_or(|t| t == TARGET_ID),
+        "the restarted reid continues the session: its first answer (frame {}) is {:?} on {:?}",
+        first.frame_seq,
+        first.state,
+        first.target_id
+    );
+    // A trainer appears: what the killed reid learned comes, in its one chain.
+    let _trainer = session.liveliness().declare_token(keys.liveliness("trainer", 78)).await.unwrap();
+    let mut got: BTreeMap<u64, (u64, u64)> = BTreeMap::new();
+    let until = Instant::now() + Duration::from_secs(30);
+    while !learned.iter().all(|f| got.values().any(|(frame, _)| frame == f)) {
+        let Some(m) = samples.recv_timeout(until.saturating_duration_since(Instant::now())).await.unwrap() else { break };
+        got.insert(m.msg.seq, (m.msg.frame_seq, m.header.producer));
+    }
+    let frames: BTreeSet<u64> = got.values().map(|(f, _)| *f).collect();
+    let lost: Vec<&u64> = learned.difference(&frames).collect();
+    let producers: BTreeSet<u64> = got.values().map(|(_, p)| *p).collect();
+    println!(
+        "after 6 s without frames the snapshot was {:.1} s old; the restarted reid answered frame {} ({:?}, target {:?}); {} samples messages under {} producer(s), lost {lost:?}",
+        age.as_secs_f64(),
+        first.frame_seq,
+        first.state,
+        first.target_id,
+        got.len(),
+        producers.len()
+    );
+    assert!(lost.is_empty(), "samples of the killed reid's learning frames {lost:?} never reached the trainer");
+    assert_eq!(producers.len(), 1, "one chain, continued under the killed reid's producer id: {producers:x?}");
+    let seqs: Vec<u64> = got.keys().copied().collect();
+    assert_eq!(seqs, (1..=seqs.len() as u64).collect::<Vec<_>>(), "numbered 1, 2, … without a gap");
+    std::fs::remove_dir_all(tmp).ok();
+}
+
 /// issue #17, "counts of every drop": with no trainer reachable, reid keeps only
 /// `sample_buffer` messages; what it drops beyond that is counted in its stats and
 /// shown by `rpf monitor` (the DROPPED column, and the samples topic in `--json`).

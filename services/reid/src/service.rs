@@ -237,7 +237,21 @@ impl ReidLoop<'_> {
                 let _ = tx.send(trainer_census(&session, &key).await).await;
             });
         }
+        self.snapshot_if_due();
         self.flush_samples().await
+    }
+
+    /// Offers a snapshot once `snapshot_interval` has passed since the last, after
+    /// a frame and on the tick alike: a reid that is alive while no frames come
+    /// (camera or tracker down) keeps its session current, so a kill after a long
+    /// outage still continues it and its sample chain (a snapshot older than
+    /// `snapshot_max_age_s` at start is taken for a past session).
+    fn snapshot_if_due(&mut self) {
+        let interval = self.options.snapshot_interval;
+        if !interval.is_zero() && self.last_snapshot.elapsed() >= interval {
+            self.writer.offer(self.reid.snapshot(self.service.keys.robot(), self.last_seq));
+            self.last_snapshot = Instant::now();
+        }
     }
 
     /// A frame waits for its tracks.
@@ -288,11 +302,7 @@ impl ReidLoop<'_> {
             tracing::warn!(dropped = self.outbox.dropped(), bound = self.options.sample_buffer, "trainer unreachable; oldest samples dropped");
             self.outbox_dropped = self.outbox.dropped();
         }
-        let interval = self.options.snapshot_interval;
-        if !interval.is_zero() && self.last_snapshot.elapsed() >= interval {
-            self.writer.offer(self.reid.snapshot(self.service.keys.robot(), seq));
-            self.last_snapshot = Instant::now();
-        }
+        self.snapshot_if_due();
         self.service.stats.record_processing(started.elapsed());
         Ok(())
     }
