@@ -43,8 +43,15 @@ status=0
 cargo test --release --workspace --no-fail-fast "${args[@]}" "${slow[@]}" 2>&1 | tee "$log" || status=$?
 if [ "$status" -ne 0 ]; then
   echo "[test] failed (exit $status); the failing tests and their messages again:" >&2
-  grep -E "^test .* FAILED$|^---- .* ----$" "$log" >&2 || true
-  grep -B 2 -A 12 "panicked at" "$log" | tail -n 150 >&2 || true
+  grep -E "^test .* FAILED$" "$log" >&2 || true
+  # Each failure's block (what the test printed, then its panic), its last 40 lines
+  # less the backtrace's frames.
+  awk '/^---- .* ----$/ { flush(); name = $0; n = 0; next }
+       /^failures:$/ { flush(); name = ""; next }
+       /^ +[0-9]+: |^ +at / { next }
+       name != "" { buf[n++] = $0 }
+       function flush(  i) { if (name == "") return; print name; for (i = (n > 40 ? n - 40 : 0); i < n; i++) print buf[i] }
+       END { flush() }' "$log" >&2 || true
 fi
 rm -f "$log"
 exit "$status"
