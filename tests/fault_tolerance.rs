@@ -126,6 +126,42 @@ impl OneRouter {
     }
 }
 
+/// A trainer appears (its liveliness token, kept alive by the caller): reid's
+/// samples messages that come then (seq → frame, producer), until every frame of
+/// `learned` is among them or 30 s have passed.
+async fn samples_for_a_trainer(
+    session: &zenoh::Session,
+    keys: &Keys,
+    samples: &Subscriber<rpf_proto::TrainingSamples>,
+    learned: &BTreeSet<u64>,
+    trainer_id: u64,
+) -> (zenoh::liveliness::LivelinessToken, BTreeMap<u64, (u64, u64)>) {
+    let token = session.liveliness().declare_token(keys.liveliness("trainer", trainer_id)).await.unwrap();
+    let mut got: BTreeMap<u64, (u64, u64)> = BTreeMap::new();
+    let until = Instant::now() + Duration::from_secs(30);
+    while !learned.iter().all(|f| got.values().any(|(frame, _)| frame == f)) {
+        let Some(m) = samples.recv_timeout(until.saturating_duration_since(Instant::now())).await.unwrap() else { break };
+        got.insert(m.msg.seq, (m.msg.frame_seq, m.header.producer));
+    }
+    (token, got)
+}
+
+/// The learning frames none of whose samples came.
+fn lost(got: &BTreeMap<u64, (u64, u64)>, learned: &BTreeSet<u64>) -> Vec<u64> {
+    let frames: BTreeSet<u64> = got.values().map(|(f, _)| *f).collect();
+    learned.difference(&frames).copied().collect()
+}
+
+/// Every learning frame's samples came, in one chain under one producer, numbered 1, 2, … without a gap.
+fn assert_one_unbroken_chain(got: &BTreeMap<u64, (u64, u64)>, learned: &BTreeSet<u64>) {
+    let lost = lost(got, learned);
+    assert!(lost.is_empty(), "samples of the killed reid's learning frames {lost:?} never reached the trainer");
+    let producers: BTreeSet<u64> = got.values().map(|(_, p)| *p).collect();
+    assert_eq!(producers.len(), 1, "one chain, continued under the killed reid's producer id: {producers:x?}");
+    let seqs: Vec<u64> = got.keys().copied().collect();
+    assert_eq!(seqs, (1..=seqs.len() as u64).collect::<Vec<_>>(), "numbered 1, 2, … without a gap");
+}
+
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn a_killed_reid_continues_on_the_same_target_from_its_snapshot() {
     let _turn = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
@@ -242,21 +278,14 @@ async fn a_killed_reid_still_sends_the_samples_no_trainer_had_acknowledged() {
     // Restarted, it continues its session; then a trainer appears.
     let _reid2 = Guard::spawn(&mut bench.reid());
     tokio::time::sleep(Duration::from_millis(1500)).await;
-    let _trainer = session.liveliness().declare_token(keys.liveliness("trainer", 77)).await.unwrap();
-    let mut got: BTreeMap<u64, (u64, u64)> = BTreeMap::new();
-    let until = Instant::now() + Duration::from_secs(30);
-    while !learned.iter().all(|f| got.values().any(|(frame, _)| frame == f)) {
-        let Some(m) = samples.recv_timeout(until.saturating_duration_since(Instant::now())).await.unwrap() else { break };
-        got.insert(m.msg.seq, (m.msg.frame_seq, m.header.producer));
-    }
-    let frames: BTreeSet<u64> = got.values().map(|(f, _)| *f).collect();
-    let lost: Vec<&u64> = learned.difference(&frames).collect();
-    println!("killed reid learned from {} frames with no trainer; after its restart {} samples messages came, lost {lost:?}", learned.len(), got.len());
-    assert!(lost.is_empty(), "samples of the killed reid's learning frames {lost:?} never reached the trainer");
-    let producers: BTreeSet<u64> = got.values().map(|(_, p)| *p).collect();
-    assert_eq!(producers.len(), 1, "one chain, continued under the killed reid's producer id: {producers:x?}");
-    let seqs: Vec<u64> = got.keys().copied().collect();
-    assert_eq!(seqs, (1..=seqs.len() as u64).collect::<Vec<_>>(), "numbered 1, 2, … without a gap");
+    let (_trainer, got) = samples_for_a_trainer(session, keys, &samples, &learned, 77).await;
+    println!(
+        "killed reid learned from {} frames with no trainer; after its restart {} samples messages came, lost {:?}",
+        learned.len(),
+        got.len(),
+        lost(&got, &learned)
+    );
+    assert_one_unbroken_chain(&got, &learned);
     std::fs::remove_dir_all(tmp).ok();
 }
 
@@ -308,29 +337,17 @@ async fn a_reid_killed_after_an_outage_longer_than_the_snapshot_age_continues_it
         first.target_id
     );
     // A trainer appears: what the killed reid learned comes, in its one chain.
-    let _trainer = session.liveliness().declare_token(keys.liveliness("trainer", 78)).await.unwrap();
-    let mut got: BTreeMap<u64, (u64, u64)> = BTreeMap::new();
-    let until = Instant::now() + Duration::from_secs(30);
-    while !learned.iter().all(|f| got.values().any(|(frame, _)| frame == f)) {
-        let Some(m) = samples.recv_timeout(until.saturating_duration_since(Instant::now())).await.unwrap() else { break };
-        got.insert(m.msg.seq, (m.msg.frame_seq, m.header.producer));
-    }
-    let frames: BTreeSet<u64> = got.values().map(|(f, _)| *f).collect();
-    let lost: Vec<&u64> = learned.difference(&frames).collect();
-    let producers: BTreeSet<u64> = got.values().map(|(_, p)| *p).collect();
+    let (_trainer, got) = samples_for_a_trainer(session, keys, &samples, &learned, 78).await;
     println!(
-        "after 6 s without frames the snapshot was {:.1} s old; the restarted reid answered frame {} ({:?}, target {:?}); {} samples messages under {} producer(s), lost {lost:?}",
+        "after 6 s without frames the snapshot was {:.1} s old; the restarted reid answered frame {} ({:?}, target {:?}); {} samples messages, lost {:?}",
         age.as_secs_f64(),
         first.frame_seq,
         first.state,
         first.target_id,
         got.len(),
-        producers.len()
+        lost(&got, &learned)
     );
-    assert!(lost.is_empty(), "samples of the killed reid's learning frames {lost:?} never reached the trainer");
-    assert_eq!(producers.len(), 1, "one chain, continued under the killed reid's producer id: {producers:x?}");
-    let seqs: Vec<u64> = got.keys().copied().collect();
-    assert_eq!(seqs, (1..=seqs.len() as u64).collect::<Vec<_>>(), "numbered 1, 2, … without a gap");
+    assert_one_unbroken_chain(&got, &learned);
     std::fs::remove_dir_all(tmp).ok();
 }
 
