@@ -126,6 +126,23 @@ impl OneRouter {
     }
 }
 
+/// Reid started with no trainer, given PETS09's frames 0–24: every learning
+/// frame's samples wait in its outbox, unacknowledged. Returns a subscriber of
+/// the samples topic (declared before reid started), reid, its answers and the
+/// frames it learned from.
+async fn learn_without_a_trainer(bench: &OneRouter) -> (Subscriber<rpf_proto::TrainingSamples>, Guard, Vec<Answer>, BTreeSet<u64>) {
+    let OneRouter { feed, bus: Bus { keys, session, stats, targets, .. }, .. } = bench;
+    let samples = Subscriber::declare(session, keys, SAMPLES, Delivery::All(1024), stats).await.unwrap();
+    let reid = Guard::spawn(&mut bench.reid());
+    // Reid subscribes to tracks last: subscribed means ready.
+    assert!(feed.tracks.wait_for_subscribers(Duration::from_secs(60)).await.unwrap(), "reid never subscribed");
+    let mut answers = Vec::new();
+    play(feed, 0..25, targets, &mut answers).await;
+    await_answer(24, targets, &mut answers).await;
+    let learned = answers.iter().filter(|a| a.state.learned).map(|a| a.state.frame_seq).collect();
+    (samples, reid, answers, learned)
+}
+
 /// A trainer appears (its liveliness token, kept alive by the caller): reid's
 /// samples messages that come then (seq → frame, producer), until every frame of
 /// `learned` is among them or 30 s have passed.
@@ -260,16 +277,8 @@ async fn a_killed_reid_continues_on_the_same_target_from_its_snapshot() {
 async fn a_killed_reid_still_sends_the_samples_no_trainer_had_acknowledged() {
     let _turn = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
     let bench = OneRouter::new("reidoutbox", "[reid]\nsnapshot_interval_ms = 500\n").await;
-    let OneRouter { tmp, feed, bus: Bus { keys, session, stats, targets, .. }, .. } = &bench;
-    let samples = Subscriber::declare(session, keys, SAMPLES, Delivery::All(1024), stats).await.unwrap();
-    // No trainer: every learning frame's samples wait in reid's outbox, unacknowledged.
-    let mut reid1 = Guard::spawn(&mut bench.reid());
-    // Reid subscribes to tracks last: subscribed means ready.
-    assert!(feed.tracks.wait_for_subscribers(Duration::from_secs(60)).await.unwrap(), "reid never subscribed");
-    let mut before = Vec::new();
-    play(feed, 0..25, targets, &mut before).await;
-    await_answer(24, targets, &mut before).await;
-    let learned: BTreeSet<u64> = before.iter().filter(|a| a.state.learned).map(|a| a.state.frame_seq).collect();
+    let OneRouter { tmp, bus: Bus { keys, session, .. }, .. } = &bench;
+    let (samples, mut reid1, _, learned) = learn_without_a_trainer(&bench).await;
     assert!(learned.len() >= 10, "reid learned from its first frames (initial training): {learned:?}");
     tokio::time::sleep(Duration::from_millis(700)).await;
     sigkill(&mut reid1);
@@ -299,17 +308,10 @@ async fn a_killed_reid_still_sends_the_samples_no_trainer_had_acknowledged() {
 async fn a_reid_killed_after_an_outage_longer_than_the_snapshot_age_continues_its_session() {
     let _turn = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
     let bench = OneRouter::new("reidoutage", "[reid]\nsnapshot_interval_ms = 500\nsnapshot_max_age_s = 3\n").await;
-    let OneRouter { tmp, state, feed, bus: Bus { keys, session, stats, targets, .. }, .. } = &bench;
-    let samples = Subscriber::declare(session, keys, SAMPLES, Delivery::All(1024), stats).await.unwrap();
-    // No trainer: the learning frames' samples wait in reid's outbox.
-    let mut reid1 = Guard::spawn(&mut bench.reid());
-    assert!(feed.tracks.wait_for_subscribers(Duration::from_secs(60)).await.unwrap(), "reid never subscribed");
-    let mut before = Vec::new();
-    play(feed, 0..25, targets, &mut before).await;
-    await_answer(24, targets, &mut before).await;
+    let OneRouter { tmp, state, feed, bus: Bus { keys, session, targets, .. }, .. } = &bench;
+    let (samples, mut reid1, before, learned) = learn_without_a_trainer(&bench).await;
     let last = before.last().expect("answers before the outage").state.clone();
     assert_eq!((last.state, last.target_id), (LifecycleState::Tracking, Some(TARGET_ID)), "tracking the labelled person before the outage");
-    let learned: BTreeSet<u64> = before.iter().filter(|a| a.state.learned).map(|a| a.state.frame_seq).collect();
     assert!(!learned.is_empty(), "reid learned before the outage");
     // The outage: no frames for twice the snapshot's age limit.
     tokio::time::sleep(Duration::from_secs(6)).await;
