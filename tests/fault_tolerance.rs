@@ -90,6 +90,18 @@ async fn play(feed: &Feed, range: std::ops::Range<u64>, targets: &Subscriber<Tar
     }
 }
 
+/// A restarted reid's first frames: sends from `from` on, a frame at a time,
+/// until an answer came (before frame 200); returns the next frame to send.
+async fn play_until_answered(feed: &Feed, from: u64, targets: &Subscriber<TargetState>, answers: &mut Vec<Answer>) -> u64 {
+    let mut seq = from;
+    while answers.is_empty() {
+        assert!(seq < 200, "the restarted reid never answered");
+        play(feed, seq..seq + 1, targets, answers).await;
+        seq += 1;
+    }
+    seq
+}
+
 /// After the last frame: waits (at most 5 s) for the answer to `last`, which a
 /// loaded host may deliver after its frame period.
 async fn await_answer(last: u64, targets: &Subscriber<TargetState>, answers: &mut Vec<Answer>) {
@@ -226,11 +238,7 @@ async fn a_killed_reid_continues_on_the_same_target_from_its_snapshot() {
     let restarted = Instant::now();
     let mut reid2 = Guard::spawn(&mut bench.reid());
     let mut after = Vec::new();
-    while after.is_empty() {
-        assert!(seq < 200, "the restarted reid never answered");
-        play(feed, seq..seq + 1, targets, &mut after).await;
-        seq += 1;
-    }
+    seq = play_until_answered(feed, seq, targets, &mut after).await;
     play(feed, seq..seq + 25, targets, &mut after).await;
     await_answer(seq + 24, targets, &mut after).await;
     let first = &after[0];
@@ -321,12 +329,7 @@ async fn a_reid_killed_after_an_outage_longer_than_the_snapshot_age_continues_it
 
     let _reid2 = Guard::spawn(&mut bench.reid());
     let mut after = Vec::new();
-    let mut seq = 25;
-    while after.is_empty() {
-        assert!(seq < 200, "the restarted reid never answered");
-        play(feed, seq..seq + 1, targets, &mut after).await;
-        seq += 1;
-    }
+    play_until_answered(feed, 25, targets, &mut after).await;
     // Continued, it is where the killed one was: tracking the labelled person or, as
     // the same reid unkilled is a few frames on (PETS09 frame 28, pretrained weights
     // only), looking for them again. A new session starts in initial training.
@@ -360,13 +363,8 @@ async fn a_reid_killed_after_an_outage_longer_than_the_snapshot_age_continues_it
 async fn samples_reid_drops_beyond_its_outbox_show_in_its_stats_and_rpf_monitor() {
     let _turn = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
     let bench = OneRouter::new("reiddrops", "[reid]\nsample_buffer = 4\n").await;
-    let OneRouter { tmp, feed, bus: Bus { ep, robot, targets, .. }, .. } = &bench;
-    let _reid = Guard::spawn(&mut bench.reid());
-    // Reid subscribes to tracks last: subscribed means ready.
-    assert!(feed.tracks.wait_for_subscribers(Duration::from_secs(60)).await.unwrap(), "reid never subscribed");
-    let mut answers = Vec::new();
-    play(feed, 0..25, targets, &mut answers).await;
-    await_answer(24, targets, &mut answers).await;
+    let OneRouter { tmp, bus: Bus { ep, robot, .. }, .. } = &bench;
+    let (_, _reid, answers, _) = learn_without_a_trainer(&bench).await;
     let learned = answers.iter().filter(|a| a.state.learned).count() as u64;
     assert!(learned > 4, "reid learned from more frames than its outbox holds: {learned}");
     let monitor = |json: bool| {
