@@ -8,7 +8,7 @@ use std::time::Instant;
 
 use anyhow::Context;
 use rpf_camera::{CameraConfig, Pixels};
-use rpf_perception::{PerceptionConfig, RgbImage, YoloxDetector};
+use rpf_perception::{DetectorInput, PerceptionConfig, RgbImage, YoloxDetector};
 
 #[derive(Debug, Clone, clap::Args)]
 pub struct DetectArgs {
@@ -26,6 +26,9 @@ pub struct DetectArgs {
     pub nms_iou: f32,
     #[arg(long, default_value_t = 2)]
     pub threads: usize,
+    /// The size frames run at: the model's square or fitted to the frame (default: the config default's).
+    #[arg(long, value_enum)]
+    pub input: Option<DetectorInput>,
 }
 
 pub fn to_rgb(p: Pixels) -> anyhow::Result<RgbImage> {
@@ -39,7 +42,8 @@ pub fn to_rgb(p: Pixels) -> anyhow::Result<RgbImage> {
 }
 
 pub fn run(args: DetectArgs) -> anyhow::Result<ExitCode> {
-    let mut detector = YoloxDetector::load(std::path::Path::new(&args.model), args.threads, args.score_floor, args.nms_iou)?;
+    let input = args.input.unwrap_or(PerceptionConfig::default().detector_input);
+    let mut detector = YoloxDetector::load_with(std::path::Path::new(&args.model), args.threads, args.score_floor, args.nms_iou, input)?;
     let config = CameraConfig { source: args.source.clone(), ..CameraConfig::default() };
     let mut source = rpf_camera::open_configured_source(&config)?;
     let total = source.info().frames;

@@ -46,6 +46,20 @@ pub fn init_onnx_runtime() -> Result<OnnxRuntimeInfo, EngineError> {
 /// in one process (detector, keypoints, ReID), and on a small robot computer a
 /// spinning pool of one session steals the cores the next session needs.
 pub fn load_session(path: &Path, intra_threads: usize) -> Result<ort::session::Session, EngineError> {
+    open_session(path, intra_threads, None)
+}
+
+/// As [`load_session`], with the model's 4-D inputs free in H and W
+/// ([`crate::onnx_shape::free_spatial_dims`]): a fully convolutional model then runs at
+/// any size its strides divide, not only the one it was exported at. Also returns the
+/// first 4-D input's shape as the file declared it.
+pub fn load_session_free_spatial_dims(path: &Path, intra_threads: usize) -> Result<(ort::session::Session, [i64; 4]), EngineError> {
+    let mut declared = [0; 4];
+    let session = open_session(path, intra_threads, Some(&mut declared))?;
+    Ok((session, declared))
+}
+
+fn open_session(path: &Path, intra_threads: usize, free_spatial_dims: Option<&mut [i64; 4]>) -> Result<ort::session::Session, EngineError> {
     let env = environment()?;
     let err = |reason: String| EngineError::Model { path: path.display().to_string(), reason };
     if !path.exists() {
@@ -56,5 +70,11 @@ pub fn load_session(path: &Path, intra_threads: usize) -> Result<ort::session::S
     // These hand the builder back in their error; only the error is kept.
     let builder = builder.with_intra_threads(intra_threads).map_err(|e| session_err("setting the thread count")(e.into()))?;
     let mut builder = builder.with_intra_op_spinning(false).map_err(|e| session_err("setting the thread spinning")(e.into()))?;
-    builder.commit_from_file(path).map_err(session_err("not a loadable ONNX model"))
+    let Some(declared) = free_spatial_dims else {
+        return builder.commit_from_file(path).map_err(session_err("not a loadable ONNX model"));
+    };
+    let bytes = std::fs::read(path).map_err(|e| err(format!("cannot read: {e}")))?;
+    let freed = crate::onnx_shape::free_spatial_dims(&bytes).map_err(|e| err(format!("cannot free its input's H and W: {e}")))?;
+    *declared = freed.declared_image_shape;
+    builder.commit_from_memory(&freed.bytes).map_err(session_err("not a loadable ONNX model once its input's H and W were freed"))
 }

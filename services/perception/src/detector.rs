@@ -11,8 +11,12 @@
 use std::path::Path;
 
 use rpf_engines::EngineError;
+use serde::{Deserialize, Serialize};
 
 use crate::image::{resize_bilinear, RgbImage};
+
+/// YOLOX's largest stride: a run size must be a multiple of it.
+const STRIDE: usize = 32;
 
 /// A person box in image pixels.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -38,12 +42,32 @@ impl PersonBox {
     }
 }
 
+/// The size the detector runs a frame at.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize, clap::ValueEnum)]
+#[serde(rename_all = "snake_case")]
+pub enum DetectorInput {
+    /// The model's own input size (416×416 for YOLOX-nano): a frame that is not square
+    /// is letterboxed into it and the rest is padding the model computes on.
+    #[default]
+    Model,
+    /// The smallest multiple of the largest stride (32) that holds the letterboxed
+    /// frame, at the same scale: 416×320 for PETS09's 768×576, 416×256 for the demo's
+    /// 640×360. The model runs with its H and W freed (`rpf_engines::onnx_shape`).
+    /// YOLOX is fully convolutional, so the padding it no longer computes on changes
+    /// only what the lowest anchor points see: their scores can differ a little
+    /// (recall and precision on PETS09 within 0.002; README, "Detection at the frame's own shape").
+    Fitted,
+}
+
 pub struct YoloxDetector {
     session: ort::session::Session,
     input_name: String,
+    /// The model's input size: the letterbox scale is `min(input_h / h, input_w / w)` in both modes.
     input_w: usize,
     input_h: usize,
-    /// Per anchor point: (grid x, grid y, stride).
+    mode: DetectorInput,
+    /// The size the last frame ran at, and its anchor points: (grid x, grid y, stride).
+    run_size: (usize, usize),
     grid: Vec<(f32, f32, f32)>,
     pub score_floor: f32,
     pub nms_iou: f32,
@@ -58,32 +82,85 @@ fn model_err(path: &Path, reason: impl Into<String>) -> EngineError {
 
 impl YoloxDetector {
     pub fn load(path: &Path, intra_threads: usize, score_floor: f32, nms_iou: f32) -> Result<Self, EngineError> {
-        let session = rpf_engines::onnx::load_session(path, intra_threads)?;
+        Self::load_with(path, intra_threads, score_floor, nms_iou, DetectorInput::Model)
+    }
+
+    pub fn load_with(path: &Path, intra_threads: usize, score_floor: f32, nms_iou: f32, mode: DetectorInput) -> Result<Self, EngineError> {
+        let (session, shape) = match mode {
+            DetectorInput::Model => {
+                let session = rpf_engines::onnx::load_session(path, intra_threads)?;
+                let input = session.inputs().first().ok_or_else(|| model_err(path, "the model has no input"))?;
+                let shape: Vec<i64> = input.dtype().tensor_shape().map(|s| s.to_vec()).unwrap_or_default();
+                (session, shape)
+            }
+            DetectorInput::Fitted => {
+                let (session, declared) = rpf_engines::onnx::load_session_free_spatial_dims(path, intra_threads)?;
+                (session, declared.to_vec())
+            }
+        };
         let input = session.inputs().first().ok_or_else(|| model_err(path, "the model has no input"))?;
-        let shape: Vec<i64> = input.dtype().tensor_shape().map(|s| s.to_vec()).unwrap_or_default();
         if shape.len() != 4 || shape[1] != 3 || shape[2] <= 0 || shape[3] <= 0 {
             return Err(model_err(path, format!("input {:?} has shape {shape:?}; a YOLOX model takes [1, 3, H, W] with fixed H and W", input.name())));
         }
         let (input_h, input_w) = (shape[2] as usize, shape[3] as usize);
-        let mut grid = Vec::new();
-        for stride in [8usize, 16, 32] {
-            for gy in 0..input_h / stride {
-                for gx in 0..input_w / stride {
-                    grid.push((gx as f32, gy as f32, stride as f32));
-                }
-            }
+        if mode == DetectorInput::Fitted && (input_h % STRIDE != 0 || input_w % STRIDE != 0) {
+            return Err(model_err(path, format!("input {shape:?}: H and W must be multiples of the largest stride, {STRIDE}")));
         }
-        Ok(YoloxDetector { input_name: input.name().to_string(), session, input_w, input_h, grid, score_floor, nms_iou, person_class: 0 })
+        let mut detector = YoloxDetector {
+            input_name: input.name().to_string(),
+            session,
+            input_w,
+            input_h,
+            mode,
+            run_size: (0, 0),
+            grid: Vec::new(),
+            score_floor,
+            nms_iou,
+            person_class: 0,
+        };
+        detector.set_run_size((input_w, input_h));
+        Ok(detector)
     }
 
+    /// The model's input size (W, H).
     pub fn input_size(&self) -> (usize, usize) {
         (self.input_w, self.input_h)
     }
 
-    /// Letterboxed BGR planes of `img`, and the scale `r` it was resized by.
-    pub fn preprocess(&self, img: &RgbImage) -> (Vec<f32>, f32) {
+    pub fn mode(&self) -> DetectorInput {
+        self.mode
+    }
+
+    /// The size (W, H) a frame of `width` × `height` runs at, and its letterbox scale.
+    pub fn run_size_for(&self, width: usize, height: usize) -> ((usize, usize), f64) {
         let (w, h) = (self.input_w, self.input_h);
-        let r = (h as f64 / img.height as f64).min(w as f64 / img.width as f64);
+        let r = (h as f64 / height as f64).min(w as f64 / width as f64);
+        let (rw, rh) = ((width as f64 * r) as usize, (height as f64 * r) as usize);
+        let size = match self.mode {
+            DetectorInput::Model => (w, h),
+            DetectorInput::Fitted => (rw.div_ceil(STRIDE).max(1) * STRIDE, rh.div_ceil(STRIDE).max(1) * STRIDE),
+        };
+        ((size.0.min(w), size.1.min(h)), r)
+    }
+
+    fn set_run_size(&mut self, size: (usize, usize)) {
+        if self.run_size == size {
+            return;
+        }
+        self.grid.clear();
+        for stride in [8usize, 16, 32] {
+            for gy in 0..size.1 / stride {
+                for gx in 0..size.0 / stride {
+                    self.grid.push((gx as f32, gy as f32, stride as f32));
+                }
+            }
+        }
+        self.run_size = size;
+    }
+
+    /// Letterboxed BGR planes of `img` at its run size, the run size, and the scale `r` it was resized by.
+    pub fn preprocess(&self, img: &RgbImage) -> (Vec<f32>, (usize, usize), f32) {
+        let ((w, h), r) = self.run_size_for(img.width as usize, img.height as usize);
         let (rw, rh) = ((img.width as f64 * r) as usize, (img.height as f64 * r) as usize);
         let mut planes = vec![114.0f32; 3 * w * h];
         let plane = w * h;
@@ -96,14 +173,15 @@ impl YoloxDetector {
                 planes[2 * plane + i] = resized.data[s] as f32;
             }
         }
-        (planes, r as f32)
+        (planes, (w, h), r as f32)
     }
 
     /// Person boxes at or above the score floor, after NMS, best first.
     pub fn detect(&mut self, img: &RgbImage) -> Result<Vec<PersonBox>, EngineError> {
-        let (planes, r) = self.preprocess(img);
+        let (planes, (w, h), r) = self.preprocess(img);
+        self.set_run_size((w, h));
         let err = |source: ort::Error| EngineError::Session { path: "yolox".into(), what: "inference failed", source };
-        let input = ort::value::Tensor::from_array(([1usize, 3, self.input_h, self.input_w], planes)).map_err(err)?;
+        let input = ort::value::Tensor::from_array(([1usize, 3, h, w], planes)).map_err(err)?;
         let outputs = self.session.run(ort::inputs![self.input_name.as_str() => input]).map_err(err)?;
         let (shape, data) = outputs[0].try_extract_tensor::<f32>().map_err(err)?;
         let per = *shape.last().unwrap_or(&0) as usize;

@@ -25,7 +25,7 @@ use serde::{Deserialize, Serialize};
 use rpf_engines::EngineError;
 use rpf_proto::{BBox, Detections, Keypoint, KeypointStatus, PersonDetection};
 
-pub use detector::{PersonBox, YoloxDetector};
+pub use detector::{DetectorInput, PersonBox, YoloxDetector};
 pub use image::RgbImage;
 pub use keypoints::{BlazePose, Landmark};
 pub use parts::{PartRules, PartsEstimate};
@@ -36,6 +36,8 @@ pub use pose_reuse::{PoseReuse, ReuseRules};
 pub struct PerceptionConfig {
     /// Any YOLOX-format ONNX export; its input size is read from the model.
     pub detector_model: String,
+    /// The size the detector runs a frame at: the model's square, or fitted to the frame's letterbox.
+    pub detector_input: DetectorInput,
     /// BlazePose landmark model.
     pub keypoint_model: String,
     /// Boxes below this score are discarded (down to 0.1 they feed ByteTrack's second association).
@@ -67,6 +69,7 @@ impl Default for PerceptionConfig {
     fn default() -> Self {
         PerceptionConfig {
             detector_model: "../shared/models/yolox_nano_416x416.onnx".into(),
+            detector_input: DetectorInput::Model,
             keypoint_model: "../shared/models/blazepose_landmark_full_world.onnx".into(),
             score_floor: 0.1,
             high_score: 0.5,
@@ -96,7 +99,8 @@ pub struct Perception {
 
 impl Perception {
     pub fn load(config: &PerceptionConfig) -> Result<Perception, EngineError> {
-        let detector = YoloxDetector::load(Path::new(&config.detector_model), config.intra_threads, config.score_floor, config.nms_iou)?;
+        let detector =
+            YoloxDetector::load_with(Path::new(&config.detector_model), config.intra_threads, config.score_floor, config.nms_iou, config.detector_input)?;
         let keypoint_threads = if config.keypoint_threads == 0 { config.intra_threads } else { config.keypoint_threads };
         let mut keypoints = BlazePose::load(Path::new(&config.keypoint_model), keypoint_threads)?;
         keypoints.margin = config.keypoint_margin;

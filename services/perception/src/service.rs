@@ -27,7 +27,7 @@ pub async fn run(service: &Service, perception: &mut Perception, boxes: Option<&
     let sub = Subscriber::declare(&service.session, &service.keys, FRAMES, Delivery::KeepNewest(1), &service.stats).await?;
     let mut shutdown = service.shutdown.clone();
     let mut last_seq: Option<u64> = None;
-    tracing::info!(detector = %perception.config.detector_model, input = ?perception.detector.input_size(), "perception running");
+    tracing::info!(detector = %perception.config.detector_model, input = ?perception.detector.input_size(), runs_at = ?perception.detector.mode(), "perception running");
     loop {
         let received = tokio::select! {
             _ = shutdown.wait() => return Ok(()),

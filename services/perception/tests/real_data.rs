@@ -5,7 +5,7 @@
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
-use rpf_perception::{Perception, PerceptionConfig, PersonBox, RgbImage, YoloxDetector};
+use rpf_perception::{DetectorInput, Perception, PerceptionConfig, PersonBox, RgbImage, YoloxDetector};
 use rpf_proto::Orientation;
 
 fn root() -> PathBuf {
@@ -56,10 +56,10 @@ fn greedy_matches(gt: &[[f32; 4]], det: &[[f32; 4]]) -> usize {
     n
 }
 
-#[test]
-fn detector_reproduces_the_reference_recall_and_precision_on_pets09() {
+/// Recall and precision at score > 0.5 and > 0.6 over PETS09's 795 frames, against its flag-1 ground truth.
+fn pets09_recall_precision(input: DetectorInput) -> [(f64, f64); 2] {
     let data = shared().join("data/pets09_s2l1");
-    let mut p = Perception::load(&config()).unwrap();
+    let mut p = Perception::load(&PerceptionConfig { detector_input: input, ..config() }).unwrap();
     let gt = rpf_motchallenge::read_mot_file(&data.join("gt/gt.txt")).unwrap();
     let mut gt_by_frame: BTreeMap<u32, Vec<[f32; 4]>> = BTreeMap::new();
     for r in gt.iter().filter(|r| r.score == 1.0) {
@@ -70,7 +70,7 @@ fn detector_reproduces_the_reference_recall_and_precision_on_pets09() {
         let img = RgbImage::open(&data.join(format!("img1/{f:06}.jpg"))).unwrap();
         dets.insert(f, p.detector.detect(&img).unwrap());
     }
-    for (threshold, want_recall, want_precision) in [(0.5f32, 0.890, 0.838), (0.6, 0.877, 0.896)] {
+    [0.5f32, 0.6].map(|threshold| {
         let (mut tp, mut n_gt, mut n_det) = (0, 0, 0);
         for f in 1..=795u32 {
             let g = gt_by_frame.get(&f).cloned().unwrap_or_default();
@@ -79,10 +79,44 @@ fn detector_reproduces_the_reference_recall_and_precision_on_pets09() {
             n_gt += g.len();
             n_det += d.len();
         }
-        let (recall, precision) = (tp as f64 / n_gt as f64, tp as f64 / n_det as f64);
-        println!("score > {threshold}: recall {recall:.4} precision {precision:.4} (reference {want_recall} / {want_precision})");
+        (tp as f64 / n_gt as f64, tp as f64 / n_det as f64)
+    })
+}
+
+#[test]
+fn the_fitted_detector_runs_a_frame_at_its_letterbox_rounded_up_to_the_stride() {
+    let path = shared().join("models/yolox_nano_416x416.onnx");
+    let fitted = YoloxDetector::load_with(&path, 1, 0.1, 0.45, DetectorInput::Fitted).unwrap();
+    let model = YoloxDetector::load_with(&path, 1, 0.1, 0.45, DetectorInput::Model).unwrap();
+    assert_eq!(fitted.input_size(), (416, 416), "the declared size is still read from the file");
+    // (W, H) of the frame → (W, H) it runs at: PETS09, the demo, a portrait frame, a square one.
+    for (frame, want) in [((768, 576), (416, 320)), ((640, 360), (416, 256)), ((360, 640), (256, 416)), ((500, 500), (416, 416))] {
+        let (size, r) = fitted.run_size_for(frame.0, frame.1);
+        assert_eq!(size, want, "frame {frame:?}");
+        let (model_size, model_r) = model.run_size_for(frame.0, frame.1);
+        assert_eq!((model_size, model_r), ((416, 416), r), "the same scale at either size");
+    }
+    // A real frame at its fitted size: the freed model accepts it and finds people.
+    let mut fitted = fitted;
+    let img = RgbImage::open(&shared().join("data/pets09_s2l1/img1/000001.jpg")).unwrap();
+    assert!(fitted.detect(&img).unwrap().iter().filter(|b| b.score > 0.5).count() >= 3);
+}
+
+#[test]
+fn detector_reproduces_the_reference_recall_and_precision_on_pets09_at_either_input_size() {
+    let model = pets09_recall_precision(DetectorInput::Model);
+    let fitted = pets09_recall_precision(DetectorInput::Fitted);
+    for (k, (threshold, want_recall, want_precision)) in [(0.5f32, 0.890, 0.838), (0.6, 0.877, 0.896)].into_iter().enumerate() {
+        let ((recall, precision), (fitted_recall, fitted_precision)) = (model[k], fitted[k]);
+        println!(
+            "score > {threshold}: model's 416x416 recall {recall:.4} precision {precision:.4} (reference {want_recall} / {want_precision}); \
+             fitted 416x320 recall {fitted_recall:.4} precision {fitted_precision:.4}"
+        );
         assert!((recall - want_recall).abs() <= 0.01, "recall {recall:.4} at {threshold}");
         assert!((precision - want_precision).abs() <= 0.01, "precision {precision:.4} at {threshold}");
+        // Issue #19's bound for a faster detector: within 0.005 of the model's own size.
+        assert!((fitted_recall - recall).abs() <= 0.005, "fitted recall {fitted_recall:.4} against {recall:.4} at {threshold}");
+        assert!((fitted_precision - precision).abs() <= 0.005, "fitted precision {fitted_precision:.4} against {precision:.4} at {threshold}");
     }
 }
 
