@@ -8,6 +8,7 @@
 //! installs; their paths are baked in at build time so no variable is needed.
 
 pub mod onnx;
+pub mod onnx_protobuf;
 pub mod onnx_shape;
 pub mod torch;
 

@@ -16,90 +16,17 @@
 //! Tensor.shape = 2; TensorShapeProto.dim = 1; Dimension.dim_value = 1,
 //! dim_param = 2).
 
+use crate::onnx_protobuf::{fields, put_len, varint, LEN};
+
 /// Why a model could not be rewritten.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum ShapeRewriteError {
     #[error("not an ONNX protobuf: {0}")]
-    Malformed(&'static str),
+    Malformed(#[from] crate::onnx_protobuf::Malformed),
     #[error("the model has no graph")]
     NoGraph,
     #[error("no 4-D input to free H and W of")]
     NoImageInput,
-}
-
-const LEN: u8 = 2;
-
-/// One field of a message: its number, wire type, and the bytes of its value
-/// (for a length-delimited field, the payload without its length).
-struct Field<'a> {
-    number: u64,
-    wire: u8,
-    value: &'a [u8],
-    /// The whole field as it is in the buffer (tag, length, payload).
-    raw: &'a [u8],
-}
-
-fn varint(buf: &[u8], pos: &mut usize) -> Result<u64, ShapeRewriteError> {
-    let mut v = 0u64;
-    for shift in (0..64).step_by(7) {
-        let b = *buf.get(*pos).ok_or(ShapeRewriteError::Malformed("truncated varint"))?;
-        *pos += 1;
-        v |= u64::from(b & 0x7f) << shift;
-        if b & 0x80 == 0 {
-            return Ok(v);
-        }
-    }
-    Err(ShapeRewriteError::Malformed("varint longer than 10 bytes"))
-}
-
-fn fields(buf: &[u8]) -> Result<Vec<Field<'_>>, ShapeRewriteError> {
-    let mut out = Vec::new();
-    let mut pos = 0;
-    while pos < buf.len() {
-        let start = pos;
-        let tag = varint(buf, &mut pos)?;
-        let (number, wire) = (tag >> 3, (tag & 7) as u8);
-        let value_start;
-        match wire {
-            0 => {
-                value_start = pos;
-                varint(buf, &mut pos)?;
-            }
-            1 => {
-                value_start = pos;
-                pos += 8;
-            }
-            LEN => {
-                let n = varint(buf, &mut pos)? as usize;
-                value_start = pos;
-                pos = pos.checked_add(n).ok_or(ShapeRewriteError::Malformed("length overflows"))?;
-            }
-            5 => {
-                value_start = pos;
-                pos += 4;
-            }
-            _ => return Err(ShapeRewriteError::Malformed("unknown wire type")),
-        }
-        if pos > buf.len() {
-            return Err(ShapeRewriteError::Malformed("field runs past its message"));
-        }
-        out.push(Field { number, wire, value: &buf[value_start..pos], raw: &buf[start..pos] });
-    }
-    Ok(out)
-}
-
-fn put_varint(out: &mut Vec<u8>, mut v: u64) {
-    while v >= 0x80 {
-        out.push((v as u8) | 0x80);
-        v >>= 7;
-    }
-    out.push(v as u8);
-}
-
-fn put_len(out: &mut Vec<u8>, number: u64, payload: &[u8]) {
-    put_varint(out, (number << 3) | u64::from(LEN));
-    put_varint(out, payload.len() as u64);
-    out.extend_from_slice(payload);
 }
 
 /// Rewrites the length-delimited fields `number` of `msg` with `f` (None: drop the field).
@@ -220,6 +147,7 @@ pub fn free_spatial_dims(model: &[u8]) -> Result<FreedModel, ShapeRewriteError> 
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::onnx_protobuf::put_varint;
 
     fn dim_value(v: u64) -> Vec<u8> {
         let mut d = Vec::new();
@@ -293,7 +221,10 @@ mod tests {
 
     #[test]
     fn what_is_not_an_image_model_is_refused() {
-        assert_eq!(free_spatial_dims(&[0x0a, 0x05, 1]).unwrap_err(), ShapeRewriteError::Malformed("field runs past its message"));
+        assert_eq!(
+            free_spatial_dims(&[0x0a, 0x05, 1]).unwrap_err(),
+            ShapeRewriteError::Malformed(crate::onnx_protobuf::Malformed("field runs past its message"))
+        );
         assert_eq!(free_spatial_dims(&[0x08, 0x07]).unwrap_err(), ShapeRewriteError::NoGraph);
         let mut m = Vec::new();
         put_len(&mut m, 7, b"");

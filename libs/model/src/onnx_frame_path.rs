@@ -18,6 +18,8 @@ use std::path::{Path, PathBuf};
 
 use tch::{Kind, Tensor};
 
+use rpf_engines::onnx_protobuf::{put_len, put_varint};
+
 use super::Extractor;
 
 #[derive(Debug, thiserror::Error)]
@@ -248,44 +250,29 @@ pub struct OnnxFramePath {
 
 // --- cutting the graph in two: the frozen stages (head) and the trainable ones (tail) ---
 
-fn put_varint(out: &mut Vec<u8>, mut v: u64) {
-    while v >= 0x80 {
-        out.push((v as u8) | 0x80);
-        v >>= 7;
-    }
-    out.push(v as u8);
-}
-
-/// A length-delimited field.
-fn put_bytes(out: &mut Vec<u8>, num: u64, payload: &[u8]) {
-    put_varint(out, num << 3 | 2);
-    put_varint(out, payload.len() as u64);
-    out.extend_from_slice(payload);
-}
-
 /// A ValueInfoProto: a float tensor `[batch, dims…]`, or of unknown shape.
 fn float_tensor_info(name: &str, dims: Option<&[i64]>) -> Vec<u8> {
     let mut shape = Vec::new();
     let mut batch = Vec::new();
-    put_bytes(&mut batch, 2, b"batch"); // Dimension.dim_param
-    put_bytes(&mut shape, 1, &batch);
+    put_len(&mut batch, 2, b"batch"); // Dimension.dim_param
+    put_len(&mut shape, 1, &batch);
     for d in dims.unwrap_or_default() {
         let mut dim = Vec::new();
         put_varint(&mut dim, 1 << 3); // Dimension.dim_value
         put_varint(&mut dim, *d as u64);
-        put_bytes(&mut shape, 1, &dim);
+        put_len(&mut shape, 1, &dim);
     }
     let mut tensor = Vec::new();
     put_varint(&mut tensor, 1 << 3); // elem_type
     put_varint(&mut tensor, 1); // FLOAT
     if dims.is_some() {
-        put_bytes(&mut tensor, 2, &shape);
+        put_len(&mut tensor, 2, &shape);
     }
     let mut ty = Vec::new();
-    put_bytes(&mut ty, 1, &tensor); // TypeProto.tensor_type
+    put_len(&mut ty, 1, &tensor); // TypeProto.tensor_type
     let mut info = Vec::new();
-    put_bytes(&mut info, 1, name.as_bytes());
-    put_bytes(&mut info, 2, &ty);
+    put_len(&mut info, 1, name.as_bytes());
+    put_len(&mut info, 2, &ty);
     info
 }
 
@@ -382,23 +369,23 @@ pub fn split_model(model: &Path, bytes: &[u8], stage: &str, boundary_dims: Optio
         let used: std::collections::HashSet<&str> = nodes.iter().flat_map(|n| n.inputs.iter().map(|i| i.as_str())).collect();
         let mut g = Vec::new();
         for n in nodes {
-            put_bytes(&mut g, 1, n.raw);
+            put_len(&mut g, 1, n.raw);
         }
         for (num, payload) in &rest {
-            put_bytes(&mut g, *num, payload);
+            put_len(&mut g, *num, payload);
         }
         for (name, payload) in &initializers {
             if used.contains(name.as_str()) {
-                put_bytes(&mut g, 5, payload);
+                put_len(&mut g, 5, payload);
             }
         }
-        put_bytes(&mut g, 11, &input);
-        put_bytes(&mut g, 12, &output);
+        put_len(&mut g, 11, &input);
+        put_len(&mut g, 12, &output);
         let mut m = Vec::new();
         for (num, payload) in &model_fields {
-            put_bytes(&mut m, *num, payload);
+            put_len(&mut m, *num, payload);
         }
-        put_bytes(&mut m, 7, &g);
+        put_len(&mut m, 7, &g);
         m
     };
     let (input, output) = match (inputs.first(), outputs.first()) {
