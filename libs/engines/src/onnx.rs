@@ -46,7 +46,8 @@ pub fn init_onnx_runtime() -> Result<OnnxRuntimeInfo, EngineError> {
 /// in one process (detector, keypoints, ReID), and on a small robot computer a
 /// spinning pool of one session steals the cores the next session needs.
 pub fn load_session(path: &Path, intra_threads: usize) -> Result<ort::session::Session, EngineError> {
-    open_session(path, intra_threads, None)
+    let mut builder = session_builder(path, intra_threads)?;
+    builder.commit_from_file(path).map_err(session_err(path, "not a loadable ONNX model"))
 }
 
 /// As [`load_session`], with the model's 4-D inputs free in H and W
@@ -54,27 +55,26 @@ pub fn load_session(path: &Path, intra_threads: usize) -> Result<ort::session::S
 /// any size its strides divide, not only the one it was exported at. Also returns the
 /// first 4-D input's shape as the file declared it.
 pub fn load_session_free_spatial_dims(path: &Path, intra_threads: usize) -> Result<(ort::session::Session, [i64; 4]), EngineError> {
-    let mut declared = [0; 4];
-    let session = open_session(path, intra_threads, Some(&mut declared))?;
-    Ok((session, declared))
-}
-
-fn open_session(path: &Path, intra_threads: usize, free_spatial_dims: Option<&mut [i64; 4]>) -> Result<ort::session::Session, EngineError> {
-    let env = environment()?;
+    let mut builder = session_builder(path, intra_threads)?;
     let err = |reason: String| EngineError::Model { path: path.display().to_string(), reason };
-    if !path.exists() {
-        return Err(err("file not found".into()));
-    }
-    let session_err = |what: &'static str| move |source: ort::Error| EngineError::Session { path: path.display().to_string(), what, source };
-    let builder = ort::session::Session::builder(env).map_err(session_err("no session builder"))?;
-    // These hand the builder back in their error; only the error is kept.
-    let builder = builder.with_intra_threads(intra_threads).map_err(|e| session_err("setting the thread count")(e.into()))?;
-    let mut builder = builder.with_intra_op_spinning(false).map_err(|e| session_err("setting the thread spinning")(e.into()))?;
-    let Some(declared) = free_spatial_dims else {
-        return builder.commit_from_file(path).map_err(session_err("not a loadable ONNX model"));
-    };
     let bytes = std::fs::read(path).map_err(|e| err(format!("cannot read: {e}")))?;
     let freed = crate::onnx_shape::free_spatial_dims(&bytes).map_err(|e| err(format!("cannot free its input's H and W: {e}")))?;
-    *declared = freed.declared_image_shape;
-    builder.commit_from_memory(&freed.bytes).map_err(session_err("not a loadable ONNX model once its input's H and W were freed"))
+    let session = builder.commit_from_memory(&freed.bytes).map_err(session_err(path, "not a loadable ONNX model once its input's H and W were freed"))?;
+    Ok((session, freed.declared_image_shape))
+}
+
+fn session_err<'a>(path: &'a Path, what: &'static str) -> impl Fn(ort::Error) -> EngineError + 'a {
+    move |source| EngineError::Session { path: path.display().to_string(), what, source }
+}
+
+/// A builder for `path` (which must exist) with `intra_threads` threads that do not spin.
+fn session_builder(path: &Path, intra_threads: usize) -> Result<ort::session::builder::SessionBuilder, EngineError> {
+    let env = environment()?;
+    if !path.exists() {
+        return Err(EngineError::Model { path: path.display().to_string(), reason: "file not found".into() });
+    }
+    let builder = ort::session::Session::builder(env).map_err(session_err(path, "no session builder"))?;
+    // These hand the builder back in their error; only the error is kept.
+    let builder = builder.with_intra_threads(intra_threads).map_err(|e| session_err(path, "setting the thread count")(e.into()))?;
+    builder.with_intra_op_spinning(false).map_err(|e| session_err(path, "setting the thread spinning")(e.into()))
 }

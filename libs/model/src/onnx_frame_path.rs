@@ -18,7 +18,7 @@ use std::path::{Path, PathBuf};
 
 use tch::{Kind, Tensor};
 
-use rpf_engines::onnx_protobuf::{put_len, put_varint};
+use rpf_engines::onnx_protobuf::{self as protobuf, put_len, put_varint};
 
 use super::Extractor;
 
@@ -56,59 +56,23 @@ pub struct ConvNode {
     pub weight_dims: Vec<i64>,
 }
 
-// --- a minimal protobuf reader: just what finds Conv nodes and initializer shapes ---
+// --- reading the graph: protobuf's wire format from `rpf_engines::onnx_protobuf` ---
 
-struct Reader<'a> {
-    b: &'a [u8],
-    at: usize,
-}
+/// A field as (number, payload of a length-delimited field, value of a varint); the other
+/// of the two is empty / 0.
+type FieldValue<'a> = (u64, &'a [u8], u64);
 
-impl<'a> Reader<'a> {
-    fn varint(&mut self) -> Result<u64, String> {
-        let mut v = 0u64;
-        for shift in (0..64).step_by(7) {
-            let byte = *self.b.get(self.at).ok_or("truncated varint")?;
-            self.at += 1;
-            v |= ((byte & 0x7f) as u64) << shift;
-            if byte & 0x80 == 0 {
-                return Ok(v);
-            }
-        }
-        Err("varint too long".into())
-    }
-
-    /// The next field: (number, wire type, payload for length-delimited, value for varints).
-    #[allow(clippy::type_complexity)]
-    fn field(&mut self) -> Result<Option<(u64, &'a [u8], u64)>, String> {
-        if self.at >= self.b.len() {
-            return Ok(None);
-        }
-        let key = self.varint()?;
-        let (num, wire) = (key >> 3, key & 7);
-        match wire {
-            0 => Ok(Some((num, &[], self.varint()?))),
-            1 => {
-                self.at += 8;
-                Ok(Some((num, &[], 0)))
-            }
-            2 => {
-                let len = self.varint()? as usize;
-                let end = self.at.checked_add(len).ok_or("field length overflows")?;
-                let s = self.b.get(self.at..end).ok_or("truncated field")?;
-                self.at += len;
-                Ok(Some((num, s, 0)))
-            }
-            5 => {
-                self.at += 4;
-                Ok(Some((num, &[], 0)))
-            }
-            w => Err(format!("unsupported wire type {w}")),
-        }
-    }
-}
-
-fn fields(b: &[u8]) -> Reader<'_> {
-    Reader { b, at: 0 }
+/// Each field of a message, in order.
+fn fields(b: &[u8]) -> Result<Vec<FieldValue<'_>>, String> {
+    protobuf::fields(b)
+        .map_err(|e| e.to_string())?
+        .into_iter()
+        .map(|f| match f.wire {
+            0 => Ok((f.number, &[][..], protobuf::varint(f.value, &mut 0).map_err(|e| e.to_string())?)),
+            protobuf::LEN => Ok((f.number, f.value, 0)),
+            _ => Ok((f.number, &[][..], 0)),
+        })
+        .collect()
 }
 
 /// The parsed graph: Conv nodes in order, and where each initializer's raw
@@ -130,8 +94,7 @@ pub fn read_graph(path: &Path) -> Result<ConvGraph, FramePathError> {
     let base = bytes.as_ptr() as usize;
     let mut raw_data = std::collections::HashMap::new();
     let mut graph = None;
-    let mut r = fields(&bytes);
-    while let Some((num, payload, _)) = r.field().map_err(err)? {
+    for (num, payload, _) in fields(&bytes).map_err(err)? {
         if num == 7 {
             graph = Some(payload);
         }
@@ -139,13 +102,11 @@ pub fn read_graph(path: &Path) -> Result<ConvGraph, FramePathError> {
     let graph = graph.ok_or_else(|| err("no graph".into()))?;
     let mut dims = std::collections::HashMap::new();
     let mut nodes: Vec<(String, Vec<String>)> = Vec::new();
-    let mut r = fields(graph);
-    while let Some((num, payload, _)) = r.field().map_err(err)? {
+    for (num, payload, _) in fields(graph).map_err(err)? {
         match num {
             1 => {
                 let (mut op, mut inputs) = (String::new(), Vec::new());
-                let mut n = fields(payload);
-                while let Some((f, p, _)) = n.field().map_err(err)? {
+                for (f, p, _) in fields(payload).map_err(err)? {
                     match f {
                         1 => inputs.push(String::from_utf8_lossy(p).into_owned()),
                         4 => op = String::from_utf8_lossy(p).into_owned(),
@@ -156,8 +117,7 @@ pub fn read_graph(path: &Path) -> Result<ConvGraph, FramePathError> {
             }
             5 => {
                 let (mut name, mut d, mut raw) = (String::new(), Vec::new(), None);
-                let mut t = fields(payload);
-                while let Some((f, p, v)) = t.field().map_err(err)? {
+                for (f, p, v) in fields(payload).map_err(err)? {
                     match f {
                         // raw_data: where it lies in the file (a length-delimited field, so inside `bytes`).
                         9 if !p.is_empty() => {
@@ -166,9 +126,9 @@ pub fn read_graph(path: &Path) -> Result<ConvGraph, FramePathError> {
                         }
                         1 if p.is_empty() => d.push(v as i64),
                         1 => {
-                            let mut packed = fields(p);
-                            while packed.at < p.len() {
-                                d.push(packed.varint().map_err(err)? as i64);
+                            let mut at = 0;
+                            while at < p.len() {
+                                d.push(protobuf::varint(p, &mut at).map_err(|e| err(e.to_string()))? as i64);
                             }
                         }
                         8 => name = String::from_utf8_lossy(p).into_owned(),
@@ -308,8 +268,7 @@ pub fn split_model(model: &Path, bytes: &[u8], stage: &str, boundary_dims: Optio
     }
     let mut model_fields: Vec<(u64, &[u8])> = Vec::new();
     let (mut graph, mut ir) = (None, None);
-    let mut r = fields(bytes);
-    while let Some((num, payload, v)) = r.field().map_err(err)? {
+    for (num, payload, v) in fields(bytes).map_err(err)? {
         match num {
             7 => graph = Some(payload),
             // The varints (ir_version, model_version): ir_version is written again below.
@@ -321,13 +280,11 @@ pub fn split_model(model: &Path, bytes: &[u8], stage: &str, boundary_dims: Optio
     let graph = graph.ok_or_else(|| err("no graph".into()))?;
     let ir = ir.ok_or_else(|| err("no ir_version".into()))?;
     let (mut nodes, mut initializers, mut inputs, mut outputs, mut rest) = (Vec::new(), Vec::new(), Vec::new(), Vec::new(), Vec::new());
-    let mut r = fields(graph);
-    while let Some((num, payload, _)) = r.field().map_err(err)? {
+    for (num, payload, _) in fields(graph).map_err(err)? {
         match num {
             1 => {
                 let mut node = Node { raw: payload, name: String::new(), inputs: vec![], outputs: vec![] };
-                let mut n = fields(payload);
-                while let Some((f, p, _)) = n.field().map_err(err)? {
+                for (f, p, _) in fields(payload).map_err(err)? {
                     match f {
                         1 => node.inputs.push(String::from_utf8_lossy(p).into_owned()),
                         2 => node.outputs.push(String::from_utf8_lossy(p).into_owned()),
@@ -339,8 +296,7 @@ pub fn split_model(model: &Path, bytes: &[u8], stage: &str, boundary_dims: Optio
             }
             5 => {
                 let mut name = String::new();
-                let mut t = fields(payload);
-                while let Some((f, p, _)) = t.field().map_err(err)? {
+                for (f, p, _) in fields(payload).map_err(err)? {
                     if f == 8 {
                         name = String::from_utf8_lossy(p).into_owned();
                     }

@@ -86,19 +86,19 @@ impl YoloxDetector {
     }
 
     pub fn load_with(path: &Path, intra_threads: usize, score_floor: f32, nms_iou: f32, mode: DetectorInput) -> Result<Self, EngineError> {
-        let (session, shape) = match mode {
-            DetectorInput::Model => {
-                let session = rpf_engines::onnx::load_session(path, intra_threads)?;
-                let input = session.inputs().first().ok_or_else(|| model_err(path, "the model has no input"))?;
-                let shape: Vec<i64> = input.dtype().tensor_shape().map(|s| s.to_vec()).unwrap_or_default();
-                (session, shape)
-            }
+        let (session, declared) = match mode {
+            DetectorInput::Model => (rpf_engines::onnx::load_session(path, intra_threads)?, None),
             DetectorInput::Fitted => {
                 let (session, declared) = rpf_engines::onnx::load_session_free_spatial_dims(path, intra_threads)?;
-                (session, declared.to_vec())
+                (session, Some(declared))
             }
         };
         let input = session.inputs().first().ok_or_else(|| model_err(path, "the model has no input"))?;
+        // A freed model's session says H and W are free: the file's own sizes come from the rewrite.
+        let shape: Vec<i64> = match declared {
+            Some(d) => d.to_vec(),
+            None => input.dtype().tensor_shape().map(|s| s.to_vec()).unwrap_or_default(),
+        };
         if shape.len() != 4 || shape[1] != 3 || shape[2] <= 0 || shape[3] <= 0 {
             return Err(model_err(path, format!("input {:?} has shape {shape:?}; a YOLOX model takes [1, 3, H, W] with fixed H and W", input.name())));
         }
@@ -133,14 +133,19 @@ impl YoloxDetector {
 
     /// The size (W, H) a frame of `width` × `height` runs at, and its letterbox scale.
     pub fn run_size_for(&self, width: usize, height: usize) -> ((usize, usize), f64) {
+        let ((rw, rh), r) = self.letterbox(width, height);
         let (w, h) = (self.input_w, self.input_h);
-        let r = (h as f64 / height as f64).min(w as f64 / width as f64);
-        let (rw, rh) = ((width as f64 * r) as usize, (height as f64 * r) as usize);
         let size = match self.mode {
             DetectorInput::Model => (w, h),
             DetectorInput::Fitted => (rw.div_ceil(STRIDE).max(1) * STRIDE, rh.div_ceil(STRIDE).max(1) * STRIDE),
         };
         ((size.0.min(w), size.1.min(h)), r)
+    }
+
+    /// The size (W, H) a frame is resized to inside the model's input, and the scale.
+    fn letterbox(&self, width: usize, height: usize) -> ((usize, usize), f64) {
+        let r = (self.input_h as f64 / height as f64).min(self.input_w as f64 / width as f64);
+        (((width as f64 * r) as usize, (height as f64 * r) as usize), r)
     }
 
     fn set_run_size(&mut self, size: (usize, usize)) {
@@ -161,7 +166,7 @@ impl YoloxDetector {
     /// Letterboxed BGR planes of `img` at its run size, the run size, and the scale `r` it was resized by.
     pub fn preprocess(&self, img: &RgbImage) -> (Vec<f32>, (usize, usize), f32) {
         let ((w, h), r) = self.run_size_for(img.width as usize, img.height as usize);
-        let (rw, rh) = ((img.width as f64 * r) as usize, (img.height as f64 * r) as usize);
+        let ((rw, rh), _) = self.letterbox(img.width as usize, img.height as usize);
         let mut planes = vec![114.0f32; 3 * w * h];
         let plane = w * h;
         let resized = resize_bilinear(img, rw, rh);
