@@ -62,6 +62,10 @@ pub struct MethodArgs {
     /// BlazePose model instead of the config's `[perception] keypoint_model` (lite against full).
     #[arg(long)]
     pub keypoint_model: Option<PathBuf>,
+    /// The trainer's seed instead of the config's `[trainer] seed` (heads, batch drawing,
+    /// reservoir sampling: with `--reid ocl` a seed changes what is learned, nothing else).
+    #[arg(long)]
+    pub trainer_seed: Option<u64>,
 }
 
 rpf_proto::named_enum! {
@@ -94,6 +98,11 @@ pub struct FollowArgs {
     /// Also write the annotated video (all tracks, the target, its state and confidence) here (.mp4).
     #[arg(long)]
     pub video_out: Option<PathBuf>,
+    /// Run once per trainer seed (comma-separated), each into `--out`/seed-N, and report every
+    /// run and their median in `--out`/seeds.json: one lock-step OCL run is one draw of the
+    /// learning, and on a recording with look-alikes the draws differ (README, "The demo video, scored").
+    #[arg(long, value_delimiter = ',', conflicts_with_all = ["trainer_seed", "video_out"])]
+    pub seeds: Vec<u64>,
     /// Output folder.
     #[arg(long)]
     pub out: PathBuf,
@@ -148,6 +157,9 @@ pub fn setup(mode: ReidMode, m: &MethodArgs) -> anyhow::Result<FollowSetup> {
     let mut trainer: rpf_trainer::TrainerConfig = rpf_runtime::load_section(cfg, "trainer")?;
     if let Some(mem) = m.memory {
         trainer.memory = mem;
+    }
+    if let Some(seed) = m.trainer_seed {
+        trainer.seed = seed;
     }
     let mut reid: rpf_reid::ReidConfig = rpf_runtime::load_section(cfg, "reid")?;
     if let Some(r) = &m.rule {
@@ -349,6 +361,7 @@ pub fn follow_realtime(
             ("tracker", "preset", t.preset.name().into()),
             ("tracker", "fps", fps.into()),
             ("trainer", "memory", setup.trainer.memory.name().into()),
+            ("trainer", "seed", toml::Value::Integer(setup.trainer.seed as i64)),
         ],
         &config,
     )?;
@@ -556,6 +569,9 @@ fn thresholds(m: &MethodArgs) -> Vec<(&'static str, f32)> {
 pub fn run_follow(a: FollowArgs) -> anyhow::Result<ExitCode> {
     let labels = target_labels::load(&a.labels, a.target_id)?;
     let mode = a.reid.parse::<ReidMode>().map_err(anyhow::Error::msg)?;
+    if !a.seeds.is_empty() {
+        return run_follow_seeds(&a, &labels, mode);
+    }
     let (records, times, name) = match a.mode {
         RunMode::Realtime => follow_realtime(&a.source, &labels, mode, &a.method, a.video_out.as_deref(), &a.out)?,
         RunMode::Lockstep => follow_once(&a.source, &labels, mode, &a.method, &a.reid, a.video_out.as_deref())?,
@@ -574,6 +590,49 @@ pub fn run_follow(a: FollowArgs) -> anyhow::Result<ExitCode> {
     );
     println!("outputs in {}", a.out.display());
     Ok(ExitCode::SUCCESS)
+}
+
+/// `--seeds`: one run per trainer seed, each in `out/seed-N`, and `out/seeds.json` with every
+/// run and the median of each figure over the seeds.
+fn run_follow_seeds(a: &FollowArgs, labels: &TargetLabels, mode: ReidMode) -> anyhow::Result<ExitCode> {
+    anyhow::ensure!(mode == ReidMode::Ocl, "--seeds: only --reid ocl learns, so only its runs differ by the trainer's seed");
+    // Realtime runs differ from one to the next whatever the seed: repeat them instead.
+    anyhow::ensure!(a.mode == RunMode::Lockstep, "--seeds: lock-step only (realtime runs vary run to run: repeat them)");
+    let mut runs = Vec::new();
+    let mut name = String::new();
+    for (k, &seed) in a.seeds.iter().enumerate() {
+        let method = MethodArgs { trainer_seed: Some(seed), ..a.method.clone() };
+        let (records, times, n) = follow_once(&a.source, labels, mode, &method, &format!("seed {seed} ({}/{})", k + 1, a.seeds.len()), None)?;
+        let m = score(&records);
+        write_run(&a.out.join(format!("seed-{seed}")), &records, &summary(&m, &n, &times), &thresholds(&method))?;
+        println!("seed {seed}: success {:.3}, wrong target {:.3}", m.success_rate, m.wrong_target_rate);
+        name = n;
+        runs.push((seed, m));
+    }
+    let s = seeds_summary(&name, &runs);
+    std::fs::write(a.out.join("seeds.json"), serde_json::to_string_pretty(&s)? + "\n")?;
+    println!(
+        "{name}, median over {} trainer seeds: success {:.3}, wrong target {:.3} (runs: {})",
+        runs.len(),
+        s["median_success_rate"].as_f64().unwrap_or_default(),
+        s["median_wrong_target_rate"].as_f64().unwrap_or_default(),
+        runs.iter().map(|(seed, m)| format!("{seed}: {:.3} / {:.3}", m.success_rate, m.wrong_target_rate)).collect::<Vec<_>>().join(", ")
+    );
+    println!("outputs in {}", a.out.display());
+    Ok(ExitCode::SUCCESS)
+}
+
+fn seeds_summary(method: &str, runs: &[(u64, FollowMetrics)]) -> serde_json::Value {
+    let med = |f: &dyn Fn(&FollowMetrics) -> f64| crate::bench::median(runs.iter().map(|(_, m)| f(m)).collect());
+    serde_json::json!({
+        "method": method,
+        "seeds": runs.iter().map(|(s, _)| *s).collect::<Vec<_>>(),
+        "median_success_rate": med(&|m| m.success_rate),
+        "median_wrong_target_rate": med(&|m| m.wrong_target_rate),
+        "runs": runs.iter().map(|(seed, m)| serde_json::json!({
+            "seed": seed, "success_rate": m.success_rate, "wrong_target_rate": m.wrong_target_rate, "failures": m.failures,
+        })).collect::<Vec<_>>(),
+    })
 }
 
 pub fn run_pets09(a: Pets09Args) -> anyhow::Result<ExitCode> {

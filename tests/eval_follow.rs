@@ -94,6 +94,21 @@ fn lockstep_ocl_runs_are_identical() {
     println!("success {} wrong {}", runs[0]["success_rate"], runs[0]["wrong_target_rate"]);
     assert!(runs[0]["frames"].as_u64().unwrap() >= 80);
     assert_eq!(runs[0], runs[1], "two lock-step runs differ");
+
+    // `--seeds`: one run per trainer seed. Seed 0 is the config's, so its run is the run
+    // above to the frame; another seed changes what is learned, so its scores differ.
+    let out = TestDir::new("rpf-follow-seeds");
+    let printed = follow_pets09_task9("ocl", &out, &["--fps", "7", "--max-frames", "90", "--seeds", "0,3"]);
+    assert!(printed.contains("median over 2 trainer seeds"), "{printed}");
+    let seeds: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(out.join("seeds.json")).unwrap()).unwrap();
+    assert_eq!(seeds["seeds"], serde_json::json!([0, 3]));
+    let rates: Vec<f64> = seeds["runs"].as_array().unwrap().iter().map(|r| r["success_rate"].as_f64().unwrap()).collect();
+    assert_eq!(seeds["median_success_rate"].as_f64().unwrap(), (rates[0] + rates[1]) / 2.0);
+    assert_eq!(rates[0], runs[0]["success_rate"].as_f64().unwrap());
+    let seed_frames = |seed: u64| std::fs::read_to_string(out.join(format!("seed-{seed}/frames.jsonl"))).unwrap();
+    assert_eq!(seed_frames(0), runs[0]["frames_jsonl"].as_str().unwrap(), "seed 0 is the config's seed: the same run");
+    assert_ne!(seed_frames(3), seed_frames(0), "another trainer seed learned the same to every score");
+    std::fs::remove_dir_all(&out).ok();
     // Once trainer weights are in use, frames carry the pretrained anchor's score per track.
     let anchored = runs[0]["frames_jsonl"]
         .as_str()
