@@ -609,30 +609,25 @@ fn run_follow_seeds(a: &FollowArgs, labels: &TargetLabels, mode: ReidMode) -> an
         name = n;
         runs.push((seed, m));
     }
-    let s = seeds_summary(&name, &runs);
+    let median_of = |f: fn(&FollowMetrics) -> f64| crate::bench::median(runs.iter().map(|(_, m)| f(m)).collect());
+    let (success, wrong) = (median_of(|m| m.success_rate), median_of(|m| m.wrong_target_rate));
+    let s = serde_json::json!({
+        "method": name,
+        "seeds": a.seeds,
+        "median_success_rate": success,
+        "median_wrong_target_rate": wrong,
+        "runs": runs.iter().map(|(seed, m)| serde_json::json!({
+            "seed": seed, "success_rate": m.success_rate, "wrong_target_rate": m.wrong_target_rate, "failures": m.failures,
+        })).collect::<Vec<_>>(),
+    });
     std::fs::write(a.out.join("seeds.json"), serde_json::to_string_pretty(&s)? + "\n")?;
     println!(
-        "{name}, median over {} trainer seeds: success {:.3}, wrong target {:.3} (runs: {})",
+        "{name}, median over {} trainer seeds: success {success:.3}, wrong target {wrong:.3} (runs: {})",
         runs.len(),
-        s["median_success_rate"].as_f64().unwrap_or_default(),
-        s["median_wrong_target_rate"].as_f64().unwrap_or_default(),
         runs.iter().map(|(seed, m)| format!("{seed}: {:.3} / {:.3}", m.success_rate, m.wrong_target_rate)).collect::<Vec<_>>().join(", ")
     );
     println!("outputs in {}", a.out.display());
     Ok(ExitCode::SUCCESS)
-}
-
-fn seeds_summary(method: &str, runs: &[(u64, FollowMetrics)]) -> serde_json::Value {
-    let med = |f: &dyn Fn(&FollowMetrics) -> f64| crate::bench::median(runs.iter().map(|(_, m)| f(m)).collect());
-    serde_json::json!({
-        "method": method,
-        "seeds": runs.iter().map(|(s, _)| *s).collect::<Vec<_>>(),
-        "median_success_rate": med(&|m| m.success_rate),
-        "median_wrong_target_rate": med(&|m| m.wrong_target_rate),
-        "runs": runs.iter().map(|(seed, m)| serde_json::json!({
-            "seed": seed, "success_rate": m.success_rate, "wrong_target_rate": m.wrong_target_rate, "failures": m.failures,
-        })).collect::<Vec<_>>(),
-    })
 }
 
 pub fn run_pets09(a: Pets09Args) -> anyhow::Result<ExitCode> {
