@@ -90,6 +90,13 @@ pub struct ReidConfig {
     /// target again only if no other track has better evidence of being it
     /// (trackers swap ids where the target was hidden; see `lifecycle`).
     pub contested_return: bool,
+    /// `rpf`: a track covered beyond `overlap_guard` by a nearer track is
+    /// scored on a crop that shows that person in front more than itself, so
+    /// that frame's score is not evidence of who it is: it is left out of the
+    /// track's evidence, and the track is neither taken back as the returning
+    /// target nor re-identified nor handed the target in that frame (see
+    /// `track_evidence::nearer_cover`).
+    pub skip_occluded_scores: bool,
     /// `rpf`: every track's recent scores are kept in every state, and while
     /// tracking, a target whose own mean over its last ζ_reid scores is at or
     /// below δ_reid is handed over to a track that passes re-identification
@@ -195,6 +202,7 @@ impl Default for ReidConfig {
             overlap_guard: 0.2,
             occluder_negatives: true,
             contested_return: false,
+            skip_occluded_scores: false,
             handover: true,
             initial_relock: true,
             learn_when_certain: false,

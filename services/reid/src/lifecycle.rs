@@ -45,7 +45,7 @@ use std::collections::HashMap;
 
 use rpf_proto::BBox;
 
-use crate::track_evidence::{clean_occluders, overlap_by_others, ScoreCalibration, TrackEvidence};
+use crate::track_evidence::{clean_occluders, nearer_cover, overlap_by_others, ScoreCalibration, TrackEvidence};
 use crate::witness::Testimony;
 
 pub use rpf_proto::LifecycleState;
@@ -81,6 +81,9 @@ pub struct LifecycleParams {
     /// `rpf`: the target's id coming back is taken back only if no other track
     /// has better evidence of being the target (see [`Lifecycle::contested_return`]).
     pub contested_return: bool,
+    /// `rpf`: the score of a track a nearer track covers beyond `overlap_guard`
+    /// is not its evidence (see [`Lifecycle::occluded`]).
+    pub skip_occluded_scores: bool,
     /// `rpf`: evidence is kept in every state, and a doubtful target is handed
     /// over to a track that passes re-identification (see [`Lifecycle::handover`]).
     pub handover: bool,
@@ -121,6 +124,7 @@ impl Default for LifecycleParams {
             overlap_guard: 0.2,
             occluder_negatives: false,
             contested_return: false,
+            skip_occluded_scores: false,
             handover: false,
             initial_relock: false,
             learn_when_certain: false,
@@ -146,6 +150,7 @@ impl From<&crate::ReidConfig> for LifecycleParams {
             overlap_guard: c.overlap_guard,
             occluder_negatives: c.occluder_negatives,
             contested_return: c.contested_return,
+            skip_occluded_scores: c.skip_occluded_scores,
             handover: c.handover,
             initial_relock: c.initial_relock,
             learn_when_certain: c.learn_when_certain,
@@ -350,9 +355,24 @@ impl Lifecycle {
         }
     }
 
-    /// This frame's scores into every present track's evidence.
+    /// `rpf` with `skip_occluded_scores`: the nearer track covering track `id`
+    /// beyond `overlap_guard`, with its share. The crop of a person behind
+    /// another shows the one in front (the demo, frame 127: the look-alike
+    /// behind the target scores 0.84, the target's score), so it says little
+    /// of who the track behind is.
+    fn occluded(&self, obs: &[Observation], id: u64) -> Option<(u64, f32)> {
+        let p = self.params;
+        if !(p.rule == Rule::Rpf && p.skip_occluded_scores) {
+            return None;
+        }
+        nearer_cover(obs.iter().find(|o| o.id == id)?, obs, p.overlap_guard)
+    }
+
+    /// This frame's scores into every present track's evidence (with
+    /// `skip_occluded_scores`, not those of tracks behind another).
     fn push_evidence(&mut self, obs: &[Observation]) {
-        for o in obs {
+        let occluded: Vec<u64> = obs.iter().map(|o| o.id).filter(|&id| self.occluded(obs, id).is_some()).collect();
+        for o in obs.iter().filter(|o| !occluded.contains(&o.id)) {
             self.evidence.push(o.id, o.score);
             if let Some(a) = o.anchor {
                 self.anchor_evidence.push(o.id, a);
@@ -390,7 +410,7 @@ impl Lifecycle {
     /// best such) takes its place. A target above δ_reid is never handed over,
     /// so a confident target does not give way to a newcomer.
     /// Returns (new target, its mean, its frames, the old target's mean).
-    fn handover(&self, target: u64) -> Option<(u64, f32, usize, f32)> {
+    fn handover(&self, obs: &[Observation], target: u64) -> Option<(u64, f32, usize, f32)> {
         let p = self.params;
         let own = self.evidence.mean(target)?;
         if own > p.delta_reid {
@@ -402,6 +422,7 @@ impl Lifecycle {
             .filter(|&id| id != target)
             .filter_map(|id| Some((id, self.evidence.mean(id)?, self.evidence.len(id))))
             .filter(|&(_, m, n)| n >= p.zeta_reid as usize && m > threshold && m > own)
+            .filter(|&(id, _, _)| self.occluded(obs, id).is_none())
             .filter(|&(id, _, _)| !p.anchor_reid || self.anchor_evidence.mean(id).is_none_or(|a| a > p.delta_reid))
             .max_by(|a, b| a.1.total_cmp(&b.1).then(b.0.cmp(&a.0)))
             .map(|(id, m, n)| (id, m, n, own))
@@ -502,6 +523,13 @@ impl Lifecycle {
                 }
                 None => (false, "no target".into()),
             },
+            LifecycleState::Reidentifying
+                if let Some((id, (by, share))) = self.absent.filter(|id| score_of(*id).is_some()).and_then(|id| Some((id, self.occluded(obs, id)?))) =>
+            {
+                // Back behind someone: its score is that person's; judged once it is in view.
+                let r = self.step_reidentifying(obs);
+                (false, format!("target id {id} back behind track {by} (covered {share:.2}): its crop shows that track, not taken back yet; {r}"))
+            }
             LifecycleState::Reidentifying if rpf && self.params.contested_return && self.absent.and_then(score_of).is_some() => {
                 self.contested_return(obs, self.absent.expect("checked"))
             }
@@ -515,7 +543,7 @@ impl Lifecycle {
         let mut reason = reason;
         if let (true, LifecycleState::Tracking, false, Some(target)) = (continuous, self.state, was_training, self.target.filter(|id| score_of(*id).is_some()))
         {
-            if let Some((to, m, n, own)) = self.handover(target) {
+            if let Some((to, m, n, own)) = self.handover(obs, target) {
                 self.target = Some(to);
                 learn = false;
                 reason =
@@ -685,7 +713,11 @@ impl Lifecycle {
         if !p.handover {
             self.push_evidence(obs);
         }
-        let mut ranked: Vec<(u64, f32, usize)> = obs.iter().filter_map(|o| self.evidence.mean(o.id).map(|m| (o.id, m, self.evidence.len(o.id)))).collect();
+        let mut ranked: Vec<(u64, f32, usize)> = obs
+            .iter()
+            .filter(|o| self.occluded(obs, o.id).is_none())
+            .filter_map(|o| self.evidence.mean(o.id).map(|m| (o.id, m, self.evidence.len(o.id))))
+            .collect();
         ranked.sort_by(|a, b| b.1.total_cmp(&a.1).then(a.0.cmp(&b.0)));
         let Some(&(id, mean, n)) = ranked.first() else {
             return "re-identifying: no candidate".into();
@@ -887,6 +919,11 @@ mod tests {
         l
     }
 
+    /// A track at x with its feet at image row `bottom` (boxes 10 × 20), scoring `s`.
+    fn feet_at(id: u64, s: f32, x: f32, bottom: f32) -> Observation {
+        Observation { bbox: BBox { x, y: bottom - 20.0, w: 10.0, h: 20.0 }, ..at(id, s, x) }
+    }
+
     /// A track at x (boxes 10 wide), scoring `s`.
     fn at(id: u64, s: f32, x: f32) -> Observation {
         Observation { id, score: s, bbox: BBox { x, y: 0.0, w: 10.0, h: 20.0 }, anchor: None, witness: None, view_samples: None }
@@ -942,7 +979,6 @@ mod tests {
         l.choose_target(1);
         l.step_observed(&[at(1, 0.9, 0.0)]);
         l.step_observed(&[at(1, 0.9, 0.0)]);
-        let feet_at = |id, s, x, bottom: f32| Observation { bbox: BBox { x, y: bottom - 20.0, w: 10.0, h: 20.0 }, ..at(id, s, x) };
         // Track 2 covers half the target, its feet lower in the image (nearer): its crop is its own.
         let d = l.step_observed(&[feet_at(1, 0.9, 0.0, 20.0), feet_at(2, 0.2, 5.0, 30.0)]);
         assert_eq!((d.state, d.target_id, d.learn), (Tracking, Some(1), false), "{}", d.reason);
@@ -963,6 +999,35 @@ mod tests {
         off.step_observed(&[at(1, 0.9, 0.0)]);
         off.step_observed(&[at(1, 0.9, 0.0)]);
         assert!(off.step_observed(&[feet_at(1, 0.9, 0.0, 20.0), feet_at(2, 0.2, 5.0, 30.0)]).occluder_negatives.is_empty());
+    }
+
+    #[test]
+    fn a_track_behind_another_is_not_taken_back_re_identified_or_given_evidence_for_that_frame() {
+        let params = LifecycleParams { rule: Rule::Rpf, initial_training_frames: 2, handover: true, skip_occluded_scores: true, ..Default::default() };
+        // The demo's frame 127: id 1 comes back behind track 3 (feet 5 px higher, 0.375 of it
+        // covered) and scores 0.84 on a crop that shows track 3's person.
+        let mut l = tracking_with(params);
+        assert_eq!(l.step_observed(&[feet_at(3, 0.5, 0.0, 30.0)]).state, Reidentifying);
+        let d = l.step_observed(&[feet_at(3, 0.5, 0.0, 30.0), feet_at(1, 0.84, 5.0, 25.0)]);
+        assert_eq!((d.state, d.target_id, d.learn), (Reidentifying, None, false), "{}", d.reason);
+        assert!(d.reason.starts_with("target id 1 back behind track 3 (covered 0.38)"), "{}", d.reason);
+        // In view again, it is taken back on its own score, as in Algorithm 1.
+        let d = l.step_observed(&[feet_at(3, 0.5, 0.0, 30.0), feet_at(1, 0.8, 40.0, 25.0)]);
+        assert_eq!((d.state, d.target_id, d.learn), (Tracking, Some(1), true), "{}", d.reason);
+        // A candidate's frames behind another are not its evidence, nor is it re-identified in them:
+        // track 2 scores 0.9 behind track 3 for five frames, then 0.6 in view.
+        let mut l = lost_after_training(params);
+        for _ in 0..5 {
+            let d = l.step_observed(&[feet_at(3, 0.1, 0.0, 30.0), feet_at(2, 0.9, 5.0, 25.0)]);
+            assert_eq!(d.state, Reidentifying, "{}", d.reason);
+        }
+        let d = l.step_observed(&[feet_at(3, 0.1, 0.0, 30.0), feet_at(2, 0.6, 40.0, 25.0)]);
+        assert_eq!(d.state, Reidentifying, "one frame of evidence, 0.60: {}", d.reason);
+        assert_eq!(d.evidence.iter().find(|(id, _)| *id == 2).map(|e| e.1), Some(0.6));
+        // Off: the same frames re-identify it on the occluded crops.
+        let mut off = lost_after_training(LifecycleParams { skip_occluded_scores: false, ..params });
+        let states: Vec<_> = (0..5).map(|_| off.step_observed(&[feet_at(3, 0.1, 0.0, 30.0), feet_at(2, 0.9, 5.0, 25.0)]).state).collect();
+        assert_eq!(states.last(), Some(&Tracking));
     }
 
     #[test]

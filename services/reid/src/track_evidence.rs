@@ -151,15 +151,29 @@ fn covered_share(of: &BBox, by: &BBox) -> f32 {
 /// the image, the nearer the person (a box cut by the image's bottom edge is
 /// nearest). Their crops show themselves, not the target behind them.
 pub fn clean_occluders(target: &Observation, obs: &[Observation], guard: f32) -> Vec<u64> {
-    let bottom = |o: &Observation| o.bbox.y + o.bbox.h;
-    let covered_by_nearer = |o: &Observation| obs.iter().filter(|n| n.id != o.id && bottom(n) > bottom(o)).any(|n| covered_share(&o.bbox, &n.bbox) > guard);
     overlap_by_others(target, obs)
         .into_iter()
         .filter(|(_, share)| *share > guard)
         .filter_map(|(id, _)| obs.iter().find(|o| o.id == id))
-        .filter(|o| bottom(o) > bottom(target) && !covered_by_nearer(o))
+        .filter(|o| bottom(o) > bottom(target) && nearer_cover(o, obs, guard).is_none())
         .map(|o| o.id)
         .collect()
+}
+
+/// The nearer track (bottom edge lower, as in [`clean_occluders`]) covering
+/// `o` most, if it covers more than `guard` of it: `o`'s crop then shows
+/// that person in front more than `o` itself. Returns (its id, the share).
+pub fn nearer_cover(o: &Observation, obs: &[Observation], guard: f32) -> Option<(u64, f32)> {
+    obs.iter()
+        .filter(|n| n.id != o.id && bottom(n) > bottom(o))
+        .map(|n| (n.id, covered_share(&o.bbox, &n.bbox)))
+        .filter(|&(_, share)| share > guard)
+        .max_by(|a, b| a.1.total_cmp(&b.1).then(b.0.cmp(&a.0)))
+}
+
+/// The image row of a box's bottom edge: the lower, the nearer the person.
+fn bottom(o: &Observation) -> f32 {
+    o.bbox.y + o.bbox.h
 }
 
 fn intersection(a: &BBox, b: &BBox) -> f32 {
@@ -221,6 +235,22 @@ mod tests {
         assert!(clean_occluders(&target, &[target, o(2, 9.0, 5.0, 20.0)], 0.2).is_empty());
         // Track 4, nearer still, covers track 2: track 2's crop is mixed too.
         assert!(clean_occluders(&target, &[target, o(2, 5.0, 5.0, 20.0), o(4, 7.0, 10.0, 20.0)], 0.2).iter().all(|id| *id != 2));
+    }
+
+    #[test]
+    fn a_track_is_behind_the_nearer_track_that_covers_it_most() {
+        let o = |id, x, y, h| Observation { id, score: 0.0, bbox: BBox { x, y, w: 10.0, h }, anchor: None, witness: None, view_samples: None };
+        // Track 1's feet at 20: track 2 (feet at 25) covers 0.375 of it, track 3 (feet at 28) 0.24.
+        let (t1, t2, t3) = (o(1, 0.0, 0.0, 20.0), o(2, 5.0, 5.0, 20.0), o(3, -6.0, 8.0, 20.0));
+        let obs = [t1, t2, t3];
+        let (by, share) = nearer_cover(&t1, &obs, 0.2).expect("covered by nearer tracks");
+        assert_eq!(by, 2);
+        assert!((share - 0.375).abs() < 1e-6, "{share}");
+        // Track 2 is behind track 3 but not covered by it; track 3 is nearest of all.
+        assert_eq!(nearer_cover(&t2, &obs, 0.2), None);
+        assert_eq!(nearer_cover(&t3, &obs, 0.2), None);
+        // At or below the guard nobody is behind anybody.
+        assert_eq!(nearer_cover(&t1, &obs, 0.5), None);
     }
 
     #[test]
