@@ -10,6 +10,8 @@
 //! - [`clean_occluders`]: which of the tracks covering the target stand in
 //!   front of it. Their crops are their own (the occluded person is behind
 //!   them), so they are clean negatives even when the target's crop is not.
+//! - [`nearer_cover`]: the nearer track covering a track; the covered track's
+//!   crop shows that person more than itself (`[reid] skip_occluded_scores`).
 //! - [`ScoreCalibration`]: how high non-targets score with this recording's
 //!   classifier (optional; see its doc for what it measured).
 
