@@ -9,13 +9,7 @@ someone else between, is where the tracker moved ids between people.
 """
 import argparse, json
 
-
-def iou(a, b):
-    iw = max(0.0, min(a["x"] + a["w"], b["x"] + b["w"]) - max(a["x"], b["x"]))
-    ih = max(0.0, min(a["y"] + a["h"], b["y"] + b["h"]) - max(a["y"], b["y"]))
-    inter = iw * ih
-    union = a["w"] * a["h"] + b["w"] * b["h"] - inter
-    return inter / union if union > 0 else 0.0
+from boxes import iou
 
 
 def main():
