@@ -15,8 +15,9 @@ use rpf_proto::{BBox, Detections, Keys, PersonDetection, Qos};
 
 #[tokio::test(flavor = "multi_thread")]
 async fn the_service_tracks_every_frame_like_the_offline_tracker() {
-    // Every frame arrives only while the tracker keeps up (its queue holds 32 detections, sent
-    // 2 ms apart): a whole-stack test beside it stalled it past that once (frame 210 lost).
+    // The tracker keeps the newest 32 detections when it falls behind (as on the robot), so
+    // the test keeps at most WINDOW frames in flight: a stall of the machine (tests beside
+    // this one; frames 210 and 337 were once lost so) then delays frames, it drops none.
     let _turn = one_at_a_time();
     let data = shared().join("data/pets09_s2l1");
     let det_path = data.join("det/det.txt");
@@ -52,13 +53,22 @@ async fn the_service_tracks_every_frame_like_the_offline_tracker() {
     let publ = Publisher::declare_with_qos(&session, &keys, DETECTIONS, Qos::Reliable, &stats).await.unwrap();
     // The tracker subscribes to detections last (after declaring its tracks publisher): subscribed means ready.
     assert!(publ.wait_for_subscribers(Duration::from_secs(20)).await.unwrap(), "tracker never subscribed");
+    const WINDOW: usize = 16;
+    let mut received = Vec::with_capacity(frames.len());
     for (seq, persons) in &frames {
+        if *seq as usize >= received.len() + WINDOW {
+            let n = received.len();
+            received.push(sub.recv_timeout(Duration::from_secs(10)).await.unwrap().unwrap_or_else(|| panic!("no Tracks for frame {n}")));
+        }
         let d = Detections { frame_seq: *seq, image_width: 768, image_height: 576, persons: persons.clone() };
         publ.put_with_seq(&d, *seq, rpf_proto::now_ns()).await.unwrap();
         tokio::time::sleep(Duration::from_millis(2)).await;
     }
-    for seq in 0..795u64 {
-        let r = sub.recv_timeout(Duration::from_secs(10)).await.unwrap().unwrap_or_else(|| panic!("no Tracks for frame {seq}"));
+    while received.len() < frames.len() {
+        let n = received.len();
+        received.push(sub.recv_timeout(Duration::from_secs(10)).await.unwrap().unwrap_or_else(|| panic!("no Tracks for frame {n}")));
+    }
+    for (seq, r) in (0..795u64).zip(&received) {
         assert_eq!(r.msg.frame_seq, seq);
         let want = expected.remove(&seq).unwrap_or_default();
         assert_eq!(r.msg.tracks.len(), want.len(), "frame {seq}");
