@@ -1,7 +1,7 @@
 #!/usr/bin/env python3
 """One character per frame of lock-step `frames.jsonl` runs, 100 frames a line, so that
-runs (seeds, configs) can be read against each other (README, "The demo over trainer
-seeds" and "Newcomers at the frame's edge, and three more measurements"):
+runs (seeds, configs) can be read against each other (README, "Newcomers at the frame's
+edge, and three more measurements"):
 
   .  the output is on the labelled target (IoU >= 0.5)
   x  the output is on someone else

@@ -56,20 +56,30 @@ else:
             people[i]["target"] = tuple(v)
 
 
-def decode(path):
-    """Every frame of an image or video file, RGB."""
-    probe = subprocess.run(["ffprobe", "-v", "error", "-select_streams", "v:0", "-show_entries", "stream=width,height", "-of", "csv=p=0", path],
-                           capture_output=True, check=True, text=True).stdout.split(",")
-    w, h = int(probe[0]), int(probe[1])
+def probe(path):
+    """(width, height) of an image or video file."""
+    out = subprocess.run(["ffprobe", "-v", "error", "-select_streams", "v:0", "-show_entries", "stream=width,height", "-of", "csv=p=0", path],
+                         capture_output=True, check=True, text=True).stdout.split(",")
+    return int(out[0]), int(out[1])
+
+
+def decode(path, size):
+    """Every frame of an image or video file of `size`, RGB."""
     raw = subprocess.run(["ffmpeg", "-loglevel", "error", "-i", path, "-f", "rawvideo", "-pix_fmt", "rgb24", "-"], capture_output=True, check=True).stdout
-    return np.frombuffer(raw, np.uint8).reshape(-1, h, w, 3)
+    return np.frombuffer(raw, np.uint8).reshape(-1, size[1], size[0], 3)
 
 
-video = None if a.mot else decode(a.video)
+def image_path(i):
+    return os.path.join(a.mot, "img1", f"{i + 1:06d}.jpg")
+
+
+# Every frame of a sequence has one size: probed once, not per frame.
+size = probe(image_path(0) if a.mot else a.video)
+video = None if a.mot else decode(a.video, size)
 
 
 def frame_rgb(i):
-    return decode(os.path.join(a.mot, "img1", f"{i + 1:06d}.jpg"))[0] if a.mot else video[i]
+    return decode(image_path(i), size)[0] if a.mot else video[i]
 
 
 def patch(img, b):
@@ -134,8 +144,13 @@ for f in frames:
         p0, p1 = person(f - 1, tracks[f - 1][i]), person(f, tracks[f][i])
         if a.labels and not (p0 or p1):
             continue  # only the target is labelled: a pair without it says nothing
-        kind = "same" if p0 and p0 == p1 else "switch" if p0 and p1 else "switch" if a.labels and (p0 is None) != (p1 is None) and people[f] and people[f - 1] else None
-        if kind is None:
+        if p0 and p0 == p1:
+            kind = "same"
+        elif p0 and p1:
+            kind = "switch"
+        elif a.labels and (p0 is None) != (p1 is None) and people[f] and people[f - 1]:
+            kind = "switch"  # the labelled target under the id in one frame, labelled elsewhere in the other
+        else:
             continue
         sim = float(feats[(f - 1, i)] @ feats[(f, i)])
         rows[(kind, covered(f, i) or covered(f - 1, i))].append((sim, f, i))
