@@ -1,7 +1,8 @@
 #!/usr/bin/env python3
 """Does a track's appearance stay like itself from one frame to the next, and
 change when the tracker moves its id to someone else? (README, "Newcomers at the
-frame's edge, and three more measurements".)
+frame's edge, and three more measurements"; the comparison at moves below: "The whole
+table at one commit, and the paper's rule with OCL".)
 
 For every track id seen in two consecutive frames of lock-step `frames.jsonl`
 files, the cosine similarity of the pretrained OSNet's 512-d global features of
@@ -9,6 +10,14 @@ its two crops, filed by what the ground truth says about the id:
   same    - both boxes cover the same labelled person (IoU >= 0.5);
   switch  - they cover two different labelled persons.
 and by whether another track covers more than 0.2 of either box.
+
+Then, for every move whose first person is on another track in the same frame,
+whether the moved id's appearance history prefers that person: the cosine of the
+id's exponential mean feature (weight 0.1 for the newest, as BoT-SORT keeps one) over
+its last 30 frames on its first person, and of its previous frame's feature alone,
+to the crop the id moved to and to the crop of its first person. If it preferred
+the first person at most moves, a tracker that weighs appearance into association
+would keep the id there.
 
     .rpf/venv/bin/python scripts/analysis/track_continuity.py --video ../shared/data/demo/zed_following.mp4 \
         --labels tests/data/demo_zed_following_labels.txt D/seed-0/frames.jsonl
@@ -161,3 +170,35 @@ for (kind, cov), v in sorted(rows.items()):
     print(f"{kind:6s} {'covered' if cov else 'clear  '} n={len(s):5d}  min {s.min():.3f}  q01 {q[0]:.3f}  q05 {q[1]:.3f}  median {q[2]:.3f}  q95 {q[3]:.3f}")
     if kind == "switch":
         print("   ", ", ".join(f"frame {f} id {i}: {sim:.3f}" for sim, f, i in sorted(v, key=lambda x: x[1])[:20]))
+
+
+# Would the moved id's appearance history have kept it on its first person?
+moves = []
+for f in frames:
+    if f - 1 not in tracks:
+        continue
+    for i in tracks[f]:
+        if i not in tracks[f - 1]:
+            continue
+        p0, p1 = person(f - 1, tracks[f - 1][i]), person(f, tracks[f][i])
+        if not p0 or p0 == p1:
+            continue
+        first = [j for j in sorted(tracks[f]) if j != i and person(f, tracks[f][j]) == p0]
+        if not first:
+            continue  # the first person is on no track in this frame: nothing to prefer
+        j = first[0]
+        mean = None
+        for g in range(max(0, f - 30), f):
+            if i in tracks.get(g, {}) and person(g, tracks[g][i]) == p0:
+                v = feats[(g, i)]
+                mean = v if mean is None else 0.9 * mean + 0.1 * v
+                mean = mean / np.linalg.norm(mean)
+        last = feats[(f - 1, i)]
+        moved, kept = feats[(f, i)], feats[(f, j)]
+        moves.append((float(mean @ kept) > float(mean @ moved), float(last @ kept) > float(last @ moved)))
+        print(f"move at frame {f}: id {i} to another person, its first person on id {j}: "
+              f"mean feature {float(mean @ moved):.3f} to the moved-to crop, {float(mean @ kept):.3f} to the first person's; "
+              f"previous frame {float(last @ moved):.3f} / {float(last @ kept):.3f}")
+if moves:
+    print(f"the first person preferred at {sum(m[0] for m in moves)} of {len(moves)} moves by the mean feature, "
+          f"{sum(m[1] for m in moves)} by the previous frame's")

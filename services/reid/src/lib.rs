@@ -143,6 +143,10 @@ pub struct ReidConfig {
     /// while no track overlaps or outscores it and it has been certain since its id
     /// last could have moved (`Lifecycle::unfamiliar_view`; README).
     pub unfamiliar_view: bool,
+    /// `rpf`: re-identification and handover ask for each of a candidate's last
+    /// ζ_reid scores above δ_reid (the paper's consecutive frames) instead of
+    /// their mean (`LifecycleParams::evidence_streak`; README).
+    pub evidence_streak: bool,
     /// The witness's ONNX model (OpenVINO person-reidentification-retail-0248).
     pub witness_model: String,
     /// `rpf`: re-identification asks for a quantile of the others' out-of-sample
@@ -211,6 +215,7 @@ impl Default for ReidConfig {
             anchor_reid: false,
             witness: false,
             unfamiliar_view: false,
+            evidence_streak: false,
             witness_model: "../shared/models/person-reidentification-retail-0248.onnx".into(),
             calibrated_reid: false,
             calibration_quantile: 0.95,

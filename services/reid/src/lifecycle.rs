@@ -109,6 +109,10 @@ pub struct LifecycleParams {
     /// track overlaps or outscores it and it has been certain since its id last
     /// could have moved (see [`Lifecycle::unfamiliar_view`]).
     pub unfamiliar_view: bool,
+    /// `rpf`: a candidate's evidence is the lowest of its last ζ_reid scores,
+    /// not their mean: re-identification and handover then ask, as the paper
+    /// does, for ζ_reid frames each above δ_reid (see [`Lifecycle::candidate_evidence`]).
+    pub evidence_streak: bool,
     /// The samples of a view below which the classifiers cannot judge it (`min_positive_samples`).
     pub min_view_samples: usize,
 }
@@ -134,6 +138,7 @@ impl Default for LifecycleParams {
             anchor_reid: false,
             witness: false,
             unfamiliar_view: false,
+            evidence_streak: false,
             min_view_samples: 5,
         }
     }
@@ -160,6 +165,7 @@ impl From<&crate::ReidConfig> for LifecycleParams {
             anchor_reid: c.anchor_reid && c.pretrained_anchor,
             witness: c.witness,
             unfamiliar_view: c.unfamiliar_view,
+            evidence_streak: c.evidence_streak,
             min_view_samples: c.min_positive_samples,
         }
     }
@@ -420,7 +426,7 @@ impl Lifecycle {
         self.evidence
             .ids()
             .filter(|&id| id != target)
-            .filter_map(|id| Some((id, self.evidence.mean(id)?, self.evidence.len(id))))
+            .filter_map(|id| Some((id, self.candidate_evidence(id)?, self.evidence.len(id))))
             .filter(|&(_, m, n)| n >= p.zeta_reid as usize && m > threshold && m > own)
             .filter(|&(id, _, _)| self.occluded(obs, id).is_none())
             .filter(|&(id, _, _)| !p.anchor_reid || self.anchor_evidence.mean(id).is_none_or(|a| a > p.delta_reid))
@@ -716,7 +722,7 @@ impl Lifecycle {
         let mut ranked: Vec<(u64, f32, usize)> = obs
             .iter()
             .filter(|o| self.occluded(obs, o.id).is_none())
-            .filter_map(|o| self.evidence.mean(o.id).map(|m| (o.id, m, self.evidence.len(o.id))))
+            .filter_map(|o| self.candidate_evidence(o.id).map(|m| (o.id, m, self.evidence.len(o.id))))
             .collect();
         ranked.sort_by(|a, b| b.1.total_cmp(&a.1).then(a.0.cmp(&b.0)));
         let Some(&(id, mean, n)) = ranked.first() else {
@@ -754,9 +760,21 @@ impl Lifecycle {
                 Some(t) => format!(", the witness vouches ({:.2} > {:.2})", t.similarity, t.others_median),
                 None => String::new(),
             };
-            return format!("track {id}: mean of its last {n} scores {mean:.2} > {which} {threshold:.2}, best of {}{vouched}: re-identified", ranked.len());
+            let of = if p.evidence_streak { "lowest" } else { "mean" };
+            return format!("track {id}: {of} of its last {n} scores {mean:.2} > {which} {threshold:.2}, best of {}{vouched}: re-identified", ranked.len());
         }
         format!("re-identifying: best track {id} at {mean:.2} over {n} frames ({which} {threshold:.2})")
+    }
+
+    /// `rpf`: a candidate's evidence of being the target, from its last ζ_reid
+    /// scores: their mean (one dip does not reset it), or with `evidence_streak`
+    /// their lowest (every frame above δ_reid, as the paper's consecutive frames).
+    fn candidate_evidence(&self, id: u64) -> Option<f32> {
+        if self.params.evidence_streak {
+            self.evidence.min(id)
+        } else {
+            self.evidence.mean(id)
+        }
     }
 
     /// `rpf`: what a candidate's evidence must exceed: the others' high
@@ -1132,6 +1150,21 @@ mod tests {
         for s in [0.9, 0.9, 0.6, 0.9, 0.9] {
             assert_eq!(p.step(&[(7, s)]).state, Reidentifying);
         }
+    }
+
+    #[test]
+    fn with_evidence_streak_a_dip_below_delta_reid_holds_a_candidate_back_for_zeta_frames() {
+        let params = LifecycleParams { rule: Rule::Rpf, initial_training_frames: 2, evidence_streak: true, ..Default::default() };
+        let mut l = lost_after_training(params);
+        // The same scores the mean accepts at the 5th frame (previous test): the dip keeps it out.
+        for (i, s) in [0.9, 0.9, 0.6, 0.9, 0.9, 0.9, 0.9].into_iter().enumerate() {
+            let d = l.step_observed(&[at(7, s, 50.0)]);
+            assert_eq!(d.state, Reidentifying, "frame {i}: {}", d.reason);
+        }
+        // Five frames above δ_reid since the dip: re-identified.
+        let d = l.step_observed(&[at(7, 0.9, 50.0)]);
+        assert_eq!((d.state, d.target_id), (Tracking, Some(7)), "{}", d.reason);
+        assert!(d.reason.contains("scores 0.90 > δ_reid"), "the lowest of them is the evidence: {}", d.reason);
     }
 
     #[test]

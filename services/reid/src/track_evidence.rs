@@ -47,6 +47,13 @@ impl TrackEvidence {
         Some(q.iter().sum::<f32>() / q.len() as f32)
     }
 
+    /// Lowest of the track's recent scores (`None` before its first): above
+    /// δ_reid over a full window is the paper's ζ_reid consecutive frames.
+    pub fn min(&self, id: u64) -> Option<f32> {
+        let q = self.scores.get(&id).filter(|q| !q.is_empty())?;
+        q.iter().copied().reduce(f32::min)
+    }
+
     /// Scores held for the track (at most the window).
     pub fn len(&self, id: u64) -> usize {
         self.scores.get(&id).map_or(0, |q| q.len())
