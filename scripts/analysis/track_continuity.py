@@ -143,26 +143,30 @@ def covered(f, i):
     return worst > a.cover
 
 
+def pairs():
+    """(frame, id, its person in the frame before, in this frame) for every id seen in both."""
+    for f in frames:
+        if f - 1 not in tracks:
+            continue
+        for i in tracks[f]:
+            if i in tracks[f - 1]:
+                yield f, i, person(f - 1, tracks[f - 1][i]), person(f, tracks[f][i])
+
+
 rows = defaultdict(list)
-for f in frames:
-    if f - 1 not in tracks:
+for f, i, p0, p1 in pairs():
+    if a.labels and not (p0 or p1):
+        continue  # only the target is labelled: a pair without it says nothing
+    if p0 and p0 == p1:
+        kind = "same"
+    elif p0 and p1:
+        kind = "switch"
+    elif a.labels and (p0 is None) != (p1 is None) and people[f] and people[f - 1]:
+        kind = "switch"  # the labelled target under the id in one frame, labelled elsewhere in the other
+    else:
         continue
-    for i in tracks[f]:
-        if i not in tracks[f - 1]:
-            continue
-        p0, p1 = person(f - 1, tracks[f - 1][i]), person(f, tracks[f][i])
-        if a.labels and not (p0 or p1):
-            continue  # only the target is labelled: a pair without it says nothing
-        if p0 and p0 == p1:
-            kind = "same"
-        elif p0 and p1:
-            kind = "switch"
-        elif a.labels and (p0 is None) != (p1 is None) and people[f] and people[f - 1]:
-            kind = "switch"  # the labelled target under the id in one frame, labelled elsewhere in the other
-        else:
-            continue
-        sim = float(feats[(f - 1, i)] @ feats[(f, i)])
-        rows[(kind, covered(f, i) or covered(f - 1, i))].append((sim, f, i))
+    sim = float(feats[(f - 1, i)] @ feats[(f, i)])
+    rows[(kind, covered(f, i) or covered(f - 1, i))].append((sim, f, i))
 
 for (kind, cov), v in sorted(rows.items()):
     s = np.array([x[0] for x in v])
@@ -174,31 +178,25 @@ for (kind, cov), v in sorted(rows.items()):
 
 # Would the moved id's appearance history have kept it on its first person?
 moves = []
-for f in frames:
-    if f - 1 not in tracks:
+for f, i, p0, p1 in pairs():
+    if not p0 or p0 == p1:
         continue
-    for i in tracks[f]:
-        if i not in tracks[f - 1]:
-            continue
-        p0, p1 = person(f - 1, tracks[f - 1][i]), person(f, tracks[f][i])
-        if not p0 or p0 == p1:
-            continue
-        first = [j for j in sorted(tracks[f]) if j != i and person(f, tracks[f][j]) == p0]
-        if not first:
-            continue  # the first person is on no track in this frame: nothing to prefer
-        j = first[0]
-        mean = None
-        for g in range(max(0, f - 30), f):
-            if i in tracks.get(g, {}) and person(g, tracks[g][i]) == p0:
-                v = feats[(g, i)]
-                mean = v if mean is None else 0.9 * mean + 0.1 * v
-                mean = mean / np.linalg.norm(mean)
-        last = feats[(f - 1, i)]
-        moved, kept = feats[(f, i)], feats[(f, j)]
-        moves.append((float(mean @ kept) > float(mean @ moved), float(last @ kept) > float(last @ moved)))
-        print(f"move at frame {f}: id {i} to another person, its first person on id {j}: "
-              f"mean feature {float(mean @ moved):.3f} to the moved-to crop, {float(mean @ kept):.3f} to the first person's; "
-              f"previous frame {float(last @ moved):.3f} / {float(last @ kept):.3f}")
+    first = [j for j in sorted(tracks[f]) if j != i and person(f, tracks[f][j]) == p0]
+    if not first:
+        continue  # the first person is on no track in this frame: nothing to prefer
+    j = first[0]
+    mean = None
+    for g in range(max(0, f - 30), f):
+        if i in tracks.get(g, {}) and person(g, tracks[g][i]) == p0:
+            v = feats[(g, i)]
+            mean = v if mean is None else 0.9 * mean + 0.1 * v
+            mean = mean / np.linalg.norm(mean)
+    last = feats[(f - 1, i)]
+    moved, kept = feats[(f, i)], feats[(f, j)]
+    moves.append((float(mean @ kept) > float(mean @ moved), float(last @ kept) > float(last @ moved)))
+    print(f"move at frame {f}: id {i} to another person, its first person on id {j}: "
+          f"mean feature {float(mean @ moved):.3f} to the moved-to crop, {float(mean @ kept):.3f} to the first person's; "
+          f"previous frame {float(last @ moved):.3f} / {float(last @ kept):.3f}")
 if moves:
     print(f"the first person preferred at {sum(m[0] for m in moves)} of {len(moves)} moves by the mean feature, "
           f"{sum(m[1] for m in moves)} by the previous frame's")
