@@ -21,11 +21,6 @@ from boxes import iou
 DROP = re.compile(r"target id (\d+) at (-?[\d.]+) ≤ δ_sw: dropped")
 
 
-def touches(a, b):
-    return (min(a["x"] + a["w"], b["x"] + b["w"]) > max(a["x"], b["x"])
-            and min(a["y"] + a["h"], b["y"] + b["h"]) > max(a["y"], b["y"]))
-
-
 totals = {"alone": [0, 0, 0], "touched": [0, 0, 0]}  # drops, frames on the target after, frames not
 for path in sys.argv[1:]:
     records = [json.loads(line) for line in open(path)]
@@ -36,7 +31,7 @@ for path in sys.argv[1:]:
         tid = int(m.group(1))
         tracks = {t["id"]: t["bbox"] for t in r["decision"]["tracks"]}
         box = tracks[tid]
-        near = [j for j, b in tracks.items() if j != tid and touches(b, box)]
+        near = [j for j, b in tracks.items() if j != tid and iou(b, box) > 0]  # the boxes touch
         on = r.get("gt") is not None and iou(box, r["gt"]) >= 0.5
         after_on = after_off = 0
         for s in records[k + 1:]:

@@ -143,18 +143,13 @@ def covered(f, i):
     return worst > a.cover
 
 
-def pairs():
-    """(frame, id, its person in the frame before, in this frame) for every id seen in both."""
-    for f in frames:
-        if f - 1 not in tracks:
-            continue
-        for i in tracks[f]:
-            if i in tracks[f - 1]:
-                yield f, i, person(f - 1, tracks[f - 1][i]), person(f, tracks[f][i])
+# (frame, id, its person in the frame before, in this frame) for every id seen in both.
+pairs = [(f, i, person(f - 1, tracks[f - 1][i]), person(f, tracks[f][i]))
+         for f in frames if f - 1 in tracks for i in tracks[f] if i in tracks[f - 1]]
 
 
 rows = defaultdict(list)
-for f, i, p0, p1 in pairs():
+for f, i, p0, p1 in pairs:
     if a.labels and not (p0 or p1):
         continue  # only the target is labelled: a pair without it says nothing
     if p0 and p0 == p1:
@@ -178,7 +173,7 @@ for (kind, cov), v in sorted(rows.items()):
 
 # Would the moved id's appearance history have kept it on its first person?
 moves = []
-for f, i, p0, p1 in pairs():
+for f, i, p0, p1 in pairs:
     if not p0 or p0 == p1:
         continue
     first = [j for j in sorted(tracks[f]) if j != i and person(f, tracks[f][j]) == p0]

@@ -413,7 +413,8 @@ impl Lifecycle {
     /// 217–224). A target whose own mean over its last ζ_reid scores is at or
     /// below δ_reid is in doubt; a track that would pass re-identification now
     /// (ζ_reid scores, mean above the threshold and above the target's, the
-    /// best such) takes its place. A target above δ_reid is never handed over,
+    /// best such) takes its place. With `evidence_streak` the candidate's lowest
+    /// score stands for its mean; the target's doubt stays its mean. A target above δ_reid is never handed over,
     /// so a confident target does not give way to a newcomer.
     /// Returns (new target, its mean, its frames, the old target's mean).
     fn handover(&self, obs: &[Observation], target: u64) -> Option<(u64, f32, usize, f32)> {
@@ -725,18 +726,18 @@ impl Lifecycle {
             .filter_map(|o| self.candidate_evidence(o.id).map(|m| (o.id, m, self.evidence.len(o.id))))
             .collect();
         ranked.sort_by(|a, b| b.1.total_cmp(&a.1).then(a.0.cmp(&b.0)));
-        let Some(&(id, mean, n)) = ranked.first() else {
+        let Some(&(id, evidence, n)) = ranked.first() else {
             return "re-identifying: no candidate".into();
         };
         let (threshold, which) = self.reid_threshold();
-        if n >= p.zeta_reid as usize && mean > threshold {
+        if n >= p.zeta_reid as usize && evidence > threshold {
             // The learned extractor can be sure of a newcomer it has never been
             // shown as "other" (the open set); the anchor's features never
             // learned, so it has to be convinced on its own.
             if let (true, Some(a)) = (p.anchor_reid, self.anchor_evidence.mean(id)) {
                 if a <= p.delta_reid {
                     return format!(
-                        "re-identifying: best track {id} at {mean:.2} over {n} frames > {which} {threshold:.2}, but the pretrained anchor's mean {a:.2} ≤ δ_reid"
+                        "re-identifying: best track {id} at {evidence:.2} over {n} frames > {which} {threshold:.2}, but the pretrained anchor's mean {a:.2} ≤ δ_reid"
                     );
                 }
             }
@@ -747,7 +748,7 @@ impl Lifecycle {
             if let Some(t) = testimony {
                 if !t.vouches() {
                     return format!(
-                        "re-identifying: best track {id} at {mean:.2} over {n} frames > {which} {threshold:.2}, but the witness finds it no more like the target than the median other ({:.2} ≤ {:.2})",
+                        "re-identifying: best track {id} at {evidence:.2} over {n} frames > {which} {threshold:.2}, but the witness finds it no more like the target than the median other ({:.2} ≤ {:.2})",
                         t.similarity, t.others_median
                     );
                 }
@@ -761,9 +762,9 @@ impl Lifecycle {
                 None => String::new(),
             };
             let of = if p.evidence_streak { "lowest" } else { "mean" };
-            return format!("track {id}: {of} of its last {n} scores {mean:.2} > {which} {threshold:.2}, best of {}{vouched}: re-identified", ranked.len());
+            return format!("track {id}: {of} of its last {n} scores {evidence:.2} > {which} {threshold:.2}, best of {}{vouched}: re-identified", ranked.len());
         }
-        format!("re-identifying: best track {id} at {mean:.2} over {n} frames ({which} {threshold:.2})")
+        format!("re-identifying: best track {id} at {evidence:.2} over {n} frames ({which} {threshold:.2})")
     }
 
     /// `rpf`: a candidate's evidence of being the target, from its last ζ_reid
