@@ -13,6 +13,7 @@ use rpf_evaluation::following_metrics::{score, FollowMetrics, FrameDecision, Fra
 use rpf_evaluation::frame_state::FrameState;
 use rpf_evaluation::lockstep::{FollowSetup, LockstepFollower, ReidMode, StageTimes};
 use rpf_evaluation::plots;
+use rpf_evaluation::same_person::{self, People};
 use rpf_evaluation::target_labels::{self, TargetLabels};
 use rpf_perception::detection_file::DetectionFile;
 use rpf_perception::image::RgbImage;
@@ -132,6 +133,12 @@ pub struct Pets09Args {
     /// services over zenoh at `--fps` (default: the sequence's), the trainer asynchronous as deployed.
     #[arg(long, value_enum, default_value_t = RunMode::Lockstep)]
     pub mode: RunMode,
+    /// Score every task a second time with the person as the target: a file naming the
+    /// ground-truth ids that are one person (`tests/data/pets09_s2l1_people.txt`; the ground
+    /// truth gives a person who comes back into view a new id). Printed after the by-id table,
+    /// and written to `tasks_by_person.csv` and `summary.json` (`by_person`); works with `--rescore`.
+    #[arg(long)]
+    pub people: Option<PathBuf>,
     #[command(flatten)]
     pub method: MethodArgs,
     #[arg(long)]
@@ -637,12 +644,10 @@ pub fn run_pets09(a: Pets09Args) -> anyhow::Result<ExitCode> {
         let only: Vec<u64> = t.split(',').map(|x| x.trim().parse()).collect::<Result<_, _>>().context("--tasks")?;
         tasks.retain(|id| only.contains(id));
     }
+    let people = a.people.as_deref().map(People::load).transpose().context("--people")?;
     let source = a.sequence.display().to_string();
-    let mut table: BTreeMap<String, Vec<(u64, FollowMetrics)>> = BTreeMap::new();
-    let mut csv = String::from(
-        "method,task,frames,target_frames,success_rate,success_iou50,wrong_target_rate,id_switches,reacquisitions,never_reacquired,\
-         fail_id_switch,fail_wrong_reidentification,fail_not_detected,fail_not_reidentified,fail_output_while_absent\n",
-    );
+    let mut table = Table::new();
+    let mut by_person = Table::new();
     let file_boxes = match (&a.method.detections, a.rescore) {
         (Some(p), true) => Some(DetectionFile::load(p).with_context(|| format!("--detections {}", p.display()))?),
         _ => None,
@@ -678,6 +683,68 @@ pub fn run_pets09(a: Pets09Args) -> anyhow::Result<ExitCode> {
                 }
                 write_run(&dir, &records, &s, &thresholds(&a.method))?;
             }
+            bars.push((format!("{id}"), m.success_rate, m.wrong_target_rate));
+            if !methods.iter().any(|(r, _)| r == reid) {
+                methods.push((reid.to_string(), name));
+            }
+            table.entry(reid.to_string()).or_default().push((*id, m));
+            if let Some(p) = &people {
+                let person = same_person::person_labels(&gt, p, *id).context("--people")?;
+                by_person.entry(reid.to_string()).or_default().push((*id, score(&scored_by_person(&records, &person))));
+            }
+            all.inc();
+        }
+        plots::success_bars(&bars, &format!("PETS09 S2L1, {reid}: success and wrong-target rate per task"), &a.out.join(format!("success_{reid}.png")))?;
+    }
+    all.finish();
+    std::fs::create_dir_all(&a.out)?;
+    std::fs::write(a.out.join("tasks.csv"), tasks_csv(&methods, &table))?;
+    let mut means = print_table(&tasks, &methods, &table);
+    if let Some(p) = &a.people {
+        println!("\nby person (--people {}): the target is the task's person under every ground-truth id they have", p.display());
+        std::fs::write(a.out.join("tasks_by_person.csv"), tasks_csv(&methods, &by_person))?;
+        for (r, m) in print_table(&tasks, &methods, &by_person) {
+            means[&r]["by_person"] = m;
+        }
+    }
+    std::fs::write(a.out.join("summary.json"), serde_json::to_string_pretty(&serde_json::Value::Object(means))? + "\n")?;
+    println!("table in {}{}, plots success_<method>.png", a.out.join("tasks.csv").display(), if a.people.is_some() { " and tasks_by_person.csv" } else { "" });
+    Ok(ExitCode::SUCCESS)
+}
+
+/// Per method, each task's metrics in task order.
+type Table = BTreeMap<String, Vec<(u64, FollowMetrics)>>;
+
+/// A task's records scored with `person` as the target: frames where the person is
+/// there under another id become target frames. A frame without output there counts
+/// as "target not detected" when no track box covers the person (IoU >= 0.5); the
+/// records keep whatever was recorded for the task's own id.
+fn scored_by_person(records: &[FrameRecord], person: &TargetLabels) -> Vec<FrameRecord> {
+    records
+        .iter()
+        .map(|r| {
+            let mut r = r.clone();
+            let g = person.get(r.frame as usize);
+            if r.gt.is_none() {
+                if let (Some(g), Some(d)) = (g, &r.decision) {
+                    let boxes: Vec<rpf_proto::BBox> = d.tracks.iter().filter_map(|t| t.bbox).collect();
+                    r.target_detected = Some(detected(&boxes, &g));
+                }
+            }
+            r.gt = g;
+            r.ignored = person.is_ignored(r.frame as usize);
+            r
+        })
+        .collect()
+}
+
+fn tasks_csv(methods: &[(String, String)], table: &Table) -> String {
+    let mut csv = String::from(
+        "method,task,frames,target_frames,success_rate,success_iou50,wrong_target_rate,id_switches,reacquisitions,never_reacquired,\
+         fail_id_switch,fail_wrong_reidentification,fail_not_detected,fail_not_reidentified,fail_output_while_absent\n",
+    );
+    for (reid, _) in methods {
+        for (id, m) in &table[reid] {
             let never = m.reacquisitions.iter().filter(|r| r.frames.is_none()).count();
             let f = &m.failures;
             csv += &format!(
@@ -695,18 +762,13 @@ pub fn run_pets09(a: Pets09Args) -> anyhow::Result<ExitCode> {
                 f.not_reidentified,
                 f.output_while_absent
             );
-            bars.push((format!("{id}"), m.success_rate, m.wrong_target_rate));
-            if !methods.iter().any(|(r, _)| r == reid) {
-                methods.push((reid.to_string(), name));
-            }
-            table.entry(reid.to_string()).or_default().push((*id, m));
-            all.inc();
         }
-        plots::success_bars(&bars, &format!("PETS09 S2L1, {reid}: success and wrong-target rate per task"), &a.out.join(format!("success_{reid}.png")))?;
     }
-    all.finish();
-    std::fs::create_dir_all(&a.out)?;
-    std::fs::write(a.out.join("tasks.csv"), &csv)?;
+    csv
+}
+
+/// Prints the per-task table, the means and the failed frames; returns the means per method.
+fn print_table(tasks: &[u64], methods: &[(String, String)], table: &Table) -> serde_json::Map<String, serde_json::Value> {
     println!("{:<6} {}", "task", methods.iter().map(|(r, _)| format!("{:>22}", format!("{r} success/wrong"))).collect::<String>());
     for (i, id) in tasks.iter().enumerate() {
         let cells: String = methods
@@ -741,16 +803,14 @@ pub fn run_pets09(a: Pets09Args) -> anyhow::Result<ExitCode> {
         })
         .collect();
     println!("{:<6} {cells}", "mean");
-    for (r, _) in &methods {
+    for (r, _) in methods {
         let f = &means[r]["failed_frames"];
         println!(
             "{r}: failed frames over all tasks — id switch {}, wrong re-identification {}, target not detected {}, not re-identified {}, output while absent {}",
             f["id_switch"], f["wrong_reidentification"], f["not_detected"], f["not_reidentified"], f["output_while_absent"]
         );
     }
-    std::fs::write(a.out.join("summary.json"), serde_json::to_string_pretty(&serde_json::Value::Object(means))? + "\n")?;
-    println!("table in {}, plots success_<method>.png", a.out.join("tasks.csv").display());
-    Ok(ExitCode::SUCCESS)
+    means
 }
 
 #[cfg(test)]

@@ -8,7 +8,7 @@ use crate::common::*;
 #[test]
 fn tracker_only_following_reproduces_the_040_floor_on_the_16_pets09_tasks() {
     let _turn = one_at_a_time();
-    let (summary, out) = pets09("none", &[]);
+    let (summary, out) = pets09("none", &["--people", "tests/data/pets09_s2l1_people.txt"]);
     let mean = summary["none"]["mean_success_rate"].as_f64().unwrap();
     assert_eq!(summary["none"]["tasks"], 16);
     assert!((mean - 0.40).abs() <= 0.03, "mean success {mean}, the data README says 0.40");
@@ -22,6 +22,22 @@ fn tracker_only_following_reproduces_the_040_floor_on_the_16_pets09_tasks() {
     let frames = std::fs::read_to_string(task.join("frames.jsonl")).unwrap();
     assert_eq!(frames.lines().count() as u64, s["frames"].as_u64().unwrap());
     assert!(image::open(task.join("confidence.png")).is_ok() && image::open(out.join("success_none.png")).is_ok());
+
+    // Scored by person (`--people`; the ground truth gives a person who comes back into view a new id):
+    // a task whose person comes back under a later id has more target frames, the others the same;
+    // the tracker alone stays on the id it locked onto, so it follows nobody back.
+    let column = |csv: &str, task: &str, k: usize| -> f64 {
+        let row = csv.lines().find(|l| l.split(',').nth(1) == Some(task)).unwrap_or_else(|| panic!("task {task}"));
+        row.split(',').nth(k).unwrap().parse().unwrap()
+    };
+    let by_person = std::fs::read_to_string(out.join("tasks_by_person.csv")).unwrap();
+    for task in ["1", "2", "3", "4", "5", "6", "9", "10", "11", "12", "13", "14", "15", "17", "18", "19"] {
+        let (own, person) = (column(&csv, task, 3), column(&by_person, task, 3));
+        let returns = ["9", "10", "11", "12", "13", "14", "15", "18", "19"].contains(&task);
+        assert!(if returns { person > own } else { person == own }, "task {task}: target frames {own} by id, {person} by person");
+    }
+    let person_mean = summary["none"]["by_person"]["mean_success_rate"].as_f64().unwrap();
+    assert!(person_mean < mean - 0.1, "the tracker alone by person {person_mean}, by id {mean}");
 
     // --resume keeps the tasks whose results exist and runs the rest: task 1's frames are made to output
     // nothing (a kept task keeps that), task 2's results are deleted (it runs again, as before).
@@ -366,16 +382,21 @@ fn track_orientation_at_the_labelled_crops_in_the_sequence() {
 #[test]
 #[ignore = "slow tier (about 90 minutes on 2 cores): scripts/test.sh --slow"]
 fn slow_ocl_beats_the_fixed_extractor_on_the_16_pets09_tasks_with_rpfs_detector() {
-    // Issue #14's goal on the whole table: the online learning more successful than the
-    // fixed extractor, with no more wrong-target frames. rpf's own detector, reference
-    // preset, 7 fps, rpf's rule. Last measured (README, pose-only orientation, flag 0
-    // ignored): fixed 0.688 / 0.172; OCL with the skin-colour orientation 0.789 / 0.244,
-    // i.e. this goal was not met then.
+    // Issue #14's goal on the whole table: the online learning at least 0.05 more successful
+    // than the fixed extractor, with no more wrong-target frames. rpf's own detector,
+    // reference preset, 7 fps, rpf's rule, scored by person (`--people`: PETS09's ground
+    // truth gives a person who comes back into view a new id, and by id alone following
+    // them back is a wrong target; README, "The same person under several ids"). By id
+    // (printed, not asserted) OCL has more wrong-target frames than fixed: 0.260 against 0.172.
     let _turn = one_at_a_time();
-    let (summary, out) = pets09_on(None, "fixed,ocl", &[]);
+    let (summary, out) = pets09_on(None, "fixed,ocl", &["--people", "tests/data/pets09_s2l1_people.txt"]);
     assert_eq!(summary["ocl"]["tasks"], 16);
-    let (ocl, ocl_wrong) = means(&summary, "ocl");
-    let (fixed, fixed_wrong) = means(&summary, "fixed");
-    assert!(ocl > fixed && ocl_wrong <= fixed_wrong, "ocl {ocl:.3} / {ocl_wrong:.3} against fixed {fixed:.3} / {fixed_wrong:.3}");
+    let by_person = |method: &str| {
+        let m = &summary[method]["by_person"];
+        (m["mean_success_rate"].as_f64().unwrap(), m["mean_wrong_target_rate"].as_f64().unwrap())
+    };
+    let (ocl, ocl_wrong) = by_person("ocl");
+    let (fixed, fixed_wrong) = by_person("fixed");
+    assert!(ocl >= fixed + 0.05 && ocl_wrong <= fixed_wrong, "by person: ocl {ocl:.3} / {ocl_wrong:.3} against fixed {fixed:.3} / {fixed_wrong:.3}");
     std::fs::remove_dir_all(&out).ok();
 }

@@ -6,6 +6,7 @@
 //! - [`lockstep`]: perception → tracker → reid (→ trainer) in one process, deterministic;
 //! - [`ocl_evaluation`]: the paper's accuracy matrix and r-mEAcc over 8 segments;
 //! - [`orientation_eval`]: front/back at hand-labelled crops, as tracks and poses read them;
+//! - [`same_person`]: one person under several ground-truth ids (scoring a task by the person);
 //! - [`sequence_cache`]: perception, tracks and pretrained features per sequence, cached between runs;
 //! - [`plots`]: the pictures;
 //! - [`annotated_video`]: boxes, target and state drawn on the frames, encoded by ffmpeg.
@@ -17,5 +18,6 @@ pub mod lockstep;
 pub mod ocl_evaluation;
 pub mod orientation_eval;
 pub mod plots;
+pub mod same_person;
 pub mod sequence_cache;
 pub mod target_labels;
