@@ -136,7 +136,7 @@ pub struct Pets09Args {
     /// Score every task a second time with the person as the target: a file naming the
     /// ground-truth ids that are one person (`tests/data/pets09_s2l1_people.txt`; the ground
     /// truth gives a person who comes back into view a new id). Printed after the by-id table,
-    /// and written to `tasks_by_person.csv` and `summary.json` (`by_person`); works with `--rescore`.
+    /// and written to `tasks_by_person.csv`, `success_<method>_by_person.png` and `summary.json` (`by_person`); works with `--rescore`.
     #[arg(long)]
     pub people: Option<PathBuf>,
     #[command(flatten)]
@@ -657,7 +657,7 @@ pub fn run_pets09(a: Pets09Args) -> anyhow::Result<ExitCode> {
     let mut all = rpf_runtime::progress::Progress::new("PETS09 tasks", (reids.len() * tasks.len()) as u64, "tasks");
     for reid in reids.iter().copied() {
         let mode = reid.parse::<ReidMode>().map_err(anyhow::Error::msg)?;
-        let mut bars = Vec::new();
+        let (mut bars, mut person_bars) = (Vec::new(), Vec::new());
         for (k, id) in tasks.iter().enumerate() {
             let labels = target_labels::mot_gt(&gt, *id)?;
             let dir = a.out.join(reid).join(format!("task{id:02}"));
@@ -690,11 +690,17 @@ pub fn run_pets09(a: Pets09Args) -> anyhow::Result<ExitCode> {
             table.entry(reid.to_string()).or_default().push((*id, m));
             if let Some(p) = &people {
                 let person = same_person::person_labels(&gt, p, *id).context("--people")?;
-                by_person.entry(reid.to_string()).or_default().push((*id, score(&scored_by_person(&records, &person))));
+                let pm = score(&scored_by_person(&records, &person));
+                person_bars.push((format!("{id}"), pm.success_rate, pm.wrong_target_rate));
+                by_person.entry(reid.to_string()).or_default().push((*id, pm));
             }
             all.inc();
         }
         plots::success_bars(&bars, &format!("PETS09 S2L1, {reid}: success and wrong-target rate per task"), &a.out.join(format!("success_{reid}.png")))?;
+        if people.is_some() {
+            let title = format!("PETS09 S2L1, {reid}, by person: success and wrong-target rate per task");
+            plots::success_bars(&person_bars, &title, &a.out.join(format!("success_{reid}_by_person.png")))?;
+        }
     }
     all.finish();
     std::fs::create_dir_all(&a.out)?;
@@ -708,7 +714,11 @@ pub fn run_pets09(a: Pets09Args) -> anyhow::Result<ExitCode> {
         }
     }
     std::fs::write(a.out.join("summary.json"), serde_json::to_string_pretty(&serde_json::Value::Object(means))? + "\n")?;
-    println!("table in {}{}, plots success_<method>.png", a.out.join("tasks.csv").display(), if a.people.is_some() { " and tasks_by_person.csv" } else { "" });
+    println!(
+        "table in {}{}, plots success_<method>.png",
+        a.out.join("tasks.csv").display(),
+        if a.people.is_some() { " and tasks_by_person.csv, success_<method>_by_person.png" } else { "" }
+    );
     Ok(ExitCode::SUCCESS)
 }
 

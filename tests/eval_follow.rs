@@ -31,6 +31,7 @@ fn tracker_only_following_reproduces_the_040_floor_on_the_16_pets09_tasks() {
         row.split(',').nth(k).unwrap().parse().unwrap()
     };
     let by_person = std::fs::read_to_string(out.join("tasks_by_person.csv")).unwrap();
+    assert!(image::open(out.join("success_none_by_person.png")).is_ok());
     for task in ["1", "2", "3", "4", "5", "6", "9", "10", "11", "12", "13", "14", "15", "17", "18", "19"] {
         let (own, person) = (column(&csv, task, 3), column(&by_person, task, 3));
         let returns = ["9", "10", "11", "12", "13", "14", "15", "18", "19"].contains(&task);
