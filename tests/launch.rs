@@ -260,10 +260,19 @@ async fn any_service_killed_at_20_random_points_of_a_demo_run_loses_no_acknowled
     let mut launch = launch_whole_stack(&ep, &robot, &format!("--source {} --loop --pace realtime", video.display()), &state, Stdio::piped());
     // The launcher's "[launch] NAME: started, pid N" lines: the live pid of each service.
     let pids: Arc<Mutex<std::collections::BTreeMap<String, u32>>> = Arc::default();
+    // The launcher's last lines, for a failure to say what it saw (exits, restart delays).
+    let lines: Arc<Mutex<std::collections::VecDeque<String>>> = Arc::default();
     let stderr = launch.0.stderr.take().unwrap();
     let seen = pids.clone();
+    let heard = lines.clone();
     std::thread::spawn(move || {
         for line in std::io::BufReader::new(stderr).lines().map_while(Result::ok) {
+            let mut h = heard.lock().unwrap();
+            if h.len() == 30 {
+                h.pop_front();
+            }
+            h.push_back(line.clone());
+            drop(h);
             let started = line.strip_prefix("[launch] ").and_then(|l| l.split_once(": started, pid "));
             if let Some((name, pid)) = started.and_then(|(n, p)| Some((n.to_string(), p.trim().parse::<u32>().ok()?))) {
                 seen.lock().unwrap().insert(name, pid);
@@ -310,7 +319,11 @@ async fn any_service_killed_at_20_random_points_of_a_demo_run_loses_no_acknowled
         nix::sys::signal::kill(nix::unistd::Pid::from_raw(pid as i32), nix::sys::signal::Signal::SIGKILL).unwrap();
         let killed = std::time::Instant::now();
         while pids.lock().unwrap().get(*victim) == Some(&pid) {
-            assert!(killed.elapsed() < Duration::from_secs(30), "{victim} was not restarted");
+            assert!(
+                killed.elapsed() < Duration::from_secs(30),
+                "{victim} was not restarted within 30 s of its kill; kills so far: {log:?}; the launcher's last lines:\n{}",
+                lines.lock().unwrap().iter().cloned().collect::<Vec<_>>().join("\n")
+            );
             tokio::time::sleep(Duration::from_millis(50)).await;
         }
         log.push(format!("{victim} ({} acknowledged so far)", acked_total(&wire)));
