@@ -14,7 +14,7 @@ use rpf_evaluation::frame_state::FrameState;
 use rpf_evaluation::lockstep::{FollowSetup, LockstepFollower, ReidMode, StageTimes};
 use rpf_evaluation::plots;
 use rpf_evaluation::same_person::{self, People};
-use rpf_evaluation::target_labels::{self, TargetLabels};
+use rpf_evaluation::target_labels::{self, LabelError, TargetLabels};
 use rpf_perception::detection_file::DetectionFile;
 use rpf_perception::image::RgbImage;
 
@@ -136,7 +136,8 @@ pub struct Pets09Args {
     /// Score every task a second time with the person as the target: a file naming the
     /// ground-truth ids that are one person (`tests/data/pets09_s2l1_people.txt`; the ground
     /// truth gives a person who comes back into view a new id). Printed after the by-id table,
-    /// and written to `tasks_by_person.csv`, `success_<method>_by_person.png` and `summary.json` (`by_person`); works with `--rescore`.
+    /// and written to `tasks_by_person.csv`, `success_<method>_by_person.png` and
+    /// `summary.json` (`by_person`); works with `--rescore`.
     #[arg(long)]
     pub people: Option<PathBuf>,
     #[command(flatten)]
@@ -644,7 +645,14 @@ pub fn run_pets09(a: Pets09Args) -> anyhow::Result<ExitCode> {
         let only: Vec<u64> = t.split(',').map(|x| x.trim().parse()).collect::<Result<_, _>>().context("--tasks")?;
         tasks.retain(|id| only.contains(id));
     }
-    let people = a.people.as_deref().map(People::load).transpose().context("--people")?;
+    // Each task's person, read before anything runs: a bad people file stops the table at once.
+    let persons: Option<BTreeMap<u64, TargetLabels>> = match &a.people {
+        Some(p) => {
+            let people = People::load(p).context("--people")?;
+            Some(tasks.iter().map(|id| Ok((*id, same_person::person_labels(&gt, &people, *id)?))).collect::<Result<_, LabelError>>().context("--people")?)
+        }
+        None => None,
+    };
     let source = a.sequence.display().to_string();
     let mut table = Table::new();
     let mut by_person = Table::new();
@@ -688,16 +696,15 @@ pub fn run_pets09(a: Pets09Args) -> anyhow::Result<ExitCode> {
                 methods.push((reid.to_string(), name));
             }
             table.entry(reid.to_string()).or_default().push((*id, m));
-            if let Some(p) = &people {
-                let person = same_person::person_labels(&gt, p, *id).context("--people")?;
-                let pm = score(&scored_by_person(&records, &person));
+            if let Some(person) = persons.as_ref().map(|p| &p[id]) {
+                let pm = score(&scored_by_person(&records, person));
                 person_bars.push((format!("{id}"), pm.success_rate, pm.wrong_target_rate));
                 by_person.entry(reid.to_string()).or_default().push((*id, pm));
             }
             all.inc();
         }
         plots::success_bars(&bars, &format!("PETS09 S2L1, {reid}: success and wrong-target rate per task"), &a.out.join(format!("success_{reid}.png")))?;
-        if people.is_some() {
+        if persons.is_some() {
             let title = format!("PETS09 S2L1, {reid}, by person: success and wrong-target rate per task");
             plots::success_bars(&person_bars, &title, &a.out.join(format!("success_{reid}_by_person.png")))?;
         }

@@ -20,16 +20,17 @@ fn tracker_only_following_reproduces_the_040_floor_on_the_16_pets09_tasks() {
         assert!(!s[k].is_null(), "summary.json lacks {k}");
     }
     let frames = std::fs::read_to_string(task.join("frames.jsonl")).unwrap();
+    // Column `k` of a task's row in a tasks.csv.
+    let column = |csv: &str, task: &str, k: usize| -> f64 {
+        let row = csv.lines().find(|l| l.split(',').nth(1) == Some(task)).unwrap_or_else(|| panic!("task {task} in tasks.csv"));
+        row.split(',').nth(k).unwrap().parse().unwrap()
+    };
     assert_eq!(frames.lines().count() as u64, s["frames"].as_u64().unwrap());
     assert!(image::open(task.join("confidence.png")).is_ok() && image::open(out.join("success_none.png")).is_ok());
 
     // Scored by person (`--people`; the ground truth gives a person who comes back into view a new id):
     // a task whose person comes back under a later id has more target frames, the others the same;
     // the tracker alone stays on the id it locked onto, so it follows nobody back.
-    let column = |csv: &str, task: &str, k: usize| -> f64 {
-        let row = csv.lines().find(|l| l.split(',').nth(1) == Some(task)).unwrap_or_else(|| panic!("task {task}"));
-        row.split(',').nth(k).unwrap().parse().unwrap()
-    };
     let by_person = std::fs::read_to_string(out.join("tasks_by_person.csv")).unwrap();
     assert!(image::open(out.join("success_none_by_person.png")).is_ok());
     for task in ["1", "2", "3", "4", "5", "6", "9", "10", "11", "12", "13", "14", "15", "17", "18", "19"] {
@@ -42,10 +43,7 @@ fn tracker_only_following_reproduces_the_040_floor_on_the_16_pets09_tasks() {
 
     // --resume keeps the tasks whose results exist and runs the rest: task 1's frames are made to output
     // nothing (a kept task keeps that), task 2's results are deleted (it runs again, as before).
-    let success = |csv: &str, task: &str| -> f64 {
-        let row = csv.lines().find(|l| l.split(',').nth(1) == Some(task)).unwrap_or_else(|| panic!("task {task} in tasks.csv"));
-        row.split(',').nth(4).unwrap().parse().unwrap()
-    };
+    let success = |csv: &str, task: &str| column(csv, task, 4);
     let blanked: String = frames
         .lines()
         .map(|l| {

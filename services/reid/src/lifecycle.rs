@@ -414,8 +414,9 @@ impl Lifecycle {
     /// below δ_reid is in doubt; a track that would pass re-identification now
     /// (ζ_reid scores, mean above the threshold and above the target's, the
     /// best such) takes its place. With `evidence_streak` the candidate's lowest
-    /// score stands for its mean; the target's doubt stays its mean. A target above δ_reid is never handed over,
-    /// so a confident target does not give way to a newcomer.
+    /// score stands for its mean; the target's doubt stays its mean. A target
+    /// above δ_reid is never handed over, so a confident target does not give way
+    /// to a newcomer.
     /// Returns (new target, its mean, its frames, the old target's mean).
     fn handover(&self, obs: &[Observation], target: u64) -> Option<(u64, f32, usize, f32)> {
         let p = self.params;
