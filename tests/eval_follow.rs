@@ -185,9 +185,42 @@ fn fixed_reid_floor_on_the_16_pets09_tasks() {
     assert_eq!(summary["fixed"]["tasks"], 16);
     let (success, wrong) = means(&summary, "fixed");
     // Shared detections, reference preset, rpf's rule. With the skin-colour orientation: 0.527 / 0.149;
-    // with the pose-only orientation (issue #15): 0.513 success, 0.182 wrong target.
+    // with the pose-only orientation (issue #15): 0.513 success, 0.182 wrong target;
+    // with `lock_on_split` (task 3's split box not learned from): 0.523 / 0.172.
     assert!(success >= 0.49, "mean success {success}");
     assert!(wrong <= 0.20, "mean wrong-target rate {wrong}");
+    std::fs::remove_dir_all(&out).ok();
+}
+
+#[test]
+fn a_chosen_box_that_held_two_people_goes_to_the_one_it_was_chosen_on() {
+    let _turn = one_at_a_time();
+    // PETS09 task 3, rpf's detector: the labelled first box picks track 30, whose box covers the
+    // target and the woman behind him; seven frames later track 31 is born on the target and 30
+    // stays on the woman. Without `lock_on_split` every method followed her (0.139 / 0.730, the
+    // fixed extractor; README, "A chosen box that held two people"). With it, the two are judged
+    // against the chosen box once apart, and track 31 is the target (measured 0.903 / 0.004).
+    let off = std::env::temp_dir().join(format!("rpf-lock-on-split-off-{}.toml", std::process::id()));
+    let config = std::fs::read_to_string("configs/rpf.toml").unwrap();
+    assert!(config.contains("\nlock_on_split = true "), "configs/rpf.toml sets lock_on_split");
+    std::fs::write(&off, config.replace("\nlock_on_split = true ", "\nlock_on_split = false ")).unwrap();
+    let (summary, out) = pets09_on(None, "fixed", &["--tasks", "3", "--config", off.to_str().unwrap()]);
+    let (without, without_wrong) = means(&summary, "fixed");
+    std::fs::remove_dir_all(&out).ok();
+    std::fs::remove_file(&off).ok();
+    let (summary, out) = pets09_on(None, "fixed", &["--tasks", "3"]);
+    let (with, with_wrong) = means(&summary, "fixed");
+    assert!(without < 0.3 && without_wrong > 0.5, "without the split rule the woman is followed: {without} / {without_wrong}");
+    assert!(with >= 0.85 && with_wrong <= 0.02, "with it: {with} / {with_wrong}");
+    let frames = std::fs::read_to_string(out.join("fixed/task03/frames.jsonl")).unwrap();
+    let reasons: Vec<String> = frames
+        .lines()
+        .map(|l| serde_json::from_str::<serde_json::Value>(l).unwrap())
+        .filter_map(|r| r["decision"]["reason"].as_str().map(str::to_string))
+        .collect();
+    let pending = reasons.iter().filter(|r| r.contains("appeared on the target's box")).count();
+    assert!((3..=20).contains(&pending), "frames judged before the decision: {pending}");
+    assert!(reasons.iter().any(|r| r.contains("like the chosen box over 5 frames apart") && r.contains("is the target")), "no decision written");
     std::fs::remove_dir_all(&out).ok();
 }
 

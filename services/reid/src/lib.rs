@@ -4,6 +4,7 @@
 //! - [`part_features`] (in `rpf-model` too): part features from the feature map;
 //! - [`ridge`]: the per-part ridge classifier;
 //! - [`lifecycle`]: Algorithm 1's state machine (the paper's rule and rpf's); [`track_evidence`]: what rpf's rule adds; [`target_selection`]: the initial target;
+//!   [`lock_on_split`]: a chosen box that held two people;
 //! - [`short_term_memory`]: the samples the classifiers are fit on; [`classifier`]: Eq. 3;
 //! - [`target_reid`]: one frame, all of the above; [`patch`]: person patches;
 //! - [`snapshot`]: the state a restarted reid continues from;
@@ -14,6 +15,7 @@
 pub mod anchor;
 pub mod classifier;
 pub mod lifecycle;
+pub mod lock_on_split;
 pub mod outbox_journal;
 pub mod ridge;
 pub mod sample_outbox;
@@ -112,6 +114,11 @@ pub struct ReidConfig {
     /// of re-identification, which an untrained classifier cannot do (everyone
     /// scores alike). See `lifecycle::Lifecycle::relock`.
     pub initial_relock: bool,
+    /// `rpf`: during initial training, a track that appears on the target's box
+    /// (the chosen box held two people, or someone walks past) is judged against
+    /// the chosen box once the two are apart, by the pretrained extractor's
+    /// whole-body features; the more similar one is the target. See `lock_on_split`.
+    pub lock_on_split: bool,
     /// `rpf`: learn only after ζ_reid consecutive certain frames (above δ_reid,
     /// not overlapped, not outscored), not from every frame above δ_sw.
     pub learn_when_certain: bool,
@@ -209,6 +216,7 @@ impl Default for ReidConfig {
             skip_occluded_scores: false,
             handover: true,
             initial_relock: true,
+            lock_on_split: true,
             learn_when_certain: false,
             pretrained_anchor: true,
             anchor_contradiction: true,

@@ -45,10 +45,16 @@ use std::collections::HashMap;
 
 use rpf_proto::BBox;
 
+use crate::lock_on_split::{LockOnSplit, SplitOutcome};
 use crate::track_evidence::{clean_occluders, nearer_cover, overlap_by_others, ScoreCalibration, TrackEvidence};
 use crate::witness::Testimony;
 
 pub use rpf_proto::LifecycleState;
+
+/// A pending [`crate::lock_on_split`] is decided after this many times ζ_reid
+/// frames at the latest (the id is then kept): people walking together for
+/// longer give the chosen box no way to tell them apart.
+const LOCK_ON_PATIENCE: u32 = 10;
 
 rpf_proto::named_enum! {
     /// Which re-identification rule runs (`[reid] rule`).
@@ -90,6 +96,9 @@ pub struct LifecycleParams {
     /// `rpf`: a target id lost during initial training is continued by a new
     /// track on its last box (see [`Lifecycle::relock`]).
     pub initial_relock: bool,
+    /// `rpf`: a track appearing on the target's box during initial training is
+    /// judged against the chosen box once the two are apart (see [`crate::lock_on_split`]).
+    pub lock_on_split: bool,
     /// `rpf`: learn only from a target certain for ζ_reid frames (see [`Lifecycle::certain_frames`]).
     pub learn_when_certain: bool,
     /// `rpf`: re-identify above the others' calibrated scores instead of δ_reid (see [`ScoreCalibration`]).
@@ -131,6 +140,7 @@ impl Default for LifecycleParams {
             skip_occluded_scores: false,
             handover: false,
             initial_relock: false,
+            lock_on_split: false,
             learn_when_certain: false,
             calibrated_reid: false,
             calibration_quantile: 0.95,
@@ -158,6 +168,7 @@ impl From<&crate::ReidConfig> for LifecycleParams {
             skip_occluded_scores: c.skip_occluded_scores,
             handover: c.handover,
             initial_relock: c.initial_relock,
+            lock_on_split: c.lock_on_split,
             learn_when_certain: c.learn_when_certain,
             calibrated_reid: c.calibrated_reid,
             calibration_quantile: c.calibration_quantile,
@@ -185,6 +196,9 @@ pub struct Observation {
     /// How many target samples the memory holds of the view (front or back) this
     /// track is seen in; `None` when its orientation is unknown or not given.
     pub view_samples: Option<usize>,
+    /// How like the chosen box's crop this track's is (pretrained whole-body
+    /// features, cosine), while [`crate::lock_on_split`] may need it.
+    pub lock_on: Option<f32>,
 }
 
 /// What the lifecycle decided for one frame.
@@ -233,6 +247,8 @@ pub struct Lifecycle {
     /// The target's box in the last frame it was present, and the ids of that frame's tracks
     /// (for [`Lifecycle::relock`]).
     last_seen: Option<(BBox, Vec<u64>)>,
+    /// `rpf`: a track appeared on the target's box during initial training (see [`crate::lock_on_split`]).
+    split: Option<LockOnSplit>,
 }
 
 /// The lifecycle's state without its parameters: what a reid snapshot keeps
@@ -268,6 +284,7 @@ impl Lifecycle {
             certain: 0,
             confirmed: false,
             last_seen: None,
+            split: None,
         }
     }
 
@@ -285,6 +302,7 @@ impl Lifecycle {
             certain: 0,
             confirmed: false,
             last_seen: None,
+            split: None,
         }
     }
 
@@ -329,6 +347,43 @@ impl Lifecycle {
         self.calibration.clear();
         self.certain = 0;
         self.confirmed = false;
+        self.split = None;
+    }
+
+    /// Whether a track that appeared on the target's box is being judged (see
+    /// [`crate::lock_on_split`]): observations then need their `lock_on`.
+    pub fn judging_lock_on(&self) -> bool {
+        let p = self.params;
+        p.rule == Rule::Rpf && p.lock_on_split && self.state == LifecycleState::InitialTraining
+    }
+
+    /// `rpf` with `lock_on_split`, in initial training: a track not beside the
+    /// target in its last frame that covers its box beyond `overlap_guard` starts
+    /// a split; while one is pending the id is kept and nothing is learned, and
+    /// once decided the chosen track goes on with initial training. `None`: no
+    /// split this frame (or its decision is a target gone from the frame), and the
+    /// frame is judged as usual.
+    fn lock_on_split(&mut self, obs: &[Observation]) -> Option<(bool, String)> {
+        if !self.judging_lock_on() {
+            return None;
+        }
+        let p = self.params;
+        let target = self.target?;
+        if self.split.is_none() {
+            let (_, beside) = self.last_seen.as_ref()?;
+            self.split = Some(LockOnSplit::detect(obs, target, beside, p.overlap_guard)?);
+        }
+        let split = self.split.as_mut().expect("set above");
+        match split.step(obs, p.overlap_guard, p.zeta_reid as usize, LOCK_ON_PATIENCE * p.zeta_reid) {
+            SplitOutcome::Pending(why) => Some((false, format!("target id {target}: {why}"))),
+            SplitOutcome::Decided(id, why) => {
+                self.split = None;
+                let score = obs.iter().find(|o| o.id == id)?.score;
+                self.target = Some(id);
+                let (learn, r) = self.target_present(id, score);
+                Some((learn, format!("{why}; {r}")))
+            }
+        }
     }
 
     /// The target's id is not in this frame: re-identify, but take the id back if it returns.
@@ -496,8 +551,10 @@ impl Lifecycle {
 
     /// One frame with scores only (no boxes): the `paper` rule needs nothing else.
     pub fn step(&mut self, scores: &[(u64, f32)]) -> Decision {
-        let obs: Vec<Observation> =
-            scores.iter().map(|&(id, score)| Observation { id, score, bbox: BBox::default(), anchor: None, witness: None, view_samples: None }).collect();
+        let obs: Vec<Observation> = scores
+            .iter()
+            .map(|&(id, score)| Observation { id, score, bbox: BBox::default(), anchor: None, witness: None, view_samples: None, lock_on: None })
+            .collect();
         self.step_observed(&obs)
     }
 
@@ -513,39 +570,44 @@ impl Lifecycle {
         let previous_target = self.target;
         let target_gone = self.target.is_some_and(|id| score_of(id).is_none());
         let relock = (rpf && self.params.initial_relock && was_training && target_gone).then(|| self.relock(obs)).flatten();
-        let (learn, reason) = match self.state {
-            LifecycleState::Initial => (false, "no target chosen".to_string()),
-            LifecycleState::InitialTraining | LifecycleState::Tracking => match self.target {
-                Some(id) if score_of(id).is_some() => match self.unfamiliar_view(obs, id) {
-                    Some(kept) => kept,
-                    None => self.target_present(id, score_of(id).expect("checked")),
+        let split = self.lock_on_split(obs);
+        let (learn, reason) = if let Some(judged) = split {
+            judged
+        } else {
+            match self.state {
+                LifecycleState::Initial => (false, "no target chosen".to_string()),
+                LifecycleState::InitialTraining | LifecycleState::Tracking => match self.target {
+                    Some(id) if score_of(id).is_some() => match self.unfamiliar_view(obs, id) {
+                        Some(kept) => kept,
+                        None => self.target_present(id, score_of(id).expect("checked")),
+                    },
+                    Some(id) if let Some((to, iou)) = relock => {
+                        self.target = Some(to);
+                        let (learn, r) = self.target_present(to, score_of(to).expect("an observed track"));
+                        (learn, format!("target id {id} absent, new track {to} on its last box (IoU {iou:.2}) continues it; {r}"))
+                    }
+                    Some(id) => {
+                        self.target_absent();
+                        (false, format!("target id {id} absent: kept, re-identifying"))
+                    }
+                    None => (false, "no target".into()),
                 },
-                Some(id) if let Some((to, iou)) = relock => {
-                    self.target = Some(to);
-                    let (learn, r) = self.target_present(to, score_of(to).expect("an observed track"));
-                    (learn, format!("target id {id} absent, new track {to} on its last box (IoU {iou:.2}) continues it; {r}"))
+                LifecycleState::Reidentifying
+                    if let Some((id, (by, share))) = self.absent.filter(|id| score_of(*id).is_some()).and_then(|id| Some((id, self.occluded(obs, id)?))) =>
+                {
+                    // Back behind someone: its score is that person's; judged once it is in view.
+                    let r = self.step_reidentifying(obs);
+                    (false, format!("target id {id} back behind track {by} (covered {share:.2}): its crop shows that track, not taken back yet; {r}"))
                 }
-                Some(id) => {
-                    self.target_absent();
-                    (false, format!("target id {id} absent: kept, re-identifying"))
+                LifecycleState::Reidentifying if rpf && self.params.contested_return && self.absent.and_then(score_of).is_some() => {
+                    self.contested_return(obs, self.absent.expect("checked"))
                 }
-                None => (false, "no target".into()),
-            },
-            LifecycleState::Reidentifying
-                if let Some((id, (by, share))) = self.absent.filter(|id| score_of(*id).is_some()).and_then(|id| Some((id, self.occluded(obs, id)?))) =>
-            {
-                // Back behind someone: its score is that person's; judged once it is in view.
-                let r = self.step_reidentifying(obs);
-                (false, format!("target id {id} back behind track {by} (covered {share:.2}): its crop shows that track, not taken back yet; {r}"))
+                LifecycleState::Reidentifying if self.absent.and_then(score_of).is_some() => {
+                    // The tracker brought the target's id back.
+                    self.take_back(obs, self.absent.expect("checked"))
+                }
+                LifecycleState::Reidentifying => (false, self.step_reidentifying(obs)),
             }
-            LifecycleState::Reidentifying if rpf && self.params.contested_return && self.absent.and_then(score_of).is_some() => {
-                self.contested_return(obs, self.absent.expect("checked"))
-            }
-            LifecycleState::Reidentifying if self.absent.and_then(score_of).is_some() => {
-                // The tracker brought the target's id back.
-                self.take_back(obs, self.absent.expect("checked"))
-            }
-            LifecycleState::Reidentifying => (false, self.step_reidentifying(obs)),
         };
         let mut learn = learn;
         let mut reason = reason;
@@ -946,7 +1008,7 @@ mod tests {
 
     /// A track at x (boxes 10 wide), scoring `s`.
     fn at(id: u64, s: f32, x: f32) -> Observation {
-        Observation { id, score: s, bbox: BBox { x, y: 0.0, w: 10.0, h: 20.0 }, anchor: None, witness: None, view_samples: None }
+        Observation { id, score: s, bbox: BBox { x, y: 0.0, w: 10.0, h: 20.0 }, anchor: None, witness: None, view_samples: None, lock_on: None }
     }
 
     #[test]
@@ -978,6 +1040,42 @@ mod tests {
             l.step_observed(&[at(1, 0.5, 0.0)]);
             let d = l.step_observed(&[frame]);
             assert_eq!((d.state, d.target_id), (Reidentifying, None), "{}", d.reason);
+        }
+    }
+
+    #[test]
+    fn a_track_born_on_the_chosen_box_in_initial_training_takes_the_target_if_more_like_the_chosen_box() {
+        let params = LifecycleParams { rule: Rule::Rpf, initial_training_frames: 4, zeta_reid: 2, lock_on_split: true, ..Default::default() };
+        let like = |o: Observation, s: f32| Observation { lock_on: Some(s), ..o };
+        let mut l = Lifecycle::new(params);
+        l.choose_target(1);
+        assert!(l.judging_lock_on());
+        l.step_observed(&[like(at(1, 0.5, 0.0), 1.0), like(at(2, 0.5, 100.0), 0.6)]);
+        l.step_observed(&[like(at(1, 0.5, 0.0), 0.9), like(at(2, 0.5, 100.0), 0.6)]);
+        // Track 3 appears on target 1's box (covering half of it): the box held two people.
+        let d = l.step_observed(&[like(at(1, 0.5, 0.0), 0.85), like(at(3, 0.5, 5.0), 0.85), like(at(2, 0.5, 100.0), 0.6)]);
+        assert_eq!((d.state, d.target_id, d.learn), (InitialTraining, Some(1), false), "{}", d.reason);
+        assert!(d.reason.contains("track 3 appeared on the target's box"), "{}", d.reason);
+        // Apart, track 3 is more like the chosen box: after ζ_reid such frames it is the target.
+        let d = l.step_observed(&[like(at(1, 0.5, 0.0), 0.75), like(at(3, 0.5, 30.0), 0.9), like(at(2, 0.5, 100.0), 0.6)]);
+        assert_eq!((d.target_id, d.learn), (Some(1), false), "{}", d.reason);
+        let d = l.step_observed(&[like(at(1, 0.5, 0.0), 0.75), like(at(3, 0.5, 40.0), 0.9), like(at(2, 0.5, 100.0), 0.6)]);
+        assert_eq!((d.state, d.target_id, d.learn), (InitialTraining, Some(3), true), "{}", d.reason);
+        assert!(d.reason.contains("track 3 is the target") && d.reason.contains("initial training 3/4"), "{}", d.reason);
+        // The initial training goes on with track 3; a later birth on its box is not judged after it.
+        let d = l.step_observed(&[like(at(3, 0.5, 40.0), 0.9), like(at(1, 0.5, 0.0), 0.75)]);
+        assert_eq!((d.state, d.target_id), (Tracking, Some(3)), "{}", d.reason);
+        assert!(!l.judging_lock_on());
+        let d = l.step_observed(&[at(3, 0.9, 40.0), at(4, 0.1, 45.0)]);
+        assert!(!d.reason.contains("appeared"), "{}", d.reason);
+
+        // Off, or under the paper's rule, the id stays with the tracker.
+        for params in [LifecycleParams { lock_on_split: false, ..params }, LifecycleParams { rule: Rule::Paper, ..params }] {
+            let mut l = Lifecycle::new(params);
+            l.choose_target(1);
+            l.step_observed(&[like(at(1, 0.5, 0.0), 1.0)]);
+            let d = l.step_observed(&[like(at(1, 0.5, 0.0), 0.85), like(at(3, 0.5, 5.0), 0.85)]);
+            assert!(d.learn && d.target_id == Some(1), "{}", d.reason);
         }
     }
 

@@ -93,6 +93,9 @@ pub struct TargetReid {
     cut: Option<CutPath>,
     /// Head outputs of the last [`TargetReid::frame_features`] call's tracks, for `decide`.
     frame_heads: Vec<Head>,
+    /// The chosen box's whole-body feature (pretrained where there is one), for
+    /// [`crate::lock_on_split`]; set when the target is chosen.
+    lock_on_reference: Option<Vec<f32>>,
 }
 
 /// The stage the frame path is cut before: the trainer's first trainable stage
@@ -360,6 +363,7 @@ impl TargetReid {
             verifier,
             cut,
             frame_heads: Vec::new(),
+            lock_on_reference: None,
         })
     }
 
@@ -636,13 +640,20 @@ impl TargetReid {
         let across_views = self.config.rule == crate::lifecycle::Rule::Rpf;
         let part_scores: Vec<[Option<f32>; crate::part_features::PARTS]> =
             feats.iter().map(|f| if across_views { self.classifiers.part_scores_across_views(f) } else { self.classifiers.part_scores(f) }).collect();
+        let mut chosen = None;
         if self.lifecycle.state() == LifecycleState::Initial {
             if let Some(id) = self.initial.choose(frame_seq, tracks, (width, height)) {
                 self.lifecycle.choose_target(id);
+                chosen = Some(id);
             }
         }
         // The anchor's features: given (lock-step's cache), or extracted where they decide something.
         let mut anchor_feats = anchor_feats.filter(|a| a.len() == tracks.len());
+        let judging_lock_on = self.lifecycle.judging_lock_on();
+        if anchor_feats.is_none() && judging_lock_on {
+            anchor_feats = self.anchor_features_of_frame(tracks, &patches, &feats, heads.as_deref());
+        }
+        let lock_on = self.lock_on_similarities(judging_lock_on, chosen, tracks, anchor_feats.as_deref().unwrap_or(&feats));
         let reidentifying = self.lifecycle.state() == LifecycleState::Reidentifying;
         if anchor_feats.is_none() && self.config.anchor_reid && reidentifying && self.anchor.is_some() {
             anchor_feats = self.anchor_features_of_frame(tracks, &patches, &feats, heads.as_deref());
@@ -667,6 +678,7 @@ impl TargetReid {
                 anchor: anchor_scores.as_ref().map(|a| a[i]),
                 witness: testimony.get(i).copied().flatten(),
                 view_samples: composition.as_ref().zip(feats.get(i)).and_then(|(c, f)| view_samples(f, c)),
+                lock_on: lock_on.get(i).copied().flatten(),
             })
             .collect();
         // Occluders are learned as "other" to teach the online learning the
@@ -801,6 +813,22 @@ impl TargetReid {
             Err(e) => tracing::warn!(error = %rpf_runtime::ErrorChain(&e), "the witness could not testify"),
         }
         out
+    }
+
+    /// While the lifecycle judges a split of the chosen box ([`crate::lock_on_split`]):
+    /// each track's whole-body similarity to the chosen box, from `feats` (the
+    /// pretrained ones where there are any). On the frame the target is `chosen`,
+    /// its feature becomes the chosen box's. Empty when not judging.
+    fn lock_on_similarities(&mut self, judging: bool, chosen: Option<u64>, tracks: &[Track], feats: &[PartFeatures]) -> Vec<Option<f32>> {
+        use crate::lock_on_split::{similarity, whole_body};
+        if !judging || feats.len() != tracks.len() {
+            return vec![];
+        }
+        if let Some(i) = chosen.and_then(|id| tracks.iter().position(|t| t.id == id)) {
+            self.lock_on_reference = whole_body(&feats[i]).map(<[f32]>::to_vec);
+        }
+        let Some(reference) = self.lock_on_reference.as_deref() else { return vec![] };
+        feats.iter().map(|f| whole_body(f).map(|w| similarity(w, reference))).collect()
     }
 
     /// The anchor's features for this frame's tracks, extracted only where

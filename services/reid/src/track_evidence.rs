@@ -235,7 +235,7 @@ mod tests {
 
     #[test]
     fn clean_occluders_are_the_covering_tracks_in_front_that_nobody_covers() {
-        let o = |id, x, y, h| Observation { id, score: 0.0, bbox: BBox { x, y, w: 10.0, h }, anchor: None, witness: None, view_samples: None };
+        let o = |id, x, y, h| Observation { id, score: 0.0, bbox: BBox { x, y, w: 10.0, h }, anchor: None, witness: None, view_samples: None, lock_on: None };
         // The target's feet at 20. Track 2 covers half of it with its feet at 25 (nearer): clean.
         // Track 3 covers it as much but stands behind (feet at 15): its crop shows the target.
         let target = o(1, 0.0, 0.0, 20.0);
@@ -248,7 +248,7 @@ mod tests {
 
     #[test]
     fn a_track_is_behind_the_nearer_track_that_covers_it_most() {
-        let o = |id, x, y, h| Observation { id, score: 0.0, bbox: BBox { x, y, w: 10.0, h }, anchor: None, witness: None, view_samples: None };
+        let o = |id, x, y, h| Observation { id, score: 0.0, bbox: BBox { x, y, w: 10.0, h }, anchor: None, witness: None, view_samples: None, lock_on: None };
         // Track 1's feet at 20: track 2 (feet at 25) covers 0.375 of it, track 3 (feet at 28) 0.24.
         let (t1, t2, t3) = (o(1, 0.0, 0.0, 20.0), o(2, 5.0, 5.0, 20.0), o(3, -6.0, 8.0, 20.0));
         let obs = [t1, t2, t3];
@@ -264,7 +264,8 @@ mod tests {
 
     #[test]
     fn overlap_is_the_share_of_the_target_box_covered() {
-        let o = |id, x| Observation { id, score: 0.0, bbox: BBox { x, y: 0.0, w: 10.0, h: 20.0 }, anchor: None, witness: None, view_samples: None };
+        let o =
+            |id, x| Observation { id, score: 0.0, bbox: BBox { x, y: 0.0, w: 10.0, h: 20.0 }, anchor: None, witness: None, view_samples: None, lock_on: None };
         let v = overlap_by_others(&o(1, 0.0), &[o(1, 0.0), o(2, 5.0), o(3, 40.0)]);
         assert_eq!(v, vec![(2, 0.5), (3, 0.0)]);
     }
