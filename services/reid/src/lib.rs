@@ -80,6 +80,12 @@ pub struct ReidConfig {
     pub rule: crate::lifecycle::Rule,
     /// `rpf`: a target box covered beyond this share by another track is not learned from.
     pub overlap_guard: f32,
+    /// `rpf`: a target that another track outscores is not learned from: the
+    /// classifier ranks someone else above it, so it may be the wrong person.
+    pub outscored_guard: bool,
+    /// `rpf`: a track whose box overlaps the target's is not learned as "other"
+    /// (its crop shows part of the target).
+    pub skip_overlapping_negatives: bool,
     /// `rpf`: on a frame whose target is not learned because another track
     /// covers it, a track standing in front of the target (its feet lower in
     /// the image) whose own box nobody in front of it covers is still learned
@@ -211,6 +217,8 @@ impl Default for ReidConfig {
             initial_training_frames: 10,
             rule: crate::lifecycle::Rule::default(),
             overlap_guard: 0.2,
+            outscored_guard: true,
+            skip_overlapping_negatives: true,
             occluder_negatives: true,
             contested_return: false,
             skip_occluded_scores: false,

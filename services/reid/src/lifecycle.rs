@@ -81,6 +81,10 @@ pub struct LifecycleParams {
     pub initial_training_frames: u32,
     /// `rpf`: a target box covered by another track's box beyond this share is not learned from.
     pub overlap_guard: f32,
+    /// `rpf`: a target another track outscores is not learned from (it may be the wrong person).
+    pub outscored_guard: bool,
+    /// `rpf`: a track whose box overlaps the target's is not learned as "other" (the crops mix).
+    pub skip_overlapping_negatives: bool,
     /// `rpf`: a frame not learned because the target is overlapped still
     /// learns the tracks in front of it as "other" (see [`Decision::occluder_negatives`]).
     pub occluder_negatives: bool,
@@ -135,6 +139,9 @@ impl Default for LifecycleParams {
             zeta_reid: 5,
             initial_training_frames: 10,
             overlap_guard: 0.2,
+            // Parts of rpf's rule from its start (inert under `paper`): on unless switched off.
+            outscored_guard: true,
+            skip_overlapping_negatives: true,
             occluder_negatives: false,
             contested_return: false,
             skip_occluded_scores: false,
@@ -163,6 +170,8 @@ impl From<&crate::ReidConfig> for LifecycleParams {
             zeta_reid: c.zeta_reid,
             initial_training_frames: c.initial_training_frames,
             overlap_guard: c.overlap_guard,
+            outscored_guard: c.outscored_guard,
+            skip_overlapping_negatives: c.skip_overlapping_negatives,
             occluder_negatives: c.occluder_negatives,
             contested_return: c.contested_return,
             skip_occluded_scores: c.skip_occluded_scores,
@@ -625,7 +634,9 @@ impl Lifecycle {
         if let (true, Some(target)) = (rpf, self.target.and_then(|id| obs.iter().find(|o| o.id == id))) {
             let overlaps = overlap_by_others(target, obs);
             // A track overlapping the target shares its crop: not a clean negative.
-            negatives.retain(|id| overlaps.iter().all(|(o, share)| o != id || *share <= 0.0));
+            if self.params.skip_overlapping_negatives {
+                negatives.retain(|id| overlaps.iter().all(|(o, share)| o != id || *share <= 0.0));
+            }
             let mut overlapped = false;
             if learn && self.state == LifecycleState::Tracking {
                 if let Some((other, share)) = overlaps.iter().copied().max_by(|a, b| a.1.total_cmp(&b.1)).filter(|(_, s)| *s > self.params.overlap_guard) {
@@ -650,7 +661,7 @@ impl Lifecycle {
                     self.calibration.push_other(o.score);
                 }
             }
-            if learn && self.state == LifecycleState::Tracking {
+            if learn && self.state == LifecycleState::Tracking && self.params.outscored_guard {
                 // A target the classifier ranks below someone else may be the wrong person: its crops would teach that.
                 if let Some(rival) = rival {
                     learn = false;
@@ -1076,6 +1087,24 @@ mod tests {
             l.step_observed(&[like(at(1, 0.5, 0.0), 1.0)]);
             let d = l.step_observed(&[like(at(1, 0.5, 0.0), 0.85), like(at(3, 0.5, 5.0), 0.85)]);
             assert!(d.learn && d.target_id == Some(1), "{}", d.reason);
+        }
+    }
+
+    #[test]
+    fn the_outscored_guard_and_the_overlapping_negatives_switch_off_alone() {
+        let rpf = LifecycleParams { rule: Rule::Rpf, initial_training_frames: 2, ..Default::default() };
+        // Track 2 far away outscores the target: not learned with the guard, learned without.
+        for (guard, learned) in [(true, false), (false, true)] {
+            let mut l = tracking_with(LifecycleParams { outscored_guard: guard, ..rpf });
+            let d = l.step_observed(&[at(1, 0.8, 0.0), at(2, 0.9, 100.0)]);
+            assert_eq!(d.learn, learned, "outscored_guard {guard}: {}", d.reason);
+        }
+        // Track 2 overlapping the target a little (below the guard): a negative only without the switch.
+        for (skip, negatives) in [(true, vec![3]), (false, vec![2, 3])] {
+            let mut l = tracking_with(LifecycleParams { skip_overlapping_negatives: skip, ..rpf });
+            let d = l.step_observed(&[at(1, 0.9, 0.0), at(2, 0.1, 9.0), at(3, 0.1, 200.0)]);
+            assert!(d.learn, "{}", d.reason);
+            assert_eq!(d.negatives, negatives, "skip_overlapping_negatives {skip}");
         }
     }
 
