@@ -22,6 +22,12 @@ pub struct PartFeatures {
 }
 
 impl PartFeatures {
+    /// The whole-body feature of whichever view the person was seen in (the front
+    /// half's, or the back's where only that view is filled; both are the same global average).
+    pub fn whole_body(&self) -> Option<&[f32]> {
+        [WHOLE, PARTS / 2 + WHOLE].into_iter().find(|&i| self.visible[i] && i < self.features.len()).map(|i| self.features[i].as_slice())
+    }
+
     /// These features, computed for an unknown orientation (both halves filled),
     /// as they are for orientation `o`: the other half emptied. What a cache of
     /// features that must not depend on orientation gives back.
@@ -34,6 +40,11 @@ impl PartFeatures {
         let features = self.features.iter().enumerate().map(|(k, f)| if keep(k) { f.clone() } else { vec![0.0; f.len()] }).collect();
         PartFeatures { features, visible: std::array::from_fn(|k| self.visible[k] && keep(k)) }
     }
+}
+
+/// Cosine similarity of two L2-normalised features (their dot product).
+pub fn similarity(a: &[f32], b: &[f32]) -> f32 {
+    a.iter().zip(b).map(|(x, y)| x * y).sum()
 }
 
 /// Rows `[top, bottom)` of an `h`-row grid covering the extent (at least one row).

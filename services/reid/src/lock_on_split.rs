@@ -21,22 +21,8 @@
 //! On task 3 the chosen box's feature is 0.83-0.88 like the target's crops
 //! once apart, 0.72-0.77 like the woman's (pretrained OSNet, frames 539-552).
 
-use std::collections::HashMap;
-
 use crate::lifecycle::Observation;
-use crate::part_features::{PartFeatures, PARTS, WHOLE};
 use crate::track_evidence::overlap_by_others;
-
-/// The whole-body feature of a track's part features (the front half's, or the
-/// back's where only that view is filled; both are the same global average).
-pub fn whole_body(f: &PartFeatures) -> Option<&[f32]> {
-    [WHOLE, PARTS / 2 + WHOLE].into_iter().find(|&k| f.visible[k]).map(|k| f.features[k].as_slice())
-}
-
-/// Cosine similarity of two L2-normalised features.
-pub fn similarity(a: &[f32], b: &[f32]) -> f32 {
-    a.iter().zip(b).map(|(x, y)| x * y).sum()
-}
 
 /// A pending decision between the target's id and a track that appeared on its box.
 #[derive(Debug, Clone, PartialEq)]
@@ -46,8 +32,10 @@ pub struct LockOnSplit {
     pub newcomer: u64,
     /// Frames since the newcomer appeared.
     pub frames: u32,
-    /// Per id, similarities to the chosen box in frames where neither was covered.
-    similarities: HashMap<u64, Vec<f32>>,
+    /// Sums of the target's and the newcomer's similarities to the chosen box over
+    /// the frames where neither was covered, and how many such frames.
+    sums: (f32, f32),
+    apart: usize,
 }
 
 /// What one frame of a pending split decided.
@@ -66,7 +54,11 @@ impl LockOnSplit {
         let t = obs.iter().find(|o| o.id == target)?;
         let (newcomer, _) =
             overlap_by_others(t, obs).into_iter().filter(|(id, share)| *share > guard && !before.contains(id)).max_by(|a, b| a.1.total_cmp(&b.1))?;
-        Some(LockOnSplit { target, newcomer, frames: 0, similarities: HashMap::new() })
+        Some(LockOnSplit::new(target, newcomer))
+    }
+
+    pub fn new(target: u64, newcomer: u64) -> LockOnSplit {
+        LockOnSplit { target, newcomer, frames: 0, sums: (0.0, 0.0), apart: 0 }
     }
 
     /// One frame: the two ids' similarities where both are present, neither is
@@ -84,25 +76,22 @@ impl LockOnSplit {
             (Some(ta), Some(tb)) => {
                 let clear = |o: &Observation| overlap_by_others(o, obs).iter().all(|(_, s)| *s <= guard);
                 if let (true, true, Some(sa), Some(sb)) = (clear(ta), clear(tb), ta.lock_on, tb.lock_on) {
-                    self.similarities.entry(a).or_default().push(sa);
-                    self.similarities.entry(b).or_default().push(sb);
+                    self.sums = (self.sums.0 + sa, self.sums.1 + sb);
+                    self.apart += 1;
                 }
             }
         }
-        let mean = |id: u64| self.similarities.get(&id).map(|v| (v.iter().sum::<f32>() / v.len() as f32, v.len()));
-        match (mean(a), mean(b)) {
-            (Some((ma, n)), Some((mb, _))) if n >= needed => {
-                let (winner, why) = if mb > ma { (b, "is the target") } else { (a, "keeps the target") };
-                SplitOutcome::Decided(winner, format!("like the chosen box over {n} frames apart: track {a} {ma:.2}, track {b} {mb:.2}: track {winner} {why}"))
-            }
-            seen if self.frames >= patience => SplitOutcome::Decided(
-                a,
-                format!("not apart long enough in {} frames ({} frames seen): target id {a} kept", self.frames, seen.0.map_or(0, |(_, n)| n)),
-            ),
-            seen => SplitOutcome::Pending(format!(
-                "track {b} appeared on the target's box: which one was chosen is judged once apart ({} of {needed} frames); not learned",
-                seen.0.map_or(0, |(_, n)| n)
-            )),
+        let n = self.apart;
+        if n >= needed.max(1) {
+            let (ma, mb) = (self.sums.0 / n as f32, self.sums.1 / n as f32);
+            let (winner, why) = if mb > ma { (b, "is the target") } else { (a, "keeps the target") };
+            SplitOutcome::Decided(winner, format!("like the chosen box over {n} frames apart: track {a} {ma:.2}, track {b} {mb:.2}: track {winner} {why}"))
+        } else if self.frames >= patience {
+            SplitOutcome::Decided(a, format!("not apart long enough in {} frames ({n} frames seen): target id {a} kept", self.frames))
+        } else {
+            SplitOutcome::Pending(format!(
+                "track {b} appeared on the target's box: which one was chosen is judged once apart ({n} of {needed} frames); not learned"
+            ))
         }
     }
 }
@@ -144,7 +133,7 @@ mod tests {
     #[test]
     fn the_target_keeps_its_id_when_more_like_the_chosen_box_gone_partners_and_patience() {
         let apart = |s30: f32, s31: f32| [obs(30, [0.0, 0.0, 50.0, 100.0], s30), obs(31, [200.0, 0.0, 50.0, 100.0], s31)];
-        let fresh = || LockOnSplit { target: 30, newcomer: 31, frames: 0, similarities: HashMap::new() };
+        let fresh = || LockOnSplit::new(30, 31);
         let mut split = fresh();
         assert!(matches!(split.step(&apart(0.9, 0.7), 0.2, 2, 50), SplitOutcome::Pending(_)));
         let SplitOutcome::Decided(30, why) = split.step(&apart(0.9, 0.7), 0.2, 2, 50) else { panic!() };

@@ -32,12 +32,6 @@ pub struct MemorySample {
     pub version: u64,
 }
 
-/// The whole-body feature of whichever view the person was seen in.
-fn whole_body(f: &PartFeatures) -> Option<&[f32]> {
-    use crate::part_features::WHOLE;
-    [WHOLE, 5 + WHOLE].into_iter().find(|&i| f.visible[i] && i < f.features.len()).map(|i| f.features[i].as_slice())
-}
-
 #[derive(Debug, Clone)]
 pub struct ShortTermMemory {
     capacity: usize,
@@ -103,12 +97,12 @@ impl ShortTermMemory {
     /// Highest cosine similarity of `f`'s whole-body feature to the whole-body
     /// feature of a sample with `label` (either view; features are unit length). 0 when none.
     pub fn nearest_similarity(&self, f: &PartFeatures, label: SampleLabel) -> f32 {
-        let Some(x) = whole_body(f) else { return 0.0 };
+        let Some(x) = f.whole_body() else { return 0.0 };
         let q = match label {
             SampleLabel::Target => &self.targets,
             SampleLabel::Other => &self.others,
         };
-        q.iter().filter_map(|s| whole_body(&s.features)).map(|y| x.iter().zip(y).map(|(a, b)| a * b).sum::<f32>()).fold(0.0, f32::max)
+        q.iter().filter_map(|s| s.features.whole_body()).map(|y| crate::part_features::similarity(x, y)).fold(0.0, f32::max)
     }
 
     pub fn iter(&self) -> impl Iterator<Item = &MemorySample> {

@@ -820,15 +820,14 @@ impl TargetReid {
     /// pretrained ones where there are any). On the frame the target is `chosen`,
     /// its feature becomes the chosen box's. Empty when not judging.
     fn lock_on_similarities(&mut self, judging: bool, chosen: Option<u64>, tracks: &[Track], feats: &[PartFeatures]) -> Vec<Option<f32>> {
-        use crate::lock_on_split::{similarity, whole_body};
         if !judging || feats.len() != tracks.len() {
             return vec![];
         }
         if let Some(i) = chosen.and_then(|id| tracks.iter().position(|t| t.id == id)) {
-            self.lock_on_reference = whole_body(&feats[i]).map(<[f32]>::to_vec);
+            self.lock_on_reference = feats[i].whole_body().map(<[f32]>::to_vec);
         }
         let Some(reference) = self.lock_on_reference.as_deref() else { return vec![] };
-        feats.iter().map(|f| whole_body(f).map(|w| similarity(w, reference))).collect()
+        feats.iter().map(|f| f.whole_body().map(|w| crate::part_features::similarity(w, reference))).collect()
     }
 
     /// The anchor's features for this frame's tracks, extracted only where

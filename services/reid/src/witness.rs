@@ -101,7 +101,7 @@ impl Witness {
         if targets.is_empty() || others.is_empty() {
             return Ok(vec![None; candidates.len()]);
         }
-        let nearest = |e: &[f32]| targets.iter().map(|t| dot(t, e)).fold(f32::NEG_INFINITY, f32::max);
+        let nearest = |e: &[f32]| targets.iter().map(|t| crate::part_features::similarity(t, e)).fold(f32::NEG_INFINITY, f32::max);
         let mut reference: Vec<f32> = others.iter().map(|o| nearest(o)).collect();
         reference.sort_by(f32::total_cmp);
         let others_median = median(&reference);
@@ -123,10 +123,6 @@ fn embed(session: &mut ort::session::Session, input: &str, path: &str, rgb: &[u8
     let (_, e) = outputs[0].try_extract_tensor::<f32>().map_err(err)?;
     let norm = e.iter().map(|x| x * x).sum::<f32>().sqrt().max(1e-12);
     Ok(e.iter().map(|x| x / norm).collect())
-}
-
-fn dot(a: &[f32], b: &[f32]) -> f32 {
-    a.iter().zip(b).map(|(x, y)| x * y).sum()
 }
 
 /// The median of sorted values (the mean of the middle two for an even count).
