@@ -382,6 +382,15 @@ fn on_the_demo_the_online_learning_is_not_taught_the_look_alike() {
     for r in &handovers {
         assert_eq!(output_on_the_label(r), Some(true), "frame {}: handed over to someone else: {}", r["frame"], r["decision"]["reason"]);
     }
+    // The target comes back at frames 198 and 282 on a new track scoring 0.89-0.94 while
+    // nobody else scores above δ_sw: it is clearly the target and is taken after two
+    // frames instead of ζ_reid = 5 (`[reid] clear_candidate_frames`), each time on the
+    // labelled target (README, "A candidate that is clearly the target").
+    let clear: Vec<&serde_json::Value> = frames.iter().filter(|r| r["decision"]["reason"].as_str().unwrap().contains("clearly the target")).collect();
+    assert!(!clear.is_empty(), "no clear candidate on the demo");
+    for r in &clear {
+        assert_eq!(output_on_the_label(r), Some(true), "frame {}: a clear candidate that is someone else: {}", r["frame"], r["decision"]["reason"]);
+    }
     let (success, wrong) = (s["success_rate"].as_f64().unwrap(), s["wrong_target_rate"].as_f64().unwrap());
     assert!(success >= 0.65 && wrong <= 0.10, "demo OCL {success} / {wrong}");
     std::fs::remove_dir_all(&out).ok();

@@ -4,7 +4,7 @@
 //! - [`part_features`] (in `rpf-model` too): part features from the feature map;
 //! - [`ridge`]: the per-part ridge classifier;
 //! - [`lifecycle`]: Algorithm 1's state machine (the paper's rule and rpf's); [`track_evidence`]: what rpf's rule adds; [`target_selection`]: the initial target;
-//!   [`lock_on_split`]: a chosen box that held two people;
+//!   [`lock_on_split`]: a chosen box that held two people; [`clear_candidate`]: a return that needs no ζ_reid frames;
 //! - [`short_term_memory`]: the samples the classifiers are fit on; [`classifier`]: Eq. 3;
 //! - [`target_reid`]: one frame, all of the above; [`patch`]: person patches;
 //! - [`snapshot`]: the state a restarted reid continues from;
@@ -14,6 +14,7 @@
 
 pub mod anchor;
 pub mod classifier;
+pub mod clear_candidate;
 pub mod lifecycle;
 pub mod lock_on_split;
 pub mod outbox_journal;
@@ -125,6 +126,10 @@ pub struct ReidConfig {
     /// the chosen box once the two are apart, by the pretrained extractor's
     /// whole-body features; the more similar one is the target. See `lock_on_split`.
     pub lock_on_split: bool,
+    /// `rpf`: a candidate whose last this-many scores are all above
+    /// (1 + δ_reid) / 2, while no other track scores above δ_sw, is re-identified
+    /// without waiting ζ_reid frames. 0: off. See `clear_candidate`.
+    pub clear_candidate_frames: u32,
     /// `rpf`: learn only after ζ_reid consecutive certain frames (above δ_reid,
     /// not overlapped, not outscored), not from every frame above δ_sw.
     pub learn_when_certain: bool,
@@ -225,6 +230,7 @@ impl Default for ReidConfig {
             handover: true,
             initial_relock: true,
             lock_on_split: true,
+            clear_candidate_frames: 2,
             learn_when_certain: false,
             pretrained_anchor: true,
             anchor_contradiction: true,

@@ -36,7 +36,9 @@
 //! - optionally (`anchor_reid`), the candidate's mean pretrained-anchor score
 //!   must exceed δ_reid too (both off by default: README);
 //! - optionally (`witness`), a second fixed embedder must find the candidate
-//!   more like the target than the typical other ([`crate::witness`]).
+//!   more like the target than the typical other ([`crate::witness`]);
+//! - a candidate that is clearly the target is taken after fewer frames
+//!   than ζ_reid (`clear_candidate_frames`, [`crate::clear_candidate`]).
 //!
 //! The rpf rule's memory keeps both views and its classifier scores a view
 //! without fits across views (`short_term_memory`, `classifier`; chosen in `target_reid`).
@@ -45,6 +47,7 @@ use std::collections::HashMap;
 
 use rpf_proto::BBox;
 
+use crate::clear_candidate;
 use crate::lock_on_split::{LockOnSplit, SplitOutcome};
 use crate::track_evidence::{clean_occluders, nearer_cover, overlap_by_others, ScoreCalibration, TrackEvidence};
 use crate::witness::Testimony;
@@ -128,6 +131,9 @@ pub struct LifecycleParams {
     pub evidence_streak: bool,
     /// The samples of a view below which the classifiers cannot judge it (`min_positive_samples`).
     pub min_view_samples: usize,
+    /// `rpf`: a candidate that is clearly the target is re-identified after this
+    /// many frames instead of ζ_reid (see [`crate::clear_candidate`]); 0: off.
+    pub clear_candidate_frames: u32,
 }
 
 impl Default for LifecycleParams {
@@ -157,6 +163,7 @@ impl Default for LifecycleParams {
             unfamiliar_view: false,
             evidence_streak: false,
             min_view_samples: 5,
+            clear_candidate_frames: 0,
         }
     }
 }
@@ -187,6 +194,7 @@ impl From<&crate::ReidConfig> for LifecycleParams {
             unfamiliar_view: c.unfamiliar_view,
             evidence_streak: c.evidence_streak,
             min_view_samples: c.min_positive_samples,
+            clear_candidate_frames: c.clear_candidate_frames,
         }
     }
 }
@@ -804,7 +812,10 @@ impl Lifecycle {
             return "re-identifying: no candidate".into();
         };
         let (threshold, which) = self.reid_threshold();
-        if n >= p.zeta_reid as usize && evidence > threshold {
+        // A candidate far above δ_reid while nobody else could be the target
+        // needs fewer frames (clear_candidate.rs says why).
+        let clear = n < p.zeta_reid as usize && clear_candidate::is_clear(&self.evidence, obs, id, p.clear_candidate_frames as usize, p.delta_reid, p.delta_sw);
+        if (n >= p.zeta_reid as usize && evidence > threshold) || clear {
             // The learned extractor can be sure of a newcomer it has never been
             // shown as "other" (the open set); the anchor's features never
             // learned, so it has to be convinced on its own.
@@ -835,6 +846,14 @@ impl Lifecycle {
                 Some(t) => format!(", the witness vouches ({:.2} > {:.2})", t.similarity, t.others_median),
                 None => String::new(),
             };
+            if clear {
+                return format!(
+                    "track {id}: its last {} scores above {:.2} and no other track above δ_sw {:.2}: clearly the target, re-identified{vouched}",
+                    p.clear_candidate_frames,
+                    clear_candidate::clear_score(p.delta_reid),
+                    p.delta_sw
+                );
+            }
             let of = if p.evidence_streak { "lowest" } else { "mean" };
             return format!("track {id}: {of} of its last {n} scores {evidence:.2} > {which} {threshold:.2}, best of {}{vouched}: re-identified", ranked.len());
         }
@@ -1260,6 +1279,41 @@ mod tests {
         }
         let d = l.step_observed(&[at(3, 0.85, 50.0)]);
         assert_eq!((d.state, d.target_id), (Tracking, Some(3)), "{}", d.reason);
+    }
+
+    #[test]
+    fn a_clear_candidate_is_reidentified_after_clear_candidate_frames_and_a_rivalled_one_waits_zeta() {
+        let params = LifecycleParams { rule: Rule::Rpf, initial_training_frames: 2, clear_candidate_frames: 2, ..Default::default() };
+        // Far above δ_reid, nobody else above δ_sw: the second frame re-identifies.
+        let mut l = lost_after_training(params);
+        let d = l.step_observed(&[at(3, 0.93, 50.0), at(4, 0.10, 90.0)]);
+        assert_eq!(d.state, Reidentifying, "{}", d.reason);
+        let d = l.step_observed(&[at(3, 0.94, 50.0), at(4, 0.12, 90.0)]);
+        assert_eq!((d.state, d.target_id), (Tracking, Some(3)), "{}", d.reason);
+        assert!(d.reason.contains("clearly the target"), "{}", d.reason);
+        // A second person above δ_sw could be the target: ζ_reid frames, as without the rule.
+        let mut l = lost_after_training(params);
+        for i in 0..4 {
+            let d = l.step_observed(&[at(3, 0.93, 50.0), at(4, 0.40, 90.0)]);
+            assert_eq!(d.state, Reidentifying, "frame {i}: {}", d.reason);
+        }
+        let d = l.step_observed(&[at(3, 0.93, 50.0), at(4, 0.40, 90.0)]);
+        assert_eq!((d.state, d.target_id), (Tracking, Some(3)), "{}", d.reason);
+        // Above δ_reid but not above (1 + δ_reid) / 2: ζ_reid frames too.
+        let mut l = lost_after_training(params);
+        for i in 0..4 {
+            assert_eq!(l.step_observed(&[at(3, 0.8, 50.0)]).state, Reidentifying, "frame {i}");
+        }
+        assert_eq!(l.step_observed(&[at(3, 0.8, 50.0)]).target_id, Some(3));
+        // Off (0), and under the paper's rule: ζ_reid frames.
+        for params in [LifecycleParams { clear_candidate_frames: 0, ..params }, LifecycleParams { rule: Rule::Paper, ..params }] {
+            let mut l = lost_after_training(params);
+            for i in 0..4 {
+                let d = l.step_observed(&[at(3, 0.94, 50.0)]);
+                assert_eq!(d.state, Reidentifying, "{:?}, frame {i}: {}", params.rule, d.reason);
+            }
+            assert_eq!(l.step_observed(&[at(3, 0.94, 50.0)]).target_id, Some(3));
+        }
     }
 
     #[test]

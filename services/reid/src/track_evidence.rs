@@ -54,6 +54,12 @@ impl TrackEvidence {
         q.iter().copied().reduce(f32::min)
     }
 
+    /// Lowest of the track's last `k` scores, `None` while it has fewer.
+    pub fn min_of_last(&self, id: u64, k: usize) -> Option<f32> {
+        let q = self.scores.get(&id).filter(|q| q.len() >= k && k > 0)?;
+        q.iter().rev().take(k).copied().reduce(f32::min)
+    }
+
     /// Scores held for the track (at most the window).
     pub fn len(&self, id: u64) -> usize {
         self.scores.get(&id).map_or(0, |q| q.len())
