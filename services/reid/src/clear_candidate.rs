@@ -18,6 +18,9 @@
 //! Nothing here is fitted: both bars are the lifecycle's own thresholds, and
 //! `frames` (2) asks for more than the one frame a mixed crop lasts. A
 //! candidate that fails either condition waits the ζ_reid frames as before.
+//! The rule only shortens the wait: it is asked while the candidate has fewer
+//! than ζ_reid scores (a track judged over a full window is judged by its
+//! evidence), so `frames` ≥ ζ_reid changes nothing.
 
 use crate::lifecycle::Observation;
 use crate::track_evidence::TrackEvidence;

@@ -128,7 +128,7 @@ pub struct ReidConfig {
     pub lock_on_split: bool,
     /// `rpf`: a candidate whose last this-many scores are all above
     /// (1 + δ_reid) / 2, while no other track scores above δ_sw, is re-identified
-    /// without waiting ζ_reid frames. 0: off. See `clear_candidate`.
+    /// without waiting ζ_reid frames. 0: off; ζ_reid or more: no effect. See `clear_candidate`.
     pub clear_candidate_frames: u32,
     /// `rpf`: learn only after ζ_reid consecutive certain frames (above δ_reid,
     /// not overlapped, not outscored), not from every frame above δ_sw.
