@@ -69,11 +69,13 @@ async fn main() -> ExitCode {
         Command::Detect(a) => detect::run(a),
         Command::Eval { which } => eval::run(which),
     };
-    match result {
+    let code = match result {
         Ok(code) => code,
         Err(e) => {
             eprintln!("rpf: {e:#}");
             ExitCode::FAILURE
         }
-    }
+    };
+    // Without the C exit handlers, which race zenoh's runtime threads (rpf_runtime::exit_process says how).
+    rpf_runtime::exit_process(code)
 }

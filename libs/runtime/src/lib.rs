@@ -79,17 +79,38 @@ pub fn init_tracing(default_filter: &str) {
     let _ = tracing_subscriber::fmt().with_env_filter(filter).with_ansi(ansi).with_writer(progress::log_writer).try_init();
 }
 
-/// The end of every service binary's `main`: an error is logged, printed with
-/// the binary's name, and turned into a failing exit code.
-pub fn exit_code(binary: &str, result: anyhow::Result<()>) -> std::process::ExitCode {
+/// The end of every service binary's `main`: an error is logged and printed
+/// with the binary's name, and the process ends through [`exit_process`] with
+/// a failing status.
+pub fn exit(binary: &str, result: anyhow::Result<()>) -> ! {
     match result {
-        Ok(()) => std::process::ExitCode::SUCCESS,
+        Ok(()) => exit_process(std::process::ExitCode::SUCCESS),
         Err(e) => {
             tracing::error!("{e:#}");
             eprintln!("{binary}: {e:#}");
-            std::process::ExitCode::FAILURE
+            exit_process(std::process::ExitCode::FAILURE)
         }
     }
+}
+
+/// Ends the process once its work is done (every zenoh session closed), with
+/// stdout and stderr flushed but without the C library's exit handlers.
+///
+/// Why: zenoh-shm keeps its shared-memory bookkeeping in statics that those
+/// handlers finalize, while zenoh's own runtime threads (statics too, never
+/// stopped) can still be running a link's receive task that touches them; the
+/// thread then panics inside a destructor and the process aborts
+/// (`AccessError { phase: … FINALIZED … }`, "panic in a destructor during
+/// cleanup"). It happened once in a CI run of `rpf bench transport
+/// --separate-processes`. Nothing rpf needs runs in those handlers: files are
+/// written and sessions closed before `main` gets here.
+pub fn exit_process(code: std::process::ExitCode) -> ! {
+    use std::io::Write;
+    let _ = std::io::stdout().flush();
+    let _ = std::io::stderr().flush();
+    let status = if code == std::process::ExitCode::SUCCESS { 0 } else { 1 };
+    // SAFETY: _exit ends the process at once; no Rust state is used after it.
+    unsafe { libc::_exit(status) }
 }
 
 /// A running service: its session, identity, stats and shutdown signal.

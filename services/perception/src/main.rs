@@ -21,7 +21,7 @@ struct Args {
 async fn main() -> ExitCode {
     let args = Args::parse();
     rpf_runtime::init_tracing(&args.service.log);
-    rpf_runtime::exit_code("rpf-perception", run(args).await)
+    rpf_runtime::exit("rpf-perception", run(args).await)
 }
 
 async fn run(args: Args) -> anyhow::Result<()> {

@@ -85,7 +85,7 @@ fn resume(reid: &mut TargetReid, dir: &Path, robot: &str, max_age: Duration) -> 
 async fn main() -> ExitCode {
     let args = Args::parse();
     rpf_runtime::init_tracing(&args.service.log);
-    rpf_runtime::exit_code("rpf-reid", run(args).await)
+    rpf_runtime::exit("rpf-reid", run(args).await)
 }
 
 async fn run(args: Args) -> anyhow::Result<()> {

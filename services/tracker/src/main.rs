@@ -16,7 +16,7 @@ struct Args {
 async fn main() -> ExitCode {
     let args = Args::parse();
     rpf_runtime::init_tracing(&args.service.log);
-    rpf_runtime::exit_code("rpf-tracker", run(args).await)
+    rpf_runtime::exit("rpf-tracker", run(args).await)
 }
 
 async fn run(args: Args) -> anyhow::Result<()> {

@@ -36,7 +36,7 @@ struct Args {
 fn main() -> ExitCode {
     let args = Args::parse();
     rpf_runtime::init_tracing(&args.service.log);
-    rpf_runtime::exit_code("rpf-trainer", run(args))
+    rpf_runtime::exit("rpf-trainer", run(args))
 }
 
 fn run(args: Args) -> anyhow::Result<()> {
