@@ -189,7 +189,45 @@ fn fixed_reid_floor_on_the_16_pets09_tasks() {
     // with `lock_on_split` (task 3's split box not learned from): 0.523 / 0.172.
     assert!(success >= 0.49, "mean success {success}");
     assert!(wrong <= 0.20, "mean wrong-target rate {wrong}");
+    coasted_boxes_are_predictions_in_plain_view(&out.join("fixed"));
     std::fs::remove_dir_all(&out).ok();
+}
+
+/// Coasting (`[reid] coast_frames`, README "Coasting through a detector's miss"),
+/// read from every task's frames: each coasted box belongs to a target id missing
+/// from the frame's tracks, lies inside the image, is covered by no track beyond
+/// the overlap guard, and most land on the label. Measured on the 16 tasks (shared
+/// detections, fixed extractor, by id): 109 coasted frames, 40 of the 49 with a
+/// label within 50 px of it (the others continue an output already on someone else).
+fn coasted_boxes_are_predictions_in_plain_view(dir: &std::path::Path) {
+    let (mut coasted, mut labelled, mut on_label) = (0, 0, 0);
+    for task in std::fs::read_dir(dir).unwrap() {
+        let frames = std::fs::read_to_string(task.unwrap().path().join("frames.jsonl")).unwrap();
+        for r in frames.lines().map(|l| serde_json::from_str::<serde_json::Value>(l).unwrap()) {
+            if !r["decision"]["reason"].as_str().is_some_and(|s| s.contains("coasted")) {
+                continue;
+            }
+            coasted += 1;
+            let b: rpf_proto::BBox = serde_json::from_value(r["output"].clone()).unwrap();
+            let tracks = r["decision"]["tracks"].as_array().unwrap();
+            assert!(tracks.iter().all(|t| t["id"] != r["output_track"]), "frame {}: the coasted id is among the tracks", r["frame"]);
+            assert!(b.x > 0.0 && b.y > 0.0 && b.x + b.w < 768.0 && b.y + b.h < 576.0, "frame {}: coasted box {b:?} at the border", r["frame"]);
+            for t in tracks {
+                let o: rpf_proto::BBox = serde_json::from_value(t["bbox"].clone()).unwrap();
+                let w = (b.x + b.w).min(o.x + o.w) - b.x.max(o.x);
+                let h = (b.y + b.h).min(o.y + o.h) - b.y.max(o.y);
+                let covered = w.max(0.0) * h.max(0.0) / (b.w * b.h);
+                assert!(covered <= 0.2, "frame {}: coasted box {b:?} covered {covered:.2} by track {}", r["frame"], t["id"]);
+            }
+            if let Ok(g) = serde_json::from_value::<rpf_proto::BBox>(r["gt"].clone()) {
+                labelled += 1;
+                let (bx, by, gx, gy) = (b.x + b.w / 2.0, b.y + b.h / 2.0, g.x + g.w / 2.0, g.y + g.h / 2.0);
+                on_label += usize::from(((bx - gx).powi(2) + (by - gy).powi(2)).sqrt() <= 50.0);
+            }
+        }
+    }
+    assert!(coasted >= 40, "coasted frames: {coasted}");
+    assert!(on_label as f64 >= 0.7 * labelled as f64, "coasted boxes on the label: {on_label} of {labelled}");
 }
 
 #[test]

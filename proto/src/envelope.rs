@@ -21,7 +21,7 @@ use serde::de::DeserializeOwned;
 use serde::Serialize;
 
 pub const MAGIC: [u8; 4] = *b"RPFW";
-pub const SCHEMA_VERSION: u16 = 7;
+pub const SCHEMA_VERSION: u16 = 8;
 pub const HEADER_LEN: usize = 48;
 const CHECKSUM_AT: usize = 40;
 /// Largest payload a decoder accepts (a guard against hostile length prefixes).

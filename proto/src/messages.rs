@@ -253,6 +253,10 @@ pub struct TargetState {
     /// of the target is carried forward with this frame's box; nothing scored
     /// or learned (`scores` empty).
     pub carried: bool,
+    /// `bbox` is predicted, not tracked: the tracker stopped reporting the
+    /// target's id a few frames ago, and its last box moves on at its last
+    /// velocity (reid's `coasting`). The lifecycle is re-identifying meanwhile.
+    pub coasted: bool,
 }
 
 /// Label of a training sample.

@@ -9,7 +9,10 @@
 //! A lost target (any state but tracking/initial-training, or no box) or a
 //! target state older than `target_timeout_ms` is a stop at once — a stop is
 //! a safety action, not a motion to be smoothed; the base's own deceleration
-//! limits apply to it. A box with a non-finite value or no area is a stop too
+//! limits apply to it. A coasted box (reid carries the target through a few
+//! frames the tracker lost it in, `TargetState::coasted`) is followed while
+//! reid re-identifies: stopping for every person who walks between robot
+//! and target is what coasting is for. A box with a non-finite value or no area is a stop too
 //! (NaN would pass every comparison and every `clamp`). While stopped, the
 //! stop is repeated every `stop_repeat_ms`; a started follower stops first.
 //! Times are the caller's monotonic nanoseconds.
@@ -53,7 +56,7 @@ impl FollowController {
     /// A new target state, received at `now_ns`.
     pub fn on_target(&mut self, s: &TargetState, now_ns: u64) -> VelocityCommand {
         self.last_state_ns = Some(now_ns);
-        let following = matches!(s.state, LifecycleState::Tracking | LifecycleState::InitialTraining);
+        let following = matches!(s.state, LifecycleState::Tracking | LifecycleState::InitialTraining) || s.coasted;
         let (Some(id), Some(b), true) = (s.target_id, s.bbox, following) else {
             return self.give(stop(s.frame_seq, StopReason::TargetLost), now_ns);
         };
@@ -214,6 +217,19 @@ mod tests {
             prev = cmd;
         }
         assert_eq!((prev.linear_x, prev.angular_z), (0.8, -1.0), "reaches the limits eventually");
+    }
+
+    #[test]
+    fn a_coasted_box_is_followed_and_a_reidentifying_one_without_it_is_a_stop() {
+        let mut c = FollowController::new(config());
+        c.on_target(&state(0, 300.0, 200.0, LifecycleState::Tracking), 0);
+        let mut coasted = state(1, 480.0, 150.0, LifecycleState::Reidentifying);
+        coasted.coasted = true;
+        let cmd = c.on_target(&coasted, 100 * MS);
+        assert_eq!(cmd.stop, None, "{cmd:?}");
+        assert!((cmd.angular_z + 0.5625).abs() < 1e-5, "steered by the coasted box: {cmd:?}");
+        let not_coasted = state(2, 480.0, 150.0, LifecycleState::Reidentifying);
+        assert_eq!(c.on_target(&not_coasted, 200 * MS).stop, Some(StopReason::TargetLost));
     }
 
     #[test]

@@ -15,6 +15,7 @@
 pub mod anchor;
 pub mod classifier;
 pub mod clear_candidate;
+pub mod coasting;
 pub mod lifecycle;
 pub mod lock_on_split;
 pub mod outbox_journal;
@@ -130,6 +131,14 @@ pub struct ReidConfig {
     /// (1 + δ_reid) / 2, while no other track scores above δ_sw, is re-identified
     /// without waiting ζ_reid frames. 0: off; ζ_reid or more: no effect. See `clear_candidate`.
     pub clear_candidate_frames: u32,
+    /// `rpf`: a target whose id the tracker stops reporting is output at its
+    /// last box, moved at its last velocity, for at most this many frames
+    /// (marked `coasted`; 0: off). See `coasting`.
+    pub coast_frames: u32,
+    /// `rpf`: coast also where another track covers the predicted box beyond
+    /// `overlap_guard` (the target hidden behind someone). Off: README,
+    /// "Coasting through a detector's miss".
+    pub coast_hidden: bool,
     /// `rpf`: learn only after ζ_reid consecutive certain frames (above δ_reid,
     /// not overlapped, not outscored), not from every frame above δ_sw.
     pub learn_when_certain: bool,
@@ -231,6 +240,8 @@ impl Default for ReidConfig {
             initial_relock: true,
             lock_on_split: true,
             clear_candidate_frames: 2,
+            coast_frames: 7,
+            coast_hidden: false,
             learn_when_certain: false,
             pretrained_anchor: true,
             anchor_contradiction: true,

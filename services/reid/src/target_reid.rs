@@ -12,6 +12,7 @@ use tch::Device;
 
 use crate::anchor::{Anchor, Verdict};
 use crate::classifier::PartClassifiers;
+use crate::coasting::Coasting;
 use crate::lifecycle::{Lifecycle, LifecycleParams, Observation};
 use crate::model::onnx_frame_path::{patched_model, read_graph, split_model, ConvGraph, FramePathError, OnnxFramePath};
 use crate::model::{preprocess, Extractor, ModelError};
@@ -75,6 +76,8 @@ pub struct TargetReid {
     next_sample_id: u64,
     /// The target's confidence in the last decided frame (what a carried frame reports).
     last_confidence: f32,
+    /// The target's box through a short gap in the tracker's output (`[reid] coast_frames`, rpf's rule).
+    coasting: Coasting,
     /// The ONNX Runtime frame path, its graph, and a session being built for new weights.
     onnx: Option<OnnxFramePath>,
     onnx_graph: Option<std::sync::Arc<ConvGraph>>,
@@ -359,6 +362,11 @@ impl TargetReid {
             initial,
             next_sample_id: 0,
             last_confidence: 0.0,
+            coasting: Coasting::new(
+                if config.rule == crate::lifecycle::Rule::Rpf { config.coast_frames } else { 0 },
+                // No share exceeds 1: hidden boxes coast too.
+                if config.coast_hidden { 1.0 } else { config.overlap_guard },
+            ),
             applied: None,
             verifier,
             cut,
@@ -400,6 +408,7 @@ impl TargetReid {
         self.fill_anchor_features();
         self.refresh_memory();
         self.lifecycle = Lifecycle::restore(LifecycleParams::from(&self.config), &s.lifecycle);
+        self.coasting.clear();
         if let Some(a) = self.anchor.as_mut() {
             a.anchor.restore_contradicted(&s.anchor_contradicted);
         }
@@ -758,12 +767,21 @@ impl TargetReid {
             samples = Some(TrainingSamples { frame_seq, samples: out, ..Default::default() });
         }
         let target = decision.target_id.and_then(|id| tracks.iter().find(|t| t.id == id));
+        let boxes: Vec<(u64, rpf_proto::BBox)> = tracks.iter().map(|t| (t.id, t.bbox)).collect();
+        let coasted = self.coasting.step(target.map(|t| (t.id, t.bbox)), &boxes, (width, height));
+        if let Some((id, _)) = coasted {
+            decision.reason = format!("{}; coasted: target id {id} not in the tracker's output, its last box moved at its last velocity", decision.reason);
+        }
         let state = TargetState {
             frame_seq,
             state: decision.state,
-            target_id: target.map(|t| t.id),
-            bbox: target.map(|t| t.bbox),
-            confidence: target.and_then(|t| obs.iter().find(|o| o.id == t.id)).map_or(0.0, |o| o.score),
+            target_id: target.map(|t| t.id).or(coasted.map(|c| c.0)),
+            bbox: target.map(|t| t.bbox).or(coasted.map(|c| c.1)),
+            // A coasted box has no score of its own: the last decided one, as a carried frame.
+            confidence: match coasted {
+                Some(_) => self.last_confidence,
+                None => target.and_then(|t| obs.iter().find(|o| o.id == t.id)).map_or(0.0, |o| o.score),
+            },
             image_width: width,
             image_height: height,
             scores: obs
@@ -786,6 +804,7 @@ impl TargetReid {
             learned: decision.learn,
             memory: self.memory.composition(),
             carried: false,
+            coasted: coasted.is_some(),
         };
         self.last_confidence = state.confidence;
         FrameResult { state, samples }
@@ -884,6 +903,7 @@ impl TargetReid {
             learned: false,
             memory: self.memory.composition(),
             carried: true,
+            coasted: false,
         }
     }
 

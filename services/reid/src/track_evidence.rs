@@ -151,7 +151,7 @@ pub fn overlap_by_others(target: &Observation, obs: &[Observation]) -> Vec<(u64,
 }
 
 /// Share of `of`'s area that `by` covers (0 for an empty box).
-fn covered_share(of: &BBox, by: &BBox) -> f32 {
+pub fn covered_share(of: &BBox, by: &BBox) -> f32 {
     let area = of.w * of.h;
     if area > 0.0 {
         intersection(of, by) / area
