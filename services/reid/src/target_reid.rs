@@ -364,8 +364,8 @@ impl TargetReid {
             last_confidence: 0.0,
             coasting: Coasting::new(
                 if config.rule == crate::lifecycle::Rule::Rpf { config.coast_frames } else { 0 },
-                // No share exceeds 1: hidden boxes coast too.
-                if config.coast_hidden { 1.0 } else { config.overlap_guard },
+                // No share exceeds it: hidden boxes coast too.
+                if config.coast_hidden { f32::INFINITY } else { config.overlap_guard },
             ),
             applied: None,
             verifier,
