@@ -214,15 +214,12 @@ fn coasted_boxes_are_predictions_in_plain_view(dir: &std::path::Path) {
             assert!(b.x > 0.0 && b.y > 0.0 && b.x + b.w < 768.0 && b.y + b.h < 576.0, "frame {}: coasted box {b:?} at the border", r["frame"]);
             for t in tracks {
                 let o: rpf_proto::BBox = serde_json::from_value(t["bbox"].clone()).unwrap();
-                let w = (b.x + b.w).min(o.x + o.w) - b.x.max(o.x);
-                let h = (b.y + b.h).min(o.y + o.h) - b.y.max(o.y);
-                let covered = w.max(0.0) * h.max(0.0) / (b.w * b.h);
+                let covered = rpf_reid::track_evidence::covered_share(&b, &o);
                 assert!(covered <= 0.2, "frame {}: coasted box {b:?} covered {covered:.2} by track {}", r["frame"], t["id"]);
             }
             if let Ok(g) = serde_json::from_value::<rpf_proto::BBox>(r["gt"].clone()) {
                 labelled += 1;
-                let (bx, by, gx, gy) = (b.x + b.w / 2.0, b.y + b.h / 2.0, g.x + g.w / 2.0, g.y + g.h / 2.0);
-                on_label += usize::from(((bx - gx).powi(2) + (by - gy).powi(2)).sqrt() <= 50.0);
+                on_label += usize::from(rpf_evaluation::following_metrics::is_success(Some(&b), Some(&g)));
             }
         }
     }

@@ -11,8 +11,8 @@
 //! a safety action, not a motion to be smoothed; the base's own deceleration
 //! limits apply to it. A coasted box (reid carries the target through a few
 //! frames the tracker lost it in, `TargetState::coasted`) is followed while
-//! reid re-identifies: stopping for every person who walks between robot
-//! and target is what coasting is for. A box with a non-finite value or no area is a stop too
+//! reid re-identifies: not stopping for every detection the detector misses
+//! is what coasting is for. A box with a non-finite value or no area is a stop too
 //! (NaN would pass every comparison and every `clamp`). While stopped, the
 //! stop is repeated every `stop_repeat_ms`; a started follower stops first.
 //! Times are the caller's monotonic nanoseconds.

@@ -1,11 +1,11 @@
 //! Coasting: the target's box carried through a short gap in the tracker's
 //! output (issue #14).
 //!
-//! When a detector misses the target for a few frames (a person passing in
-//! front, a pose the detector does not take), ByteTrack keeps the track as
+//! When a detector misses the target for a few frames (a pose or a blur the
+//! detector does not take), ByteTrack keeps the track as
 //! lost and brings the same id back when the person is detected again; the
 //! lifecycle takes the id back then. In between nobody says where the target
-//! is, and a robot following it would stop for every occlusion. Coasting
+//! is, and a robot following it would stop for every such miss. Coasting
 //! fills those frames with the target's last box moved at its last velocity,
 //! for at most `max_frames` frames, marked as coasted on the wire
 //! (`TargetState::coasted`), and only where the gap is the tracker's:
@@ -93,7 +93,8 @@ impl Coasting {
         Some((last.id, b))
     }
 
-    /// Forgets the target (a new target was chosen, or the state was restored).
+    /// Forgets the last output (reid's state was restored from a snapshot; a
+    /// new target id needs no call: its first output starts from rest).
     pub fn clear(&mut self) {
         self.last = None;
     }
