@@ -43,7 +43,19 @@ def load(path, people, gt):
         boxes, ignored = person_labels(gt, ids)
         for r in rows:
             r["gt"], r["ignored"] = boxes.get(r["frame"]), r["frame"] in ignored
+    for r in rows:
+        # `rpf demo`'s frames.jsonl names the output `bbox` and `target_track`.
+        r.setdefault("output", r.get("bbox"))
+        r.setdefault("output_track", r.get("target_track"))
+        r.setdefault("ignored", False)
     return [r for r in rows if "decision" in r]
+
+
+def run_args(ap):
+    """The arguments every reader of runs takes: the frames, and how to score PETS09 by person."""
+    ap.add_argument("frames", nargs="+")
+    ap.add_argument("--people", help="PETS09 people file: score by person, as rpf eval pets09 --people")
+    ap.add_argument("--gt", default="../shared/data/pets09_s2l1/gt/gt.txt")
 
 
 def on_label(r, box):
@@ -52,9 +64,7 @@ def on_label(r, box):
 
 def main():
     ap = argparse.ArgumentParser()
-    ap.add_argument("frames", nargs="+")
-    ap.add_argument("--people", help="PETS09 people file: score by person, as rpf eval pets09 --people")
-    ap.add_argument("--gt", default="../shared/data/pets09_s2l1/gt/gt.txt")
+    run_args(ap)
     ap.add_argument("--delta-reid", type=float, default=0.7)
     ap.add_argument("--clear-score", type=float, default=0.85)
     a = ap.parse_args()
