@@ -488,6 +488,7 @@ pub fn follow_realtime(
         tracking_ms: stat("tracker"),
         reid_ms: stat("reid"),
         ocl_step_ms: if steps > 0.0 { vec![1e3 / steps] } else { vec![] },
+        ocl_steps: Some(record.trainer.last().map_or(0, |(_, s)| s.steps)),
     };
     if let Some(p) = video_out {
         let by_frame: BTreeMap<u64, &FrameRecord> = records.iter().map(|r| (r.frame, r)).collect();
@@ -539,7 +540,7 @@ fn median(v: &[f64]) -> f64 {
 fn timing(t: &StageTimes) -> serde_json::Value {
     serde_json::json!({
         "perception_ms": median(&t.perception_ms), "tracking_ms": median(&t.tracking_ms),
-        "reid_ms": median(&t.reid_ms), "ocl_step_ms": median(&t.ocl_step_ms), "ocl_steps": t.ocl_step_ms.len(),
+        "reid_ms": median(&t.reid_ms), "ocl_step_ms": median(&t.ocl_step_ms), "ocl_steps": t.ocl_steps.unwrap_or(t.ocl_step_ms.len() as u64),
     })
 }
 

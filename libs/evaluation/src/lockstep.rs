@@ -113,6 +113,9 @@ pub struct StageTimes {
     pub tracking_ms: Vec<f64>,
     pub reid_ms: Vec<f64>,
     pub ocl_step_ms: Vec<f64>,
+    /// The trainer's steps where `ocl_step_ms` is not one timing per step
+    /// (realtime: one figure from its steps per second); `None`: its length.
+    pub ocl_steps: Option<u64>,
 }
 
 pub struct LockstepFollower {
