@@ -7,3 +7,12 @@ def iou(a, b):
     inter = iw * ih
     union = a["w"] * a["h"] + b["w"] * b["h"] - inter
     return inter / union if union > 0 else 0.0
+
+
+def centre_distance(a, b):
+    return (((a["x"] + a["w"] / 2) - (b["x"] + b["w"] / 2)) ** 2 + ((a["y"] + a["h"] / 2) - (b["y"] + b["h"] / 2)) ** 2) ** 0.5
+
+
+def is_success(out, gt):
+    """`rpf eval`'s success: an output whose centre is within 50 px of the label's."""
+    return out is not None and gt is not None and centre_distance(out, gt) <= 50.0

@@ -12,11 +12,8 @@ hidden behind someone: only `coast_hidden = true` coasts there).
 """
 import argparse, collections, json
 
+from boxes import centre_distance
 from reid_waits import load
-
-
-def centre_distance(a, b):
-    return (((a["x"] + a["w"] / 2) - (b["x"] + b["w"] / 2)) ** 2 + ((a["y"] + a["h"] / 2) - (b["y"] + b["h"] / 2)) ** 2) ** 0.5
 
 
 def covered(a, b):

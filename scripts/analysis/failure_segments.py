@@ -19,20 +19,15 @@ frame (numbers masked).
 import argparse
 import re
 
-from boxes import iou
+from boxes import iou, is_success
 from reid_waits import load, run_args
-
-
-def centre_ok(out, gt):
-    (ox, oy), (gx, gy) = ((b["x"] + b["w"] / 2, b["y"] + b["h"] / 2) for b in (out, gt))
-    return ((ox - gx) ** 2 + (oy - gy) ** 2) ** 0.5 <= 50.0
 
 
 def segments(rows):
     runs, cur = [], None
     for r in rows:
         d, gt, out = r["decision"], r["gt"], r["output"]
-        ok = (gt is None and out is None) or (gt is not None and out is not None and centre_ok(out, gt))
+        ok = (gt is None and out is None) or is_success(out, gt)
         if ok:
             if cur:
                 runs.append(cur)

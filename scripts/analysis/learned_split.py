@@ -11,11 +11,9 @@ scores) at or below --delta-reid.
 
     python3 scripts/analysis/learned_split.py out/demo/frames.jsonl [more ...] [--delta-reid 0.7]
 """
-import argparse, json, math
+import argparse, json
 
-
-def centre(b):
-    return (b["x"] + b["w"] / 2, b["y"] + b["h"] / 2)
+from boxes import is_success
 
 
 def main():
@@ -33,7 +31,7 @@ def main():
             if not (d.get("learned") and r.get("state") == "tracking" and out):
                 continue
             gt = r.get("gt")
-            on = bool(gt) and math.dist(centre(out), centre(gt)) <= 50.0
+            on = is_success(out, gt)
             target = r.get("output_track", r.get("target_track"))
             tracks = d.get("tracks") or []
             ev = next((t.get("evidence") for t in tracks if t["id"] == target), None)

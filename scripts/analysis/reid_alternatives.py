@@ -24,12 +24,7 @@ import bisect
 import collections
 import statistics
 
-from boxes import iou
-from reid_waits import load, run_args
-
-
-def on_label(r, box):
-    return bool(r["gt"]) and iou(r["gt"], box) >= 0.5
+from reid_waits import load, on_label, run_args
 
 
 def where(r, box):
