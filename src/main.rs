@@ -55,6 +55,8 @@ enum Command {
 async fn main() -> ExitCode {
     let cli = Cli::parse();
     rpf_runtime::init_tracing(&cli.log);
+    // Lock-step evaluation and the benches train in this process.
+    rpf_engines::torch::keep_freed_memory();
     let result = match cli.command {
         Command::Router(a) => router::run(a).await,
         Command::Launch(a) => launch::run_cli(a, &cli.log).await,

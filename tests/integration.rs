@@ -11,6 +11,7 @@ mod common;
 mod bad_input;
 mod bench_imaging;
 mod bench_pipeline;
+mod bench_trainer;
 mod bench_transport;
 mod camera_stream;
 mod configs;

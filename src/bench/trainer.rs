@@ -9,6 +9,7 @@ use std::sync::Arc;
 use std::time::Instant;
 
 use anyhow::Context;
+use rpf_model::mixed_precision::Precision;
 use rpf_proto::{BodyParts, Orientation, PartExtent, SampleLabel};
 use rpf_trainer::consolidation::Strategy;
 use rpf_trainer::memory_manager::MemoryManager;
@@ -29,6 +30,10 @@ pub struct TrainerBenchArgs {
     pub repeats: usize,
     #[arg(long, default_value_t = 64)]
     pub batch: usize,
+    /// What the trainable stages compute in, each timed on its own trainer, steps
+    /// alternating so that each is the other's peer in the same run.
+    #[arg(long, value_delimiter = ',', default_value = "fp32,bf16")]
+    pub precision: Vec<Precision>,
     /// Skip the PyTorch peer.
     #[arg(long)]
     pub no_peer: bool,
@@ -104,35 +109,56 @@ pub fn run(args: TrainerBenchArgs) -> anyhow::Result<ExitCode> {
     tch::set_num_threads(args.threads as i32);
     let model = rpf_model::ModelSpec { weights: args.shared.join("models/osnet_x0_25_market1501.safetensors").display().to_string(), ..Default::default() };
     // S large enough to hold the whole batch, L off: every step is one full batch.
-    let config = TrainerConfig { memory: Strategy::None, short_term_size: args.batch * 2, batch_size: args.batch, ..Default::default() };
-    let mut t = OnlineTrainer::new(&config, &model, device)?;
     let patches = crops(&args.shared, args.batch)?;
-    for (i, p) in patches.into_iter().enumerate() {
-        t.add_sample(sample(p, if i < args.batch / 2 { SampleLabel::Target } else { SampleLabel::Other }));
+    let mut trainers = Vec::new();
+    for &precision in &args.precision {
+        let config = TrainerConfig { memory: Strategy::None, short_term_size: args.batch * 2, batch_size: args.batch, precision, ..Default::default() };
+        let mut t = OnlineTrainer::new(&config, &model, device)?;
+        for (i, p) in patches.iter().enumerate() {
+            t.add_sample(sample(p.clone(), if i < args.batch / 2 { SampleLabel::Target } else { SampleLabel::Other }));
+        }
+        trainers.push((precision, t));
     }
-    eprintln!("timing {} training steps at batch {} on {device:?} ...", args.repeats, args.batch);
-    let first = Instant::now();
-    t.step().context("a full batch")?;
-    let first_s = first.elapsed().as_secs_f64();
-    let mut progress = rpf_runtime::progress::Progress::new("trainer bench", args.repeats as u64, "steps");
-    let times: Vec<f64> = (0..args.repeats)
-        .map(|i| {
+    anyhow::ensure!(!trainers.is_empty(), "--precision names no precision to time");
+    eprintln!("timing {} training steps at batch {} on {device:?}, each of {:?} ...", args.repeats, args.batch, args.precision);
+    let mut first_s = Vec::new();
+    for (_, t) in &mut trainers {
+        let first = Instant::now();
+        t.step().context("a full batch")?;
+        first_s.push(first.elapsed().as_secs_f64());
+    }
+    let mut progress = rpf_runtime::progress::Progress::new("trainer bench", (args.repeats * trainers.len()) as u64, "steps");
+    let n = trainers.len();
+    let mut times: Vec<Vec<f64>> = vec![Vec::new(); n];
+    for i in 0..args.repeats {
+        for (k, (_, t)) in trainers.iter_mut().enumerate() {
             let s = Instant::now();
             t.step().expect("a full batch");
-            progress.set(i as u64 + 1);
-            s.elapsed().as_secs_f64()
-        })
-        .collect();
+            times[k].push(s.elapsed().as_secs_f64());
+            progress.set((i * n + k) as u64 + 1);
+        }
+    }
     progress.finish();
-    let step_s = median(times);
+    let step_s: Vec<f64> = times.into_iter().map(median).collect();
     let strategies = [Strategy::Reservoir, Strategy::Mir, Strategy::BioSlam, Strategy::Latest, Strategy::None];
     let memory: Vec<(Strategy, f64)> = strategies.iter().map(|s| (*s, memory_update_us(*s))).collect();
     let peer = if args.no_peer { None } else { Some(peer(args.threads, args.repeats, args.batch)) };
 
     println!("OCL training step, OSNet x0_25, conv3 on trainable, batch {}, {} threads, {device:?}, median of {}", args.batch, args.threads, args.repeats);
-    println!("  rpf trainer        {:>7.2} steps/s  ({:.0} ms/step; first step incl. frozen stages {:.0} ms)", 1.0 / step_s, step_s * 1e3, first_s * 1e3);
+    for (k, (precision, t)) in trainers.iter().enumerate() {
+        let kind = format!("{precision} ({:?})", t.compute_kind());
+        println!(
+            "  rpf trainer, {kind:<18} {:>7.2} steps/s  ({:.0} ms/step; first step incl. frozen stages {:.0} ms)",
+            1.0 / step_s[k],
+            step_s[k] * 1e3,
+            first_s[k] * 1e3
+        );
+    }
+    if step_s.len() > 1 {
+        println!("  {} / {}: {:.2}× the steps per second", args.precision[1], args.precision[0], step_s[0] / step_s[1]);
+    }
     match &peer {
-        Some(Ok(p)) => println!("  PyTorch eager fp32 {p:>7.2} steps/s  → rpf is {:.2}×", (1.0 / step_s) / p),
+        Some(Ok(p)) => println!("  PyTorch eager fp32 {p:>7.2} steps/s  → rpf ({}) is {:.2}×", args.precision[0], (1.0 / step_s[0]) / p),
         Some(Err(e)) => println!("  PyTorch peer not measured: {e:#}"),
         None => {}
     }
@@ -142,14 +168,18 @@ pub fn run(args: TrainerBenchArgs) -> anyhow::Result<ExitCode> {
     }
     if args.json {
         let mut v = serde_json::json!({
-            "steps_per_s": 1.0 / step_s,
-            "step_ms": step_s * 1e3,
+            "steps_per_s": 1.0 / step_s[0],
+            "step_ms": step_s[0] * 1e3,
+            "precision": args.precision[0].name(),
             "peer_torch_steps_per_s": peer.as_ref().and_then(|p| p.as_ref().ok()).copied(),
             "memory_update_us_per_sample": memory[0].1,
             "batch": args.batch, "threads": args.threads, "device": format!("{device:?}"),
         });
         for (s, us) in &memory {
             v[format!("memory_update_us_{}", s.name())] = serde_json::json!(us);
+        }
+        for (k, p) in args.precision.iter().enumerate() {
+            v[format!("steps_per_s_{}", p.name())] = serde_json::json!(1.0 / step_s[k]);
         }
         println!("{v}");
     }

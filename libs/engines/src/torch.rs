@@ -11,6 +11,37 @@ pub struct TorchInfo {
     pub device: String,
 }
 
+/// Makes glibc keep the memory libtorch frees for the next step instead of
+/// handing it back to the kernel.
+///
+/// A training step allocates and frees the same few hundred tensors of up to a
+/// few MiB each time. With glibc's defaults each of them above 128 KiB (its
+/// threshold adapts only slowly) is a fresh `mmap`, page-faulted in as it is
+/// written and unmapped when freed: `perf` put 14 % of a trainer step's CPU
+/// time in the kernel's page-fault path. Served from a heap that is neither
+/// trimmed nor unmapped, the pages are touched once (README, "Trainer speed").
+/// Call it early, before the first large tensor. Returns whether glibc took all three settings.
+pub fn keep_freed_memory() -> bool {
+    #[cfg(all(target_os = "linux", target_env = "gnu"))]
+    {
+        // glibc's largest mmap threshold (32 MiB on 64-bit): tensors below it come from the heap.
+        const MMAP_THRESHOLD: i32 = 32 << 20;
+        // Freed memory at the heap's top is kept up to 1 GiB, and the heap grows 256 MiB at a time.
+        const TRIM_THRESHOLD: i32 = 1 << 30;
+        const TOP_PAD: i32 = 256 << 20;
+        // SAFETY: mallopt takes two integers and changes only the allocator's parameters.
+        unsafe {
+            libc::mallopt(libc::M_MMAP_THRESHOLD, MMAP_THRESHOLD) == 1
+                && libc::mallopt(libc::M_TRIM_THRESHOLD, TRIM_THRESHOLD) == 1
+                && libc::mallopt(libc::M_TOP_PAD, TOP_PAD) == 1
+        }
+    }
+    #[cfg(not(all(target_os = "linux", target_env = "gnu")))]
+    {
+        false
+    }
+}
+
 /// CUDA when libtorch sees a GPU (the wheel is a CUDA build), else CPU.
 pub fn select_device() -> tch::Device {
     tch::Device::cuda_if_available()

@@ -7,9 +7,11 @@
 //! - [`preprocess`]: RGB patches → normalised NCHW tensors (ImageNet mean/std);
 //! - [`weights`]: tensors as `ModelWeights` on the wire, checked before they are applied;
 //! - [`part_features`]: the paper's part features, pooled from the feature map by body part;
+//! - [`mixed_precision`]: bf16 products on fp32 weights, for the trainer's steps;
 //! - [`onnx_frame_path`]: reid's frame path, the OSNet export's graph with these weights folded in;
 //! - [`ModelSpec`]: which extractor, which weights, what patch size (the `[reid]` keys both read).
 
+pub mod mixed_precision;
 pub mod onnx_frame_path;
 pub mod osnet;
 pub mod part_features;

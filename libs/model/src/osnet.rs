@@ -3,18 +3,20 @@
 //! x0_25: channels 16/64/96/128, two blocks per stage; at 256×128 input the
 //! feature map after `conv5` is [B, 128, 16, 8] and the embedding 512-d.
 
-use tch::nn::{self, Module, ModuleT};
+use tch::nn::{self, ModuleT};
 use tch::Tensor;
 
+use crate::mixed_precision::{self, Conv2d};
+
 #[allow(clippy::too_many_arguments)] // torchvision's Conv2d arguments, in their order
-fn conv(p: nn::Path, cin: i64, cout: i64, k: i64, stride: i64, padding: i64, groups: i64, bias: bool) -> nn::Conv2D {
-    nn::conv2d(p, cin, cout, k, nn::ConvConfig { stride, padding, groups, bias, ..Default::default() })
+fn conv(p: nn::Path, cin: i64, cout: i64, k: i64, stride: i64, padding: i64, groups: i64, bias: bool) -> Conv2d {
+    Conv2d::new(p, cin, cout, k, stride, padding, groups, bias)
 }
 
 /// conv + BatchNorm (+ ReLU): torchreid's ConvLayer / Conv1x1 / Conv1x1Linear.
 #[derive(Debug)]
 struct ConvBn {
-    conv: nn::Conv2D,
+    conv: Conv2d,
     bn: nn::BatchNorm,
     relu: bool,
 }
@@ -37,8 +39,8 @@ impl ConvBn {
 /// 1×1 linear conv, then depth-wise 3×3, BN, ReLU.
 #[derive(Debug)]
 struct LightConv3x3 {
-    conv1: nn::Conv2D,
-    conv2: nn::Conv2D,
+    conv1: Conv2d,
+    conv2: Conv2d,
     bn: nn::BatchNorm,
 }
 
@@ -59,8 +61,8 @@ impl LightConv3x3 {
 /// Squeeze-and-excite style gate shared by the four streams of a block.
 #[derive(Debug)]
 struct ChannelGate {
-    fc1: nn::Conv2D,
-    fc2: nn::Conv2D,
+    fc1: Conv2d,
+    fc2: Conv2d,
 }
 
 impl ChannelGate {
@@ -239,6 +241,6 @@ impl OsNet {
 
     pub fn global(&self, fmap: &Tensor, train: bool) -> Tensor {
         let v = fmap.adaptive_avg_pool2d([1, 1]).flatten(1, -1);
-        self.fc_bn.forward_t(&self.fc.forward(&v), train).relu()
+        self.fc_bn.forward_t(&mixed_precision::linear(&self.fc, &v), train).relu()
     }
 }

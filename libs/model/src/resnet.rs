@@ -1,20 +1,22 @@
 //! ResNet18 with torchvision's tensor names (`conv1`, `bn1`, `layer1.0.conv1`, …),
 //! cut after `layer4`: a [B, 512, 8, 4] feature map at 256×128 input.
 
-use tch::nn::{self, Module, ModuleT};
+use tch::nn::{self, ModuleT};
 use tch::Tensor;
 
-fn conv(p: nn::Path, cin: i64, cout: i64, k: i64, stride: i64, padding: i64) -> nn::Conv2D {
-    nn::conv2d(p, cin, cout, k, nn::ConvConfig { stride, padding, bias: false, ..Default::default() })
+use crate::mixed_precision::Conv2d;
+
+fn conv(p: nn::Path, cin: i64, cout: i64, k: i64, stride: i64, padding: i64) -> Conv2d {
+    Conv2d::new(p, cin, cout, k, stride, padding, 1, false)
 }
 
 #[derive(Debug)]
 struct BasicBlock {
-    conv1: nn::Conv2D,
+    conv1: Conv2d,
     bn1: nn::BatchNorm,
-    conv2: nn::Conv2D,
+    conv2: Conv2d,
     bn2: nn::BatchNorm,
-    downsample: Option<(nn::Conv2D, nn::BatchNorm)>,
+    downsample: Option<(Conv2d, nn::BatchNorm)>,
 }
 
 impl BasicBlock {
@@ -44,7 +46,7 @@ impl BasicBlock {
 
 #[derive(Debug)]
 pub struct ResNet18 {
-    conv1: nn::Conv2D,
+    conv1: Conv2d,
     bn1: nn::BatchNorm,
     layers: Vec<Vec<BasicBlock>>,
 }

@@ -49,6 +49,11 @@ pub struct TrainerConfig {
     pub triplet_margin: f64,
     /// First trainable backbone stage ("conv3" for OSNet, "layer3" for ResNet18).
     pub trainable_from: String,
+    /// What the trainable stages compute in: `fp32`, `bf16` (fp32 weights, bf16
+    /// products: `rpf_model::mixed_precision`) or `auto` (bf16 where the CPU has
+    /// bf16 instructions or on a GPU). The frozen stages, the losses and the
+    /// published weights stay fp32.
+    pub precision: rpf_model::mixed_precision::Precision,
     /// Publish weights at most this often. Each version costs reid a new ONNX
     /// session and its memory's features extracted again (README "Where the CPU goes").
     pub publish_interval_ms: u64,
@@ -86,6 +91,7 @@ impl Default for TrainerConfig {
             label_smoothing: 0.1,
             triplet_margin: 1.0,
             trainable_from: "conv3".into(),
+            precision: rpf_model::mixed_precision::Precision::Fp32,
             publish_interval_ms: 3000,
             checkpoint_interval_s: 30,
             journal_flush_ms: 1000,

@@ -40,6 +40,9 @@ fn main() -> ExitCode {
 }
 
 fn run(args: Args) -> anyhow::Result<()> {
+    if !rpf_engines::torch::keep_freed_memory() {
+        tracing::debug!("glibc's allocator settings not taken: freed tensors go back to the kernel");
+    }
     let cfg = args.service.config.as_deref();
     let mut config: TrainerConfig = rpf_runtime::load_section(cfg, "trainer")?;
     // The model reid runs: its `[reid]` keys (backbone, weights, patch size).

@@ -86,6 +86,8 @@ pub struct OnlineTrainer {
     /// Output of the frozen stages per sample id.
     frozen: HashMap<u64, Tensor>,
     device: Device,
+    /// The kind the trainable stages compute in (`[trainer] precision`).
+    compute_kind: Kind,
     steps: u64,
     version: u64,
     next_sample_id: u64,
@@ -141,6 +143,7 @@ impl OnlineTrainer {
             sgd,
             frozen: HashMap::new(),
             device,
+            compute_kind: config.precision.compute_kind(device),
             steps: 0,
             version: 0,
             next_sample_id: 0,
@@ -173,6 +176,11 @@ impl OnlineTrainer {
 
     pub fn device(&self) -> Device {
         self.device
+    }
+
+    /// The kind the trainable stages compute in.
+    pub fn compute_kind(&self) -> Kind {
+        self.compute_kind
     }
 
     pub fn extractor(&self) -> &Extractor {
@@ -260,7 +268,9 @@ impl OnlineTrainer {
 
     /// The trainable stages on cached frozen outputs → (global, parts, visible).
     fn forward(&self, frozen: &Tensor, samples: &[Arc<Sample>], train: bool) -> (Tensor, Tensor, Tensor) {
-        let fmap = self.extractor.forward_stages(frozen, self.first_trainable, self.extractor.stages().len(), train);
+        // In bf16 the products of the trainable stages are; the map leaves them as fp32.
+        let x = frozen.to_kind(self.compute_kind);
+        let fmap = self.extractor.forward_stages(&x, self.first_trainable, self.extractor.stages().len(), train).to_kind(Kind::Float);
         let global = self.extractor.global(&fmap, train);
         let parts: Vec<_> = samples.iter().map(|s| s.parts).collect();
         let orientations: Vec<_> = samples.iter().map(|s| s.orientation).collect();

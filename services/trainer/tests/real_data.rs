@@ -5,6 +5,7 @@
 mod common;
 
 use common::*;
+use rpf_model::mixed_precision::Precision;
 use rpf_proto::SampleLabel;
 use rpf_reid::ridge::Ridge;
 use rpf_trainer::online_trainer::OnlineTrainer;
@@ -73,11 +74,12 @@ fn frozen_snapshot(t: &OnlineTrainer) -> Vec<(String, Tensor)> {
     v
 }
 
-#[test]
-fn fifty_steps_on_a_real_batch_lower_the_loss_and_help_the_classifier() {
+/// Fifty steps on one fixed batch of real crops at `precision`: the loss falls, the
+/// held-out ridge accuracy rises, the frozen stages do not move. Returns the losses.
+fn fifty_steps(precision: Precision) -> Vec<f32> {
     tch::set_num_threads(2);
     // A fixed batch: S holds 32 per class (all crops count as front views), L is off.
-    let config = TrainerConfig { memory: rpf_trainer::consolidation::Strategy::None, short_term_size: 128, ..Default::default() };
+    let config = TrainerConfig { memory: rpf_trainer::consolidation::Strategy::None, short_term_size: 128, precision, ..Default::default() };
     let mut t = OnlineTrainer::new(&config, &model_config(), Device::Cpu).unwrap();
     let (target_train, target_held) = split(TARGET);
     let mut train: Vec<(Vec<u8>, bool)> = target_train.iter().take(32).map(|p| (p.clone(), true)).collect();
@@ -97,7 +99,7 @@ fn fifty_steps_on_a_real_batch_lower_the_loss_and_help_the_classifier() {
     let first = losses[..5].iter().sum::<f32>() / 5.0;
     let last = losses[45..].iter().sum::<f32>() / 5.0;
     println!(
-        "loss: first 5 steps {first:.4}, last 5 {last:.4}; held-out ridge balanced accuracy {acc_before:.4} → {acc_after:.4} ({} held-out crops)",
+        "{precision}: loss: first 5 steps {first:.4}, last 5 {last:.4}; held-out ridge balanced accuracy {acc_before:.4} → {acc_after:.4} ({} held-out crops)",
         held.len()
     );
     assert!(last < first * 0.7, "loss {first} → {last}");
@@ -107,6 +109,41 @@ fn fifty_steps_on_a_real_batch_lower_the_loss_and_help_the_classifier() {
     }
     assert_eq!(frozen_before.len(), frozen_snapshot(&t).len());
     assert!(frozen_before.iter().any(|(n, _)| n.ends_with("running_mean")), "BN statistics are among the checked tensors");
+    // Whatever the products were computed in, the weights stay fp32 (what reid's frame path takes).
+    for (name, v) in t.extractor().vs.variables() {
+        assert_eq!(v.kind(), Kind::Float, "{name}");
+    }
+    losses
+}
+
+#[test]
+fn fifty_steps_on_a_real_batch_lower_the_loss_and_help_the_classifier() {
+    fifty_steps(Precision::Fp32);
+}
+
+/// bf16 products (`[trainer] precision = "bf16"`): from the same state, the
+/// per-sample losses are those of fp32 within bf16's rounding, and fifty bf16
+/// steps learn (the loss falls, the held-out ridge accuracy rises).
+#[test]
+fn bf16_steps_compute_what_fp32_does_and_learn() {
+    tch::set_num_threads(2);
+    let config = |precision| TrainerConfig { memory: rpf_trainer::consolidation::Strategy::None, short_term_size: 128, precision, ..Default::default() };
+    let mut fp32 = OnlineTrainer::new(&config(Precision::Fp32), &model_config(), Device::Cpu).unwrap();
+    for id in [TARGET, 1, 4, 12] {
+        for p in crops(id).into_iter().step_by(7).take(8) {
+            fp32.add_sample(sample(p, if id == TARGET { SampleLabel::Target } else { SampleLabel::Other }));
+        }
+    }
+    let mut bf16 = OnlineTrainer::new(&config(Precision::Bf16), &model_config(), Device::Cpu).unwrap();
+    bf16.restore(&fp32.state()).unwrap();
+    assert_eq!(bf16.compute_kind(), Kind::BFloat16);
+    let samples: Vec<_> = fp32.memory.short_iter().cloned().collect();
+    let (a, b) = (fp32.sample_losses(&samples), bf16.sample_losses(&samples));
+    let mean = a.iter().sum::<f32>() / a.len() as f32;
+    let worst = a.iter().zip(&b).map(|(x, y)| (x - y).abs()).fold(0.0f32, f32::max);
+    println!("{} samples: mean loss fp32 {mean:.4}, bf16 {:.4}; largest difference {worst:.4}", a.len(), b.iter().sum::<f32>() / b.len() as f32);
+    assert!(worst < 0.05 * mean, "per-sample losses differ by up to {worst} (mean {mean})");
+    fifty_steps(Precision::Bf16);
 }
 
 #[test]
