@@ -40,7 +40,7 @@ pub fn cpu_has_bf16_units() -> bool {
     #[cfg(target_arch = "x86_64")]
     {
         std::fs::read_to_string("/proc/cpuinfo")
-            .map(|s| s.lines().filter(|l| l.starts_with("flags")).take(1).any(|l| l.split_whitespace().any(|f| f == "avx512_bf16" || f == "amx_bf16")))
+            .map(|s| s.lines().find(|l| l.starts_with("flags")).is_some_and(|l| l.split_whitespace().any(|f| f == "avx512_bf16" || f == "amx_bf16")))
             .unwrap_or(false)
     }
     #[cfg(not(target_arch = "x86_64"))]

@@ -8,11 +8,6 @@ use tch::Tensor;
 
 use crate::mixed_precision::{self, Conv2d};
 
-#[allow(clippy::too_many_arguments)] // torchvision's Conv2d arguments, in their order
-fn conv(p: nn::Path, cin: i64, cout: i64, k: i64, stride: i64, padding: i64, groups: i64, bias: bool) -> Conv2d {
-    Conv2d::new(p, cin, cout, k, stride, padding, groups, bias)
-}
-
 /// conv + BatchNorm (+ ReLU): torchreid's ConvLayer / Conv1x1 / Conv1x1Linear.
 #[derive(Debug)]
 struct ConvBn {
@@ -23,7 +18,7 @@ struct ConvBn {
 
 impl ConvBn {
     fn new(p: &nn::Path, cin: i64, cout: i64, k: i64, stride: i64, padding: i64, relu: bool) -> Self {
-        ConvBn { conv: conv(p / "conv", cin, cout, k, stride, padding, 1, false), bn: nn::batch_norm2d(p / "bn", cout, Default::default()), relu }
+        ConvBn { conv: Conv2d::new(p / "conv", cin, cout, k, stride, padding, 1, false), bn: nn::batch_norm2d(p / "bn", cout, Default::default()), relu }
     }
 
     fn forward_t(&self, x: &Tensor, train: bool) -> Tensor {
@@ -47,8 +42,8 @@ struct LightConv3x3 {
 impl LightConv3x3 {
     fn new(p: &nn::Path, cin: i64, cout: i64) -> Self {
         LightConv3x3 {
-            conv1: conv(p / "conv1", cin, cout, 1, 1, 0, 1, false),
-            conv2: conv(p / "conv2", cout, cout, 3, 1, 1, cout, false),
+            conv1: Conv2d::new(p / "conv1", cin, cout, 1, 1, 0, 1, false),
+            conv2: Conv2d::new(p / "conv2", cout, cout, 3, 1, 1, cout, false),
             bn: nn::batch_norm2d(p / "bn", cout, Default::default()),
         }
     }
@@ -67,7 +62,7 @@ struct ChannelGate {
 
 impl ChannelGate {
     fn new(p: &nn::Path, c: i64) -> Self {
-        ChannelGate { fc1: conv(p / "fc1", c, c / 16, 1, 1, 0, 1, true), fc2: conv(p / "fc2", c / 16, c, 1, 1, 0, 1, true) }
+        ChannelGate { fc1: Conv2d::new(p / "fc1", c, c / 16, 1, 1, 0, 1, true), fc2: Conv2d::new(p / "fc2", c / 16, c, 1, 1, 0, 1, true) }
     }
 
     fn forward(&self, x: &Tensor) -> Tensor {

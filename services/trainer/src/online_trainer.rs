@@ -268,7 +268,8 @@ impl OnlineTrainer {
 
     /// The trainable stages on cached frozen outputs → (global, parts, visible).
     fn forward(&self, frozen: &Tensor, samples: &[Arc<Sample>], train: bool) -> (Tensor, Tensor, Tensor) {
-        // In bf16 the products of the trainable stages are; the map leaves them as fp32.
+        // The trainable stages compute in `compute_kind` (bf16 products on fp32 weights
+        // where `[trainer] precision` asks for it); heads and losses take the map as fp32.
         let x = frozen.to_kind(self.compute_kind);
         let fmap = self.extractor.forward_stages(&x, self.first_trainable, self.extractor.stages().len(), train).to_kind(Kind::Float);
         let global = self.extractor.global(&fmap, train);

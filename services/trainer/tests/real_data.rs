@@ -74,13 +74,17 @@ fn frozen_snapshot(t: &OnlineTrainer) -> Vec<(String, Tensor)> {
     v
 }
 
+/// One fixed batch at `precision`: S holds every sample given (all crops count as front views), L is off.
+fn fixed_batch_config(precision: Precision) -> TrainerConfig {
+    TrainerConfig { memory: rpf_trainer::consolidation::Strategy::None, short_term_size: 128, precision, ..Default::default() }
+}
+
 /// Fifty steps on one fixed batch of real crops at `precision`: the loss falls, the
 /// held-out ridge accuracy rises, the frozen stages do not move. Returns the losses.
 fn fifty_steps(precision: Precision) -> Vec<f32> {
     tch::set_num_threads(2);
-    // A fixed batch: S holds 32 per class (all crops count as front views), L is off.
-    let config = TrainerConfig { memory: rpf_trainer::consolidation::Strategy::None, short_term_size: 128, precision, ..Default::default() };
-    let mut t = OnlineTrainer::new(&config, &model_config(), Device::Cpu).unwrap();
+    // 32 per class.
+    let mut t = OnlineTrainer::new(&fixed_batch_config(precision), &model_config(), Device::Cpu).unwrap();
     let (target_train, target_held) = split(TARGET);
     let mut train: Vec<(Vec<u8>, bool)> = target_train.iter().take(32).map(|p| (p.clone(), true)).collect();
     let mut held: Vec<(Vec<u8>, bool)> = target_held.iter().map(|p| (p.clone(), true)).collect();
@@ -127,14 +131,13 @@ fn fifty_steps_on_a_real_batch_lower_the_loss_and_help_the_classifier() {
 #[test]
 fn bf16_steps_compute_what_fp32_does_and_learn() {
     tch::set_num_threads(2);
-    let config = |precision| TrainerConfig { memory: rpf_trainer::consolidation::Strategy::None, short_term_size: 128, precision, ..Default::default() };
-    let mut fp32 = OnlineTrainer::new(&config(Precision::Fp32), &model_config(), Device::Cpu).unwrap();
+    let mut fp32 = OnlineTrainer::new(&fixed_batch_config(Precision::Fp32), &model_config(), Device::Cpu).unwrap();
     for id in [TARGET, 1, 4, 12] {
         for p in crops(id).into_iter().step_by(7).take(8) {
             fp32.add_sample(sample(p, if id == TARGET { SampleLabel::Target } else { SampleLabel::Other }));
         }
     }
-    let mut bf16 = OnlineTrainer::new(&config(Precision::Bf16), &model_config(), Device::Cpu).unwrap();
+    let mut bf16 = OnlineTrainer::new(&fixed_batch_config(Precision::Bf16), &model_config(), Device::Cpu).unwrap();
     bf16.restore(&fp32.state()).unwrap();
     assert_eq!(bf16.compute_kind(), Kind::BFloat16);
     let samples: Vec<_> = fp32.memory.short_iter().cloned().collect();
