@@ -21,11 +21,6 @@ fn the_fast_resamplers_give_the_plain_ones_output_on_real_frames() {
 
 #[test]
 fn a_sequence_folder_without_ground_truth_is_named_in_the_error() {
-    let out = std::process::Command::new(bin("rpf"))
-        .args(["--log", "warn", "bench", "imaging", "--mot", "/nonexistent/seq"])
-        .current_dir(env!("CARGO_MANIFEST_DIR"))
-        .output()
-        .unwrap();
-    let stderr = String::from_utf8_lossy(&out.stderr);
-    assert!(!out.status.success() && stderr.contains("/nonexistent/seq/gt/gt.txt"), "{stderr}");
+    let stderr = rpf_fails(&["bench", "imaging", "--mot", "/nonexistent/seq"]);
+    assert!(stderr.contains("/nonexistent/seq/gt/gt.txt"), "{stderr}");
 }

@@ -18,11 +18,6 @@ fn both_precisions_are_timed_in_one_run_on_real_crops() {
 
 #[test]
 fn an_unknown_precision_is_named_in_the_error() {
-    let out = std::process::Command::new(bin("rpf"))
-        .args(["--log", "warn", "bench", "trainer", "--precision", "fp8"])
-        .current_dir(env!("CARGO_MANIFEST_DIR"))
-        .output()
-        .unwrap();
-    let stderr = String::from_utf8_lossy(&out.stderr);
-    assert!(!out.status.success() && stderr.contains("fp8") && stderr.contains("bf16"), "{stderr}");
+    let stderr = rpf_fails(&["bench", "trainer", "--precision", "fp8"]);
+    assert!(stderr.contains("fp8") && stderr.contains("bf16"), "{stderr}");
 }

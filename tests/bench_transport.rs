@@ -45,11 +45,6 @@ fn raw_and_jpeg_frames_cross_with_and_without_shared_memory_and_between_processe
 
 #[test]
 fn a_zenoh_key_that_does_not_exist_is_named_in_the_error() {
-    let out = std::process::Command::new(bin("rpf"))
-        .args(["--log", "warn", "bench", "transport", "--repeats", "1", "--zenoh-cfg", "transport/no_such_key:1"])
-        .current_dir(env!("CARGO_MANIFEST_DIR"))
-        .output()
-        .unwrap();
-    let stderr = String::from_utf8_lossy(&out.stderr);
-    assert!(!out.status.success() && stderr.contains("transport/no_such_key"), "{stderr}");
+    let stderr = rpf_fails(&["bench", "transport", "--repeats", "1", "--zenoh-cfg", "transport/no_such_key:1"]);
+    assert!(stderr.contains("transport/no_such_key"), "{stderr}");
 }

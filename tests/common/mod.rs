@@ -181,6 +181,14 @@ pub fn rpf(args: &[&str]) -> String {
     String::from_utf8_lossy(&out.stdout).into_owned()
 }
 
+/// Runs `rpf` with `args`, which must fail; returns what it wrote to stderr.
+pub fn rpf_fails(args: &[&str]) -> String {
+    let out = Command::new(bin("rpf")).args(["--log", "warn"]).args(args).current_dir(env!("CARGO_MANIFEST_DIR")).output().unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr).into_owned();
+    assert!(!out.status.success(), "rpf {args:?} succeeded: {stderr}");
+    stderr
+}
+
 /// The trainer binary with its config and state directory, run from the repo root.
 pub fn trainer(ep: &str, robot: &str, config: &Path, state: &Path) -> Command {
     let mut c = Command::new(bin("rpf-trainer"));
