@@ -325,7 +325,7 @@ pub fn sequence_key(source: &str, s: &FollowSetup, detections: Option<&Path>, fr
     };
     let src = std::fs::canonicalize(source).map_or(source.to_string(), |p| p.display().to_string());
     let r = &s.reid;
-    let reid = format!("{} {} {} {} {}x{}", r.backbone, r.weights, r.engine, r.onnx_featuremap, r.patch_width, r.patch_height);
+    let reid = format!("{} {} {} {} {}x{} {}", r.backbone, r.weights, r.engine, r.onnx_featuremap, r.patch_width, r.patch_height, r.part_pooling);
     // Tracks read from the cache get their orientation afresh (`LockstepFollower`): its settings are not part of the key.
     let tracker = rpf_tracker::TrackerConfig { orientation: Default::default(), ..s.tracker.clone() };
     // ONNX Runtime gives the same outputs, to the bit, whatever its thread count: a thread budget is not part of the key.

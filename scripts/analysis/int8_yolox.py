@@ -19,6 +19,10 @@ ap = argparse.ArgumentParser()
 ap.add_argument("--shared", default="../shared")
 ap.add_argument("--calibrate-on", choices=["demo", "pets09"], default="demo")
 ap.add_argument("--quantize-first-conv", action="store_true", help="quantize the first conv too (only the head stays fp32)")
+ap.add_argument("--fp32-convs", type=int, default=1,
+                help="keep the first N convs in fp32 (default 1; 0 = --quantize-first-conv). The activations after the "
+                     "first conv span -0.3..100 with a median |x| of 0.26 (the input is 0-255), below one u8 step")
+ap.add_argument("--convs-only", action="store_true", help="quantize the convolutions only (no Sigmoid/Mul/Add/Concat in int8)")
 a = ap.parse_args()
 tmp = tempfile.mkdtemp()
 
@@ -43,7 +47,7 @@ pre = os.path.join(tmp, "pre.onnx"); quant_pre_process(fp32, pre, skip_symbolic_
 g = onnx.load(pre).graph; prod = {o: n for n in g.node for o in n.output}
 # Kept in fp32: the first conv (unless --quantize-first-conv), and the head (each scale's concat of box, sigmoid(obj), sigmoid(cls),
 # what feeds it, and the final reshapes/concat/transpose).
-excl = set() if a.quantize_first_conv else {[n for n in g.node if n.op_type == "Conv"][0].name}
+excl = {n.name for n in [n for n in g.node if n.op_type == "Conv"][:0 if a.quantize_first_conv else a.fp32_convs]}
 for n in g.node:
     feeds = [prod.get(i) for i in n.input]
     if n.op_type == "Concat" and any(p is not None and p.op_type == "Sigmoid" and prod[p.input[0]].op_type == "Conv"
@@ -65,15 +69,19 @@ for name, method in [("int8 MinMax", CalibrationMethod.MinMax), ("int8 percentil
     out = os.path.join(tmp, name.replace(" ", "_") + ".onnx")
     quantize_static(pre, out, Reader(), quant_format=QuantFormat.QDQ, activation_type=QuantType.QUInt8, weight_type=QuantType.QInt8,
                     calibrate_method=method, nodes_to_exclude=sorted(excl), per_channel=True,
+                    op_types_to_quantize=["Conv"] if a.convs_only else None,
                     extra_options={"CalibPercentile": 99.99} if method == CalibrationMethod.Percentile else {})
     sessions[name] = ort.InferenceSession(out, so)
 X = [letterbox(f) for f in pets]
 ref = [sessions["fp32"].run(None, {"images": x})[0][0] for x in X]
 for name, s in sessions.items():
     outs = [s.run(None, {"images": x})[0][0] for x in X]
-    t = time.perf_counter()
-    for x in X:
-        s.run(None, {"images": x})
-    ms = (time.perf_counter() - t) / len(X) * 1000
+    passes = []
+    for _ in range(3):
+        t = time.perf_counter()
+        for x in X:
+            s.run(None, {"images": x})
+        passes.append((time.perf_counter() - t) / len(X) * 1000)
+    ms = float(np.median(passes))
     err = np.concatenate([np.abs(o[:, 4] * o[:, 5] - r[:, 4] * r[:, 5])[r[:, 4] * r[:, 5] > 0.3] for o, r in zip(outs, ref)])
-    print(f"{name}: {ms:.1f} ms a frame, person score error on boxes > 0.3: mean {err.mean():.3f}")
+    print(f"{name}: {ms:.1f} ms a frame (median of 3 passes), person score error on boxes > 0.3: mean {err.mean():.3f}")

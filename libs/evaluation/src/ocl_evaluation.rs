@@ -125,7 +125,7 @@ fn features(extractor: &Extractor, onnx: Option<&Path>, samples: &[&TrainingSamp
         };
         let parts: Vec<_> = chunk.iter().map(|s| s.parts).collect();
         let orientations: Vec<_> = chunk.iter().map(|s| s.orientation).collect();
-        out.extend(part_features(&fmap, &parts, &orientations));
+        out.extend(part_features(&fmap, &parts, &orientations, reid.part_pooling));
     }
     Ok(out)
 }

@@ -35,6 +35,8 @@ pub struct ModelSpec {
     pub weights: String,
     pub patch_width: u32,
     pub patch_height: u32,
+    /// How part features weigh the feature map's columns (`[reid] part_pooling`).
+    pub part_pooling: part_features::PartPooling,
 }
 
 impl Default for ModelSpec {
@@ -44,6 +46,7 @@ impl Default for ModelSpec {
             weights: "../shared/models/osnet_x0_25_market1501.safetensors".into(),
             patch_width: 128,
             patch_height: 256,
+            part_pooling: part_features::PartPooling::Uniform,
         }
     }
 }

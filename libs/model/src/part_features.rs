@@ -2,6 +2,11 @@
 //! over each part's rows, the global average for the whole body, L2-normalised,
 //! placed in the front or the back half of the 10 parts by orientation.
 //!
+//! Across the box's width the cells are averaged alike (`uniform`, the paper's)
+//! or weighted towards the box's centre (`centred`, [`PartPooling`]): a detector
+//! centres its box on the person, so the side columns hold most of the
+//! background, which changes whenever the person or the robot moves.
+//!
 //! Index of a part feature: `orientation_half * 5 + part`, part in
 //! head, torso, legs, feet, whole. An unknown orientation fills both halves:
 //! the sample could be either view, so it trains and is scored by both rather
@@ -12,6 +17,33 @@ use tch::{Kind, Tensor};
 
 pub const PARTS: usize = 10;
 pub const WHOLE: usize = 4;
+
+rpf_proto::named_enum! {
+    /// `[reid] part_pooling`: how a part's feature-map cells are weighted across the box's width.
+    #[derive(Default)]
+    pub enum PartPooling ("part pooling") {
+        /// Every column alike: the masked average of the paper.
+        #[default]
+        Uniform = "uniform",
+        /// A Gaussian across the width, σ = a third of it, centred on the box.
+        Centred = "centred",
+    }
+}
+
+impl PartPooling {
+    /// The weight of each of `w` columns (summing to 1).
+    pub fn column_weights(self, w: i64) -> Vec<f32> {
+        match self {
+            PartPooling::Uniform => vec![1.0 / w as f32; w as usize],
+            PartPooling::Centred => {
+                let (mid, sigma) = ((w - 1) as f32 / 2.0, w as f32 / 3.0);
+                let raw: Vec<f32> = (0..w).map(|c| (-0.5 * ((c as f32 - mid) / sigma).powi(2)).exp()).collect();
+                let sum: f32 = raw.iter().sum();
+                raw.into_iter().map(|x| x / sum).collect()
+            }
+        }
+    }
+}
 
 /// One person's part features and which are present.
 #[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
@@ -88,22 +120,31 @@ pub fn part_masks(parts: &[BodyParts], orientations: &[Orientation], h: i64, dev
 }
 
 /// Part features `[B, PARTS, C]` of a feature map `[B, C, H, W]`: masked average
-/// over the part's rows (all columns), L2-normalised, zero where not visible.
-/// Differentiable, so the trainer's losses use exactly what the classifier sees.
-pub fn pooled_parts(fmap: &Tensor, row_weights: &Tensor, visible: &Tensor) -> Tensor {
-    let rows = fmap.mean_dim([3i64].as_slice(), false, fmap.kind()).transpose(1, 2); // [B, H, C]
+/// over the part's rows (the columns weighted by `pooling`), L2-normalised, zero
+/// where not visible. Differentiable, so the trainer's losses use exactly what
+/// the classifier sees.
+pub fn pooled_parts(fmap: &Tensor, row_weights: &Tensor, visible: &Tensor, pooling: PartPooling) -> Tensor {
+    let rows = match pooling {
+        PartPooling::Uniform => fmap.mean_dim([3i64].as_slice(), false, fmap.kind()),
+        PartPooling::Centred => {
+            let w = fmap.size()[3];
+            let columns = Tensor::from_slice(&pooling.column_weights(w)).to_device(fmap.device()).to_kind(fmap.kind()).view([1, 1, 1, w]);
+            (fmap * columns).sum_dim_intlist([3i64].as_slice(), false, fmap.kind())
+        }
+    }
+    .transpose(1, 2); // [B, H, C]
     let pooled = row_weights.to_kind(fmap.kind()).bmm(&rows); // [B, PARTS, C]
     let norm = pooled.norm_scalaropt_dim(2, [2i64].as_slice(), true).clamp_min(1e-12);
     pooled / norm * visible.to_kind(fmap.kind()).unsqueeze(-1)
 }
 
 /// Part features of every person of a batch from its feature map `[B, C, H, W]`.
-pub fn part_features(fmap: &Tensor, parts: &[BodyParts], orientations: &[Orientation]) -> Vec<PartFeatures> {
+pub fn part_features(fmap: &Tensor, parts: &[BodyParts], orientations: &[Orientation], pooling: PartPooling) -> Vec<PartFeatures> {
     let (b, _c, h, _w) = fmap.size4().expect("a 4-d feature map");
     assert_eq!(b as usize, parts.len());
     let fmap = fmap.to_kind(Kind::Float).to_device(tch::Device::Cpu);
     let (weights, visible) = part_masks(parts, orientations, h, tch::Device::Cpu);
-    let pooled = pooled_parts(&fmap, &weights, &visible);
+    let pooled = pooled_parts(&fmap, &weights, &visible, pooling);
     let pooled: Vec<Vec<Vec<f32>>> = Vec::<Vec<Vec<f32>>>::try_from(pooled).expect("f32 part features");
     let visible: Vec<Vec<f32>> = Vec::<Vec<f32>>::try_from(visible).expect("visibility");
     pooled.into_iter().zip(visible).map(|(features, v)| PartFeatures { features, visible: std::array::from_fn(|k| v[k] > 0.5) }).collect()
@@ -122,6 +163,34 @@ mod tests {
     }
 
     #[test]
+    fn centred_columns_weigh_the_middle_most_and_sum_to_one() {
+        let w = PartPooling::Centred.column_weights(8);
+        assert!((w.iter().sum::<f32>() - 1.0).abs() < 1e-6);
+        assert!((0..4).all(|c| (w[c] - w[7 - c]).abs() < 1e-7), "symmetric: {w:?}");
+        assert!(w.windows(2).take(3).all(|p| p[0] < p[1]), "rising to the middle: {w:?}");
+        assert_eq!(PartPooling::Uniform.column_weights(4), vec![0.25; 4]);
+    }
+
+    #[test]
+    fn centred_pooling_weighs_the_columns_uniform_pooling_averages() {
+        // C = 1, H = 1, W = 4: the column index as the value.
+        let fmap = Tensor::from_slice(&[0.0f32, 1.0, 2.0, 10.0]).view([1, 1, 1, 4]);
+        let rows = Tensor::from_slice(&[1.0f32; PARTS]).view([1, PARTS as i64, 1]);
+        let visible = Tensor::from_slice(&[1.0f32; PARTS]).view([1, PARTS as i64]);
+        // Two channels so that normalising keeps the pooled value readable: channel 1 is 1 everywhere.
+        let fmap = Tensor::cat(&[fmap, Tensor::ones([1, 1, 1, 4], (Kind::Float, tch::Device::Cpu))], 1);
+        let ratio = |p: PartPooling| {
+            let f = pooled_parts(&fmap, &rows, &visible, p);
+            f.double_value(&[0, 0, 0]) / f.double_value(&[0, 0, 1])
+        };
+        assert!((ratio(PartPooling::Uniform) - 13.0 / 4.0).abs() < 1e-5);
+        let w = PartPooling::Centred.column_weights(4);
+        let expected = (w[1] + 2.0 * w[2] + 10.0 * w[3]) as f64;
+        assert!((ratio(PartPooling::Centred) - expected).abs() < 1e-5);
+        assert!(ratio(PartPooling::Centred) < ratio(PartPooling::Uniform), "the edge column counts less");
+    }
+
+    #[test]
     fn masked_pooling_averages_the_part_rows_and_normalises() {
         // C = 2, H = 4, W = 1; channel 0 = row index, channel 1 = 1.
         let data: Vec<f32> = vec![0.0, 1.0, 2.0, 3.0, 1.0, 1.0, 1.0, 1.0];
@@ -129,7 +198,7 @@ mod tests {
         let mut parts = BodyParts { visible: [true, false, false, true], ..Default::default() };
         parts.extents[0] = PartExtent { top: 0.0, bottom: 0.5 }; // rows 0,1 → (0.5, 1)
         parts.extents[3] = PartExtent { top: 0.75, bottom: 1.0 }; // row 3 → (3, 1)
-        let pf = &part_features(&fmap, &[parts], &[Orientation::Back])[0];
+        let pf = &part_features(&fmap, &[parts], &[Orientation::Back], PartPooling::Uniform)[0];
         assert_eq!(pf.visible, [false, false, false, false, false, true, false, false, true, true]);
         let n = (0.5f32 * 0.5 + 1.0).sqrt();
         assert!((pf.features[5][0] - 0.5 / n).abs() < 1e-6 && (pf.features[5][1] - 1.0 / n).abs() < 1e-6);

@@ -63,6 +63,10 @@ pub struct ReidConfig {
     /// Patch size fed to the extractor (H × W).
     pub patch_height: u32,
     pub patch_width: u32,
+    /// How part features weigh the feature map's columns: `uniform` (the paper's
+    /// masked average) or `centred` (towards the box's centre, away from the
+    /// background at its sides; `part_features`). The trainer reads it too.
+    pub part_pooling: rpf_model::part_features::PartPooling,
     /// Ridge regression regulariser λ.
     pub ridge_lambda: f64,
     /// A part's classifier is fit only with at least this many positive samples.
@@ -206,7 +210,13 @@ pub struct ReidConfig {
 impl ReidConfig {
     /// The extractor these settings name (what the trainer reads of `[reid]`).
     pub fn model_spec(&self) -> rpf_model::ModelSpec {
-        rpf_model::ModelSpec { backbone: self.backbone, weights: self.weights.clone(), patch_width: self.patch_width, patch_height: self.patch_height }
+        rpf_model::ModelSpec {
+            backbone: self.backbone,
+            weights: self.weights.clone(),
+            patch_width: self.patch_width,
+            patch_height: self.patch_height,
+            part_pooling: self.part_pooling,
+        }
     }
 }
 
@@ -222,6 +232,7 @@ impl Default for ReidConfig {
             threads: 2,
             patch_height: model.patch_height,
             patch_width: model.patch_width,
+            part_pooling: model.part_pooling,
             ridge_lambda: 1.0,
             min_positive_samples: 5,
             short_term_size: 64,

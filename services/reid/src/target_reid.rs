@@ -16,7 +16,7 @@ use crate::coasting::Coasting;
 use crate::lifecycle::{Lifecycle, LifecycleParams, Observation};
 use crate::model::onnx_frame_path::{patched_model, read_graph, split_model, ConvGraph, FramePathError, OnnxFramePath};
 use crate::model::{preprocess, Extractor, ModelError};
-use crate::part_features::{part_features, PartFeatures};
+use crate::part_features::{part_features, PartFeatures, PartPooling};
 use crate::patch::{crop_resize, RgbView};
 use crate::short_term_memory::{MemorySample, ShortTermMemory};
 use crate::snapshot::ReidSnapshot;
@@ -200,10 +200,10 @@ fn libtorch_featuremap(extractor: &Extractor, x: &tch::Tensor) -> tch::Tensor {
 }
 
 /// Part features from a batch's feature map, one per (parts, orientation).
-fn part_features_of(fmap: &tch::Tensor, tracks: &[(rpf_proto::BodyParts, rpf_proto::Orientation)]) -> Vec<PartFeatures> {
+fn part_features_of(fmap: &tch::Tensor, tracks: &[(rpf_proto::BodyParts, rpf_proto::Orientation)], pooling: PartPooling) -> Vec<PartFeatures> {
     let parts: Vec<_> = tracks.iter().map(|(p, _)| *p).collect();
     let orientations: Vec<_> = tracks.iter().map(|(_, o)| *o).collect();
-    part_features(fmap, &parts, &orientations)
+    part_features(fmap, &parts, &orientations, pooling)
 }
 
 /// Memory samples re-extracted per batch after a weight update.
@@ -229,13 +229,18 @@ type SnapshotSample = (u64, Vec<u8>, rpf_proto::BodyParts, rpf_proto::Orientatio
 type MemorySnapshot = Vec<SnapshotSample>;
 
 /// Off the frame path: the memory's part features with a new whole-graph session, in batches.
-fn extract_snapshot(session: &mut OnnxFramePath, snapshot: &MemorySnapshot, (w, h): (usize, usize)) -> Result<Vec<(u64, PartFeatures)>, FramePathError> {
+fn extract_snapshot(
+    session: &mut OnnxFramePath,
+    snapshot: &MemorySnapshot,
+    (w, h): (usize, usize),
+    pooling: PartPooling,
+) -> Result<Vec<(u64, PartFeatures)>, FramePathError> {
     let mut out = Vec::with_capacity(snapshot.len());
     for chunk in snapshot.chunks(REFRESH_BATCH) {
         let refs: Vec<&[u8]> = chunk.iter().map(|(_, p, ..)| p.as_slice()).collect();
         let x = preprocess::batch(&refs, w, h, Device::Cpu);
         let fmap = session.featuremap(&x)?;
-        out.extend(chunk.iter().map(|(id, ..)| *id).zip(part_features_of(&fmap, &snapshot_meta(chunk))));
+        out.extend(chunk.iter().map(|(id, ..)| *id).zip(part_features_of(&fmap, &snapshot_meta(chunk), pooling)));
     }
     Ok(out)
 }
@@ -256,6 +261,7 @@ fn extract_snapshot_tails(
     dims: &[i64],
     snapshot: &MemorySnapshot,
     (w, h): (usize, usize),
+    pooling: PartPooling,
 ) -> Result<(Vec<(u64, PartFeatures)>, Vec<(u64, Head)>), FramePathError> {
     let missing: Vec<&SnapshotSample> = snapshot.iter().filter(|s| s.4.is_none()).collect();
     let mut new_heads: std::collections::HashMap<u64, Head> = std::collections::HashMap::new();
@@ -274,7 +280,7 @@ fn extract_snapshot_tails(
     for chunk in snapshot.chunks(REFRESH_BATCH) {
         let heads: Vec<&Head> = chunk.iter().map(|(id, _, _, _, head)| head.as_ref().unwrap_or_else(|| &new_heads[id])).collect();
         let fmap = tail.featuremap(&heads_batch(dims, &heads))?;
-        out.extend(chunk.iter().map(|(id, ..)| *id).zip(part_features_of(&fmap, &snapshot_meta(chunk))));
+        out.extend(chunk.iter().map(|(id, ..)| *id).zip(part_features_of(&fmap, &snapshot_meta(chunk), pooling)));
     }
     Ok((out, new_heads.into_iter().collect()))
 }
@@ -463,10 +469,10 @@ impl TargetReid {
                 Ok((fmap, heads))
             });
             match cut_run {
-                Ok((fmap, heads)) => return (part_features_of(&fmap, tracks), heads),
+                Ok((fmap, heads)) => return (part_features_of(&fmap, tracks, self.config.part_pooling), heads),
                 Err(e) => {
                     tracing::warn!(error = %rpf_runtime::ErrorChain(&e), "the cut frame path failed; this batch on libtorch");
-                    return (part_features_of(&libtorch_featuremap(&self.extractor, &x), tracks), vec![]);
+                    return (part_features_of(&libtorch_featuremap(&self.extractor, &x), tracks, self.config.part_pooling), vec![]);
                 }
             }
         }
@@ -486,7 +492,7 @@ impl TargetReid {
                 libtorch_featuremap(&self.extractor, &x)
             }
         };
-        part_features_of(&fmap, tracks)
+        part_features_of(&fmap, tracks, self.config.part_pooling)
     }
 
     /// Whether the frame path still runs the pretrained weights (no trainer weights in use or coming).
@@ -512,7 +518,7 @@ impl TargetReid {
             },
             PretrainedPath::Libtorch(extractor) => libtorch_featuremap(extractor, &preprocess::batch(patches, w, h, extractor.vs.device())),
         };
-        part_features_of(&fmap, tracks)
+        part_features_of(&fmap, tracks, self.config.part_pooling)
     }
 
     /// Anchor features for memory samples that have none (a restored snapshot).
@@ -862,7 +868,7 @@ impl TargetReid {
                 match pretrained.featuremap(&heads_batch(&cut.dims, &refs)) {
                     Ok(fmap) => {
                         let meta: Vec<_> = tracks.iter().map(|t| (t.detection.parts, t.orientation)).collect();
-                        return Some(part_features_of(&fmap, &meta));
+                        return Some(part_features_of(&fmap, &meta, self.config.part_pooling));
                     }
                     Err(e) => tracing::warn!(error = %rpf_runtime::ErrorChain(&e), "the anchor's tail failed; the whole pretrained graph instead"),
                 }
@@ -946,6 +952,7 @@ impl TargetReid {
             let bytes = patched_model(&path, graph, &self.extractor).map_err(|e| reject(e.into()))?;
             let split = split_model(&path, &bytes, CUT_STAGE, Some(&cut.dims)).map_err(|e| reject(e.into()))?;
             let (threads, size, dims, boundary) = (self.config.threads, self.patch_size(), cut.dims.clone(), cut.boundary.clone());
+            let pooling = self.config.part_pooling;
             let head = cut.builder_head.clone();
             let head_model = (path.clone(), cut.head_model.clone(), threads);
             // The pretrained tail's session, if the anchor wants one and it is not made yet.
@@ -956,7 +963,7 @@ impl TargetReid {
                 .name("rpf-reid-onnx-build".into())
                 .spawn(move || {
                     let built = OnnxFramePath::part_from_bytes(&path, &split.tail, threads, &boundary).and_then(|mut session| {
-                        let (features, heads) = extract_snapshot_tails(&mut session, &head, &head_model, &dims, &snapshot, size)?;
+                        let (features, heads) = extract_snapshot_tails(&mut session, &head, &head_model, &dims, &snapshot, size, pooling)?;
                         let pretrained_tail = pretrained_tail_model.map(|m| OnnxFramePath::part_from_bytes(&path, &m, threads, &boundary)).transpose()?;
                         Ok(Rebuilt { session, tail: true, pretrained_tail, features, heads })
                     });
@@ -973,13 +980,14 @@ impl TargetReid {
             let bytes = patched_model(&path, graph, &self.extractor).map_err(|e| reject(e.into()))?;
             let threads = self.config.threads;
             let size = self.patch_size();
+            let pooling = self.config.part_pooling;
             let snapshot: MemorySnapshot = self.memory.iter().map(|s| (s.id, s.patch.clone(), s.parts, s.orientation, None)).collect();
             let (tx, rx) = std::sync::mpsc::channel();
             std::thread::Builder::new()
                 .name("rpf-reid-onnx-build".into())
                 .spawn(move || {
                     let built = OnnxFramePath::from_bytes(&path, &bytes, threads).and_then(|mut session| {
-                        let features = extract_snapshot(&mut session, &snapshot, size)?;
+                        let features = extract_snapshot(&mut session, &snapshot, size, pooling)?;
                         Ok(Rebuilt { session, tail: false, pretrained_tail: None, features, heads: vec![] })
                     });
                     let _ = tx.send(built);
@@ -1014,7 +1022,7 @@ impl TargetReid {
                 heads.and_then(|h| cut.tail.featuremap(&heads_batch(&cut.dims, &h)).ok())
             });
             let feats = match from_heads {
-                Some(fmap) => part_features_of(&fmap, &meta),
+                Some(fmap) => part_features_of(&fmap, &meta, self.config.part_pooling),
                 None => {
                     let refs: Vec<&[u8]> = stale.iter().map(|(_, p, ..)| p.as_slice()).collect();
                     self.frame_path_features(&refs, &meta)

@@ -428,3 +428,60 @@ fn the_witness_vouches_for_the_returning_target_and_not_for_the_woman_in_red() {
     assert!(target_share >= 0.9, "the witness vouched for only {target_share:.2} of the target's later crops");
     assert!(woman_share <= 0.1, "the witness vouched for {woman_share:.2} of the woman's crops");
 }
+
+/// A person the ground truth gives a new id when they come back (the people
+/// file): their later crops against the earlier ids' crops, for each return.
+/// The AUC is the share of (own later crop, other person's crop) pairs in which
+/// the own crop is nearer (highest cosine) to the earlier crops.
+fn return_aucs(ids: &[u32], feats: &[Vec<f32>]) -> Vec<(u32, f64)> {
+    let people_file = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../tests/data/pets09_s2l1_people.txt");
+    let text = std::fs::read_to_string(&people_file).unwrap();
+    let people: Vec<Vec<u32>> =
+        text.lines().filter(|l| !l.starts_with('#') && !l.trim().is_empty()).map(|l| l.split_whitespace().map(|t| t.parse().unwrap()).collect()).collect();
+    let best = |q: &[f32], gallery: &[usize]| gallery.iter().map(|&g| rpf_reid::part_features::similarity(q, &feats[g])).fold(f32::MIN, f32::max);
+    let mut out = Vec::new();
+    for person in &people {
+        for k in 1..person.len() {
+            let gallery: Vec<usize> = (0..ids.len()).filter(|&i| person[..k].contains(&ids[i])).collect();
+            let own: Vec<f32> = (0..ids.len()).filter(|&i| ids[i] == person[k]).map(|i| best(&feats[i], &gallery)).collect();
+            let others: Vec<f32> = (0..ids.len()).filter(|&i| !person.contains(&ids[i])).map(|i| best(&feats[i], &gallery)).collect();
+            let above = own.iter().map(|o| others.iter().filter(|x| o > x).count()).sum::<usize>();
+            out.push((person[k], above as f64 / (own.len() * others.len()) as f64));
+        }
+    }
+    out
+}
+
+/// `[reid] part_pooling = "centred"` (README "Part pooling"): a person who comes
+/// back in another part of the scene is framed by other background, which a
+/// box's side columns hold most of. Weighing the columns towards the box's
+/// centre must tell the returning person from everyone else better than the
+/// paper's uniform average does, on the whole-body part feature.
+#[test]
+fn centred_pooling_tells_a_returning_person_from_the_others_better_than_uniform() {
+    use rpf_proto::{BodyParts, Orientation};
+    use rpf_reid::part_features::{part_features, PartPooling, WHOLE};
+    let all = crops();
+    let ids: Vec<u32> = all.iter().map(|(i, _)| *i).collect();
+    let e = extractor();
+    let mut fmaps = Vec::new();
+    for chunk in all.chunks(64) {
+        let patches: Vec<&[u8]> = chunk.iter().map(|(_, p)| p.as_slice()).collect();
+        fmaps.push(tch::no_grad(|| e.featuremap(&preprocess::batch(&patches, 128, 256, Device::Cpu), false)));
+    }
+    let fmap = Tensor::cat(&fmaps, 0);
+    let n = ids.len();
+    let mean_auc = |pooling: PartPooling| {
+        let pf = part_features(&fmap, &vec![BodyParts::default(); n], &vec![Orientation::Front; n], pooling);
+        let whole: Vec<Vec<f32>> = pf.into_iter().map(|p| p.features[WHOLE].clone()).collect();
+        let aucs = return_aucs(&ids, &whole);
+        let text: Vec<String> = aucs.iter().map(|(id, a)| format!("{id}: {a:.3}")).collect();
+        let mean = aucs.iter().map(|(_, a)| a).sum::<f64>() / aucs.len() as f64;
+        println!("{pooling}: returns {} (mean {mean:.3})", text.join(", "));
+        assert_eq!(aucs.len(), 9, "the people file's returns");
+        mean
+    };
+    let (uniform, centred) = (mean_auc(PartPooling::Uniform), mean_auc(PartPooling::Centred));
+    assert!(uniform > 0.85, "uniform pooling's returns: mean AUC {uniform:.3}");
+    assert!(centred > uniform + 0.005, "centred {centred:.3} against uniform {uniform:.3}");
+}

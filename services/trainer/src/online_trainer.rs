@@ -11,7 +11,7 @@ use std::collections::HashMap;
 use std::path::Path;
 use std::sync::Arc;
 
-use rpf_model::part_features::{part_masks, pooled_parts};
+use rpf_model::part_features::{part_masks, pooled_parts, PartPooling};
 use rpf_model::{channels_last, preprocess, weights, Extractor, ModelError, ModelSpec};
 use rpf_proto::{ModelWeights, NamedTensor, Orientation, TrainingSamples};
 use tch::{nn, Device, Kind, Tensor};
@@ -75,6 +75,8 @@ pub struct OnlineTrainer {
     config: TrainerConfig,
     /// Patch width and height the extractor takes.
     patch: (usize, usize),
+    /// How part features weigh the feature map's columns (reid's, so losses see what its classifiers see).
+    part_pooling: PartPooling,
     strategy: Strategy,
     extractor: Extractor,
     first_trainable: usize,
@@ -136,6 +138,7 @@ impl OnlineTrainer {
             keyframes: KeyframeSelector::new(config.delta_l),
             config: config.clone(),
             patch: (model.patch_width as usize, model.patch_height as usize),
+            part_pooling: model.part_pooling,
             extractor,
             first_trainable,
             heads_vs,
@@ -276,7 +279,7 @@ impl OnlineTrainer {
         let parts: Vec<_> = samples.iter().map(|s| s.parts).collect();
         let orientations: Vec<_> = samples.iter().map(|s| s.orientation).collect();
         let (w, v) = part_masks(&parts, &orientations, fmap.size()[2], self.device);
-        (global, pooled_parts(&fmap, &w, &v), v)
+        (global, pooled_parts(&fmap, &w, &v, self.part_pooling), v)
     }
 
     fn labels(&self, samples: &[Arc<Sample>]) -> (Tensor, Tensor) {
