@@ -17,29 +17,20 @@ Run from the repo root with the project's venv (scripts/setup.sh makes it):
     .rpf/venv/bin/python scripts/analysis/part_pooling.py [--shared ../shared]
 Needs ffmpeg (to decode and resize the crops to 128x256).
 """
-import argparse, glob, os, subprocess
+import argparse, os
 import numpy as np
 import onnxruntime as ort
+
+from reid_crops import normalised, pets09_crops
 
 ap = argparse.ArgumentParser()
 ap.add_argument("--shared", default="../shared")
 ap.add_argument("--people", default="tests/data/pets09_s2l1_people.txt")
 a = ap.parse_args()
-crops = sorted(glob.glob(os.path.join(a.shared, "data/pets09_s2l1/reid_crops/*/*.jpg")))
-if not crops:
-    raise SystemExit(f"no crops under {a.shared}/data/pets09_s2l1/reid_crops")
-
-def load(f):
-    raw = subprocess.run(["ffmpeg", "-loglevel", "error", "-i", f, "-vf", "scale=128:256", "-f", "rawvideo", "-pix_fmt", "rgb24", "-"],
-                         capture_output=True, check=True).stdout
-    return np.frombuffer(raw, np.uint8).reshape(256, 128, 3)
-
-X = np.stack([load(f) for f in crops])
+X, ids, frames = pets09_crops(a.shared)
 s = ort.InferenceSession(os.path.join(a.shared, "models/osnet_x0_25_market1501_featuremap.onnx"))
-x = ((X / 255.0 - [0.485, 0.456, 0.406]) / [0.229, 0.224, 0.225]).transpose(0, 3, 1, 2).astype(np.float32)
+x = normalised(X)
 F = np.concatenate([s.run(None, {"images": x[i:i + 32]})[0] for i in range(0, len(x), 32)])  # N, 128, 16, 8
-ids = np.array([int(f.split("/")[-2]) for f in crops])
-frames = np.array([int(os.path.basename(f)[:-4]) for f in crops])
 people = [[int(t) for t in l.split()] for l in open(a.people) if l.strip() and not l.startswith("#")]
 person = {i: i for i in np.unique(ids)}
 for p in people:

@@ -11,32 +11,22 @@ Run from the repo root with the project's venv (scripts/setup.sh makes it):
     .rpf/venv/bin/python scripts/analysis/reid_crop_separation.py [--shared ../shared]
 Needs ffmpeg (to decode and resize the crops to 128x256).
 """
-import argparse, glob, os, subprocess
+import argparse, os
 import numpy as np
 import onnxruntime as ort
+
+from reid_crops import normalised, pets09_crops
 
 ap = argparse.ArgumentParser()
 ap.add_argument("--shared", default="../shared")
 a = ap.parse_args()
-crops_dir = os.path.join(a.shared, "data/pets09_s2l1/reid_crops")
 models = os.path.join(a.shared, "models")
-files = sorted(glob.glob(crops_dir + "/*/*.jpg"))
-if not files:
-    raise SystemExit(f"no crops under {crops_dir}")
-
-def load(f):
-    raw = subprocess.run(["ffmpeg", "-loglevel", "error", "-i", f, "-vf", "scale=128:256", "-f", "rawvideo", "-pix_fmt", "rgb24", "-"],
-                         capture_output=True, check=True).stdout
-    return np.frombuffer(raw, np.uint8).reshape(256, 128, 3)
-
-X = np.stack([load(f) for f in files])
-ids = np.array([int(f.split("/")[-2]) for f in files])
-frames = np.array([int(os.path.basename(f)[:-4]) for f in files])
+X, ids, frames = pets09_crops(a.shared)
 so = ort.SessionOptions(); so.intra_op_num_threads = 2
 
 def osnet(X):
     s = ort.InferenceSession(os.path.join(models, "osnet_x0_25_market1501.onnx"), so)
-    x = ((X / 255.0 - [0.485, 0.456, 0.406]) / [0.229, 0.224, 0.225]).transpose(0, 3, 1, 2).astype(np.float32)
+    x = normalised(X)
     return np.concatenate([s.run(None, {"images": x[i:i + 32]})[0] for i in range(0, len(x), 32)])
 
 def retail(X):
