@@ -173,12 +173,12 @@ mod tests {
 
     #[test]
     fn centred_pooling_weighs_the_columns_uniform_pooling_averages() {
-        // C = 1, H = 1, W = 4: the column index as the value.
-        let fmap = Tensor::from_slice(&[0.0f32, 1.0, 2.0, 10.0]).view([1, 1, 1, 4]);
+        // H = 1, W = 4, C = 2: channel 0 rises to 10 at the edge column; channel 1 is 1
+        // everywhere, so their ratio survives the L2 normalisation as the pooled channel 0.
+        let values = Tensor::from_slice(&[0.0f32, 1.0, 2.0, 10.0]).view([1, 1, 1, 4]);
+        let fmap = Tensor::cat(&[values, Tensor::ones([1, 1, 1, 4], (Kind::Float, tch::Device::Cpu))], 1);
         let rows = Tensor::from_slice(&[1.0f32; PARTS]).view([1, PARTS as i64, 1]);
         let visible = Tensor::from_slice(&[1.0f32; PARTS]).view([1, PARTS as i64]);
-        // Two channels so that normalising keeps the pooled value readable: channel 1 is 1 everywhere.
-        let fmap = Tensor::cat(&[fmap, Tensor::ones([1, 1, 1, 4], (Kind::Float, tch::Device::Cpu))], 1);
         let ratio = |p: PartPooling| {
             let f = pooled_parts(&fmap, &rows, &visible, p);
             f.double_value(&[0, 0, 0]) / f.double_value(&[0, 0, 1])
