@@ -49,6 +49,11 @@ impl People {
         Ok(People { path: path.to_string(), groups })
     }
 
+    /// Every listed person's ids, in the file's order.
+    pub fn groups(&self) -> &[Vec<u64>] {
+        &self.groups
+    }
+
     /// The ids that are the same person as `id`, itself included, in the file's order
     /// (`[id]` where the file does not list it).
     pub fn ids_of(&self, id: u64) -> Vec<u64> {

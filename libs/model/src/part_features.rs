@@ -31,15 +31,16 @@ rpf_proto::named_enum! {
 }
 
 impl PartPooling {
-    /// The weight of each of `w` columns (summing to 1).
-    pub fn column_weights(self, w: i64) -> Vec<f32> {
+    /// The weight of each of `w` columns (summing to 1); `None` for `uniform`,
+    /// which is the plain mean (computed as one, so the paper's path is unchanged to the bit).
+    pub fn column_weights(self, w: i64) -> Option<Vec<f32>> {
         match self {
-            PartPooling::Uniform => vec![1.0 / w as f32; w as usize],
+            PartPooling::Uniform => None,
             PartPooling::Centred => {
                 let (mid, sigma) = ((w - 1) as f32 / 2.0, w as f32 / 3.0);
                 let raw: Vec<f32> = (0..w).map(|c| (-0.5 * ((c as f32 - mid) / sigma).powi(2)).exp()).collect();
                 let sum: f32 = raw.iter().sum();
-                raw.into_iter().map(|x| x / sum).collect()
+                Some(raw.into_iter().map(|x| x / sum).collect())
             }
         }
     }
@@ -124,11 +125,11 @@ pub fn part_masks(parts: &[BodyParts], orientations: &[Orientation], h: i64, dev
 /// where not visible. Differentiable, so the trainer's losses use exactly what
 /// the classifier sees.
 pub fn pooled_parts(fmap: &Tensor, row_weights: &Tensor, visible: &Tensor, pooling: PartPooling) -> Tensor {
-    let rows = match pooling {
-        PartPooling::Uniform => fmap.mean_dim([3i64].as_slice(), false, fmap.kind()),
-        PartPooling::Centred => {
-            let w = fmap.size()[3];
-            let columns = Tensor::from_slice(&pooling.column_weights(w)).to_device(fmap.device()).to_kind(fmap.kind()).view([1, 1, 1, w]);
+    let w = fmap.size()[3];
+    let rows = match pooling.column_weights(w) {
+        None => fmap.mean_dim([3i64].as_slice(), false, fmap.kind()),
+        Some(columns) => {
+            let columns = Tensor::from_slice(&columns).to_device(fmap.device()).to_kind(fmap.kind()).view([1, 1, 1, w]);
             (fmap * columns).sum_dim_intlist([3i64].as_slice(), false, fmap.kind())
         }
     }
@@ -164,11 +165,11 @@ mod tests {
 
     #[test]
     fn centred_columns_weigh_the_middle_most_and_sum_to_one() {
-        let w = PartPooling::Centred.column_weights(8);
+        let w = PartPooling::Centred.column_weights(8).expect("centred pooling weighs its columns");
         assert!((w.iter().sum::<f32>() - 1.0).abs() < 1e-6);
         assert!((0..4).all(|c| (w[c] - w[7 - c]).abs() < 1e-7), "symmetric: {w:?}");
         assert!(w.windows(2).take(3).all(|p| p[0] < p[1]), "rising to the middle: {w:?}");
-        assert_eq!(PartPooling::Uniform.column_weights(4), vec![0.25; 4]);
+        assert_eq!(PartPooling::Uniform.column_weights(4), None, "uniform is the plain mean");
     }
 
     #[test]
@@ -184,7 +185,7 @@ mod tests {
             f.double_value(&[0, 0, 0]) / f.double_value(&[0, 0, 1])
         };
         assert!((ratio(PartPooling::Uniform) - 13.0 / 4.0).abs() < 1e-5);
-        let w = PartPooling::Centred.column_weights(4);
+        let w = PartPooling::Centred.column_weights(4).expect("centred pooling weighs its columns");
         let expected = (w[1] + 2.0 * w[2] + 10.0 * w[3]) as f64;
         assert!((ratio(PartPooling::Centred) - expected).abs() < 1e-5);
         assert!(ratio(PartPooling::Centred) < ratio(PartPooling::Uniform), "the edge column counts less");

@@ -435,9 +435,8 @@ fn the_witness_vouches_for_the_returning_target_and_not_for_the_woman_in_red() {
 /// the own crop is nearer (highest cosine) to the earlier crops.
 fn return_aucs(ids: &[u32], feats: &[Vec<f32>]) -> Vec<(u32, f64)> {
     let people_file = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../tests/data/pets09_s2l1_people.txt");
-    let text = std::fs::read_to_string(&people_file).unwrap();
-    let people: Vec<Vec<u32>> =
-        text.lines().filter(|l| !l.starts_with('#') && !l.trim().is_empty()).map(|l| l.split_whitespace().map(|t| t.parse().unwrap()).collect()).collect();
+    let people = rpf_evaluation::same_person::People::load(&people_file).unwrap();
+    let people: Vec<Vec<u32>> = people.groups().iter().map(|g| g.iter().map(|&id| id as u32).collect()).collect();
     let best = |q: &[f32], gallery: &[usize]| gallery.iter().map(|&g| rpf_reid::part_features::similarity(q, &feats[g])).fold(f32::MIN, f32::max);
     let mut out = Vec::new();
     for person in &people {
