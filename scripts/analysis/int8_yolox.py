@@ -23,6 +23,9 @@ ap.add_argument("--fp32-convs", type=int, default=1,
                 help="keep the first N convs in fp32 (default 1; 0 = --quantize-first-conv). The activations after the "
                      "first conv span -0.3..100 with a median |x| of 0.26 (the input is 0-255), below one u8 step")
 ap.add_argument("--convs-only", action="store_true", help="quantize the convolutions only (no Sigmoid/Mul/Add/Concat in int8)")
+ap.add_argument("--only-conv", type=int, metavar="K",
+                help="quantize the K-th convolution alone (0-based, in graph order; 1 is the one after the first SiLU)")
+ap.add_argument("--stats", action="store_true", help="print the range of the first convolution's SiLU output on the first PETS09 frame")
 a = ap.parse_args()
 tmp = tempfile.mkdtemp()
 
@@ -59,6 +62,15 @@ for n in g.node:
                 excl.add(prod[p.input[0]].name)
 excl |= {n.name for n in [n for n in g.node if n.op_type in ("Concat", "Reshape", "Transpose")][-12:]}
 
+convs = [n for n in g.node if n.op_type == "Conv"]
+if a.stats:
+    silu = convs[1].input[0]  # the second conv's input: the first conv's SiLU output
+    dbg = onnx.load(pre); dbg.graph.output.append(onnx.helper.make_tensor_value_info(silu, onnx.TensorProto.FLOAT, None))
+    path = os.path.join(tmp, "stats.onnx"); onnx.save(dbg, path)
+    t = ort.InferenceSession(path).run([silu], {"images": letterbox(pets[0])})[0]
+    print(f"first conv's SiLU output ({silu}, {t.shape}): min {t.min():.2f}, max {t.max():.2f}, median |x| {np.median(np.abs(t)):.3f}, "
+          f"one u8 step over its range {(t.max() - t.min()) / 255:.3f}")
+
 class Reader(CalibrationDataReader):
     def __init__(self): self.it = iter([{"images": letterbox(f)} for f in calib])
     def get_next(self): return next(self.it, None)
@@ -68,8 +80,9 @@ sessions = {"fp32": ort.InferenceSession(fp32, so)}
 for name, method in [("int8 MinMax", CalibrationMethod.MinMax), ("int8 percentile 99.99", CalibrationMethod.Percentile)]:
     out = os.path.join(tmp, name.replace(" ", "_") + ".onnx")
     quantize_static(pre, out, Reader(), quant_format=QuantFormat.QDQ, activation_type=QuantType.QUInt8, weight_type=QuantType.QInt8,
-                    calibrate_method=method, nodes_to_exclude=sorted(excl), per_channel=True,
-                    op_types_to_quantize=["Conv"] if a.convs_only else None,
+                    calibrate_method=method, per_channel=True,
+                    **({"nodes_to_quantize": [convs[a.only_conv].name], "op_types_to_quantize": ["Conv"]} if a.only_conv is not None
+                       else {"nodes_to_exclude": sorted(excl), "op_types_to_quantize": ["Conv"] if a.convs_only else None}),
                     extra_options={"CalibPercentile": 99.99} if method == CalibrationMethod.Percentile else {})
     sessions[name] = ort.InferenceSession(out, so)
 X = [letterbox(f) for f in pets]
