@@ -142,6 +142,12 @@ pub struct Pets09Args {
     pub people: Option<PathBuf>,
     #[command(flatten)]
     pub method: MethodArgs,
+    /// Run the table once per trainer seed (comma-separated; `--reid ocl`, lock-step), each
+    /// into `--out`/seed-N, and write `--out`/seeds.json with each seed's means and their
+    /// median: on the tuning half one seed's mean moves by about 0.04 from the next
+    /// (README, "The demo over trainer seeds"), as much as most changes measured there.
+    #[arg(long, value_delimiter = ',', conflicts_with = "trainer_seed")]
+    pub seeds: Vec<u64>,
     #[arg(long)]
     pub out: PathBuf,
 }
@@ -640,6 +646,9 @@ fn run_follow_seeds(a: &FollowArgs, labels: &TargetLabels, mode: ReidMode) -> an
 }
 
 pub fn run_pets09(a: Pets09Args) -> anyhow::Result<ExitCode> {
+    if !a.seeds.is_empty() {
+        return run_pets09_seeds(a);
+    }
     let gt = a.sequence.join("gt/gt.txt");
     let mut tasks = target_labels::following_tasks(&gt, 100)?;
     if let Some(t) = &a.tasks {
@@ -727,6 +736,57 @@ pub fn run_pets09(a: Pets09Args) -> anyhow::Result<ExitCode> {
         a.out.join("tasks.csv").display(),
         if a.people.is_some() { " and tasks_by_person.csv, success_<method>_by_person.png" } else { "" }
     );
+    Ok(ExitCode::SUCCESS)
+}
+
+/// `rpf eval pets09 --seeds`: the table once per trainer seed, each in `out/seed-N`, and
+/// `out/seeds.json` with each seed's means (by id, and by person with `--people`) and the
+/// median of each over the seeds.
+fn run_pets09_seeds(a: Pets09Args) -> anyhow::Result<ExitCode> {
+    anyhow::ensure!(a.reid.trim() == "ocl", "--seeds: only --reid ocl learns, so only its runs differ by the trainer's seed (got --reid {})", a.reid);
+    anyhow::ensure!(a.mode == RunMode::Lockstep, "--seeds: lock-step only (realtime runs vary run to run: repeat them)");
+    let mut runs = Vec::new();
+    for &seed in &a.seeds {
+        let dir = a.out.join(format!("seed-{seed}"));
+        let method = MethodArgs { trainer_seed: Some(seed), ..a.method.clone() };
+        run_pets09(Pets09Args { seeds: Vec::new(), method, out: dir.clone(), ..a.clone() })?;
+        let means = read_json(&dir.join("summary.json"))?["ocl"].clone();
+        runs.push((seed, means));
+    }
+    let rate = |m: &serde_json::Value, k: &str| m[k].as_f64();
+    let median_of = |pick: &dyn Fn(&serde_json::Value) -> Option<f64>| -> Option<f64> {
+        let v: Option<Vec<f64>> = runs.iter().map(|(_, m)| pick(m)).collect();
+        v.map(crate::bench::median)
+    };
+    let by_id = (median_of(&|m| rate(m, "mean_success_rate")), median_of(&|m| rate(m, "mean_wrong_target_rate")));
+    let by_person = (median_of(&|m| rate(&m["by_person"], "mean_success_rate")), median_of(&|m| rate(&m["by_person"], "mean_wrong_target_rate")));
+    let s = serde_json::json!({
+        "method": runs.first().map(|(_, m)| m["method"].clone()),
+        "seeds": a.seeds,
+        "median_success_rate": by_id.0,
+        "median_wrong_target_rate": by_id.1,
+        "by_person": {"median_success_rate": by_person.0, "median_wrong_target_rate": by_person.1},
+        "runs": runs.iter().map(|(seed, m)| serde_json::json!({"seed": seed, "means": m})).collect::<Vec<_>>(),
+    });
+    std::fs::write(a.out.join("seeds.json"), serde_json::to_string_pretty(&s)? + "\n")?;
+    let line = |pick: &dyn Fn(&serde_json::Value) -> &serde_json::Value, median: (Option<f64>, Option<f64>)| {
+        let each: Vec<String> = runs
+            .iter()
+            .map(|(seed, m)| {
+                format!(
+                    "{seed}: {:.3} / {:.3}",
+                    rate(pick(m), "mean_success_rate").unwrap_or(f64::NAN),
+                    rate(pick(m), "mean_wrong_target_rate").unwrap_or(f64::NAN)
+                )
+            })
+            .collect();
+        format!("success {:.3}, wrong target {:.3} (runs: {})", median.0.unwrap_or(f64::NAN), median.1.unwrap_or(f64::NAN), each.join(", "))
+    };
+    println!("\nmedian over {} trainer seeds of each seed's mean: {}", runs.len(), line(&|m| m, by_id));
+    if by_person.0.is_some() {
+        println!("by person: {}", line(&|m| &m["by_person"], by_person));
+    }
+    println!("seeds in {}", a.out.join("seeds.json").display());
     Ok(ExitCode::SUCCESS)
 }
 

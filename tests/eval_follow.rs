@@ -123,6 +123,43 @@ fn lockstep_ocl_runs_are_identical() {
     let seed_frames = |seed: u64| std::fs::read_to_string(out.join(format!("seed-{seed}/frames.jsonl"))).unwrap();
     assert_eq!(seed_frames(0), runs[0]["frames_jsonl"].as_str().unwrap(), "seed 0 is the config's seed: the same run");
     assert_ne!(seed_frames(3), seed_frames(0), "another trainer seed learned the same to every score");
+    // `rpf eval pets09 --seeds`: the table once per seed, into seed-N. Its task 9 at seed 3 is
+    // the run above to the frame (the seed reaches the trainer the same way), and seeds.json
+    // holds that seed's means and their median.
+    let table = TestDir::new("rpf-pets09-seeds");
+    let seq = shared().join("data/pets09_s2l1");
+    let det = seq.join("det/det.txt");
+    let printed = rpf(&[
+        "eval",
+        "pets09",
+        "--reid",
+        "ocl",
+        "--tasks",
+        "9",
+        "--fps",
+        "7",
+        "--max-frames",
+        "90",
+        "--sequence",
+        seq.to_str().unwrap(),
+        "--detections",
+        det.to_str().unwrap(),
+        "--people",
+        "tests/data/pets09_s2l1_people.txt",
+        "--seeds",
+        "3",
+        "--out",
+        table.to_str().unwrap(),
+    ]);
+    assert!(printed.contains("median over 1 trainer seeds") && printed.contains("by person:"), "{printed}");
+    assert_eq!(std::fs::read_to_string(table.join("seed-3/ocl/task09/frames.jsonl")).unwrap(), seed_frames(3), "pets09 --seeds 3 is follow's seed 3");
+    let t: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(table.join("seeds.json")).unwrap()).unwrap();
+    assert_eq!(t["runs"][0]["means"]["mean_success_rate"].as_f64().unwrap(), rates[1]);
+    assert_eq!(t["median_success_rate"].as_f64().unwrap(), rates[1]);
+    assert!(t["by_person"]["median_success_rate"].as_f64().is_some(), "{t}");
+    let refused = rpf_fails(&["eval", "pets09", "--reid", "fixed", "--seeds", "0,1", "--out", table.to_str().unwrap()]);
+    assert!(refused.contains("--seeds: only --reid ocl learns"), "{refused}");
+    std::fs::remove_dir_all(&table).ok();
     std::fs::remove_dir_all(&out).ok();
     // Once trainer weights are in use, frames carry the pretrained anchor's score per track.
     let anchored = runs[0]["frames_jsonl"]
