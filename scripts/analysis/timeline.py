@@ -1,5 +1,6 @@
 #!/usr/bin/env python3
-"""One character per frame of lock-step `frames.jsonl` runs, 100 frames a line, so that
+"""One character per frame of `frames.jsonl` runs (lock-step `rpf eval`, whose output is
+`output`, or `rpf demo`, whose output is `bbox`), 100 frames a line, so that
 runs (seeds, configs) can be read against each other (README, "Newcomers at the frame's
 edge, and three more measurements"):
 
@@ -23,7 +24,7 @@ for path in paths:
     line = ""
     for text in open(path):
         r = json.loads(text)
-        g, o = r["gt"], r["output"]
+        g, o = r.get("gt"), r.get("output", r.get("bbox"))
         line += "_" if r.get("ignored") else ("." if iou(g, o) >= 0.5 else "x") if g and o else "-" if g else "o" if o else " "
     print(path)
     for i in range(0, len(line), 100):
