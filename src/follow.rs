@@ -624,8 +624,9 @@ fn run_follow_seeds(a: &FollowArgs, labels: &TargetLabels, mode: ReidMode) -> an
         name = n;
         runs.push((seed, m));
     }
-    let median_of = |f: fn(&FollowMetrics) -> f64| crate::bench::median(runs.iter().map(|(_, m)| f(m)).collect());
-    let (success, wrong) = (median_of(|m| m.success_rate), median_of(|m| m.wrong_target_rate));
+    let each: Vec<(u64, f64, f64)> = runs.iter().map(|(seed, m)| (*seed, m.success_rate, m.wrong_target_rate)).collect();
+    let medians = SeedMedians::of(each);
+    let (success, wrong) = (medians.success, medians.wrong);
     let s = serde_json::json!({
         "method": name,
         "seeds": a.seeds,
@@ -636,19 +637,23 @@ fn run_follow_seeds(a: &FollowArgs, labels: &TargetLabels, mode: ReidMode) -> an
         })).collect::<Vec<_>>(),
     });
     std::fs::write(a.out.join("seeds.json"), serde_json::to_string_pretty(&s)? + "\n")?;
-    println!(
-        "{name}, median over {} trainer seeds: success {success:.3}, wrong target {wrong:.3} (runs: {})",
-        runs.len(),
-        runs.iter().map(|(seed, m)| format!("{seed}: {:.3} / {:.3}", m.success_rate, m.wrong_target_rate)).collect::<Vec<_>>().join(", ")
-    );
+    println!("{name}, median over {} trainer seeds: {medians}", runs.len());
     println!("outputs in {}", a.out.display());
     Ok(ExitCode::SUCCESS)
 }
 
 pub fn run_pets09(a: Pets09Args) -> anyhow::Result<ExitCode> {
-    if !a.seeds.is_empty() {
-        return run_pets09_seeds(a);
+    if a.seeds.is_empty() {
+        pets09_table(&a)?;
+    } else {
+        pets09_seeds(&a)?;
     }
+    Ok(ExitCode::SUCCESS)
+}
+
+/// The table: every method on every task, printed and written to `a.out`; returns the means
+/// per method, as written to `summary.json`.
+fn pets09_table(a: &Pets09Args) -> anyhow::Result<serde_json::Map<String, serde_json::Value>> {
     let gt = a.sequence.join("gt/gt.txt");
     let mut tasks = target_labels::following_tasks(&gt, 100)?;
     if let Some(t) = &a.tasks {
@@ -730,64 +735,81 @@ pub fn run_pets09(a: Pets09Args) -> anyhow::Result<ExitCode> {
             means[&r]["by_person"] = m;
         }
     }
-    std::fs::write(a.out.join("summary.json"), serde_json::to_string_pretty(&serde_json::Value::Object(means))? + "\n")?;
+    std::fs::write(a.out.join("summary.json"), serde_json::to_string_pretty(&means)? + "\n")?;
     println!(
         "table in {}{}, plots success_<method>.png",
         a.out.join("tasks.csv").display(),
         if a.people.is_some() { " and tasks_by_person.csv, success_<method>_by_person.png" } else { "" }
     );
-    Ok(ExitCode::SUCCESS)
+    Ok(means)
 }
 
 /// `rpf eval pets09 --seeds`: the table once per trainer seed, each in `out/seed-N`, and
 /// `out/seeds.json` with each seed's means (by id, and by person with `--people`) and the
 /// median of each over the seeds.
-fn run_pets09_seeds(a: Pets09Args) -> anyhow::Result<ExitCode> {
+fn pets09_seeds(a: &Pets09Args) -> anyhow::Result<()> {
     anyhow::ensure!(a.reid.trim() == "ocl", "--seeds: only --reid ocl learns, so only its runs differ by the trainer's seed (got --reid {})", a.reid);
     anyhow::ensure!(a.mode == RunMode::Lockstep, "--seeds: lock-step only (realtime runs vary run to run: repeat them)");
     let mut runs = Vec::new();
     for &seed in &a.seeds {
-        let dir = a.out.join(format!("seed-{seed}"));
         let method = MethodArgs { trainer_seed: Some(seed), ..a.method.clone() };
-        run_pets09(Pets09Args { seeds: Vec::new(), method, out: dir.clone(), ..a.clone() })?;
-        let means = read_json(&dir.join("summary.json"))?["ocl"].clone();
-        runs.push((seed, means));
+        let args = Pets09Args { seeds: Vec::new(), method, out: a.out.join(format!("seed-{seed}")), ..a.clone() };
+        runs.push((seed, pets09_table(&args)?["ocl"].clone()));
     }
-    let rate = |m: &serde_json::Value, k: &str| m[k].as_f64();
-    let median_of = |pick: &dyn Fn(&serde_json::Value) -> Option<f64>| -> Option<f64> {
-        let v: Option<Vec<f64>> = runs.iter().map(|(_, m)| pick(m)).collect();
-        v.map(crate::bench::median)
+    // Per view (by id: the means themselves; by person: their `by_person`); `None` where a
+    // seed lacks the view.
+    let view = |key: Option<&str>| -> Option<SeedMedians> {
+        let each: Vec<(u64, f64, f64)> = runs
+            .iter()
+            .map(|(seed, m)| {
+                let m = key.map_or(m, |k| &m[k]);
+                Some((*seed, m["mean_success_rate"].as_f64()?, m["mean_wrong_target_rate"].as_f64()?))
+            })
+            .collect::<Option<_>>()?;
+        Some(SeedMedians::of(each))
     };
-    let by_id = (median_of(&|m| rate(m, "mean_success_rate")), median_of(&|m| rate(m, "mean_wrong_target_rate")));
-    let by_person = (median_of(&|m| rate(&m["by_person"], "mean_success_rate")), median_of(&|m| rate(&m["by_person"], "mean_wrong_target_rate")));
+    let (by_id, by_person) = (view(None), view(Some("by_person")));
+    let medians = |v: &Option<SeedMedians>| v.as_ref().map(|v| (v.success, v.wrong)).unzip();
+    let ((success, wrong), (person_success, person_wrong)) = (medians(&by_id), medians(&by_person));
     let s = serde_json::json!({
         "method": runs.first().map(|(_, m)| m["method"].clone()),
         "seeds": a.seeds,
-        "median_success_rate": by_id.0,
-        "median_wrong_target_rate": by_id.1,
-        "by_person": {"median_success_rate": by_person.0, "median_wrong_target_rate": by_person.1},
+        "median_success_rate": success,
+        "median_wrong_target_rate": wrong,
+        "by_person": {"median_success_rate": person_success, "median_wrong_target_rate": person_wrong},
         "runs": runs.iter().map(|(seed, m)| serde_json::json!({"seed": seed, "means": m})).collect::<Vec<_>>(),
     });
     std::fs::write(a.out.join("seeds.json"), serde_json::to_string_pretty(&s)? + "\n")?;
-    let line = |pick: &dyn Fn(&serde_json::Value) -> &serde_json::Value, median: (Option<f64>, Option<f64>)| {
-        let each: Vec<String> = runs
-            .iter()
-            .map(|(seed, m)| {
-                format!(
-                    "{seed}: {:.3} / {:.3}",
-                    rate(pick(m), "mean_success_rate").unwrap_or(f64::NAN),
-                    rate(pick(m), "mean_wrong_target_rate").unwrap_or(f64::NAN)
-                )
-            })
-            .collect();
-        format!("success {:.3}, wrong target {:.3} (runs: {})", median.0.unwrap_or(f64::NAN), median.1.unwrap_or(f64::NAN), each.join(", "))
-    };
-    println!("\nmedian over {} trainer seeds of each seed's mean: {}", runs.len(), line(&|m| m, by_id));
-    if by_person.0.is_some() {
-        println!("by person: {}", line(&|m| &m["by_person"], by_person));
+    if let Some(v) = &by_id {
+        println!("\nmedian over {} trainer seeds of each seed's mean: {v}", runs.len());
+    }
+    if let Some(v) = &by_person {
+        println!("by person: {v}");
     }
     println!("seeds in {}", a.out.join("seeds.json").display());
-    Ok(ExitCode::SUCCESS)
+    Ok(())
+}
+
+/// `--seeds` runs (of `eval follow`, or one view of `eval pets09`'s means): each seed's
+/// (seed, success, wrong target) and the medians.
+struct SeedMedians {
+    each: Vec<(u64, f64, f64)>,
+    success: f64,
+    wrong: f64,
+}
+
+impl SeedMedians {
+    fn of(each: Vec<(u64, f64, f64)>) -> SeedMedians {
+        let median = |f: fn(&(u64, f64, f64)) -> f64| crate::bench::median(each.iter().map(f).collect());
+        SeedMedians { success: median(|r| r.1), wrong: median(|r| r.2), each }
+    }
+}
+
+impl std::fmt::Display for SeedMedians {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        let each: Vec<String> = self.each.iter().map(|(seed, s, w)| format!("{seed}: {s:.3} / {w:.3}")).collect();
+        write!(f, "success {:.3}, wrong target {:.3} (runs: {})", self.success, self.wrong, each.join(", "))
+    }
 }
 
 /// Per method, each task's metrics in task order.
