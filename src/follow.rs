@@ -626,12 +626,11 @@ fn run_follow_seeds(a: &FollowArgs, labels: &TargetLabels, mode: ReidMode) -> an
     }
     let each: Vec<(u64, f64, f64)> = runs.iter().map(|(seed, m)| (*seed, m.success_rate, m.wrong_target_rate)).collect();
     let medians = SeedMedians::of(each);
-    let (success, wrong) = (medians.success, medians.wrong);
     let s = serde_json::json!({
         "method": name,
         "seeds": a.seeds,
-        "median_success_rate": success,
-        "median_wrong_target_rate": wrong,
+        "median_success_rate": medians.success,
+        "median_wrong_target_rate": medians.wrong,
         "runs": runs.iter().map(|(seed, m)| serde_json::json!({
             "seed": seed, "success_rate": m.success_rate, "wrong_target_rate": m.wrong_target_rate, "failures": m.failures,
         })).collect::<Vec<_>>(),
@@ -769,14 +768,13 @@ fn pets09_seeds(a: &Pets09Args) -> anyhow::Result<()> {
         Some(SeedMedians::of(each))
     };
     let (by_id, by_person) = (view(None), view(Some("by_person")));
-    let medians = |v: &Option<SeedMedians>| v.as_ref().map(|v| (v.success, v.wrong)).unzip();
-    let ((success, wrong), (person_success, person_wrong)) = (medians(&by_id), medians(&by_person));
+    let (success, wrong) = (|v: &SeedMedians| v.success, |v: &SeedMedians| v.wrong);
     let s = serde_json::json!({
         "method": runs.first().map(|(_, m)| m["method"].clone()),
         "seeds": a.seeds,
-        "median_success_rate": success,
-        "median_wrong_target_rate": wrong,
-        "by_person": {"median_success_rate": person_success, "median_wrong_target_rate": person_wrong},
+        "median_success_rate": by_id.as_ref().map(success),
+        "median_wrong_target_rate": by_id.as_ref().map(wrong),
+        "by_person": {"median_success_rate": by_person.as_ref().map(success), "median_wrong_target_rate": by_person.as_ref().map(wrong)},
         "runs": runs.iter().map(|(seed, m)| serde_json::json!({"seed": seed, "means": m})).collect::<Vec<_>>(),
     });
     std::fs::write(a.out.join("seeds.json"), serde_json::to_string_pretty(&s)? + "\n")?;
