@@ -49,7 +49,7 @@ pub enum Verdict {
 impl Anchor {
     /// Refits on the memory's anchor features (samples without them are left out).
     pub fn refit(&mut self, memory: &ShortTermMemory, lambda: f64, min_positive_samples: usize) {
-        self.classifiers = PartClassifiers::fit_on(memory, lambda, min_positive_samples, |s| s.anchor.as_ref());
+        self.classifiers = PartClassifiers::fit_on(memory, &[lambda], min_positive_samples, |s| s.anchor.as_ref());
     }
 
     /// Whether any part classifier is fit (before that it can neither agree nor disagree).

@@ -2,11 +2,17 @@
 //! short-term memory (target 1, others 0) for parts with at least
 //! `min_positive_samples` positive samples. A track's confidence is the mean
 //! score of its visible, fitted parts; 0.5 when it has none.
+//!
+//! λ is the paper's fixed value, or (`[reid] ridge_lambda_candidates`) chosen
+//! for each part at each fit by leave-one-out on the memory itself
+//! ([`crate::ridge::leave_one_out_lambda`]): how much to trust the samples
+//! then follows how well they predict each other, in every recording alike,
+//! instead of one value chosen on some recordings.
 
 use rpf_proto::SampleLabel;
 
 use crate::part_features::{PartFeatures, PARTS, WHOLE};
-use crate::ridge::Ridge;
+use crate::ridge::{leave_one_out_lambda, Ridge};
 use crate::short_term_memory::{MemorySample, ShortTermMemory};
 
 #[derive(Debug, Clone, Default)]
@@ -17,14 +23,20 @@ pub struct PartClassifiers {
 impl PartClassifiers {
     /// Fits every part that has enough positives in `memory`.
     pub fn fit(memory: &ShortTermMemory, lambda: f64, min_positive_samples: usize) -> PartClassifiers {
-        Self::fit_on(memory, lambda, min_positive_samples, |s| Some(&s.features))
+        Self::fit_on(memory, &[lambda], min_positive_samples, |s| Some(&s.features))
+    }
+
+    /// As [`Self::fit`], each part's λ the one of `candidates` with the smallest
+    /// leave-one-out error on its samples (one candidate: that λ, as [`Self::fit`]).
+    pub fn fit_choosing_lambda(memory: &ShortTermMemory, candidates: &[f64], min_positive_samples: usize) -> PartClassifiers {
+        Self::fit_on(memory, candidates, min_positive_samples, |s| Some(&s.features))
     }
 
     /// As [`Self::fit`], on the features `features` picks from each sample
     /// (the pretrained anchor's, see [`crate::anchor`]); samples without them are left out.
     pub fn fit_on(
         memory: &ShortTermMemory,
-        lambda: f64,
+        lambdas: &[f64],
         min_positive_samples: usize,
         features: impl Fn(&MemorySample) -> Option<&PartFeatures>,
     ) -> PartClassifiers {
@@ -42,6 +54,7 @@ impl PartClassifiers {
                 }
                 let x: Vec<&[f32]> = samples.iter().map(|(f, _)| *f).collect();
                 let y: Vec<f64> = samples.iter().map(|(_, y)| *y).collect();
+                let lambda = leave_one_out_lambda(&x, &y, lambdas).ok()?;
                 Ridge::fit(&x, &y, lambda).ok()
             })
             .collect();
@@ -158,5 +171,27 @@ mod tests {
         assert!(other < 0.5, "{other}");
         // Nothing fitted at all: still nothing.
         assert!(PartClassifiers::default().part_scores_across_views(&front_target).iter().all(Option::is_none));
+    }
+
+    #[test]
+    fn a_chosen_lambda_fits_each_part_as_the_fixed_one_would() {
+        let mut whole = [false; PARTS];
+        whole[WHOLE] = true;
+        let mut m = ShortTermMemory::new(64);
+        for i in 0..8 {
+            let jitter = 0.05 * (i % 3) as f32;
+            m.push(sample(SampleLabel::Target, features(1.0 - jitter, whole)));
+            m.push(sample(SampleLabel::Other, features(jitter - 0.2, whole)));
+        }
+        let probe = features(0.8, whole);
+        // One candidate is the fixed λ, to the bit.
+        let one = PartClassifiers::fit_choosing_lambda(&m, &[0.3], 5);
+        assert_eq!(one.confidence(&probe), PartClassifiers::fit(&m, 0.3, 5).confidence(&probe));
+        // Several: the fit is that of whichever λ leave-one-out chose, one of the candidates.
+        let chosen = PartClassifiers::fit_choosing_lambda(&m, &[0.01, 10.0], 5).confidence(&probe);
+        let fixed = [0.01, 10.0].map(|l| PartClassifiers::fit(&m, l, 5).confidence(&probe));
+        assert!(fixed.contains(&chosen), "{chosen} not one of {fixed:?}");
+        // Well-separated classes predict each other best with little regularisation.
+        assert_eq!(chosen, fixed[0]);
     }
 }

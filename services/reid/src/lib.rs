@@ -69,6 +69,10 @@ pub struct ReidConfig {
     pub part_pooling: rpf_model::part_features::PartPooling,
     /// Ridge regression regulariser λ.
     pub ridge_lambda: f64,
+    /// `rpf` rule: λ chosen per part at each fit, among these, by leave-one-out
+    /// error on the short-term memory (`classifier.rs`); empty (the default):
+    /// `ridge_lambda` always, as the paper.
+    pub ridge_lambda_candidates: Vec<f64>,
     /// A part's classifier is fit only with at least this many positive samples.
     pub min_positive_samples: usize,
     /// Short-term memory |S| the classifiers are fit on (class-balanced).
@@ -234,6 +238,7 @@ impl Default for ReidConfig {
             patch_width: model.patch_width,
             part_pooling: model.part_pooling,
             ridge_lambda: 1.0,
+            ridge_lambda_candidates: vec![],
             min_positive_samples: 5,
             short_term_size: 64,
             delta_sw: 0.35,

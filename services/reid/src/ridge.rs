@@ -3,9 +3,15 @@
 //! `W = Xᵀ (XXᵀ + λI)⁻¹ y` when there are fewer samples K than feature
 //! dimensions C (the usual case: |S| = 64 samples, C = 128 or 512), so the
 //! system is K×K instead of C×C. Both forms give the same W.
+//!
+//! λ may also be chosen per fit ([`leave_one_out_lambda`]): the candidate whose
+//! leave-one-out error on the samples themselves is smallest. Its closed form
+//! needs no refits: with `A = XXᵀ + λI` and `α = A⁻¹y`, the residual of sample
+//! i predicted by the fit without it is `αᵢ / (A⁻¹)ᵢᵢ` (the hat matrix is
+//! `I − λA⁻¹`), so each candidate costs one K×K factorisation.
 
-/// Solves `A x = b` for symmetric positive-definite `A` (n×n, row-major), in place of `b`.
-fn cholesky_solve(a: &mut [f64], b: &mut [f64], n: usize) -> Result<(), RidgeError> {
+/// Cholesky factor `L` of symmetric positive-definite `A` (n×n, row-major), in place (lower triangle).
+fn cholesky_factor(a: &mut [f64], n: usize) -> Result<(), RidgeError> {
     for j in 0..n {
         let mut d = a[j * n + j];
         for k in 0..j {
@@ -24,21 +30,106 @@ fn cholesky_solve(a: &mut [f64], b: &mut [f64], n: usize) -> Result<(), RidgeErr
             a[i * n + j] = s / d;
         }
     }
+    Ok(())
+}
+
+/// Solves `L Lᵀ x = b` in place of `b`, `l` from [`cholesky_factor`].
+fn cholesky_substitute(l: &[f64], b: &mut [f64], n: usize) {
     for i in 0..n {
         let mut s = b[i];
         for k in 0..i {
-            s -= a[i * n + k] * b[k];
+            s -= l[i * n + k] * b[k];
         }
-        b[i] = s / a[i * n + i];
+        b[i] = s / l[i * n + i];
     }
     for i in (0..n).rev() {
         let mut s = b[i];
         for k in i + 1..n {
-            s -= a[k * n + i] * b[k];
+            s -= l[k * n + i] * b[k];
         }
-        b[i] = s / a[i * n + i];
+        b[i] = s / l[i * n + i];
     }
+}
+
+/// Solves `A x = b` for symmetric positive-definite `A` (n×n, row-major), in place of `b`.
+fn cholesky_solve(a: &mut [f64], b: &mut [f64], n: usize) -> Result<(), RidgeError> {
+    cholesky_factor(a, n)?;
+    cholesky_substitute(a, b, n);
     Ok(())
+}
+
+/// The diagonal of `A⁻¹` from its Cholesky factor: `(A⁻¹)ᵢᵢ = Σₖ ((L⁻¹)ₖᵢ)²`.
+fn inverse_diagonal(l: &[f64], n: usize) -> Vec<f64> {
+    let mut diag = vec![0.0; n];
+    let mut col = vec![0.0; n];
+    for i in 0..n {
+        // Column i of L⁻¹: forward substitution of eᵢ (zero above row i).
+        for r in 0..n {
+            col[r] = 0.0;
+        }
+        for r in i..n {
+            let mut s = if r == i { 1.0 } else { 0.0 };
+            for k in i..r {
+                s -= l[r * n + k] * col[k];
+            }
+            col[r] = s / l[r * n + r];
+        }
+        diag[i] = col[i..].iter().map(|v| v * v).sum();
+    }
+    diag
+}
+
+/// The Gram matrix `XXᵀ` of K samples (K×K, row-major).
+fn gram(samples: &[&[f32]]) -> Vec<f64> {
+    let k = samples.len();
+    let mut g = vec![0.0; k * k];
+    for i in 0..k {
+        for j in 0..=i {
+            let v: f64 = samples[i].iter().zip(samples[j]).map(|(a, b)| *a as f64 * *b as f64).sum();
+            g[i * k + j] = v;
+            g[j * k + i] = v;
+        }
+    }
+    g
+}
+
+/// Mean squared leave-one-out residual of ridge with `lambda` on a Gram matrix.
+fn leave_one_out_error(g: &[f64], targets: &[f64], lambda: f64) -> Result<f64, RidgeError> {
+    let k = targets.len();
+    let mut a = g.to_vec();
+    for i in 0..k {
+        a[i * k + i] += lambda;
+    }
+    cholesky_factor(&mut a, k)?;
+    let mut alpha = targets.to_vec();
+    cholesky_substitute(&a, &mut alpha, k);
+    let diag = inverse_diagonal(&a, k);
+    Ok(alpha.iter().zip(&diag).map(|(al, d)| (al / d).powi(2)).sum::<f64>() / k as f64)
+}
+
+/// Of `candidates`, the λ whose fit predicts each sample best when left out
+/// (smallest mean squared leave-one-out residual; the first on a tie). A single
+/// candidate is returned as it is, without computing anything.
+pub fn leave_one_out_lambda(samples: &[&[f32]], targets: &[f64], candidates: &[f64]) -> Result<f64, RidgeError> {
+    if samples.is_empty() || samples.len() != targets.len() || candidates.is_empty() {
+        return Err(RidgeError::Empty);
+    }
+    if candidates.len() == 1 {
+        return Ok(candidates[0]);
+    }
+    let c = samples[0].len();
+    if let Some((index, s)) = samples.iter().enumerate().find(|(_, s)| s.len() != c) {
+        return Err(RidgeError::Dimension { index, got: s.len(), expected: c });
+    }
+    let g = gram(samples);
+    let mut best: Option<(f64, f64)> = None;
+    for &lambda in candidates {
+        let e = leave_one_out_error(&g, targets, lambda)?;
+        if best.is_none_or(|(_, b)| e < b) {
+            best = Some((lambda, e));
+        }
+    }
+    Ok(best.map(|(l, _)| l).expect("at least two candidates"))
 }
 
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -151,6 +242,47 @@ mod tests {
             let err = got.weights.iter().zip(&want).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
             assert!(err < 1e-6, "K={k} C={c}: max |ΔW| = {err:e}");
         }
+    }
+
+    #[test]
+    fn the_closed_form_leave_one_out_error_is_that_of_refitting_without_each_sample() {
+        let mut seed = 11u64;
+        let (k, c) = (14usize, 30usize);
+        let samples: Vec<Vec<f32>> = (0..k).map(|_| (0..c).map(|_| lcg(&mut seed)).collect()).collect();
+        let y: Vec<f64> = (0..k).map(|i| (i % 3 == 0) as u8 as f64).collect();
+        let refs: Vec<&[f32]> = samples.iter().map(|s| s.as_slice()).collect();
+        for lambda in [0.05, 0.5, 5.0] {
+            let brute: f64 = (0..k)
+                .map(|i| {
+                    let rest: Vec<&[f32]> = (0..k).filter(|&j| j != i).map(|j| refs[j]).collect();
+                    let ys: Vec<f64> = (0..k).filter(|&j| j != i).map(|j| y[j]).collect();
+                    (y[i] - Ridge::fit(&rest, &ys, lambda).unwrap().predict(refs[i])).powi(2)
+                })
+                .sum::<f64>()
+                / k as f64;
+            let closed = leave_one_out_error(&gram(&refs), &y, lambda).unwrap();
+            assert!((closed - brute).abs() < 1e-9 * brute.max(1.0), "λ = {lambda}: closed form {closed}, refits {brute}");
+        }
+    }
+
+    #[test]
+    fn leave_one_out_picks_a_small_lambda_for_separable_classes_and_a_large_one_for_noise() {
+        let mut seed = 3u64;
+        let c = 20;
+        // Two tight clusters, one per class: little regularisation predicts left-out samples best.
+        let centre: [Vec<f32>; 2] = [(0..c).map(|_| lcg(&mut seed)).collect(), (0..c).map(|_| lcg(&mut seed)).collect()];
+        let clustered: Vec<Vec<f32>> = (0..16).map(|i| centre[i % 2].iter().map(|v| v + 0.01 * lcg(&mut seed)).collect()).collect();
+        let y: Vec<f64> = (0..16).map(|i| (i % 2) as f64).collect();
+        let refs: Vec<&[f32]> = clustered.iter().map(|s| s.as_slice()).collect();
+        let candidates = [0.01, 0.1, 1.0, 10.0];
+        assert_eq!(leave_one_out_lambda(&refs, &y, &candidates).unwrap(), 0.01);
+        // Labels unrelated to the features: the fit that predicts least (λ large, scores near 0) wins.
+        let noise: Vec<Vec<f32>> = (0..16).map(|_| (0..c).map(|_| lcg(&mut seed)).collect()).collect();
+        let refs: Vec<&[f32]> = noise.iter().map(|s| s.as_slice()).collect();
+        assert_eq!(leave_one_out_lambda(&refs, &y, &candidates).unwrap(), 10.0);
+        // One candidate is the fixed λ of the paper: returned as it is.
+        assert_eq!(leave_one_out_lambda(&refs, &y, &[1.0]).unwrap(), 1.0);
+        assert_eq!(leave_one_out_lambda(&refs, &y, &[]), Err(RidgeError::Empty));
     }
 
     #[test]

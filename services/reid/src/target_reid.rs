@@ -918,7 +918,12 @@ impl TargetReid {
             let ids: std::collections::HashSet<u64> = self.memory.iter().map(|s| s.id).collect();
             cut.heads.retain(|id, _| ids.contains(id));
         }
-        self.classifiers = PartClassifiers::fit(&self.memory, self.config.ridge_lambda, self.config.min_positive_samples);
+        let choose = self.config.rule == crate::lifecycle::Rule::Rpf && !self.config.ridge_lambda_candidates.is_empty();
+        self.classifiers = if choose {
+            PartClassifiers::fit_choosing_lambda(&self.memory, &self.config.ridge_lambda_candidates, self.config.min_positive_samples)
+        } else {
+            PartClassifiers::fit(&self.memory, self.config.ridge_lambda, self.config.min_positive_samples)
+        };
         if let Some(a) = self.anchor.as_mut() {
             a.anchor.refit(&self.memory, self.config.ridge_lambda, self.config.min_positive_samples);
         }
