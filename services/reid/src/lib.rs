@@ -224,6 +224,22 @@ impl ReidConfig {
     }
 }
 
+impl ReidConfig {
+    /// The first of `ridge_lambda` and `ridge_lambda_candidates` that is not a
+    /// positive number, named by its key: a ridge fit with it would fail and leave
+    /// its part unfitted, silently.
+    pub fn check_ridge_lambdas(&self) -> Result<(), String> {
+        let bad = |l: &f64| !(l.is_finite() && *l > 0.0);
+        if bad(&self.ridge_lambda) {
+            return Err(format!("ridge_lambda = {} is not a positive number", self.ridge_lambda));
+        }
+        match self.ridge_lambda_candidates.iter().find(|l| bad(l)) {
+            Some(l) => Err(format!("ridge_lambda_candidates holds {l}, not a positive number")),
+            None => Ok(()),
+        }
+    }
+}
+
 impl Default for ReidConfig {
     /// The paper's defaults.
     fn default() -> Self {
@@ -276,5 +292,19 @@ impl Default for ReidConfig {
             sample_resend_ms: 2000,
             weights_verify_key: String::new(),
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_lambda_that_is_not_positive_is_named_by_its_key() {
+        assert_eq!(ReidConfig::default().check_ridge_lambdas(), Ok(()));
+        let c = ReidConfig { ridge_lambda_candidates: vec![0.3, 0.0], ..Default::default() };
+        assert_eq!(c.check_ridge_lambdas(), Err("ridge_lambda_candidates holds 0, not a positive number".into()));
+        let c = ReidConfig { ridge_lambda: f64::NAN, ..Default::default() };
+        assert!(c.check_ridge_lambdas().unwrap_err().starts_with("ridge_lambda = NaN"));
     }
 }

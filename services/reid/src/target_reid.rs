@@ -287,6 +287,7 @@ fn extract_snapshot_tails(
 
 impl TargetReid {
     pub fn new(config: &ReidConfig, initial: InitialTarget, device: Device) -> Result<TargetReid, ReidError> {
+        config.check_ridge_lambdas().map_err(ReidError::Config)?;
         let verifier = match config.weights_verify_key.as_str() {
             "" => None,
             path => {
