@@ -162,13 +162,9 @@ impl Ridge {
         let x = |i: usize, j: usize| samples[i][j] as f64;
         if k < c {
             // Dual: α = (XXᵀ + λI)⁻¹ y, W = Xᵀα.
-            let mut g = vec![0.0; k * k];
+            let mut g = gram(samples);
             for i in 0..k {
-                for j in 0..=i {
-                    let v: f64 = (0..c).map(|d| x(i, d) * x(j, d)).sum::<f64>() + if i == j { lambda } else { 0.0 };
-                    g[i * k + j] = v;
-                    g[j * k + i] = v;
-                }
+                g[i * k + i] += lambda;
             }
             let mut alpha = targets.to_vec();
             cholesky_solve(&mut g, &mut alpha, k)?;
