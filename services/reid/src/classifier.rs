@@ -5,14 +5,14 @@
 //!
 //! λ is the paper's fixed value, or (`[reid] ridge_lambda_candidates`) chosen
 //! for each part at each fit by leave-one-out on the memory itself
-//! ([`crate::ridge::leave_one_out_lambda`]): how much to trust the samples
+//! ([`Ridge::fit_choosing_lambda`]): how much to trust the samples
 //! then follows how well they predict each other, in every recording alike,
 //! instead of one value chosen on some recordings.
 
 use rpf_proto::SampleLabel;
 
 use crate::part_features::{PartFeatures, PARTS, WHOLE};
-use crate::ridge::{leave_one_out_lambda, Ridge};
+use crate::ridge::Ridge;
 use crate::short_term_memory::{MemorySample, ShortTermMemory};
 
 #[derive(Debug, Clone, Default)]
@@ -54,8 +54,7 @@ impl PartClassifiers {
                 }
                 let x: Vec<&[f32]> = samples.iter().map(|(f, _)| *f).collect();
                 let y: Vec<f64> = samples.iter().map(|(_, y)| *y).collect();
-                let lambda = leave_one_out_lambda(&x, &y, lambdas).ok()?;
-                Ridge::fit(&x, &y, lambda).ok()
+                Ridge::fit_choosing_lambda(&x, &y, lambdas).ok().map(|(ridge, _)| ridge)
             })
             .collect();
         PartClassifiers { parts }

@@ -222,9 +222,7 @@ impl ReidConfig {
             part_pooling: self.part_pooling,
         }
     }
-}
 
-impl ReidConfig {
     /// The first of `ridge_lambda` and `ridge_lambda_candidates` that is not a
     /// positive number, named by its key: a ridge fit with it would fail and leave
     /// its part unfitted, silently.

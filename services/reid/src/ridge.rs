@@ -4,7 +4,7 @@
 //! dimensions C (the usual case: |S| = 64 samples, C = 128 or 512), so the
 //! system is K×K instead of C×C. Both forms give the same W.
 //!
-//! λ may also be chosen per fit ([`leave_one_out_lambda`]): the candidate whose
+//! λ may also be chosen per fit ([`Ridge::fit_choosing_lambda`]): the candidate whose
 //! leave-one-out error on the samples themselves is smallest. Its closed form
 //! needs no refits: with `A = XXᵀ + λI` and `α = A⁻¹y`, the residual of sample
 //! i predicted by the fit without it is `αᵢ / (A⁻¹)ᵢᵢ` (the hat matrix is
@@ -93,8 +93,9 @@ fn gram(samples: &[&[f32]]) -> Vec<f64> {
     g
 }
 
-/// Mean squared leave-one-out residual of ridge with `lambda` on a Gram matrix.
-fn leave_one_out_error(g: &[f64], targets: &[f64], lambda: f64) -> Result<f64, RidgeError> {
+/// Mean squared leave-one-out residual of ridge with `lambda` on a Gram matrix,
+/// and the fit's dual coefficients `α`.
+fn leave_one_out(g: &[f64], targets: &[f64], lambda: f64) -> Result<(f64, Vec<f64>), RidgeError> {
     let k = targets.len();
     let mut a = g.to_vec();
     for i in 0..k {
@@ -104,32 +105,26 @@ fn leave_one_out_error(g: &[f64], targets: &[f64], lambda: f64) -> Result<f64, R
     let mut alpha = targets.to_vec();
     cholesky_substitute(&a, &mut alpha, k);
     let diag = inverse_diagonal(&a, k);
-    Ok(alpha.iter().zip(&diag).map(|(al, d)| (al / d).powi(2)).sum::<f64>() / k as f64)
+    let error = alpha.iter().zip(&diag).map(|(al, d)| (al / d).powi(2)).sum::<f64>() / k as f64;
+    Ok((error, alpha))
 }
 
-/// Of `candidates`, the λ whose fit predicts each sample best when left out
-/// (smallest mean squared leave-one-out residual; the first on a tie). A single
-/// candidate is returned as it is, without computing anything.
-pub fn leave_one_out_lambda(samples: &[&[f32]], targets: &[f64], candidates: &[f64]) -> Result<f64, RidgeError> {
-    if samples.is_empty() || samples.len() != targets.len() || candidates.is_empty() {
+/// The feature count C of K samples, checked to be the same in each and K to match the targets.
+fn check_samples(samples: &[&[f32]], targets: &[f64]) -> Result<usize, RidgeError> {
+    if samples.is_empty() || samples.len() != targets.len() {
         return Err(RidgeError::Empty);
-    }
-    if candidates.len() == 1 {
-        return Ok(candidates[0]);
     }
     let c = samples[0].len();
     if let Some((index, s)) = samples.iter().enumerate().find(|(_, s)| s.len() != c) {
         return Err(RidgeError::Dimension { index, got: s.len(), expected: c });
     }
-    let g = gram(samples);
-    let mut best: Option<(f64, f64)> = None;
-    for &lambda in candidates {
-        let e = leave_one_out_error(&g, targets, lambda)?;
-        if best.is_none_or(|(_, b)| e < b) {
-            best = Some((lambda, e));
-        }
-    }
-    Ok(best.map(|(l, _)| l).expect("at least two candidates"))
+    Ok(c)
+}
+
+/// `W = Xᵀα`, the primal weights of the dual coefficients.
+fn dual_weights(samples: &[&[f32]], alpha: &[f64]) -> Vec<f64> {
+    let c = samples[0].len();
+    (0..c).map(|d| samples.iter().zip(alpha).map(|(s, a)| s[d] as f64 * a).sum()).collect()
 }
 
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -151,15 +146,8 @@ pub struct Ridge {
 impl Ridge {
     /// Fits `samples` (K rows of C features) to `targets` with regulariser `lambda`.
     pub fn fit(samples: &[&[f32]], targets: &[f64], lambda: f64) -> Result<Ridge, RidgeError> {
+        let c = check_samples(samples, targets)?;
         let k = samples.len();
-        if k == 0 || k != targets.len() {
-            return Err(RidgeError::Empty);
-        }
-        let c = samples[0].len();
-        if let Some((index, s)) = samples.iter().enumerate().find(|(_, s)| s.len() != c) {
-            return Err(RidgeError::Dimension { index, got: s.len(), expected: c });
-        }
-        let x = |i: usize, j: usize| samples[i][j] as f64;
         if k < c {
             // Dual: α = (XXᵀ + λI)⁻¹ y, W = Xᵀα.
             let mut g = gram(samples);
@@ -168,10 +156,10 @@ impl Ridge {
             }
             let mut alpha = targets.to_vec();
             cholesky_solve(&mut g, &mut alpha, k)?;
-            let weights = (0..c).map(|d| (0..k).map(|i| x(i, d) * alpha[i]).sum()).collect();
-            Ok(Ridge { weights })
+            Ok(Ridge { weights: dual_weights(samples, &alpha) })
         } else {
             // Primal: (XᵀX + λI) W = Xᵀy.
+            let x = |i: usize, j: usize| samples[i][j] as f64;
             let mut a = vec![0.0; c * c];
             for p in 0..c {
                 for q in 0..=p {
@@ -184,6 +172,32 @@ impl Ridge {
             cholesky_solve(&mut a, &mut w, c)?;
             Ok(Ridge { weights: w })
         }
+    }
+
+    /// As [`Self::fit`], with the λ of `candidates` whose fit predicts each sample
+    /// best when left out (smallest mean squared leave-one-out residual; the first
+    /// on a tie), which it returns too. One candidate: [`Self::fit`] with it,
+    /// nothing else computed.
+    pub fn fit_choosing_lambda(samples: &[&[f32]], targets: &[f64], candidates: &[f64]) -> Result<(Ridge, f64), RidgeError> {
+        let c = check_samples(samples, targets)?;
+        let lambdas = match candidates {
+            [] => return Err(RidgeError::Empty),
+            [lambda] => return Ok((Ridge::fit(samples, targets, *lambda)?, *lambda)),
+            several => several,
+        };
+        let g = gram(samples);
+        let mut best: Option<(f64, f64, Vec<f64>)> = None;
+        for &lambda in lambdas {
+            let (error, alpha) = leave_one_out(&g, targets, lambda)?;
+            if best.as_ref().is_none_or(|(_, e, _)| error < *e) {
+                best = Some((lambda, error, alpha));
+            }
+        }
+        let (lambda, _, alpha) = best.expect("two or more candidates");
+        // The chosen λ's α solves the system the dual form of `fit` solves: no second fit,
+        // unless `fit` would take the primal form.
+        let ridge = if samples.len() < c { Ridge { weights: dual_weights(samples, &alpha) } } else { Ridge::fit(samples, targets, lambda)? };
+        Ok((ridge, lambda))
     }
 
     pub fn predict(&self, feature: &[f32]) -> f64 {
@@ -256,7 +270,7 @@ mod tests {
                 })
                 .sum::<f64>()
                 / k as f64;
-            let closed = leave_one_out_error(&gram(&refs), &y, lambda).unwrap();
+            let (closed, _) = leave_one_out(&gram(&refs), &y, lambda).unwrap();
             assert!((closed - brute).abs() < 1e-9 * brute.max(1.0), "λ = {lambda}: closed form {closed}, refits {brute}");
         }
     }
@@ -271,14 +285,17 @@ mod tests {
         let y: Vec<f64> = (0..16).map(|i| (i % 2) as f64).collect();
         let refs: Vec<&[f32]> = clustered.iter().map(|s| s.as_slice()).collect();
         let candidates = [0.01, 0.1, 1.0, 10.0];
-        assert_eq!(leave_one_out_lambda(&refs, &y, &candidates).unwrap(), 0.01);
+        let chosen = |refs: &[&[f32]], candidates: &[f64]| Ridge::fit_choosing_lambda(refs, &y, candidates).map(|(_, l)| l);
+        assert_eq!(chosen(&refs, &candidates).unwrap(), 0.01);
+        // The fit is the chosen λ's own.
+        assert_eq!(Ridge::fit_choosing_lambda(&refs, &y, &candidates).unwrap().0, Ridge::fit(&refs, &y, 0.01).unwrap());
         // Labels unrelated to the features: the fit that predicts least (λ large, scores near 0) wins.
         let noise: Vec<Vec<f32>> = (0..16).map(|_| (0..c).map(|_| lcg(&mut seed)).collect()).collect();
         let refs: Vec<&[f32]> = noise.iter().map(|s| s.as_slice()).collect();
-        assert_eq!(leave_one_out_lambda(&refs, &y, &candidates).unwrap(), 10.0);
+        assert_eq!(chosen(&refs, &candidates).unwrap(), 10.0);
         // One candidate is the fixed λ of the paper: returned as it is.
-        assert_eq!(leave_one_out_lambda(&refs, &y, &[1.0]).unwrap(), 1.0);
-        assert_eq!(leave_one_out_lambda(&refs, &y, &[]), Err(RidgeError::Empty));
+        assert_eq!(chosen(&refs, &[1.0]).unwrap(), 1.0);
+        assert_eq!(chosen(&refs, &[]), Err(RidgeError::Empty));
     }
 
     #[test]
